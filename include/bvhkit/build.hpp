@@ -1,0 +1,46 @@
+#pragma once
+#include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "bvhkit/bvh.hpp"
+#include "bvhkit/mesh_buffer.hpp"
+
+namespace bvhkit {
+
+enum class Method {
+  Lbvh,  ///< Karras 2012: 60-bit Morton codes, radix sort, binary radix tree (fastest, lowest quality)
+};
+
+/// "lbvh" → Method::Lbvh; throws Error naming the valid methods for anything else.
+Method parse_method(const std::string& name);
+std::string method_name(Method m);
+
+struct BuildOptions {
+  Method method = Method::Lbvh;
+  /// Leaves hold at most this many references after the shared leaf collapse (1..64; default 8).
+  std::uint32_t max_leaf_size = 8;
+  /// The constants the leaf collapse minimises (default ct = 3, ci = 2).
+  CostModel cost;
+  /// Wait after each phase and record its time in BuildStats::phases (slightly slower builds).
+  bool profile = false;
+};
+
+struct BuildStats {
+  /// Wall time from the call to the BVH ready on the device, kernel compilation excluded (see
+  /// Context::compile_ms); from a host Mesh it includes the upload.
+  double build_ms = 0;
+  std::vector<std::pair<std::string, double>> phases;  ///< only with BuildOptions::profile
+};
+
+/// Builds a binary BVH of the mesh. Throws Error for invalid options or geometry (non-finite positions,
+/// indices out of range). An empty mesh gives an empty BVH (no nodes).
+Bvh2 build(Context& ctx, const Mesh& mesh, const BuildOptions& options = {}, BuildStats* stats = nullptr);
+Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options = {}, BuildStats* stats = nullptr);
+
+/// Compiles the programs these options use and runs them once on a small generated mesh, so that later
+/// builds' times exclude kernel compilation and PoCL's first-launch code generation.
+void warm_up(Context& ctx, const BuildOptions& options = {});
+
+}  // namespace bvhkit

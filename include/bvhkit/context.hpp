@@ -1,0 +1,106 @@
+#pragma once
+#include <cstddef>
+#include <memory>
+#include <string>
+#include <vector>
+
+struct _cl_mem;  // OpenCL's opaque buffer type (cl_mem), so this header needs no OpenCL include
+
+namespace bvhkit {
+
+class Context;
+
+/// An OpenCL device buffer of `bytes` bytes, released when it goes out of scope (move-only).
+/// It keeps a pointer to its Context: the Context must outlive it.
+class RawBuffer {
+ public:
+  RawBuffer() = default;
+  RawBuffer(Context& ctx, std::size_t bytes);
+  RawBuffer(RawBuffer&& o) noexcept;
+  RawBuffer& operator=(RawBuffer&& o) noexcept;
+  RawBuffer(const RawBuffer&) = delete;
+  RawBuffer& operator=(const RawBuffer&) = delete;
+  ~RawBuffer();
+
+  _cl_mem* handle() const { return mem_; }
+  std::size_t bytes() const { return bytes_; }
+  Context* context() const { return ctx_; }
+  void write(const void* src, std::size_t bytes, std::size_t offset = 0);
+  void read(void* dst, std::size_t bytes, std::size_t offset = 0) const;
+  void fill_zero();
+
+ private:
+  Context* ctx_ = nullptr;
+  _cl_mem* mem_ = nullptr;
+  std::size_t bytes_ = 0;
+};
+
+[[noreturn]] void throw_buffer_size_error(const char* what, std::size_t count, std::size_t capacity);
+
+/// A typed device array of `size()` elements of T (T must have the same layout on host and device).
+template <class T>
+class Buffer {
+ public:
+  Buffer() = default;
+  Buffer(Context& ctx, std::size_t count) : raw_(ctx, count * sizeof(T)), count_(count) {}
+  Buffer(Context& ctx, const std::vector<T>& host) : Buffer(ctx, host.size()) { upload(host); }
+
+  std::size_t size() const { return count_; }
+  const RawBuffer& raw() const { return raw_; }
+  void upload(const std::vector<T>& host) { upload(host.data(), host.size()); }
+  void upload(const T* src, std::size_t count) {
+    if (count > count_) throw_size("upload", count);
+    if (count) raw_.write(src, count * sizeof(T));
+  }
+  std::vector<T> download() const {
+    std::vector<T> host(count_);
+    if (count_) raw_.read(host.data(), count_ * sizeof(T));
+    return host;
+  }
+  T download_one(std::size_t i) const {
+    T v;
+    raw_.read(&v, sizeof(T), i * sizeof(T));
+    return v;
+  }
+  void fill_zero() { if (count_) raw_.fill_zero(); }
+
+ private:
+  [[noreturn]] void throw_size(const char* what, std::size_t count) const;
+  RawBuffer raw_;
+  std::size_t count_ = 0;
+};
+
+/// Owns the OpenCL device, context and in-order queue, and the compiled programs (each built once per
+/// Context from kernel sources embedded in the library). Not thread-safe: use one Context per thread.
+class Context {
+ public:
+  /// Chooses the device named by the environment variable BVHKIT_DEVICE ("platform substring" or
+  /// "platform substring/device substring", case-insensitive), else the first PoCL CPU device, else the
+  /// first device found. Throws Error when there is none.
+  Context();
+  /// Chooses the device by the same kind of selector as BVHKIT_DEVICE ("" = the default rule).
+  explicit Context(const std::string& selector);
+  ~Context();
+  Context(const Context&) = delete;
+  Context& operator=(const Context&) = delete;
+
+  std::string device_name() const;
+  std::string platform_name() const;
+  /// Milliseconds spent in clBuildProgram by this Context so far.
+  double compile_ms() const;
+  /// Waits for all work queued on this context.
+  void finish();
+
+  struct Impl;
+  Impl& impl() { return *impl_; }
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+template <class T>
+void Buffer<T>::throw_size(const char* what, std::size_t count) const {
+  throw_buffer_size_error(what, count, count_);
+}
+
+}  // namespace bvhkit

@@ -1,0 +1,70 @@
+#pragma once
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace bvhkit {
+
+/// Triangles in world space: 3 floats per vertex, 3 vertex indices per triangle.
+struct Mesh {
+  std::vector<float> positions;
+  std::vector<std::uint32_t> indices;
+
+  std::size_t triangle_count() const { return indices.size() / 3; }
+  std::size_t vertex_count() const { return positions.size() / 3; }
+  /// Throws Error naming the first problem: a non-finite position, an index out of range, or sizes
+  /// that are not multiples of 3.
+  void check() const;
+  /// FNV-1a hash over the positions of every triangle's three vertices in order (identifies the geometry
+  /// a .bvh file was built for, independently of vertex sharing).
+  std::uint64_t geometry_hash() const;
+};
+
+struct Material {
+  std::string name;
+  std::array<float, 3> base_color{0.8f, 0.8f, 0.8f};
+  std::array<float, 3> emission{0, 0, 0};  ///< emissiveFactor × KHR_materials_emissive_strength
+};
+
+struct Camera {
+  std::string name;
+  std::array<float, 3> position{0, 0, 0};
+  std::array<float, 3> forward{0, 0, -1};
+  std::array<float, 3> up{0, 1, 0};
+  float yfov = 0.785398f;  ///< vertical field of view in radians
+  float aspect = 0;        ///< 0 when the file gives none (use the image's)
+};
+
+struct Light {
+  enum class Type { Point, Spot, Directional } type = Type::Point;
+  std::string name;
+  std::array<float, 3> position{0, 0, 0};
+  std::array<float, 3> direction{0, 0, -1};
+  std::array<float, 3> color{1, 1, 1};
+  float intensity = 1;
+};
+
+/// A glTF scene flattened to world space. Triangle ids follow the flattening order: the default scene's
+/// root nodes in order, each node's mesh primitives before its children (depth first), triangles in
+/// index order.
+struct Scene {
+  Mesh mesh;
+  std::vector<std::uint32_t> material_ids;  ///< per triangle; empty when materials were not loaded
+  std::vector<Material> materials;
+  std::vector<Camera> cameras;
+  std::vector<Light> lights;
+};
+
+struct LoadOptions {
+  bool materials = true;  ///< per-triangle material ids and the material table (a BVH build needs neither)
+};
+
+/// Loads a glTF 2.0 file (.gltf with external or embedded buffers, or .glb). Images are never decoded.
+/// Throws Error naming the file and the problem for anything malformed or unsupported.
+Scene load_scene(const std::string& path, const LoadOptions& options = {});
+
+/// The folder of the shared scenes: $BVHKIT_SCENES if set, else the folder configured at build time.
+std::string scene_dir();
+
+}  // namespace bvhkit

@@ -1,0 +1,103 @@
+/* The leaf collapse shared by every builder: from a raw binary tree (leaves of few references, root 0,
+ * parent links) to SAH-chosen leaves. A subtree N becomes one leaf when |N| <= MAX_LEAF and
+ * ci*|N|*A(N) <= ct*A(N) + c(left) + c(right), where c is the cheaper of the two for each child.
+ * Three passes: bottom_up (boxes, sizes, costs, decisions), mark (which nodes the final tree keeps), and
+ * after two scans of mark's output, emit (the compacted tree, leaves' references contiguous). */
+#include "bvhkit/types.h"
+#include "shared/aabb.h"
+
+/* One work-item per raw leaf, climbing while it is the second child to arrive (the first one stops), so
+ * each node is finished exactly once after both children. flags: 1 = the subtree may be one leaf. */
+__kernel void bottom_up(__global BvhNode* nodes, __global const uint* parents, __global const uint* leaves,
+                        uint raw_leaf_count, __global const uint* refs, __global const float4* prim_lo,
+                        __global const float4* prim_hi, __global uint* counters, __global uint* sizes,
+                        __global float* costs, __global uint* flags, float ct, float ci, uint max_leaf) {
+  uint l = get_global_id(0);
+  if (l >= raw_leaf_count) return;
+  uint node = leaves[l];
+  __global BvhNode* leaf = nodes + node;
+  uint first = leaf->left, count = leaf->right & ~BVHKIT_LEAF_BIT;
+  float4 lo = (float4)(INFINITY), hi = (float4)(-INFINITY);
+  for (uint k = 0; k < count; ++k) {
+    uint t = refs[first + k];
+    lo = fmin(lo, prim_lo[t]);
+    hi = fmax(hi, prim_hi[t]);
+  }
+  set_node_box(leaf, lo, hi);
+  sizes[node] = count;
+  costs[node] = ci * (float)count * box_area(lo, hi);
+  flags[node] = count <= max_leaf ? 1u : 0u;
+
+  uint p = parents[node];
+  while (p != BVHKIT_INVALID) {
+    mem_fence(CLK_GLOBAL_MEM_FENCE);  /* our box, size and cost are visible before the sibling sees the count */
+    if (atomic_inc(&counters[p]) == 0) return;
+    __global BvhNode* n = nodes + p;
+    uint a = n->left, b = n->right;
+    lo = fmin(node_lo(nodes + a), node_lo(nodes + b));
+    hi = fmax(node_hi(nodes + a), node_hi(nodes + b));
+    set_node_box(n, lo, hi);
+    uint size = sizes[a] + sizes[b];
+    float area = box_area(lo, hi);
+    float as_interior = ct * area + costs[a] + costs[b];
+    float as_leaf = ci * (float)size * area;
+    uint may_be_leaf = size <= max_leaf && as_leaf <= as_interior;
+    sizes[p] = size;
+    costs[p] = may_be_leaf ? as_leaf : as_interior;
+    flags[p] = may_be_leaf;
+    p = parents[p];
+  }
+}
+
+/* A node is kept when no ancestor becomes a leaf; a kept node is a leaf root when it becomes a leaf. Only
+ * ancestors with at most MAX_LEAF references can become leaves, and sizes grow upwards, so the climb stops
+ * after at most MAX_LEAF steps. keep[i] = 1 for kept nodes; leaf_refs[i] = references of a leaf root. */
+__kernel void mark(__global const BvhNode* nodes, __global const uint* parents, __global const uint* sizes,
+                   __global const uint* flags, uint node_count, uint max_leaf, __global uint* keep,
+                   __global uint* leaf_refs) {
+  uint i = get_global_id(0);
+  if (i >= node_count) return;
+  uint kept = 1;
+  for (uint p = parents[i]; p != BVHKIT_INVALID && sizes[p] <= max_leaf; p = parents[p])
+    if (flags[p]) {
+      kept = 0;
+      break;
+    }
+  uint becomes_leaf = flags[i] || (nodes[i].right & BVHKIT_LEAF_BIT);
+  keep[i] = kept;
+  leaf_refs[i] = kept && becomes_leaf ? sizes[i] : 0u;
+}
+
+/* Writes kept node i at new_index[i] (root 0 stays 0). A leaf root gathers the references of its subtree
+ * depth first (left before right) from new_ref[i] on, with a small stack: its subtree has at most MAX_LEAF
+ * raw leaves. */
+__kernel void emit(__global const BvhNode* nodes, __global const uint* refs, __global const uint* keep,
+                   __global const uint* leaf_refs, __global const uint* new_index, __global const uint* new_ref,
+                   uint node_count, __global BvhNode* out_nodes, __global uint* out_refs) {
+  uint i = get_global_id(0);
+  if (i >= node_count || !keep[i]) return;
+  __global const BvhNode* n = nodes + i;
+  __global BvhNode* o = out_nodes + new_index[i];
+  *o = *n;
+  if (leaf_refs[i] == 0) {
+    o->left = new_index[n->left];
+    o->right = new_index[n->right];
+    return;
+  }
+  uint at = new_ref[i];
+  o->left = at;
+  o->right = BVHKIT_LEAF_BIT | leaf_refs[i];
+  uint stack[MAX_LEAF + 1];
+  uint top = 0;
+  stack[top++] = i;
+  while (top) {
+    __global const BvhNode* s = nodes + stack[--top];
+    if (s->right & BVHKIT_LEAF_BIT) {
+      uint count = s->right & ~BVHKIT_LEAF_BIT;
+      for (uint k = 0; k < count; ++k) out_refs[at++] = refs[s->left + k];
+    } else {
+      stack[top++] = s->right;
+      stack[top++] = s->left;
+    }
+  }
+}

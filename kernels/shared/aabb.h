@@ -1,0 +1,19 @@
+/* Axis-aligned boxes as (lo, hi) float4 pairs (w unused). */
+#ifndef BVHKIT_AABB_H
+#define BVHKIT_AABB_H
+
+/* Surface area; 0 for an empty or inverted box, so a zero-area (flat or degenerate) box never yields NaN. */
+inline float box_area(float4 lo, float4 hi) {
+  float4 d = fmax(hi - lo, (float4)(0.0f));
+  return 2.0f * (d.x * d.y + d.y * d.z + d.z * d.x);
+}
+
+inline float4 node_lo(__global const BvhNode* n) { return (float4)(n->lo[0], n->lo[1], n->lo[2], 0.0f); }
+inline float4 node_hi(__global const BvhNode* n) { return (float4)(n->hi[0], n->hi[1], n->hi[2], 0.0f); }
+
+inline void set_node_box(__global BvhNode* n, float4 lo, float4 hi) {
+  n->lo[0] = lo.x; n->lo[1] = lo.y; n->lo[2] = lo.z;
+  n->hi[0] = hi.x; n->hi[1] = hi.y; n->hi[2] = hi.z;
+}
+
+#endif

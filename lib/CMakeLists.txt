@@ -1,0 +1,19 @@
+file(GLOB_RECURSE BVHKIT_KERNEL_FILES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/kernels/*.cl ${PROJECT_SOURCE_DIR}/kernels/*.h)
+set(BVHKIT_EMBEDDED ${CMAKE_CURRENT_BINARY_DIR}/kernel_sources.cpp)
+add_custom_command(
+  OUTPUT ${BVHKIT_EMBEDDED}
+  COMMAND ${CMAKE_COMMAND} -DKERNEL_DIR=${PROJECT_SOURCE_DIR}/kernels
+          -DSHARED_HEADER=${PROJECT_SOURCE_DIR}/include/bvhkit/types.h -DOUTPUT=${BVHKIT_EMBEDDED}
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed_kernels.cmake
+  DEPENDS ${BVHKIT_KERNEL_FILES} ${PROJECT_SOURCE_DIR}/include/bvhkit/types.h ${PROJECT_SOURCE_DIR}/cmake/embed_kernels.cmake
+  COMMENT "Embedding OpenCL kernel sources")
+
+add_library(bvhkit STATIC
+  context.cpp scene.cpp mesh_buffer.cpp bvh.cpp cost.cpp validate.cpp io.cpp
+  primitives/scan.cpp primitives/radix_sort.cpp
+  build/build.cpp build/lbvh.cpp build/collapse_leaves.cpp
+  ${BVHKIT_EMBEDDED})
+target_include_directories(bvhkit PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(bvhkit PRIVATE BVHKIT_DEFAULT_SCENE_DIR="${BVHKIT_SCENE_DIR}")
+target_link_libraries(bvhkit PUBLIC OpenCL::OpenCL PRIVATE glm::glm TinyGLTF::TinyGLTF)
+target_compile_options(bvhkit PRIVATE -Wall -Wextra)

@@ -1,0 +1,75 @@
+// Entry point of every builder: checks options, runs the method's raw-tree builder and the leaf collapse.
+#include <chrono>
+#include <cmath>
+
+#include "../cl.hpp"
+#include "raw_tree.hpp"
+
+namespace bvhkit {
+
+Method parse_method(const std::string& name) {
+  if (name == "lbvh") return Method::Lbvh;
+  throw Error("unknown build method '" + name + "' (valid: lbvh)");
+}
+
+std::string method_name(Method m) {
+  switch (m) {
+    case Method::Lbvh: return "lbvh";
+  }
+  return "unknown";
+}
+
+static void check_options(const BuildOptions& o) {
+  if (o.max_leaf_size < 1 || o.max_leaf_size > 64)
+    throw Error("build: max_leaf_size must be in 1..64, got " + std::to_string(o.max_leaf_size));
+  if (!(o.cost.ct > 0) || !(o.cost.ci > 0) || !std::isfinite(o.cost.ct) || !std::isfinite(o.cost.ci))
+    throw Error("build: cost constants ct and ci must be finite and positive");
+}
+
+Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, BuildStats* stats) {
+  check_options(options);
+  auto t0 = std::chrono::steady_clock::now();
+  detail::PhaseTimer timer(ctx, stats, options.profile);
+  Bvh2 bvh;
+  if (mesh.triangle_count == 0) {
+    bvh.nodes = Buffer<BvhNode>(ctx, 0);
+    bvh.refs = Buffer<std::uint32_t>(ctx, 0);
+  } else {
+    detail::RawTree raw = detail::lbvh(ctx, mesh, timer);
+    bvh = detail::collapse_leaves(ctx, raw, mesh.triangle_count, options, timer);
+  }
+  ctx.finish();
+  bvh.triangle_count = mesh.triangle_count;
+  bvh.params = BuildParams{method_name(options.method), options.max_leaf_size, options.cost};
+  if (stats) stats->build_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  return bvh;
+}
+
+Bvh2 build(Context& ctx, const Mesh& mesh, const BuildOptions& options, BuildStats* stats) {
+  check_options(options);
+  auto t0 = std::chrono::steady_clock::now();
+  DeviceMesh device_mesh(ctx, mesh);
+  if (stats) {
+    stats->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    if (options.profile) stats->phases.emplace_back("upload", stats->build_ms);
+  }
+  return build(ctx, device_mesh, options, stats);
+}
+
+void warm_up(Context& ctx, const BuildOptions& options) {
+  // A 64x64 grid of quads in the xz plane with a bump: big enough that every kernel runs on a full grid.
+  Mesh m;
+  const int g = 64;
+  for (int z = 0; z <= g; ++z)
+    for (int x = 0; x <= g; ++x) m.positions.insert(m.positions.end(), {float(x), float((x * z) % 7), float(z)});
+  for (int z = 0; z < g; ++z)
+    for (int x = 0; x < g; ++x) {
+      std::uint32_t a = z * (g + 1) + x, b = a + 1, c = a + g + 1, d = c + 1;
+      m.indices.insert(m.indices.end(), {a, b, c, b, d, c});
+    }
+  BuildOptions o = options;
+  o.profile = false;
+  build(ctx, m, o);
+}
+
+}  // namespace bvhkit

@@ -1,0 +1,51 @@
+#include "bvhkit/bvh.hpp"
+
+#include <utility>
+
+namespace bvhkit {
+
+HostBvh Bvh2::to_host() const {
+  HostBvh h;
+  h.nodes = nodes.download();
+  h.refs = refs.download();
+  h.triangle_count = triangle_count;
+  h.params = params;
+  return h;
+}
+
+Bvh2 Bvh2::from_host(Context& ctx, const HostBvh& host) {
+  Bvh2 b;
+  b.nodes = Buffer<BvhNode>(ctx, host.nodes);
+  b.refs = Buffer<std::uint32_t>(ctx, host.refs);
+  b.triangle_count = host.triangle_count;
+  b.params = host.params;
+  return b;
+}
+
+BvhStats statistics(const HostBvh& bvh) {
+  BvhStats s;
+  s.nodes = bvh.nodes.size();
+  s.references = bvh.refs.size();
+  if (bvh.nodes.empty()) return s;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> stack{{0, 0}};  // node, depth
+  std::size_t leaf_refs = 0;
+  while (!stack.empty()) {
+    auto [i, depth] = stack.back();
+    stack.pop_back();
+    if (i >= bvh.nodes.size() || stack.size() > bvh.nodes.size()) break;  // malformed: validate() names it
+    const BvhNode& n = bvh.nodes[i];
+    if (is_leaf(n)) {
+      ++s.leaves;
+      leaf_refs += leaf_count(n);
+      if (depth > s.max_depth) s.max_depth = depth;
+    } else {
+      ++s.interior;
+      stack.push_back({n.left, depth + 1});
+      stack.push_back({n.right, depth + 1});
+    }
+  }
+  s.average_leaf_size = s.leaves ? double(leaf_refs) / double(s.leaves) : 0;
+  return s;
+}
+
+}  // namespace bvhkit

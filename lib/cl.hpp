@@ -1,0 +1,82 @@
+#pragma once
+// Internal OpenCL plumbing: the Context's state, typed kernel launches, error checking.
+#define CL_TARGET_OPENCL_VERSION 120
+#include <CL/cl.h>
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <type_traits>
+#include <utility>
+
+#include "bvhkit/context.hpp"
+#include "bvhkit/error.hpp"
+
+namespace bvhkit::detail {
+
+const char* cl_error_name(cl_int code);
+/// Throws Error("<call> failed: <CL_ERROR_NAME> (<code>)") when code is not CL_SUCCESS.
+void check(cl_int code, const char* call);
+
+/// A kernel with its argument count, so launches can check it (a wrong count is an error, not a crash).
+struct Kernel {
+  cl_kernel handle = nullptr;
+  cl_uint arg_count = 0;
+  std::string name;
+};
+
+}  // namespace bvhkit::detail
+
+namespace bvhkit {
+
+struct Context::Impl {
+  cl_platform_id platform = nullptr;
+  cl_device_id device = nullptr;
+  cl_context context = nullptr;
+  cl_command_queue queue = nullptr;
+  double compile_ms = 0;
+  std::map<std::string, cl_program> programs;         // key: source name + "|" + defines
+  std::map<std::string, detail::Kernel> kernels;      // key: program key + "|" + kernel name
+
+  /// The kernel `kernel` of program `source` built with extra `defines` (e.g. "-DLEAF_SIZE=8"); the
+  /// program is compiled on first use and kept for the Context's lifetime.
+  detail::Kernel& kernel(const std::string& source, const std::string& kernel,
+                         const std::string& defines = "");
+  cl_program program(const std::string& source, const std::string& defines);
+};
+
+namespace detail {
+
+template <class T>
+void set_arg(const Kernel& k, cl_uint i, const Buffer<T>& b) {
+  cl_mem m = b.raw().handle();
+  check(clSetKernelArg(k.handle, i, sizeof(cl_mem), &m), ("clSetKernelArg(" + k.name + ")").c_str());
+}
+inline void set_arg(const Kernel& k, cl_uint i, const RawBuffer& b) {
+  cl_mem m = b.handle();
+  check(clSetKernelArg(k.handle, i, sizeof(cl_mem), &m), ("clSetKernelArg(" + k.name + ")").c_str());
+}
+template <class T, class = std::enable_if_t<std::is_arithmetic_v<T>>>
+void set_arg(const Kernel& k, cl_uint i, T v) {
+  check(clSetKernelArg(k.handle, i, sizeof(T), &v), ("clSetKernelArg(" + k.name + ")").c_str());
+}
+
+inline std::size_t round_up(std::size_t n, std::size_t m) { return (n + m - 1) / m * m; }
+
+/// Enqueues `k` over `global` work-items (padded up to a multiple of `local`; kernels check their
+/// bound) with the given arguments; the count must match the kernel's parameter list.
+template <class... Args>
+void launch(Context& ctx, Kernel& k, std::size_t global, std::size_t local, const Args&... args) {
+  if (sizeof...(Args) != k.arg_count)
+    throw Error("kernel " + k.name + " takes " + std::to_string(k.arg_count) + " arguments, launch gave " +
+                std::to_string(sizeof...(Args)));
+  cl_uint i = 0;
+  (set_arg(k, i++, args), ...);
+  if (global == 0) return;
+  std::size_t g = round_up(global, local);
+  check(clEnqueueNDRangeKernel(ctx.impl().queue, k.handle, 1, nullptr, &g, &local, 0, nullptr, nullptr),
+        ("clEnqueueNDRangeKernel(" + k.name + ")").c_str());
+}
+
+}  // namespace detail
+}  // namespace bvhkit

@@ -1,0 +1,267 @@
+#include <algorithm>
+#include <cctype>
+#include <chrono>
+#include <cstdlib>
+#include <set>
+#include <sstream>
+#include <vector>
+
+#include "cl.hpp"
+#include "kernel_sources.hpp"
+
+namespace bvhkit {
+namespace detail {
+
+const char* cl_error_name(cl_int code) {
+  switch (code) {
+#define BVHKIT_CL_ERR(e) case e: return #e;
+    BVHKIT_CL_ERR(CL_DEVICE_NOT_FOUND) BVHKIT_CL_ERR(CL_DEVICE_NOT_AVAILABLE)
+    BVHKIT_CL_ERR(CL_COMPILER_NOT_AVAILABLE) BVHKIT_CL_ERR(CL_MEM_OBJECT_ALLOCATION_FAILURE)
+    BVHKIT_CL_ERR(CL_OUT_OF_RESOURCES) BVHKIT_CL_ERR(CL_OUT_OF_HOST_MEMORY)
+    BVHKIT_CL_ERR(CL_PROFILING_INFO_NOT_AVAILABLE) BVHKIT_CL_ERR(CL_MEM_COPY_OVERLAP)
+    BVHKIT_CL_ERR(CL_BUILD_PROGRAM_FAILURE) BVHKIT_CL_ERR(CL_MAP_FAILURE)
+    BVHKIT_CL_ERR(CL_INVALID_VALUE) BVHKIT_CL_ERR(CL_INVALID_DEVICE_TYPE) BVHKIT_CL_ERR(CL_INVALID_PLATFORM)
+    BVHKIT_CL_ERR(CL_INVALID_DEVICE) BVHKIT_CL_ERR(CL_INVALID_CONTEXT) BVHKIT_CL_ERR(CL_INVALID_QUEUE_PROPERTIES)
+    BVHKIT_CL_ERR(CL_INVALID_COMMAND_QUEUE) BVHKIT_CL_ERR(CL_INVALID_HOST_PTR) BVHKIT_CL_ERR(CL_INVALID_MEM_OBJECT)
+    BVHKIT_CL_ERR(CL_INVALID_BINARY) BVHKIT_CL_ERR(CL_INVALID_BUILD_OPTIONS) BVHKIT_CL_ERR(CL_INVALID_PROGRAM)
+    BVHKIT_CL_ERR(CL_INVALID_PROGRAM_EXECUTABLE) BVHKIT_CL_ERR(CL_INVALID_KERNEL_NAME)
+    BVHKIT_CL_ERR(CL_INVALID_KERNEL_DEFINITION) BVHKIT_CL_ERR(CL_INVALID_KERNEL) BVHKIT_CL_ERR(CL_INVALID_ARG_INDEX)
+    BVHKIT_CL_ERR(CL_INVALID_ARG_VALUE) BVHKIT_CL_ERR(CL_INVALID_ARG_SIZE) BVHKIT_CL_ERR(CL_INVALID_KERNEL_ARGS)
+    BVHKIT_CL_ERR(CL_INVALID_WORK_DIMENSION) BVHKIT_CL_ERR(CL_INVALID_WORK_GROUP_SIZE)
+    BVHKIT_CL_ERR(CL_INVALID_WORK_ITEM_SIZE) BVHKIT_CL_ERR(CL_INVALID_GLOBAL_OFFSET)
+    BVHKIT_CL_ERR(CL_INVALID_EVENT_WAIT_LIST) BVHKIT_CL_ERR(CL_INVALID_EVENT) BVHKIT_CL_ERR(CL_INVALID_OPERATION)
+    BVHKIT_CL_ERR(CL_INVALID_BUFFER_SIZE) BVHKIT_CL_ERR(CL_INVALID_GLOBAL_WORK_SIZE)
+    case -1001: return "CL_PLATFORM_NOT_FOUND_KHR";
+#undef BVHKIT_CL_ERR
+    default: return "CL_UNKNOWN_ERROR";
+  }
+}
+
+void check(cl_int code, const char* call) {
+  if (code != CL_SUCCESS)
+    throw Error(std::string(call) + " failed: " + cl_error_name(code) + " (" + std::to_string(code) + ")");
+}
+
+namespace {
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+std::string platform_info(cl_platform_id p, cl_platform_info what) {
+  std::size_t n = 0;
+  clGetPlatformInfo(p, what, 0, nullptr, &n);
+  std::string s(n, '\0');
+  clGetPlatformInfo(p, what, n, s.data(), nullptr);
+  while (!s.empty() && s.back() == '\0') s.pop_back();
+  return s;
+}
+
+std::string device_info(cl_device_id d, cl_device_info what) {
+  std::size_t n = 0;
+  clGetDeviceInfo(d, what, 0, nullptr, &n);
+  std::string s(n, '\0');
+  clGetDeviceInfo(d, what, n, s.data(), nullptr);
+  while (!s.empty() && s.back() == '\0') s.pop_back();
+  return s;
+}
+
+const char* find_source(const std::string& name) {
+  for (int i = 0; i < kernel_source_count; ++i)
+    if (name == kernel_sources[i].name) return kernel_sources[i].text;
+  return nullptr;
+}
+
+// Inlines `#include "x"` lines from the embedded sources (each file once), so a program is one string.
+void expand(const std::string& name, std::set<std::string>& seen, std::string& out) {
+  if (!seen.insert(name).second) return;
+  const char* text = find_source(name);
+  if (!text) throw Error("kernel source '" + name + "' is not embedded in the library");
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    auto pos = line.find("#include \"");
+    if (pos != std::string::npos && line.find_first_not_of(" \t") == pos) {
+      auto end = line.find('"', pos + 10);
+      expand(line.substr(pos + 10, end - pos - 10), seen, out);
+    } else {
+      out += line;
+      out += '\n';
+    }
+  }
+}
+
+}  // namespace
+}  // namespace detail
+
+using detail::check;
+
+Context::Context() : Context(std::getenv("BVHKIT_DEVICE") ? std::getenv("BVHKIT_DEVICE") : "") {}
+
+Context::Context(const std::string& selector) : impl_(std::make_unique<Impl>()) {
+  cl_uint np = 0;
+  cl_int rc = clGetPlatformIDs(0, nullptr, &np);
+  if (rc != CL_SUCCESS || np == 0)
+    throw Error("no OpenCL platform found (is pocl-opencl-icd installed?): clGetPlatformIDs returned " +
+                std::string(detail::cl_error_name(rc)));
+  std::vector<cl_platform_id> platforms(np);
+  check(clGetPlatformIDs(np, platforms.data(), nullptr), "clGetPlatformIDs");
+
+  std::string want_platform = detail::lower(selector), want_device;
+  if (auto slash = want_platform.find('/'); slash != std::string::npos) {
+    want_device = want_platform.substr(slash + 1);
+    want_platform = want_platform.substr(0, slash);
+  }
+  std::string seen;
+  cl_platform_id fallback_p = nullptr;
+  cl_device_id fallback_d = nullptr;
+  for (cl_platform_id p : platforms) {
+    std::string pname = detail::platform_info(p, CL_PLATFORM_NAME);
+    cl_uint nd = 0;
+    if (clGetDeviceIDs(p, CL_DEVICE_TYPE_ALL, 0, nullptr, &nd) != CL_SUCCESS || nd == 0) continue;
+    std::vector<cl_device_id> devices(nd);
+    check(clGetDeviceIDs(p, CL_DEVICE_TYPE_ALL, nd, devices.data(), nullptr), "clGetDeviceIDs");
+    for (cl_device_id d : devices) {
+      std::string dname = detail::device_info(d, CL_DEVICE_NAME);
+      seen += "\n  " + pname + " / " + dname;
+      bool match;
+      if (selector.empty()) {
+        cl_device_type type = 0;
+        clGetDeviceInfo(d, CL_DEVICE_TYPE, sizeof(type), &type, nullptr);
+        match = detail::lower(pname).find("portable computing language") != std::string::npos &&
+                (type & CL_DEVICE_TYPE_CPU);
+      } else {
+        match = detail::lower(pname).find(want_platform) != std::string::npos &&
+                detail::lower(dname).find(want_device) != std::string::npos;
+      }
+      if (match && !impl_->device) {
+        impl_->platform = p;
+        impl_->device = d;
+      }
+      if (!fallback_d) {
+        fallback_p = p;
+        fallback_d = d;
+      }
+    }
+  }
+  if (!impl_->device) {
+    if (!selector.empty()) throw Error("no OpenCL device matches BVHKIT_DEVICE='" + selector + "'; found:" + seen);
+    if (!fallback_d) throw Error("no OpenCL device found");
+    impl_->platform = fallback_p;
+    impl_->device = fallback_d;
+  }
+  cl_context_properties props[] = {CL_CONTEXT_PLATFORM, (cl_context_properties)impl_->platform, 0};
+  impl_->context = clCreateContext(props, 1, &impl_->device, nullptr, nullptr, &rc);
+  check(rc, "clCreateContext");
+  impl_->queue = clCreateCommandQueue(impl_->context, impl_->device, 0, &rc);
+  check(rc, "clCreateCommandQueue");
+}
+
+Context::~Context() {
+  if (!impl_) return;
+  if (impl_->queue) clFinish(impl_->queue);
+  for (auto& [key, k] : impl_->kernels) clReleaseKernel(k.handle);
+  for (auto& [key, p] : impl_->programs) clReleaseProgram(p);
+  if (impl_->queue) clReleaseCommandQueue(impl_->queue);
+  if (impl_->context) clReleaseContext(impl_->context);
+}
+
+std::string Context::device_name() const { return detail::device_info(impl_->device, CL_DEVICE_NAME); }
+std::string Context::platform_name() const { return detail::platform_info(impl_->platform, CL_PLATFORM_NAME); }
+double Context::compile_ms() const { return impl_->compile_ms; }
+void Context::finish() { check(clFinish(impl_->queue), "clFinish"); }
+
+cl_program Context::Impl::program(const std::string& source, const std::string& defines) {
+  std::string key = source + "|" + defines;
+  if (auto it = programs.find(key); it != programs.end()) return it->second;
+  std::set<std::string> seen;
+  std::string text;
+  detail::expand(source, seen, text);
+  const char* str = text.c_str();
+  cl_int rc;
+  cl_program p = clCreateProgramWithSource(context, 1, &str, nullptr, &rc);
+  check(rc, "clCreateProgramWithSource");
+  // The one set of build options: OpenCL C 1.2, strict IEEE arithmetic (the watertight and conservative
+  // tests rely on it), plus the per-variant defines the caller asks for.
+  std::string options = "-cl-std=CL1.2 " + defines;
+  auto t0 = std::chrono::steady_clock::now();
+  rc = clBuildProgram(p, 1, &device, options.c_str(), nullptr, nullptr);
+  compile_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  if (rc != CL_SUCCESS) {
+    std::size_t n = 0;
+    clGetProgramBuildInfo(p, device, CL_PROGRAM_BUILD_LOG, 0, nullptr, &n);
+    std::string log(n, '\0');
+    clGetProgramBuildInfo(p, device, CL_PROGRAM_BUILD_LOG, n, log.data(), nullptr);
+    clReleaseProgram(p);
+    throw Error("clBuildProgram(" + source + (defines.empty() ? "" : " " + defines) +
+                ") failed: " + detail::cl_error_name(rc) + "\n" + log);
+  }
+  programs[key] = p;
+  return p;
+}
+
+detail::Kernel& Context::Impl::kernel(const std::string& source, const std::string& name,
+                                      const std::string& defines) {
+  std::string key = source + "|" + defines + "|" + name;
+  if (auto it = kernels.find(key); it != kernels.end()) return it->second;
+  cl_program p = program(source, defines);
+  cl_int rc;
+  detail::Kernel k;
+  k.handle = clCreateKernel(p, name.c_str(), &rc);
+  check(rc, ("clCreateKernel(" + name + ")").c_str());
+  check(clGetKernelInfo(k.handle, CL_KERNEL_NUM_ARGS, sizeof(cl_uint), &k.arg_count, nullptr),
+        "clGetKernelInfo");
+  k.name = name;
+  return kernels[key] = k;
+}
+
+// ---- buffers ----
+
+void throw_buffer_size_error(const char* what, std::size_t count, std::size_t capacity) {
+  throw Error(std::string("Buffer::") + what + ": " + std::to_string(count) + " elements do not fit a buffer of " +
+              std::to_string(capacity));
+}
+
+RawBuffer::RawBuffer(Context& ctx, std::size_t bytes) : ctx_(&ctx), bytes_(bytes) {
+  cl_int rc;
+  // A zero-sized OpenCL buffer is invalid: keep one byte so empty inputs stay uniform.
+  mem_ = clCreateBuffer(ctx.impl().context, CL_MEM_READ_WRITE, bytes ? bytes : 1, nullptr, &rc);
+  check(rc, ("clCreateBuffer(" + std::to_string(bytes) + " bytes)").c_str());
+}
+RawBuffer::RawBuffer(RawBuffer&& o) noexcept : ctx_(o.ctx_), mem_(o.mem_), bytes_(o.bytes_) {
+  o.mem_ = nullptr;
+  o.bytes_ = 0;
+}
+RawBuffer& RawBuffer::operator=(RawBuffer&& o) noexcept {
+  if (this != &o) {
+    if (mem_) clReleaseMemObject(mem_);
+    ctx_ = o.ctx_;
+    mem_ = o.mem_;
+    bytes_ = o.bytes_;
+    o.mem_ = nullptr;
+    o.bytes_ = 0;
+  }
+  return *this;
+}
+RawBuffer::~RawBuffer() {
+  if (mem_) clReleaseMemObject(mem_);
+}
+void RawBuffer::write(const void* src, std::size_t bytes, std::size_t offset) {
+  if (offset + bytes > bytes_) throw_buffer_size_error("write", offset + bytes, bytes_);
+  check(clEnqueueWriteBuffer(ctx_->impl().queue, mem_, CL_TRUE, offset, bytes, src, 0, nullptr, nullptr),
+        "clEnqueueWriteBuffer");
+}
+void RawBuffer::read(void* dst, std::size_t bytes, std::size_t offset) const {
+  if (offset + bytes > bytes_) throw_buffer_size_error("read", offset + bytes, bytes_);
+  check(clEnqueueReadBuffer(ctx_->impl().queue, mem_, CL_TRUE, offset, bytes, dst, 0, nullptr, nullptr),
+        "clEnqueueReadBuffer");
+}
+void RawBuffer::fill_zero() {
+  cl_uint zero = 0;
+  std::size_t pattern = (bytes_ % 4 == 0) ? 4 : 1;
+  check(clEnqueueFillBuffer(ctx_->impl().queue, mem_, &zero, pattern, 0, bytes_, 0, nullptr, nullptr),
+        "clEnqueueFillBuffer");
+}
+
+}  // namespace bvhkit

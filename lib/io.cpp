@@ -1,0 +1,143 @@
+// The .bvh file format, version 1, little-endian:
+//   char magic[8] = "BVHKIT\0\1"; u32 version; u32 branching (2); u32 layout (0 = BvhNode, 32 bytes);
+//   u32 node_size; u64 node_count; u64 ref_count; u32 triangle_count; u64 geometry_hash;
+//   u32 max_leaf_size; f32 ct; f32 ci; u32 method_length; char method[method_length];
+//   BvhNode nodes[node_count]; u32 refs[ref_count]; u64 checksum (FNV-1a of every byte before it).
+#include "bvhkit/io.hpp"
+
+#include <cstring>
+#include <fstream>
+#include <iterator>
+
+#include "bvhkit/error.hpp"
+
+namespace bvhkit {
+
+namespace {
+constexpr char magic[8] = {'B', 'V', 'H', 'K', 'I', 'T', '\0', '\1'};
+constexpr std::uint32_t layout_binary = 0;
+
+std::uint64_t fnv1a(const unsigned char* p, std::size_t n) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (std::size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
+  return h;
+}
+
+struct Writer {
+  std::string bytes;
+  template <class T>
+  void put(const T& v) { bytes.append(reinterpret_cast<const char*>(&v), sizeof(T)); }
+  void put_bytes(const void* p, std::size_t n) { bytes.append(static_cast<const char*>(p), n); }
+};
+
+struct Reader {
+  const std::string& path;
+  const std::string& bytes;
+  std::size_t at = 0;
+  [[noreturn]] void fail(const std::string& what) const { throw Error(path + ": " + what); }
+  void need(std::size_t n, const char* what) const {
+    if (bytes.size() - at < n) fail(std::string("truncated file (ends inside ") + what + ")");
+  }
+  template <class T>
+  T get(const char* what) {
+    need(sizeof(T), what);
+    T v;
+    std::memcpy(&v, bytes.data() + at, sizeof(T));
+    at += sizeof(T);
+    return v;
+  }
+};
+}  // namespace
+
+void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh) {
+  if (bvh.triangle_count != mesh.triangle_count())
+    throw Error(path + ": the BVH was built for " + std::to_string(bvh.triangle_count) + " triangles, not this mesh's " +
+                std::to_string(mesh.triangle_count()));
+  Writer w;
+  w.put_bytes(magic, sizeof magic);
+  w.put(bvh_file_version);
+  w.put(std::uint32_t(2));
+  w.put(layout_binary);
+  w.put(std::uint32_t(sizeof(BvhNode)));
+  w.put(std::uint64_t(bvh.nodes.size()));
+  w.put(std::uint64_t(bvh.refs.size()));
+  w.put(bvh.triangle_count);
+  w.put(mesh.geometry_hash());
+  w.put(bvh.params.max_leaf_size);
+  w.put(bvh.params.cost.ct);
+  w.put(bvh.params.cost.ci);
+  w.put(std::uint32_t(bvh.params.method.size()));
+  w.put_bytes(bvh.params.method.data(), bvh.params.method.size());
+  w.put_bytes(bvh.nodes.data(), bvh.nodes.size() * sizeof(BvhNode));
+  w.put_bytes(bvh.refs.data(), bvh.refs.size() * sizeof(std::uint32_t));
+  w.put(fnv1a(reinterpret_cast<const unsigned char*>(w.bytes.data()), w.bytes.size()));
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  if (!out) throw Error(path + ": cannot open for writing");
+  out.write(w.bytes.data(), std::streamsize(w.bytes.size()));
+  if (!out) throw Error(path + ": write failed");
+}
+
+HostBvh load_bvh(const std::string& path, const Mesh* mesh) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot open the file");
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  Reader r{path, bytes};
+  r.need(sizeof magic, "the magic number");
+  if (std::memcmp(bytes.data(), magic, sizeof magic) != 0) r.fail("not a bvhkit .bvh file (bad magic number)");
+  r.at = sizeof magic;
+  auto version = r.get<std::uint32_t>("the header");
+  if (version != bvh_file_version)
+    r.fail("unsupported .bvh version " + std::to_string(version) + " (this library reads version " +
+           std::to_string(bvh_file_version) + ")");
+  auto branching = r.get<std::uint32_t>("the header");
+  auto layout = r.get<std::uint32_t>("the header");
+  auto node_size = r.get<std::uint32_t>("the header");
+  if (branching != 2 || layout != layout_binary || node_size != sizeof(BvhNode))
+    r.fail("unsupported layout (branching " + std::to_string(branching) + ", layout " + std::to_string(layout) + ")");
+  auto node_count = r.get<std::uint64_t>("the header");
+  auto ref_count = r.get<std::uint64_t>("the header");
+  HostBvh bvh;
+  bvh.triangle_count = r.get<std::uint32_t>("the header");
+  auto hash = r.get<std::uint64_t>("the header");
+  bvh.params.max_leaf_size = r.get<std::uint32_t>("the header");
+  bvh.params.cost.ct = r.get<float>("the header");
+  bvh.params.cost.ci = r.get<float>("the header");
+  auto method_length = r.get<std::uint32_t>("the header");
+  if (method_length > 64) r.fail("corrupt header (method name of " + std::to_string(method_length) + " bytes)");
+  r.need(method_length, "the method name");
+  bvh.params.method.assign(bytes.data() + r.at, method_length);
+  r.at += method_length;
+  // Sizes are checked against the file before anything is allocated, so a corrupt count cannot ask for
+  // terabytes.
+  std::size_t remaining = bytes.size() - r.at;
+  if (node_count > remaining / sizeof(BvhNode) || ref_count > remaining / 4 ||
+      node_count * sizeof(BvhNode) + ref_count * 4 + 8 != remaining)
+    r.fail(node_count * sizeof(BvhNode) + ref_count * 4 + 8 > remaining ? "truncated file (fewer nodes or references than the header says)"
+                                                                         : "file size does not match the header");
+  std::uint64_t expect;
+  std::memcpy(&expect, bytes.data() + bytes.size() - 8, 8);
+  if (fnv1a(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size() - 8) != expect)
+    r.fail("checksum mismatch (corrupt file)");
+  bvh.nodes.resize(node_count);
+  std::memcpy(bvh.nodes.data(), bytes.data() + r.at, node_count * sizeof(BvhNode));
+  r.at += node_count * sizeof(BvhNode);
+  bvh.refs.resize(ref_count);
+  std::memcpy(bvh.refs.data(), bytes.data() + r.at, ref_count * 4);
+  for (std::size_t i = 0; i < bvh.nodes.size(); ++i) {
+    const BvhNode& n = bvh.nodes[i];
+    bool ok = is_leaf(n) ? std::uint64_t(n.left) + leaf_count(n) <= ref_count
+                         : n.left < node_count && n.right < node_count;
+    if (!ok) r.fail("node " + std::to_string(i) + " points outside the file's node or reference array");
+  }
+  for (std::uint32_t t : bvh.refs)
+    if (t >= bvh.triangle_count) r.fail("reference to triangle " + std::to_string(t) + ", out of range");
+  if (mesh) {
+    if (mesh->triangle_count() != bvh.triangle_count)
+      r.fail("built for " + std::to_string(bvh.triangle_count) + " triangles, the scene has " +
+             std::to_string(mesh->triangle_count()));
+    if (mesh->geometry_hash() != hash) r.fail("built for different geometry (positions hash mismatch)");
+  }
+  return bvh;
+}
+
+}  // namespace bvhkit

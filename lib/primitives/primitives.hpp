@@ -1,0 +1,24 @@
+#pragma once
+// Device primitives shared by the builders (kernels/primitives/).
+#include <cstdint>
+
+#include "bvhkit/context.hpp"
+
+namespace bvhkit::detail {
+
+/// How many contiguous chunks (one work-item each) to cut n elements into: enough to keep every core busy
+/// and balanced, few enough that the per-chunk pass stays cheap.
+std::uint32_t chunk_count(std::size_t n);
+
+/// out[i] = in[0] + ... + in[i-1] for i < n; returns the total (one blocking read). in and out may alias.
+std::uint32_t exclusive_scan(Context& ctx, const Buffer<std::uint32_t>& in, std::uint32_t n,
+                             Buffer<std::uint32_t>& out);
+/// The same without reading the total back (it stays on the device).
+void exclusive_scan_async(Context& ctx, const Buffer<std::uint32_t>& in, std::uint32_t n, Buffer<std::uint32_t>& out);
+
+/// Stable sort of (keys, values) by the low `key_bits` bits of the keys, on the device. The result is in
+/// keys/values; tmp buffers are allocated internally.
+void radix_sort(Context& ctx, Buffer<std::uint64_t>& keys, Buffer<std::uint32_t>& values, std::uint32_t n,
+                std::uint32_t key_bits);
+
+}  // namespace bvhkit::detail

@@ -1,0 +1,98 @@
+#include "bvhkit/validate.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+namespace bvhkit {
+
+namespace {
+Validation fail(std::string what) { return Validation{false, std::move(what)}; }
+std::string node_name(std::size_t i) { return "node " + std::to_string(i); }
+
+bool contains(const BvhNode& outer, const BvhNode& inner) {
+  for (int k = 0; k < 3; ++k)
+    if (inner.lo[k] < outer.lo[k] || inner.hi[k] > outer.hi[k]) return false;
+  return true;
+}
+}  // namespace
+
+Validation validate(const HostBvh& bvh, const Mesh& mesh, const ValidateOptions& options) {
+  const std::size_t nt = mesh.triangle_count();
+  if (bvh.triangle_count != nt)
+    return fail("triangle count: the BVH was built for " + std::to_string(bvh.triangle_count) +
+                " triangles, the mesh has " + std::to_string(nt));
+  if (bvh.nodes.empty()) {
+    if (nt != 0) return fail("empty tree for a mesh of " + std::to_string(nt) + " triangles");
+    if (!bvh.refs.empty()) return fail("empty tree with references");
+    return {};
+  }
+  std::vector<std::uint8_t> visited(bvh.nodes.size(), 0);
+  std::vector<std::uint32_t> ref_owner(bvh.refs.size(), 0);  // how many leaves claim each reference slot
+  std::vector<std::uint32_t> referenced(nt, 0);
+  std::vector<std::uint32_t> stack{0};
+  std::size_t leaf_refs = 0;
+  while (!stack.empty()) {
+    std::uint32_t i = stack.back();
+    stack.pop_back();
+    if (visited[i]) return fail(node_name(i) + " is reachable more than once");
+    visited[i] = 1;
+    const BvhNode& n = bvh.nodes[i];
+    for (int k = 0; k < 3; ++k)
+      if (!std::isfinite(n.lo[k]) || !std::isfinite(n.hi[k]) || n.lo[k] > n.hi[k])
+        return fail(node_name(i) + " has a non-finite or inverted box");
+    if (!is_leaf(n)) {
+      for (std::uint32_t c : {n.left, n.right}) {
+        if (c >= bvh.nodes.size()) return fail(node_name(i) + " has child index " + std::to_string(c) + " out of range");
+        if (c == 0) return fail(node_name(i) + " points back at the root");
+        if (!contains(n, bvh.nodes[c])) return fail("child box of " + node_name(c) + " is not inside its parent " + node_name(i));
+        stack.push_back(c);
+      }
+      continue;
+    }
+    std::uint32_t count = leaf_count(n);
+    if (count == 0) return fail("leaf " + node_name(i) + " is empty");
+    if (std::size_t(n.left) + count > bvh.refs.size())
+      return fail("leaf " + node_name(i) + " references slots past the end of the reference array");
+    leaf_refs += count;
+    for (std::uint32_t r = n.left; r < n.left + count; ++r) {
+      if (ref_owner[r]++) return fail("reference slot " + std::to_string(r) + " belongs to more than one leaf");
+      std::uint32_t t = bvh.refs[r];
+      if (t >= nt) return fail("leaf " + node_name(i) + " references triangle " + std::to_string(t) + ", out of range");
+      ++referenced[t];
+      BvhNode tri;
+      for (int k = 0; k < 3; ++k) {
+        tri.lo[k] = INFINITY;
+        tri.hi[k] = -INFINITY;
+      }
+      for (int v = 0; v < 3; ++v) {
+        const float* p = &mesh.positions[3 * std::size_t(mesh.indices[3 * std::size_t(t) + v])];
+        for (int k = 0; k < 3; ++k) {
+          tri.lo[k] = std::min(tri.lo[k], p[k]);
+          tri.hi[k] = std::max(tri.hi[k], p[k]);
+        }
+      }
+      bool ok = true;
+      if (options.allow_duplicate_references) {  // a clipped part: the leaf box must overlap the triangle
+        for (int k = 0; k < 3; ++k) ok = ok && n.lo[k] <= tri.hi[k] && tri.lo[k] <= n.hi[k];
+      } else {
+        ok = contains(n, tri);
+      }
+      if (!ok) return fail("leaf " + node_name(i) + " box does not enclose triangle " + std::to_string(t));
+    }
+  }
+  for (std::size_t i = 0; i < visited.size(); ++i)
+    if (!visited[i]) return fail(node_name(i) + " is not reachable from the root");
+  if (leaf_refs != bvh.refs.size())
+    return fail("leaves hold " + std::to_string(leaf_refs) + " references, the reference array has " +
+                std::to_string(bvh.refs.size()));
+  for (std::size_t t = 0; t < nt; ++t) {
+    if (referenced[t] == 0) return fail("triangle " + std::to_string(t) + " is not referenced");
+    if (referenced[t] > 1 && !options.allow_duplicate_references)
+      return fail("triangle " + std::to_string(t) + " is referenced " + std::to_string(referenced[t]) + " times");
+  }
+  return {};
+}
+
+}  // namespace bvhkit

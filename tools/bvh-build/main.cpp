@@ -1,0 +1,149 @@
+// bvh-build: builds a BVH of a scene, reports its time and quality, optionally next to Embree's builders.
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+
+#include "../common/cli.hpp"
+#include "../common/json.hpp"
+#include "../embree/embree_reference.hpp"
+#include "bvhkit/bvhkit.hpp"
+
+using namespace bvhkit;
+
+namespace {
+
+struct EmbreeRow {
+  std::string quality;
+  double commit_ms, sah_cost;
+};
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+void progress(const char* what) {
+  if (isatty(2)) std::fprintf(stderr, "%s\n", what);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string scene_arg, out_path, method_arg = "lbvh";
+  BuildOptions options;
+  bool json = false, vs_embree = false, profile = false;
+  unsigned repeat = 1;
+  cli::Parser p("bvh-build SCENE [-m METHOD] [--leaf-size N] [--ct X --ci Y] [-o OUT.bvh] [--json] [--vs-embree]",
+                "Builds a binary BVH of SCENE (a .gltf/.glb path, or a name in the shared scene folder) on the OpenCL\n"
+                "device and reports build time (mesh on the host to BVH on the device, compilation excluded), SAH\n"
+                "cost, and the tree's shape. Exit codes: 0 success, 1 failure (bad input, invalid tree), 2 usage.");
+  p.positional("SCENE", scene_arg);
+  p.option("-m,--method", "METHOD", "build method: lbvh (default lbvh)", [&](const std::string& v) { method_arg = v; });
+  p.option("--leaf-size", "N", "maximum references per leaf, 1..64 (default 8)",
+           [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
+  p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = cli::to_float(v); });
+  p.option("--ci", "Y", "SAH intersection cost (default 2)", [&](const std::string& v) { options.cost.ci = cli::to_float(v); });
+  p.option("-o,--output", "OUT.bvh", "write the BVH to a file", [&](const std::string& v) { out_path = v; });
+  p.option("--repeat", "N", "build N times and report the median time (default 1)",
+           [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
+  p.flag("--profile", "time each build phase (waits after each)", profile);
+  p.flag("--vs-embree", "also time Embree's rtcCommitScene (low, medium, high) and score its rtcBuildBVH trees", vs_embree);
+  p.flag("--json", "print one JSON object instead of text", json);
+  p.parse(argc, argv);
+
+  try {
+    options.method = parse_method(method_arg);
+    options.profile = profile;
+    std::string path = cli::resolve_scene(scene_arg);
+    progress(("loading " + path).c_str());
+    auto t_load = std::chrono::steady_clock::now();
+    Scene scene = load_scene(path, LoadOptions{false});
+    double load_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_load).count();
+
+    Context ctx;
+    warm_up(ctx, options);
+    double compile_ms = ctx.compile_ms();
+    std::vector<double> times;
+    BuildStats stats;
+    Bvh2 bvh;
+    for (unsigned r = 0; r < repeat; ++r) {
+      stats = BuildStats{};
+      bvh = build(ctx, scene.mesh, options, &stats);
+      times.push_back(stats.build_ms);
+    }
+    double build_ms = median(times);
+    HostBvh host = bvh.to_host();
+    Validation valid = validate(host, scene.mesh);
+    double cost = sah_cost(host, options.cost);
+    BvhStats shape = statistics(host);
+    if (!out_path.empty()) save_bvh(out_path, host, scene.mesh);
+
+    std::vector<EmbreeRow> embree_rows;
+    if (vs_embree) {
+      progress("running Embree");
+      embree::Device dev;
+      for (auto q : {embree::Quality::Low, embree::Quality::Medium, embree::Quality::High}) {
+        std::vector<double> commit;
+        for (unsigned r = 0; r < repeat; ++r) commit.push_back(embree::commit_ms(dev, scene.mesh, q));
+        HostBvh tree = embree::build_bvh(dev, scene.mesh, q, options.max_leaf_size, options.cost);
+        embree_rows.push_back({embree::quality_name(q), median(commit), sah_cost(tree, options.cost)});
+      }
+    }
+
+    if (json) {
+      cli::Json j;
+      j.begin_object();
+      j.field("method", method_name(options.method)).field("scene", path).field("triangles", scene.mesh.triangle_count());
+      j.field("references", host.refs.size()).field("build_ms", build_ms).field("compile_ms", compile_ms);
+      j.field("load_ms", load_ms).field("repeat", repeat).field("sah_cost", cost);
+      j.field("ct", double(options.cost.ct)).field("ci", double(options.cost.ci)).field("max_leaf_size", options.max_leaf_size);
+      j.field("nodes", shape.nodes).field("leaves", shape.leaves).field("average_leaf_size", shape.average_leaf_size);
+      j.field("max_depth", shape.max_depth).field("valid", valid.ok);
+      if (!valid.ok) j.field("validation_error", valid.error);
+      j.field("device", ctx.device_name());
+      if (profile) {
+        j.key("phases").begin_object();
+        for (auto& [name, ms] : stats.phases) j.field(name, ms);
+        j.end_object();
+      }
+      if (vs_embree) {
+        j.key("embree").begin_object();
+        for (auto& e : embree_rows) {
+          j.key(e.quality).begin_object();
+          j.field("commit_ms", e.commit_ms).field("sah_cost", e.sah_cost);
+          j.field("build_time_ratio", build_ms / e.commit_ms).field("cost_ratio", cost / e.sah_cost);
+          j.end_object();
+        }
+        j.end_object();
+      }
+      j.end_object();
+      std::printf("%s\n", j.str().c_str());
+    } else {
+      std::printf("scene          %s\n", path.c_str());
+      std::printf("device         %s\n", ctx.device_name().c_str());
+      std::printf("method         %s (leaf size <= %u, ct %g, ci %g)\n", method_name(options.method).c_str(),
+                  options.max_leaf_size, options.cost.ct, options.cost.ci);
+      std::printf("triangles      %zu\n", scene.mesh.triangle_count());
+      std::printf("build time     %.2f ms (median of %u; compile %.0f ms excluded; load %.0f ms)\n", build_ms, repeat,
+                  compile_ms, load_ms);
+      std::printf("SAH cost       %.3f\n", cost);
+      std::printf("nodes          %zu (%zu leaves, %.2f references per leaf, depth %u)\n", shape.nodes, shape.leaves,
+                  shape.average_leaf_size, shape.max_depth);
+      std::printf("valid          %s\n", valid.ok ? "yes" : ("NO: " + valid.error).c_str());
+      for (auto& [name, ms] : stats.phases) std::printf("  %-32s %8.2f ms\n", name.c_str(), ms);
+      if (vs_embree) {
+        std::printf("\nEmbree 3 (same machine, same run)      time ratio  cost ratio (bvhkit / Embree)\n");
+        for (auto& e : embree_rows)
+          std::printf("  %-7s commit %8.2f ms  SAH %7.3f   %8.2f   %8.3f\n", e.quality.c_str(), e.commit_ms, e.sah_cost,
+                      build_ms / e.commit_ms, cost / e.sah_cost);
+      }
+      if (!out_path.empty()) std::printf("written        %s\n", out_path.c_str());
+    }
+    return valid.ok ? cli::ok : cli::failure;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bvh-build: %s\n", e.what());
+    return cli::failure;
+  }
+}

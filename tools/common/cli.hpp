@@ -1,0 +1,116 @@
+#pragma once
+// A small argument parser shared by the tools: options declared once give parsing, checking and --help.
+#include <cstdio>
+#include <cstdlib>
+#include <functional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace bvhkit::cli {
+
+/// Exit codes of every tool.
+enum Exit { ok = 0, failure = 1, usage_error = 2 };
+
+class Parser {
+ public:
+  Parser(std::string usage, std::string about) : usage_(std::move(usage)), about_(std::move(about)) {}
+
+  void flag(const std::string& names, const std::string& help, bool& target) {
+    options_.push_back({names, "", help, [&target](const std::string&) { target = true; }, false});
+  }
+  void option(const std::string& names, const std::string& arg, const std::string& help,
+              std::function<void(const std::string&)> set) {
+    options_.push_back({names, arg, help, std::move(set), true});
+  }
+  void positional(const std::string& name, std::string& target) { positionals_.push_back({name, &target}); }
+
+  /// Parses argv; prints help and exits 0 on --help; prints the problem and exits 2 on a usage error.
+  void parse(int argc, char** argv) {
+    std::size_t next_positional = 0;
+    for (int i = 1; i < argc; ++i) {
+      std::string a = argv[i];
+      if (a == "-h" || a == "--help") {
+        print_help();
+        std::exit(ok);
+      }
+      if (a.size() > 1 && a[0] == '-') {
+        const Option* o = find(a);
+        if (!o) fail("unknown option '" + a + "'");
+        std::string value;
+        if (o->takes_value) {
+          if (i + 1 >= argc) fail("option " + a + " needs a value (" + o->arg + ")");
+          value = argv[++i];
+        }
+        try {
+          o->set(value);
+        } catch (const std::exception& e) {
+          fail("bad value for " + a + ": " + e.what());
+        }
+        continue;
+      }
+      if (next_positional >= positionals_.size()) fail("unexpected argument '" + a + "'");
+      *positionals_[next_positional++].target = a;
+    }
+    if (next_positional < positionals_.size()) fail("missing " + positionals_[next_positional].name);
+  }
+
+  [[noreturn]] void fail(const std::string& what) const {
+    std::fprintf(stderr, "error: %s\nusage: %s\n(try --help)\n", what.c_str(), usage_.c_str());
+    std::exit(usage_error);
+  }
+
+ private:
+  struct Option {
+    std::string names, arg, help;
+    std::function<void(const std::string&)> set;
+    bool takes_value;
+  };
+  struct Positional {
+    std::string name;
+    std::string* target;
+  };
+  const Option* find(const std::string& a) const {
+    for (const auto& o : options_) {
+      std::size_t start = 0;
+      while (start <= o.names.size()) {
+        std::size_t end = o.names.find(',', start);
+        if (end == std::string::npos) end = o.names.size();
+        if (o.names.substr(start, end - start) == a) return &o;
+        start = end + 1;
+      }
+    }
+    return nullptr;
+  }
+  void print_help() const {
+    std::printf("usage: %s\n\n%s\n\noptions:\n", usage_.c_str(), about_.c_str());
+    for (const auto& o : options_) {
+      std::string left = "  " + o.names + (o.takes_value ? " " + o.arg : "");
+      std::printf("%-28s %s\n", left.c_str(), o.help.c_str());
+    }
+    std::printf("  %-26s %s\n", "-h,--help", "show this help");
+  }
+  std::string usage_, about_;
+  std::vector<Option> options_;
+  std::vector<Positional> positionals_;
+};
+
+/// Parses a whole non-negative integer or throws.
+inline unsigned long to_uint(const std::string& s) {
+  std::size_t used = 0;
+  unsigned long v = std::stoul(s, &used);
+  if (used != s.size() || s[0] == '-') throw std::invalid_argument("not a non-negative integer: " + s);
+  return v;
+}
+inline float to_float(const std::string& s) {
+  std::size_t used = 0;
+  float v = std::stof(s, &used);
+  if (used != s.size()) throw std::invalid_argument("not a number: " + s);
+  return v;
+}
+
+/// Resolves a scene argument: an existing path as given, else a name in bvhkit::scene_dir()
+/// ("crytek_sponza" or "crytek_sponza.glb").
+std::string resolve_scene(const std::string& arg);
+
+}  // namespace bvhkit::cli
