@@ -19,6 +19,7 @@ find_package(OpenEXR REQUIRED)
 find_package(embree 3 REQUIRED)
 
 add_subdirectory(lib)
+add_subdirectory(scenes)
 add_subdirectory(tools)
 if(BVHKIT_BUILD_TESTS)
   enable_testing()

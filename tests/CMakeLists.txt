@@ -1,1 +1,16 @@
+find_package(GTest REQUIRED)
 
+add_library(bvhkit_reference STATIC reference/reference.cpp)
+target_link_libraries(bvhkit_reference PUBLIC bvhkit)
+target_include_directories(bvhkit_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+
+# One executable per suite, each run as one ctest test (one process: programs compile once, scenes load once).
+function(bvhkit_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE bvhkit bvhkit_scenes bvhkit_reference bvhkit_embree GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/lib)
+  add_test(NAME ${name} COMMAND ${name} --gtest_brief=1)
+endfunction()
+
+bvhkit_test(unit_tests test_primitives.cpp test_lbvh_stages.cpp test_lbvh.cpp test_scene.cpp test_io.cpp)
+bvhkit_test(scene_tests test_scenes.cpp)

@@ -45,7 +45,15 @@ class PhaseTimer {
 void triangle_boxes(Context& ctx, const DeviceMesh& mesh, Buffer<cl_float4>& prim_lo, Buffer<cl_float4>& prim_hi,
                     Buffer<cl_float4>& centre_bounds);
 
-/// LBVH topology (Karras 2012) as a raw tree of single-reference leaves.
+/// 60-bit Morton codes of the box centres over `centre_bounds`; values = triangle ids 0..n-1.
+void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<cl_float4>& prim_hi, std::uint32_t n,
+                  const Buffer<cl_float4>& centre_bounds, Buffer<std::uint64_t>& keys, Buffer<std::uint32_t>& values);
+
+/// The binary radix tree over n sorted keys (Karras 2012): nodes, parents and leaves of `tree` are
+/// allocated and filled; leaf i references sorted position i (tree.refs is left to the caller).
+void karras_hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, RawTree& tree);
+
+/// LBVH topology (Karras 2012) as a raw tree of single-reference leaves: all the stages above.
 RawTree lbvh(Context& ctx, const DeviceMesh& mesh, PhaseTimer& timer);
 
 /// The SAH leaf collapse shared by all builders; see kernels/build/collapse_leaves.cl.

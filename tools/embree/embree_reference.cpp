@@ -37,9 +37,9 @@ struct Inner : Node {
   RTCBounds bounds[2];
 };
 struct Leaf : Node {
-  unsigned count;
-  unsigned ids[1];  // `count` entries, allocated in place
   RTCBounds box;
+  unsigned count;
+  unsigned ids[1];  // `count` entries, allocated in place: must stay the last member
 };
 
 struct BuildData {

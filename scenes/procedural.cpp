@@ -1,0 +1,90 @@
+#include "procedural.hpp"
+
+#include <cmath>
+#include <random>
+
+namespace bvhkit::scenes {
+
+const SharedScene shared_scenes[] = {
+    {"armadillo.glb", 86482},          {"crytek_sponza.glb", 263167},      {"dream_apartment.glb", 177934},
+    {"flight_helmet.glb", 94722},      {"metal_rough_spheres.glb", 1040409}, {"reciprocating_saw.glb", 198470},
+    {"sibenik.glb", 75284},            {"sponza_grid_3x3.glb", 2368503},   {"stanford_bunny.glb", 69451},
+    {"stanford_dragon_100k.glb", 100000}, {"stanford_lucy_100k.glb", 100000},
+};
+const int shared_scene_count = int(sizeof(shared_scenes) / sizeof(shared_scenes[0]));
+
+Mesh sphere(std::uint32_t slices, std::uint32_t stacks, float cx, float cy, float cz, float radius) {
+  Mesh m;
+  const double pi = 3.14159265358979323846;
+  // Poles are single vertices, every ring shares its vertices with the next: no cracks by construction.
+  m.positions.insert(m.positions.end(), {cx, cy + radius, cz});
+  for (std::uint32_t s = 1; s < stacks; ++s) {
+    double phi = pi * s / stacks;
+    for (std::uint32_t k = 0; k < slices; ++k) {
+      double theta = 2 * pi * k / slices;
+      m.positions.insert(m.positions.end(), {float(cx + radius * std::sin(phi) * std::cos(theta)),
+                                             float(cy + radius * std::cos(phi)),
+                                             float(cz + radius * std::sin(phi) * std::sin(theta))});
+    }
+  }
+  m.positions.insert(m.positions.end(), {cx, cy - radius, cz});
+  std::uint32_t south = 1 + (stacks - 1) * slices;
+  auto ring = [&](std::uint32_t s, std::uint32_t k) { return 1 + (s - 1) * slices + k % slices; };
+  for (std::uint32_t k = 0; k < slices; ++k) m.indices.insert(m.indices.end(), {0, ring(1, k + 1), ring(1, k)});
+  for (std::uint32_t s = 1; s + 1 < stacks; ++s)
+    for (std::uint32_t k = 0; k < slices; ++k) {
+      std::uint32_t a = ring(s, k), b = ring(s, k + 1), c = ring(s + 1, k), d = ring(s + 1, k + 1);
+      m.indices.insert(m.indices.end(), {a, b, d, a, d, c});
+    }
+  for (std::uint32_t k = 0; k < slices; ++k)
+    m.indices.insert(m.indices.end(), {south, ring(stacks - 1, k), ring(stacks - 1, k + 1)});
+  return m;
+}
+
+Mesh grid(std::uint32_t n, float x0, float z0) {
+  Mesh m;
+  for (std::uint32_t z = 0; z <= n; ++z)
+    for (std::uint32_t x = 0; x <= n; ++x) m.positions.insert(m.positions.end(), {x0 + float(x), 0.0f, z0 + float(z)});
+  for (std::uint32_t z = 0; z < n; ++z)
+    for (std::uint32_t x = 0; x < n; ++x) {
+      std::uint32_t a = z * (n + 1) + x, b = a + 1, c = a + n + 1, d = c + 1;
+      m.indices.insert(m.indices.end(), {a, b, d, a, d, c});
+    }
+  return m;
+}
+
+Mesh identical_triangles(std::uint32_t count) {
+  Mesh m;
+  m.positions = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  for (std::uint32_t i = 0; i < count; ++i) m.indices.insert(m.indices.end(), {0, 1, 2});
+  return m;
+}
+
+Mesh random_triangles(std::uint32_t count, float size, std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(0, 1), e(-size, size);
+  Mesh m;
+  for (std::uint32_t i = 0; i < count; ++i) {
+    float c[3] = {u(rng), u(rng), u(rng)};
+    for (int v = 0; v < 3; ++v)
+      for (int k = 0; k < 3; ++k) m.positions.push_back(c[k] + e(rng));
+    m.indices.insert(m.indices.end(), {3 * i, 3 * i + 1, 3 * i + 2});
+  }
+  return m;
+}
+
+void append(Mesh& a, const Mesh& b) {
+  std::uint32_t base = std::uint32_t(a.vertex_count());
+  a.positions.insert(a.positions.end(), b.positions.begin(), b.positions.end());
+  for (std::uint32_t i : b.indices) a.indices.push_back(base + i);
+}
+
+void transform(Mesh& m, float s, float dx, float dy, float dz) {
+  for (std::size_t i = 0; i < m.positions.size(); i += 3) {
+    m.positions[i] = m.positions[i] * s + dx;
+    m.positions[i + 1] = m.positions[i + 1] * s + dy;
+    m.positions[i + 2] = m.positions[i + 2] * s + dz;
+  }
+}
+
+}  // namespace bvhkit::scenes

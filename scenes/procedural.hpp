@@ -1,0 +1,32 @@
+#pragma once
+// Procedural meshes for tests and benchmarks: small, exactly known geometry and the edge cases real
+// scenes lack (identical, flat, tiny, far from the origin).
+#include <cstdint>
+
+#include "bvhkit/scene.hpp"
+
+namespace bvhkit::scenes {
+
+/// A closed UV sphere of 2·slices·(stacks−1) triangles (watertight: neighbours share exact vertices).
+Mesh sphere(std::uint32_t slices, std::uint32_t stacks, float cx = 0, float cy = 0, float cz = 0, float radius = 1);
+/// An n×n grid of unit quads (2n² triangles) in the plane y = 0 from (x0, z0).
+Mesh grid(std::uint32_t n, float x0 = 0, float z0 = 0);
+/// `count` copies of the same triangle.
+Mesh identical_triangles(std::uint32_t count);
+/// `count` random triangles in the unit cube (each edge at most `size` long), from a fixed seed.
+Mesh random_triangles(std::uint32_t count, float size, std::uint32_t seed = 1);
+/// Appends b to a.
+void append(Mesh& a, const Mesh& b);
+/// Scales every position by s, then translates by (dx, dy, dz).
+void transform(Mesh& m, float s, float dx, float dy, float dz);
+
+/// The manifest of the shared scenes the tests and benchmarks use: file name and the triangle count
+/// the loader must produce after flattening.
+struct SharedScene {
+  const char* file;
+  std::size_t triangles;
+};
+extern const SharedScene shared_scenes[];
+extern const int shared_scene_count;
+
+}  // namespace bvhkit::scenes

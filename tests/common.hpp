@@ -1,0 +1,36 @@
+#pragma once
+// What every test needs: one Context per process (programs compile once), the shared scenes, loaded
+// once per process.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <functional>
+#include <map>
+#include <string>
+
+#include "bvhkit/bvhkit.hpp"
+#include "procedural.hpp"
+
+namespace bvhkit::test {
+
+inline Context& context() {
+  static Context ctx;
+  return ctx;
+}
+
+/// A shared scene's mesh, loaded once (positions and indices only). Missing scenes fail the test with
+/// the folder that was searched (set BVHKIT_SCENES to point elsewhere).
+inline const Mesh& shared_mesh(const std::string& file) {
+  static std::map<std::string, Mesh> cache;
+  auto it = cache.find(file);
+  if (it == cache.end()) it = cache.emplace(file, load_scene(scene_dir() + "/" + file, LoadOptions{false}).mesh).first;
+  return it->second;
+}
+
+/// Builds and returns the host copy, asserting nothing; callers validate.
+inline HostBvh build_host(const Mesh& mesh, const BuildOptions& options = {}) {
+  return build(context(), mesh, options).to_host();
+}
+
+}  // namespace bvhkit::test

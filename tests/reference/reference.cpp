@@ -1,0 +1,114 @@
+#include "reference.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+
+namespace bvhkit::reference {
+
+std::vector<Box> triangle_boxes(const Mesh& mesh) {
+  std::vector<Box> out(mesh.triangle_count());
+  for (std::size_t t = 0; t < out.size(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      float a = mesh.positions[3 * mesh.indices[3 * t] + k], b = mesh.positions[3 * mesh.indices[3 * t + 1] + k],
+            c = mesh.positions[3 * mesh.indices[3 * t + 2] + k];
+      out[t].lo[k] = std::min({a, b, c});
+      out[t].hi[k] = std::max({a, b, c});
+    }
+  return out;
+}
+
+std::uint64_t morton_code(const float centre[3], const float lo[3], const float hi[3]) {
+  std::uint64_t q[3];
+  for (int k = 0; k < 3; ++k) {
+    float extent = hi[k] - lo[k];
+    float inv = extent > 0 ? 1.0f / extent : 0.0f;
+    float v = (centre[k] - lo[k]) * inv * 1048576.0f;
+    v = std::min(std::max(v, 0.0f), 1048575.0f);
+    q[k] = std::uint64_t(v);
+  }
+  std::uint64_t code = 0;
+  for (int bit = 19; bit >= 0; --bit)
+    for (int k = 0; k < 3; ++k) code = (code << 1) | ((q[k] >> bit) & 1);
+  return code;
+}
+
+static float area(const Box& b) {
+  float d[3];
+  for (int k = 0; k < 3; ++k) d[k] = std::max(b.hi[k] - b.lo[k], 0.0f);
+  return 2.0f * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
+}
+
+Collapsed collapse_leaves(const HostBvh& raw, const std::vector<Box>& prim_boxes, float ct, float ci,
+                          std::uint32_t max_leaf) {
+  struct Result {
+    Box box;
+    std::vector<std::uint32_t> refs;  // every reference of the subtree
+    float cost;
+    bool may_be_leaf;
+    std::vector<std::vector<std::uint32_t>> leaves;  // the leaves if the subtree is kept as chosen
+  };
+  std::function<Result(std::uint32_t)> visit = [&](std::uint32_t i) -> Result {
+    const BvhNode& n = raw.nodes[i];
+    Result r;
+    if (is_leaf(n)) {
+      for (int k = 0; k < 3; ++k) {
+        r.box.lo[k] = INFINITY;
+        r.box.hi[k] = -INFINITY;
+      }
+      for (std::uint32_t j = n.left; j < n.left + leaf_count(n); ++j) {
+        std::uint32_t t = raw.refs[j];
+        r.refs.push_back(t);
+        for (int k = 0; k < 3; ++k) {
+          r.box.lo[k] = std::min(r.box.lo[k], prim_boxes[t].lo[k]);
+          r.box.hi[k] = std::max(r.box.hi[k], prim_boxes[t].hi[k]);
+        }
+      }
+      r.cost = ci * float(r.refs.size()) * area(r.box);
+      r.may_be_leaf = r.refs.size() <= max_leaf;
+      r.leaves = {r.refs};
+      return r;
+    }
+    Result a = visit(n.left), b = visit(n.right);
+    for (int k = 0; k < 3; ++k) {
+      r.box.lo[k] = std::min(a.box.lo[k], b.box.lo[k]);
+      r.box.hi[k] = std::max(a.box.hi[k], b.box.hi[k]);
+    }
+    r.refs = a.refs;
+    r.refs.insert(r.refs.end(), b.refs.begin(), b.refs.end());
+    float as_interior = ct * area(r.box) + a.cost + b.cost;
+    float as_leaf = ci * float(r.refs.size()) * area(r.box);
+    r.may_be_leaf = r.refs.size() <= max_leaf && as_leaf <= as_interior;
+    r.cost = r.may_be_leaf ? as_leaf : as_interior;
+    if (r.may_be_leaf) {
+      r.leaves = {r.refs};
+    } else {
+      r.leaves = std::move(a.leaves);
+      r.leaves.insert(r.leaves.end(), b.leaves.begin(), b.leaves.end());
+    }
+    return r;
+  };
+  Result root = visit(0);
+  Collapsed c;
+  c.root_cost = root.cost;
+  for (auto& l : root.leaves) {
+    std::sort(l.begin(), l.end());
+    c.leaves.push_back(l);
+  }
+  std::sort(c.leaves.begin(), c.leaves.end());
+  return c;
+}
+
+std::vector<std::vector<std::uint32_t>> leaf_sets(const HostBvh& bvh) {
+  std::vector<std::vector<std::uint32_t>> out;
+  for (const BvhNode& n : bvh.nodes)
+    if (is_leaf(n)) {
+      std::vector<std::uint32_t> l(bvh.refs.begin() + n.left, bvh.refs.begin() + n.left + leaf_count(n));
+      std::sort(l.begin(), l.end());
+      out.push_back(l);
+    }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+}  // namespace bvhkit::reference

@@ -1,0 +1,54 @@
+#pragma once
+// Small, obviously correct host implementations used as oracles for the device stages.
+#include <cstdint>
+#include <vector>
+
+#include "bvhkit/bvh.hpp"
+#include "bvhkit/scene.hpp"
+
+namespace bvhkit::reference {
+
+struct Box {
+  float lo[3], hi[3];
+};
+/// Bounding box of each triangle.
+std::vector<Box> triangle_boxes(const Mesh& mesh);
+/// The same 60-bit Morton code as kernels/shared/morton.h, bit by bit.
+std::uint64_t morton_code(const float centre[3], const float lo[3], const float hi[3]);
+
+/// For the sorted keys, the split of each range [first, last] the way Karras' radix tree defines it:
+/// the highest bit where keys differ, index order among equal keys. Calls visit(first, last, split) top down.
+template <class Visit>
+void radix_tree(const std::vector<std::uint64_t>& keys, std::uint32_t first, std::uint32_t last, Visit&& visit);
+
+/// The leaf collapse recomputed recursively on the host in the same float arithmetic as the kernel.
+/// Returns the leaves' reference sets (each sorted) and the cost of the collapsed tree's root.
+struct Collapsed {
+  std::vector<std::vector<std::uint32_t>> leaves;
+  float root_cost = 0;
+};
+Collapsed collapse_leaves(const HostBvh& raw, const std::vector<Box>& prim_boxes, float ct, float ci,
+                          std::uint32_t max_leaf);
+/// Leaf reference sets of a tree, each sorted, the list sorted.
+std::vector<std::vector<std::uint32_t>> leaf_sets(const HostBvh& bvh);
+
+// ---- template definition ----
+inline int common_prefix(const std::vector<std::uint64_t>& k, std::uint32_t i, std::uint32_t j) {
+  if (k[i] == k[j]) return 64 + __builtin_clz(i ^ j);
+  return __builtin_clzll(k[i] ^ k[j]);
+}
+
+template <class Visit>
+void radix_tree(const std::vector<std::uint64_t>& keys, std::uint32_t first, std::uint32_t last, Visit&& visit) {
+  if (first == last) return;
+  // The split is the last index whose common prefix with `first` is longer than the range's.
+  int node_prefix = common_prefix(keys, first, last);
+  std::uint32_t split = first;
+  for (std::uint32_t i = first + 1; i <= last; ++i)
+    if (common_prefix(keys, first, i) > node_prefix) split = i;
+  visit(first, last, split);
+  radix_tree(keys, first, split, visit);
+  radix_tree(keys, split + 1, last, visit);
+}
+
+}  // namespace bvhkit::reference

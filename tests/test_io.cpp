@@ -1,0 +1,90 @@
+// .bvh files: round trip, and rejection of truncated, corrupt and mismatched files.
+#include <filesystem>
+#include <fstream>
+
+#include "common.hpp"
+
+using namespace bvhkit;
+namespace fs = std::filesystem;
+
+namespace {
+std::string read_all(const std::string& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+void write_all(const std::string& p, const std::string& s) { std::ofstream(p, std::ios::binary) << s; }
+
+std::string load_error(const std::string& path, const Mesh* mesh = nullptr) {
+  try {
+    load_bvh(path, mesh);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+class BvhFile : public ::testing::Test {
+ protected:
+  Mesh mesh = scenes::random_triangles(5000, 0.02f);
+  HostBvh bvh;
+  std::string path;
+  void SetUp() override {
+    BuildOptions o;
+    o.max_leaf_size = 5;
+    o.cost = {2, 3};
+    bvh = test::build_host(mesh, o);
+    path = (fs::temp_directory_path() / ("bvhkit_io_" + std::to_string(::getpid()) + ".bvh")).string();
+    save_bvh(path, bvh, mesh);
+  }
+  void TearDown() override { fs::remove(path); }
+};
+}  // namespace
+
+TEST_F(BvhFile, RoundTrip) {
+  HostBvh back = load_bvh(path, &mesh);
+  ASSERT_EQ(back.nodes.size(), bvh.nodes.size());
+  EXPECT_EQ(0, std::memcmp(back.nodes.data(), bvh.nodes.data(), bvh.nodes.size() * sizeof(BvhNode)));
+  EXPECT_EQ(back.refs, bvh.refs);
+  EXPECT_EQ(back.triangle_count, bvh.triangle_count);
+  EXPECT_EQ(back.params.method, "lbvh");
+  EXPECT_EQ(back.params.max_leaf_size, 5u);
+  EXPECT_EQ(back.params.cost.ct, 2.0f);
+  EXPECT_EQ(back.params.cost.ci, 3.0f);
+  EXPECT_TRUE(validate(back, mesh));
+}
+
+TEST_F(BvhFile, RejectsTruncatedFiles) {
+  std::string bytes = read_all(path);
+  for (std::size_t cut : {std::size_t(0), std::size_t(5), std::size_t(30), bytes.size() / 2, bytes.size() - 1}) {
+    write_all(path, bytes.substr(0, cut));
+    std::string e = load_error(path);
+    EXPECT_FALSE(e.empty()) << "accepted a file cut at " << cut;
+    EXPECT_NE(e.find(path), std::string::npos) << e;
+  }
+}
+
+TEST_F(BvhFile, RejectsCorruptFiles) {
+  std::string bytes = read_all(path);
+  for (std::size_t at : {std::size_t(2), std::size_t(9), std::size_t(60), bytes.size() / 2, bytes.size() - 3}) {
+    std::string bad = bytes;
+    bad[at] ^= 0x5A;
+    write_all(path, bad);
+    EXPECT_FALSE(load_error(path).empty()) << "accepted a flipped byte at " << at;
+  }
+  write_all(path, bytes + "x");
+  EXPECT_NE(load_error(path).find("size"), std::string::npos);
+  std::string wrong_version = bytes;
+  wrong_version[8] = 7;
+  write_all(path, wrong_version);
+  EXPECT_NE(load_error(path).find("version"), std::string::npos);
+  EXPECT_NE(load_error(path + ".missing").find("cannot open"), std::string::npos);
+}
+
+TEST_F(BvhFile, RejectsOtherGeometry) {
+  Mesh other = mesh;
+  other.positions[4] += 0.5f;
+  EXPECT_NE(load_error(path, &other).find("different geometry"), std::string::npos);
+  Mesh smaller = scenes::random_triangles(10, 0.1f);
+  EXPECT_NE(load_error(path, &smaller).find("triangles"), std::string::npos);
+  EXPECT_THROW(save_bvh(path, bvh, smaller), Error);
+}

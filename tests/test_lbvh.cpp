@@ -1,0 +1,136 @@
+// LBVH end to end: valid trees on procedural edge cases and errors for bad input. (Shared scenes: test_scenes.cpp.)
+#include "common.hpp"
+
+using namespace bvhkit;
+
+namespace {
+void expect_valid(const Mesh& mesh, std::uint32_t max_leaf = 8) {
+  BuildOptions o;
+  o.max_leaf_size = max_leaf;
+  HostBvh bvh = test::build_host(mesh, o);
+  Validation v = validate(bvh, mesh);
+  ASSERT_TRUE(v.ok) << v.error;
+  EXPECT_EQ(bvh.refs.size(), mesh.triangle_count());
+  for (const auto& n : bvh.nodes)
+    if (is_leaf(n)) EXPECT_LE(leaf_count(n), max_leaf);
+  EXPECT_TRUE(std::isfinite(sah_cost(bvh)));
+}
+}  // namespace
+
+TEST(Lbvh, OneTriangle) {
+  Mesh m = scenes::identical_triangles(1);
+  HostBvh bvh = test::build_host(m);
+  ASSERT_TRUE(validate(bvh, m));
+  ASSERT_EQ(bvh.nodes.size(), 1u);
+  EXPECT_TRUE(is_leaf(bvh.nodes[0]));
+  EXPECT_DOUBLE_EQ(sah_cost(bvh), 2.0);  // ci · 1 · A(root) / A(root)
+}
+
+TEST(Lbvh, TwoTriangles) { expect_valid(scenes::random_triangles(2, 0.1f)); }
+TEST(Lbvh, ThousandIdenticalTriangles) {
+  expect_valid(scenes::identical_triangles(1000));
+  expect_valid(scenes::identical_triangles(1000), 1);
+}
+TEST(Lbvh, FlatGrid) { expect_valid(scenes::grid(200)); }
+TEST(Lbvh, TessellatedSphere) { expect_valid(scenes::sphere(256, 128)); }
+TEST(Lbvh, FarFromOrigin) {
+  Mesh m = scenes::sphere(128, 64);
+  scenes::transform(m, 1.0f, 148376.0f, 1234.0f, -223423.0f);
+  expect_valid(m);
+}
+TEST(Lbvh, LeafSizes) {
+  Mesh m = scenes::random_triangles(30000, 0.01f);
+  for (std::uint32_t s : {1u, 2u, 3u, 8u, 31u, 64u}) expect_valid(m, s);
+}
+
+TEST(Lbvh, EmptyMeshGivesEmptyTree) {
+  Mesh m;
+  HostBvh bvh = test::build_host(m);
+  EXPECT_TRUE(bvh.nodes.empty());
+  EXPECT_TRUE(validate(bvh, m));
+  EXPECT_EQ(sah_cost(bvh), 0.0);
+}
+
+TEST(Lbvh, RejectsNonFinitePositions) {
+  Mesh m = scenes::random_triangles(100, 0.1f);
+  m.positions[17] = NAN;
+  EXPECT_THROW(build(test::context(), m), Error);
+  m.positions[17] = INFINITY;
+  try {
+    build(test::context(), m);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("non-finite"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Lbvh, RejectsIndexOutOfRange) {
+  Mesh m = scenes::random_triangles(100, 0.1f);
+  m.indices[50] = 100000;
+  try {
+    build(test::context(), m);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("out of range"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Lbvh, RejectsInvalidOptions) {
+  Mesh m = scenes::random_triangles(10, 0.1f);
+  BuildOptions o;
+  o.max_leaf_size = 0;
+  EXPECT_THROW(build(test::context(), m, o), Error);
+  o.max_leaf_size = 65;
+  EXPECT_THROW(build(test::context(), m, o), Error);
+  o = {};
+  o.cost.ct = -1;
+  EXPECT_THROW(build(test::context(), m, o), Error);
+  EXPECT_THROW(parse_method("nope"), Error);
+}
+
+TEST(Lbvh, DeterministicAcrossBuilds) {
+  Mesh m = scenes::random_triangles(50000, 0.01f);
+  HostBvh a = test::build_host(m), b = test::build_host(m);
+  ASSERT_EQ(a.nodes.size(), b.nodes.size());
+  EXPECT_EQ(0, std::memcmp(a.nodes.data(), b.nodes.data(), a.nodes.size() * sizeof(BvhNode)));
+  EXPECT_EQ(a.refs, b.refs);
+}
+
+TEST(Validate, CatchesBrokenTrees) {
+  Mesh m = scenes::random_triangles(1000, 0.01f);
+  HostBvh good = test::build_host(m);
+  ASSERT_TRUE(validate(good, m));
+  auto broken = [&](auto mutate, const char* expect) {
+    HostBvh b = good;
+    mutate(b);
+    Validation v = validate(b, m);
+    EXPECT_FALSE(v.ok) << expect;
+    EXPECT_NE(v.error.find(expect), std::string::npos) << "expected \"" << expect << "\", got: " << v.error;
+  };
+  broken([](HostBvh& b) { b.nodes[0].lo[0] += 0.5f; }, "not inside its parent");
+  broken([](HostBvh& b) {  // a duplicate inside one leaf, so every box still encloses its triangles
+    for (auto& n : b.nodes)
+      if (is_leaf(n) && leaf_count(n) > 1) {
+        b.refs[n.left] = b.refs[n.left + 1];
+        break;
+      }
+  }, "referenced");
+  broken([](HostBvh& b) { b.refs[3] = 5000; }, "out of range");
+  broken([](HostBvh& b) { b.nodes[0].right = b.nodes[0].left; }, "more than once");
+  broken([](HostBvh& b) { b.triangle_count = 5; }, "triangle count");
+  broken([](HostBvh& b) {
+    for (auto& n : b.nodes)
+      if (is_leaf(n) && leaf_count(n) > 1) {
+        n.right = BVHKIT_LEAF_BIT | (leaf_count(n) - 1);
+        break;
+      }
+  }, "references");
+  broken([](HostBvh& b) {
+    for (auto& n : b.nodes)
+      if (is_leaf(n)) {
+        n.hi[1] = n.lo[1];
+        n.lo[1] -= 0.0f;
+        break;
+      }
+  }, "enclose");
+}

@@ -1,0 +1,66 @@
+// Device primitives against the standard library: exclusive scan and the stable radix sort.
+#include <algorithm>
+#include <numeric>
+#include <random>
+
+#include "../lib/primitives/primitives.hpp"
+#include "common.hpp"
+
+using namespace bvhkit;
+
+class Scan : public ::testing::TestWithParam<std::uint32_t> {};
+
+TEST_P(Scan, MatchesStdExclusiveScan) {
+  std::uint32_t n = GetParam();
+  std::mt19937 rng(n);
+  std::vector<std::uint32_t> in(n);
+  for (auto& v : in) v = rng() % 100;
+  Buffer<std::uint32_t> d_in(test::context(), in), d_out(test::context(), n);
+  std::uint32_t total = detail::exclusive_scan(test::context(), d_in, n, d_out);
+  std::vector<std::uint32_t> expect(n);
+  std::exclusive_scan(in.begin(), in.end(), expect.begin(), 0u);
+  EXPECT_EQ(d_out.download(), expect);
+  EXPECT_EQ(total, std::accumulate(in.begin(), in.end(), 0u));
+}
+INSTANTIATE_TEST_SUITE_P(Sizes, Scan, ::testing::Values(1u, 2u, 7u, 4095u, 4096u, 4097u, 100000u, 1000003u));
+
+TEST(Scan, InPlace) {
+  std::vector<std::uint32_t> in(50000, 1);
+  Buffer<std::uint32_t> d(test::context(), in);
+  EXPECT_EQ(detail::exclusive_scan(test::context(), d, 50000, d), 50000u);
+  auto out = d.download();
+  for (std::uint32_t i = 0; i < 50000; ++i) ASSERT_EQ(out[i], i);
+}
+
+struct SortCase {
+  std::uint32_t n;
+  std::uint64_t key_mask;  // small masks give many duplicate keys
+};
+class RadixSort : public ::testing::TestWithParam<SortCase> {};
+
+TEST_P(RadixSort, MatchesStdStableSort) {
+  auto [n, mask] = GetParam();
+  std::mt19937_64 rng(n ^ mask);
+  std::vector<std::uint64_t> keys(n);
+  std::vector<std::uint32_t> values(n);
+  for (std::uint32_t i = 0; i < n; ++i) {
+    keys[i] = rng() & mask;
+    values[i] = i;
+  }
+  Buffer<std::uint64_t> dk(test::context(), keys);
+  Buffer<std::uint32_t> dv(test::context(), values);
+  detail::radix_sort(test::context(), dk, dv, n, 60);
+  std::vector<std::uint32_t> order(n);
+  std::iota(order.begin(), order.end(), 0u);
+  std::stable_sort(order.begin(), order.end(), [&](auto a, auto b) { return keys[a] < keys[b]; });
+  auto got_keys = dk.download();
+  auto got_values = dv.download();
+  for (std::uint32_t i = 0; i < n; ++i) {
+    ASSERT_EQ(got_values[i], order[i]) << "at " << i;
+    ASSERT_EQ(got_keys[i], keys[order[i]]) << "at " << i;
+  }
+}
+INSTANTIATE_TEST_SUITE_P(Keys, RadixSort,
+                         ::testing::Values(SortCase{1, ~0ull >> 4}, SortCase{2, ~0ull >> 4}, SortCase{1000, ~0ull >> 4},
+                                           SortCase{100000, ~0ull >> 4}, SortCase{100000, 0xF},
+                                           SortCase{300001, 0xF000000000000ull}, SortCase{50000, 0}));

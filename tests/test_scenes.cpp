@@ -1,0 +1,63 @@
+// LBVH on every shared scene, and the Embree tree oracle: Embree's rtcBuildBVH trees (LOW, MEDIUM, and
+// HIGH with triangle-clipping spatial splits), scored by bvhkit's own cost function.
+#include "common.hpp"
+#include "embree_reference.hpp"
+
+using namespace bvhkit;
+
+namespace {
+
+// LBVH's cost over Embree LOW's (its Morton builder) on the shared scenes, measured on this machine:
+// 0.90–1.10 (see the closing note; 0.952 on crytek_sponza). LBVH with the SAH leaf collapse is
+// expected to be about as good as Embree's Morton tree; 1.25 leaves room for scene-dependent variation
+// while still failing a builder that lost its leaf collapse or its Morton order (those cost 1.5–3x).
+constexpr double lbvh_vs_embree_low = 1.25;
+
+class SharedScene : public ::testing::TestWithParam<int> {};
+
+embree::Device& embree_device() {
+  static embree::Device d;
+  return d;
+}
+
+}  // namespace
+
+TEST_P(SharedScene, LbvhValidAndNearEmbreeLow) {
+  const auto& info = scenes::shared_scenes[GetParam()];
+  const Mesh& mesh = test::shared_mesh(info.file);
+  HostBvh bvh = test::build_host(mesh);
+  Validation v = validate(bvh, mesh);
+  ASSERT_TRUE(v.ok) << info.file << ": " << v.error;
+  double cost = sah_cost(bvh);
+
+  HostBvh low = embree::build_bvh(embree_device(), mesh, embree::Quality::Low, 8, CostModel{});
+  ASSERT_TRUE(validate(low, mesh)) << validate(low, mesh).error;
+  double low_cost = sah_cost(low);
+  EXPECT_LE(cost, lbvh_vs_embree_low * low_cost) << info.file << ": LBVH " << cost << " vs Embree LOW " << low_cost;
+  RecordProperty("lbvh_cost", std::to_string(cost));
+  RecordProperty("embree_low_cost", std::to_string(low_cost));
+}
+
+TEST_P(SharedScene, EmbreeMediumAndHighTreesAreValidAndBetter) {
+  const auto& info = scenes::shared_scenes[GetParam()];
+  const Mesh& mesh = test::shared_mesh(info.file);
+  if (mesh.triangle_count() > 1500000) GTEST_SKIP() << "HIGH on 2.4M triangles is left to bvh-build --vs-embree";
+  HostBvh low = embree::build_bvh(embree_device(), mesh, embree::Quality::Low, 8, CostModel{});
+  HostBvh medium = embree::build_bvh(embree_device(), mesh, embree::Quality::Medium, 8, CostModel{});
+  HostBvh high = embree::build_bvh(embree_device(), mesh, embree::Quality::High, 8, CostModel{});
+  ASSERT_TRUE(validate(medium, mesh)) << validate(medium, mesh).error;
+  ValidateOptions dup;
+  dup.allow_duplicate_references = true;
+  ASSERT_TRUE(validate(high, mesh, dup)) << validate(high, mesh, dup).error;
+  EXPECT_LT(sah_cost(medium), sah_cost(low)) << info.file;
+  EXPECT_LE(sah_cost(high), sah_cost(medium) * 1.02) << info.file;
+}
+
+INSTANTIATE_TEST_SUITE_P(All, SharedScene, ::testing::Range(0, scenes::shared_scene_count),
+                         [](const auto& info) {
+                           std::string n = scenes::shared_scenes[info.param].file;
+                           n = n.substr(0, n.find('.'));
+                           for (char& c : n)
+                             if (!isalnum(c)) c = '_';
+                           return n;
+                         });
