@@ -4,8 +4,8 @@ add_custom_command(
   OUTPUT ${BVHKIT_EMBEDDED}
   COMMAND ${CMAKE_COMMAND} -DKERNEL_DIR=${PROJECT_SOURCE_DIR}/kernels
           -DSHARED_HEADER=${PROJECT_SOURCE_DIR}/include/bvhkit/types.h -DOUTPUT=${BVHKIT_EMBEDDED}
-          -P ${PROJECT_SOURCE_DIR}/cmake/embed_kernels.cmake
-  DEPENDS ${BVHKIT_KERNEL_FILES} ${PROJECT_SOURCE_DIR}/include/bvhkit/types.h ${PROJECT_SOURCE_DIR}/cmake/embed_kernels.cmake
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_kernels.cmake
+  DEPENDS ${BVHKIT_KERNEL_FILES} ${PROJECT_SOURCE_DIR}/include/bvhkit/types.h ${CMAKE_CURRENT_SOURCE_DIR}/embed_kernels.cmake
   COMMENT "Embedding OpenCL kernel sources")
 
 add_library(bvhkit STATIC

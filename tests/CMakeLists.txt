@@ -14,3 +14,9 @@ endfunction()
 
 bvhkit_test(unit_tests test_primitives.cpp test_lbvh_stages.cpp test_lbvh.cpp test_scene.cpp test_io.cpp)
 bvhkit_test(scene_tests test_scenes.cpp)
+
+# The README's API example: compiled, run, and checked to be the README's text.
+add_executable(readme_example readme_example.cpp)
+target_link_libraries(readme_example PRIVATE bvhkit)
+add_test(NAME readme_example COMMAND readme_example)
+add_test(NAME readme_example_in_readme COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/readme_check.cmake)
