@@ -8,6 +8,7 @@
 #include <string>
 #include <type_traits>
 #include <utility>
+#include <vector>
 
 #include "bvhkit/context.hpp"
 #include "bvhkit/error.hpp"
@@ -37,6 +38,18 @@ struct Context::Impl {
   double compile_ms = 0;
   std::map<std::string, cl_program> programs;         // key: source name + "|" + defines
   std::map<std::string, detail::Kernel> kernels;      // key: program key + "|" + kernel name
+  struct Pooled {
+    cl_mem mem;
+    std::size_t capacity;
+  };
+  std::vector<Pooled> pool;  // released buffers, oldest first
+  std::size_t pool_bytes = 0;
+
+  /// A buffer of at least `bytes` (its capacity returned): a pooled one that fits without wasting more than
+  /// half of it, else a new one.
+  cl_mem acquire(std::size_t bytes, std::size_t& capacity);
+  /// Takes a buffer back into the pool, releasing the oldest ones beyond the pool's limit.
+  void release(cl_mem mem, std::size_t capacity);
 
   /// The kernel `kernel` of program `source` built with extra `defines` (e.g. "-DLEAF_SIZE=8"); the
   /// program is compiled on first use and kept for the Context's lifetime.

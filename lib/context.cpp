@@ -161,6 +161,7 @@ Context::Context(const std::string& selector) : impl_(std::make_unique<Impl>()) 
 Context::~Context() {
   if (!impl_) return;
   if (impl_->queue) clFinish(impl_->queue);
+  for (auto& b : impl_->pool) clReleaseMemObject(b.mem);
   for (auto& [key, k] : impl_->kernels) clReleaseKernel(k.handle);
   for (auto& [key, p] : impl_->programs) clReleaseProgram(p);
   if (impl_->queue) clReleaseCommandQueue(impl_->queue);
@@ -223,29 +224,60 @@ void throw_buffer_size_error(const char* what, std::size_t count, std::size_t ca
               std::to_string(capacity));
 }
 
-RawBuffer::RawBuffer(Context& ctx, std::size_t bytes) : ctx_(&ctx), bytes_(bytes) {
+// Released buffers kept for reuse, at most this many bytes (the oldest go first).
+constexpr std::size_t pool_limit = std::size_t(1) << 30;
+
+cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
+  std::size_t best = pool.size();
+  for (std::size_t i = 0; i < pool.size(); ++i)
+    if (pool[i].capacity >= bytes && pool[i].capacity <= 2 * bytes + 65536 &&
+        (best == pool.size() || pool[i].capacity < pool[best].capacity))
+      best = i;
+  if (best < pool.size()) {
+    cl_mem m = pool[best].mem;
+    capacity = pool[best].capacity;
+    pool_bytes -= capacity;
+    pool.erase(pool.begin() + std::ptrdiff_t(best));
+    return m;
+  }
+  capacity = std::max<std::size_t>(bytes, 64);  // a zero-sized OpenCL buffer is invalid
   cl_int rc;
-  // A zero-sized OpenCL buffer is invalid: keep one byte so empty inputs stay uniform.
-  mem_ = clCreateBuffer(ctx.impl().context, CL_MEM_READ_WRITE, bytes ? bytes : 1, nullptr, &rc);
+  cl_mem m = clCreateBuffer(context, CL_MEM_READ_WRITE, capacity, nullptr, &rc);
   check(rc, ("clCreateBuffer(" + std::to_string(bytes) + " bytes)").c_str());
+  return m;
 }
-RawBuffer::RawBuffer(RawBuffer&& o) noexcept : ctx_(o.ctx_), mem_(o.mem_), bytes_(o.bytes_) {
+
+void Context::Impl::release(cl_mem mem, std::size_t capacity) {
+  pool.push_back({mem, capacity});
+  pool_bytes += capacity;
+  while (pool_bytes > pool_limit) {
+    clReleaseMemObject(pool.front().mem);
+    pool_bytes -= pool.front().capacity;
+    pool.erase(pool.begin());
+  }
+}
+
+RawBuffer::RawBuffer(Context& ctx, std::size_t bytes) : ctx_(&ctx), bytes_(bytes) {
+  mem_ = ctx.impl().acquire(bytes, capacity_);
+}
+RawBuffer::RawBuffer(RawBuffer&& o) noexcept : ctx_(o.ctx_), mem_(o.mem_), bytes_(o.bytes_), capacity_(o.capacity_) {
   o.mem_ = nullptr;
-  o.bytes_ = 0;
+  o.bytes_ = o.capacity_ = 0;
 }
 RawBuffer& RawBuffer::operator=(RawBuffer&& o) noexcept {
   if (this != &o) {
-    if (mem_) clReleaseMemObject(mem_);
+    if (mem_) ctx_->impl().release(mem_, capacity_);
     ctx_ = o.ctx_;
     mem_ = o.mem_;
     bytes_ = o.bytes_;
+    capacity_ = o.capacity_;
     o.mem_ = nullptr;
-    o.bytes_ = 0;
+    o.bytes_ = o.capacity_ = 0;
   }
   return *this;
 }
 RawBuffer::~RawBuffer() {
-  if (mem_) clReleaseMemObject(mem_);
+  if (mem_) ctx_->impl().release(mem_, capacity_);
 }
 void RawBuffer::write(const void* src, std::size_t bytes, std::size_t offset) {
   if (offset + bytes > bytes_) throw_buffer_size_error("write", offset + bytes, bytes_);
@@ -257,11 +289,10 @@ void RawBuffer::read(void* dst, std::size_t bytes, std::size_t offset) const {
   check(clEnqueueReadBuffer(ctx_->impl().queue, mem_, CL_TRUE, offset, bytes, dst, 0, nullptr, nullptr),
         "clEnqueueReadBuffer");
 }
-void RawBuffer::fill_zero() {
-  cl_uint zero = 0;
-  std::size_t pattern = (bytes_ % 4 == 0) ? 4 : 1;
-  check(clEnqueueFillBuffer(ctx_->impl().queue, mem_, &zero, pattern, 0, bytes_, 0, nullptr, nullptr),
-        "clEnqueueFillBuffer");
+void RawBuffer::fill(std::uint32_t word) {
+  if (!bytes_) return;
+  if (bytes_ % 4) throw Error("RawBuffer::fill: " + std::to_string(bytes_) + " bytes is not a whole number of words");
+  check(clEnqueueFillBuffer(ctx_->impl().queue, mem_, &word, 4, 0, bytes_, 0, nullptr, nullptr), "clEnqueueFillBuffer");
 }
 
 }  // namespace bvhkit

@@ -69,21 +69,40 @@ TEST(LbvhStages, MortonCodesMatchBitByBitReference) {
 }
 
 // Keys with long runs of duplicates and a few distinct values: the tree must split duplicates by index.
+// The bottom-up pass must also give every node the union box and the reference count of its range.
 TEST(LbvhStages, HierarchyMatchesRadixTreeReference) {
-  for (std::uint32_t n : {2u, 3u, 17u, 1000u, 40000u}) {
+  for (std::uint32_t n : {1u, 2u, 3u, 17u, 1000u, 40000u}) {
     std::vector<std::uint64_t> keys(n);
-    for (std::uint32_t i = 0; i < n; ++i) keys[i] = (std::uint64_t(i) / 7) * 0x1234567ull;  // sorted, runs of 7
-    Buffer<std::uint64_t> dkeys(test::context(), keys);
+    std::vector<cl_float4> lo(n), hi(n);
+    std::vector<std::uint32_t> refs(n);
+    for (std::uint32_t i = 0; i < n; ++i) {
+      keys[i] = (std::uint64_t(i) / 7) * 0x1234567ull;  // sorted, runs of 7
+      refs[i] = (i * 7919u) % n;                         // a permutation
+      float x = float(refs[i]);
+      lo[refs[i]] = {{x, -x, 0, 0}};
+      hi[refs[i]] = {{x + 1, 1, x * 0.5f + 1, 0}};
+    }
+    if (n > 1) ASSERT_NE(refs[1], refs[0]);
     detail::RawTree tree;
-    detail::karras_hierarchy(test::context(), dkeys, n, tree);
+    tree.refs = Buffer<std::uint32_t>(test::context(), refs);
+    tree.prim_lo = Buffer<cl_float4>(test::context(), lo);
+    tree.prim_hi = Buffer<cl_float4>(test::context(), hi);
+    Buffer<std::uint64_t> dkeys(test::context(), keys);
+    detail::hierarchy(test::context(), dkeys, n, BuildOptions{}, tree);
     auto nodes = tree.nodes.download();
     auto parents = tree.parents.download();
-    // The device tree's leaf range of every node, by walking down from the root.
+    auto sizes = tree.sizes.download();
+    std::uint32_t root = tree.root.download_one(0);
+    ASSERT_EQ(parents[root], BVHKIT_INVALID);
+    // The device tree's leaf range of every node, by walking down from the root; boxes are the unions.
     std::vector<std::pair<std::uint32_t, std::uint32_t>> range(nodes.size());
     std::function<void(std::uint32_t)> walk = [&](std::uint32_t i) {
       const BvhNode& nd = nodes[i];
       if (is_leaf(nd)) {
         range[i] = {nd.left, nd.left};
+        ASSERT_EQ(i, n - 1 + nd.left);
+        ASSERT_EQ(nd.lo[0], lo[refs[nd.left]].s[0]);
+        ASSERT_EQ(nd.hi[2], hi[refs[nd.left]].s[2]);
         return;
       }
       ASSERT_EQ(parents[nd.left], i);
@@ -92,10 +111,15 @@ TEST(LbvhStages, HierarchyMatchesRadixTreeReference) {
       walk(nd.right);
       ASSERT_EQ(range[nd.left].second + 1, range[nd.right].first);
       range[i] = {range[nd.left].first, range[nd.right].second};
+      ASSERT_EQ(sizes[i], range[i].second - range[i].first + 1);
+      for (int k = 0; k < 3; ++k) {
+        ASSERT_EQ(nd.lo[k], std::min(nodes[nd.left].lo[k], nodes[nd.right].lo[k]));
+        ASSERT_EQ(nd.hi[k], std::max(nodes[nd.left].hi[k], nodes[nd.right].hi[k]));
+      }
     };
-    walk(0);
-    EXPECT_EQ(range[0].first, 0u);
-    EXPECT_EQ(range[0].second, n - 1);
+    walk(root);
+    EXPECT_EQ(range[root].first, 0u);
+    EXPECT_EQ(range[root].second, n - 1);
     // Every reference split appears as a device node with the same children ranges.
     std::map<std::pair<std::uint32_t, std::uint32_t>, std::uint32_t> device_split;
     for (std::uint32_t i = 0; i + 1 < n; ++i) device_split[range[i]] = range[nodes[i].left].second;
@@ -117,18 +141,37 @@ TEST(LbvhStages, LeafCollapseMatchesHostReference) {
     for (CostModel cost : {CostModel{3, 2}, CostModel{1, 8}, CostModel{5, 1}}) {
       DeviceMesh dmesh(test::context(), mesh);
       detail::PhaseTimer timer(test::context(), nullptr, false);
-      detail::RawTree raw = detail::lbvh(test::context(), dmesh, timer);
-      HostBvh raw_host;
-      raw_host.nodes = raw.nodes.download();
-      raw_host.refs = raw.refs.download();
       BuildOptions options;
       options.max_leaf_size = max_leaf;
       options.cost = cost;
+      detail::RawTree raw = detail::lbvh(test::context(), dmesh, options, timer);
+      HostBvh raw_host;
+      raw_host.nodes = raw.nodes.download();
+      raw_host.refs = raw.refs.download();
+      std::uint32_t root = raw.root.download_one(0);
+      // The generic path (collapse_leaves' own bottom-up pass, used by builders that do not fuse it) on
+      // the same raw tree, its boxes and costs recomputed from scratch.
+      detail::RawTree generic;
+      generic.nodes = Buffer<BvhNode>(test::context(), raw_host.nodes);
+      generic.parents = Buffer<std::uint32_t>(test::context(), raw.parents.download());
+      generic.root = Buffer<std::uint32_t>(test::context(), std::vector<std::uint32_t>{root});
+      generic.refs = Buffer<std::uint32_t>(test::context(), raw_host.refs);
+      std::vector<std::uint32_t> leaves(dmesh.triangle_count);
+      std::iota(leaves.begin(), leaves.end(), dmesh.triangle_count - 1);
+      generic.leaves = Buffer<std::uint32_t>(test::context(), leaves);
+      generic.prim_lo = std::move(raw.prim_lo);
+      generic.prim_hi = std::move(raw.prim_hi);
+      generic.node_count = raw.node_count;
+      generic.leaf_count = raw.leaf_count;
       Bvh2 bvh = detail::collapse_leaves(test::context(), raw, dmesh.triangle_count, options, timer);
+      Bvh2 bvh_generic = detail::collapse_leaves(test::context(), generic, dmesh.triangle_count, options, timer);
       HostBvh host = bvh.to_host();
-      auto expect = reference::collapse_leaves(raw_host, boxes, cost.ct, cost.ci, max_leaf);
+      auto expect = reference::collapse_leaves(raw_host, root, boxes, cost.ct, cost.ci, max_leaf);
       EXPECT_EQ(reference::leaf_sets(host), expect.leaves) << "max_leaf " << max_leaf << " ct " << cost.ct;
-      // The device's raw boxes (after bottom_up) are the reference's: the collapsed root box is exact.
+      HostBvh host_generic = bvh_generic.to_host();
+      ASSERT_EQ(host_generic.nodes.size(), host.nodes.size());
+      EXPECT_EQ(0, std::memcmp(host_generic.nodes.data(), host.nodes.data(), host.nodes.size() * sizeof(BvhNode)));
+      EXPECT_EQ(host_generic.refs, host.refs);
       ASSERT_TRUE(validate(host, mesh)) << validate(host, mesh).error;
       for (const auto& node : host.nodes)
         if (is_leaf(node)) ASSERT_LE(leaf_count(node), max_leaf);

@@ -1,5 +1,6 @@
 #pragma once
 #include <cstddef>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -10,8 +11,9 @@ namespace bvhkit {
 
 class Context;
 
-/// An OpenCL device buffer of `bytes` bytes, released when it goes out of scope (move-only).
-/// It keeps a pointer to its Context: the Context must outlive it.
+/// An OpenCL device buffer of `bytes` bytes, given back when it goes out of scope (move-only). Its memory
+/// comes from the Context's pool of released buffers when one fits, since touching fresh memory costs
+/// more than most kernels. It keeps a pointer to its Context: the Context must outlive it.
 class RawBuffer {
  public:
   RawBuffer() = default;
@@ -27,12 +29,13 @@ class RawBuffer {
   Context* context() const { return ctx_; }
   void write(const void* src, std::size_t bytes, std::size_t offset = 0);
   void read(void* dst, std::size_t bytes, std::size_t offset = 0) const;
-  void fill_zero();
+  /// Sets every 32-bit word to `word` (the size must be a multiple of 4).
+  void fill(std::uint32_t word);
 
  private:
   Context* ctx_ = nullptr;
   _cl_mem* mem_ = nullptr;
-  std::size_t bytes_ = 0;
+  std::size_t bytes_ = 0, capacity_ = 0;
 };
 
 [[noreturn]] void throw_buffer_size_error(const char* what, std::size_t count, std::size_t capacity);
@@ -62,7 +65,9 @@ class Buffer {
     raw_.read(&v, sizeof(T), i * sizeof(T));
     return v;
   }
-  void fill_zero() { if (count_) raw_.fill_zero(); }
+  void fill_zero() { raw_.fill(0); }
+  /// Sets every 32-bit word of the buffer to `word`.
+  void fill_words(std::uint32_t word) { raw_.fill(word); }
 
  private:
   [[noreturn]] void throw_size(const char* what, std::size_t count) const;

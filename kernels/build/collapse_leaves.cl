@@ -1,51 +1,35 @@
-/* The leaf collapse shared by every builder: from a raw binary tree (leaves of few references, root 0,
- * parent links) to SAH-chosen leaves. A subtree N becomes one leaf when |N| <= MAX_LEAF and
+/* The leaf collapse shared by every builder: from a raw binary tree (leaves of few references, parent
+ * links, the root's index in a one-element buffer) to SAH-chosen leaves. A subtree N becomes one leaf when |N| <= MAX_LEAF and
  * ci*|N|*A(N) <= ct*A(N) + c(left) + c(right), where c is the cheaper of the two for each child.
  * Three passes: bottom_up (boxes, sizes, costs, decisions), mark (which nodes the final tree keeps), and
- * after two scans of mark's output, emit (the compacted tree, leaves' references contiguous). */
+ * after two scans of mark's output, emit (the compacted tree, root at 0, leaves' references contiguous). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
+#include "build/leaf_cost.h"
 
 /* One work-item per raw leaf, climbing while it is the second child to arrive (the first one stops), so
- * each node is finished exactly once after both children. flags: 1 = the subtree may be one leaf. */
+ * each node is finished exactly once after both children. Builders that fuse this pass into their own
+ * bottom-up pass (LBVH) skip it. */
 __kernel void bottom_up(__global BvhNode* nodes, __global const uint* parents, __global const uint* leaves,
                         uint raw_leaf_count, __global const uint* refs, __global const float4* prim_lo,
                         __global const float4* prim_hi, __global uint* counters, __global uint* sizes,
                         __global float* costs, __global uint* flags, float ct, float ci, uint max_leaf) {
   uint l = get_global_id(0);
   if (l >= raw_leaf_count) return;
+  LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
   uint node = leaves[l];
-  __global BvhNode* leaf = nodes + node;
-  uint first = leaf->left, count = leaf->right & ~BVHKIT_LEAF_BIT;
+  uint first = nodes[node].left, count = nodes[node].right & ~BVHKIT_LEAF_BIT;
   float4 lo = (float4)(INFINITY), hi = (float4)(-INFINITY);
   for (uint k = 0; k < count; ++k) {
     uint t = refs[first + k];
     lo = fmin(lo, prim_lo[t]);
     hi = fmax(hi, prim_hi[t]);
   }
-  set_node_box(leaf, lo, hi);
-  sizes[node] = count;
-  costs[node] = ci * (float)count * box_area(lo, hi);
-  flags[node] = count <= max_leaf ? 1u : 0u;
-
-  uint p = parents[node];
-  while (p != BVHKIT_INVALID) {
-    mem_fence(CLK_GLOBAL_MEM_FENCE);  /* our box, size and cost are visible before the sibling sees the count */
+  finish_leaf(nodes, node, lo, hi, count, c);
+  for (uint p = parents[node]; p != BVHKIT_INVALID; p = parents[p]) {
+    mem_fence(CLK_GLOBAL_MEM_FENCE);  /* our results are visible before the sibling sees the count */
     if (atomic_inc(&counters[p]) == 0) return;
-    __global BvhNode* n = nodes + p;
-    uint a = n->left, b = n->right;
-    lo = fmin(node_lo(nodes + a), node_lo(nodes + b));
-    hi = fmax(node_hi(nodes + a), node_hi(nodes + b));
-    set_node_box(n, lo, hi);
-    uint size = sizes[a] + sizes[b];
-    float area = box_area(lo, hi);
-    float as_interior = ct * area + costs[a] + costs[b];
-    float as_leaf = ci * (float)size * area;
-    uint may_be_leaf = size <= max_leaf && as_leaf <= as_interior;
-    sizes[p] = size;
-    costs[p] = may_be_leaf ? as_leaf : as_interior;
-    flags[p] = may_be_leaf;
-    p = parents[p];
+    finish_interior(nodes, p, c);
   }
 }
 
@@ -68,20 +52,28 @@ __kernel void mark(__global const BvhNode* nodes, __global const uint* parents, 
   leaf_refs[i] = kept && becomes_leaf ? sizes[i] : 0u;
 }
 
-/* Writes kept node i at new_index[i] (root 0 stays 0). A leaf root gathers the references of its subtree
+/* The final index of kept node i: the root goes first, the others keep their order. */
+inline uint final_index(__global const uint* new_index, uint i, uint root) {
+  uint k = new_index[i];
+  return i == root ? 0u : k + (k < new_index[root] ? 1u : 0u);
+}
+
+/* Writes kept node i at its final index (the root at 0). A leaf root gathers the references of its subtree
  * depth first (left before right) from new_ref[i] on, with a small stack: its subtree has at most MAX_LEAF
  * raw leaves. */
 __kernel void emit(__global const BvhNode* nodes, __global const uint* refs, __global const uint* keep,
                    __global const uint* leaf_refs, __global const uint* new_index, __global const uint* new_ref,
-                   uint node_count, __global BvhNode* out_nodes, __global uint* out_refs) {
+                   uint node_count, __global const uint* root_node, __global BvhNode* out_nodes,
+                   __global uint* out_refs) {
   uint i = get_global_id(0);
   if (i >= node_count || !keep[i]) return;
+  uint root = root_node[0];
   __global const BvhNode* n = nodes + i;
-  __global BvhNode* o = out_nodes + new_index[i];
+  __global BvhNode* o = out_nodes + final_index(new_index, i, root);
   *o = *n;
   if (leaf_refs[i] == 0) {
-    o->left = new_index[n->left];
-    o->right = new_index[n->right];
+    o->left = final_index(new_index, n->left, root);
+    o->right = final_index(new_index, n->right, root);
     return;
   }
   uint at = new_ref[i];

@@ -1,9 +1,10 @@
-/* LBVH (Karras 2012): triangle boxes, scene bounds, 60-bit Morton codes, and the binary radix tree over
- * the sorted codes. The tree is "raw": internal nodes 0..n-2 (root 0), then n leaves of one reference each;
- * collapse_leaves.cl computes the boxes and the final leaves. */
+/* LBVH: triangle boxes, scene bounds, 60-bit Morton codes, and the binary radix tree over the sorted
+ * codes (Karras 2012's tree, built bottom-up in Apetrei 2014's single pass together with the boxes and the
+ * leaf collapse's costs). collapse_leaves.cl then chooses the final leaves. */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "shared/morton.h"
+#include "build/leaf_cost.h"
 
 /* One work-item per contiguous chunk: writes each triangle's box and this chunk's bounds of box centres
  * (bounds[2c], bounds[2c+1]), and flags[c] = 1 for a non-finite vertex, 2 for an index out of range. */
@@ -62,49 +63,55 @@ __kernel void morton_codes(__global const float4* prim_lo, __global const float4
   values[t] = t;
 }
 
-/* Length of the common prefix of keys i and j; duplicates are told apart by their index (64 + prefix of
- * i ^ j); -1 when j is outside [0, n). */
-inline int delta(__global const ulong* keys, uint n, int i, int j) {
-  if (j < 0 || j >= (int)n) return -1;
-  ulong a = keys[i], b = keys[j];
-  if (a == b) return 64 + (int)clz((uint)(i ^ j));
-  return (int)clz(a ^ b);
+/* Length of the common prefix of sorted keys i and i+1; equal keys are told apart by their index
+ * (64 + prefix of i ^ (i+1)), so every split is unique. */
+inline int split_prefix(__global const ulong* keys, uint i) {
+  ulong a = keys[i], b = keys[i + 1];
+  return a == b ? 64 + (int)clz(i ^ (i + 1)) : (int)clz(a ^ b);
 }
 
-/* One work-item per key: work-item i < n-1 builds internal node i, every work-item writes leaf i
- * (node n-1+i, referencing sorted position i, listed in leaves[i]). parents[root] = BVHKIT_INVALID. */
-__kernel void karras_hierarchy(__global const ulong* keys, uint n, __global BvhNode* nodes, __global uint* parents,
-                               __global uint* leaves) {
-  int i = (int)get_global_id(0);
-  if (i >= (int)n) return;
-  uint leaf_base = n - 1;
-  leaves[i] = leaf_base + i;
-  __global BvhNode* leaf = nodes + leaf_base + i;
-  leaf->left = (uint)i;
-  leaf->right = BVHKIT_LEAF_BIT | 1u;
-  if (i == 0) parents[0] = BVHKIT_INVALID;
-  if (i >= (int)n - 1) return;
-
-  int d = delta(keys, n, i, i + 1) - delta(keys, n, i, i - 1) >= 0 ? 1 : -1;
-  int dmin = delta(keys, n, i, i - d);
-  int lmax = 2;
-  while (delta(keys, n, i, i + lmax * d) > dmin) lmax *= 2;
-  int l = 0;
-  for (int t = lmax / 2; t >= 1; t /= 2)
-    if (delta(keys, n, i, i + (l + t) * d) > dmin) l += t;
-  int j = i + l * d;
-  int dnode = delta(keys, n, i, j);
-  int s = 0;
-  for (int t = (l + 1) / 2;; t = (t + 1) / 2) {
-    if (delta(keys, n, i, i + (s + t) * d) > dnode) s += t;
-    if (t == 1) break;
+/* Apetrei 2014: the binary radix tree over the sorted keys built bottom-up in one pass, fused with the
+ * leaf collapse's bottom-up rule (leaf_cost.h). Internal node i splits between keys i and i+1; leaf i is
+ * node n-1+i and references sorted position i. A node covering [l, r] hangs below the neighbouring split
+ * with the longer common prefix (split r as its left child, else split l-1 as its right child); it records
+ * its far end in the parent with an atomic exchange: the first child to arrive stops, the second knows the
+ * parent's whole range and continues. No work-item ever waits for another. */
+__kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global const uint* refs,
+                                  __global const float4* prim_lo, __global const float4* prim_hi,
+                                  __global BvhNode* nodes, __global uint* parents, __global uint* ends,
+                                  __global uint* root, __global uint* sizes, __global float* costs,
+                                  __global uint* flags, float ct, float ci, uint max_leaf) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
+  uint node = n - 1 + i;
+  nodes[node].left = i;
+  nodes[node].right = BVHKIT_LEAF_BIT | 1u;
+  uint t = refs[i];
+  finish_leaf(nodes, node, prim_lo[t], prim_hi[t], 1u, c);
+  uint l = i, r = i;
+  while (l != 0 || r != n - 1) {
+    uint parent, other;
+    if (l == 0 || (r != n - 1 && split_prefix(keys, r) > split_prefix(keys, l - 1))) {
+      parent = r;
+      nodes[parent].left = node;
+      parents[node] = parent;
+      mem_fence(CLK_GLOBAL_MEM_FENCE);  /* our node is complete before the sibling can see the exchange */
+      other = atomic_xchg(&ends[parent], l);
+      if (other == BVHKIT_INVALID) return;
+      r = other;
+    } else {
+      parent = l - 1;
+      nodes[parent].right = node;
+      parents[node] = parent;
+      mem_fence(CLK_GLOBAL_MEM_FENCE);
+      other = atomic_xchg(&ends[parent], r);
+      if (other == BVHKIT_INVALID) return;
+      l = other;
+    }
+    finish_interior(nodes, parent, c);
+    node = parent;
   }
-  int split = i + s * d + min(d, 0);
-  int first = min(i, j), last = max(i, j);
-  uint left = first == split ? leaf_base + split : (uint)split;
-  uint right = last == split + 1 ? leaf_base + split + 1 : (uint)(split + 1);
-  nodes[i].left = left;
-  nodes[i].right = right;
-  parents[left] = (uint)i;
-  parents[right] = (uint)i;
+  parents[node] = BVHKIT_INVALID;
+  root[0] = node;
 }

@@ -35,7 +35,7 @@ Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, Bu
     bvh.nodes = Buffer<BvhNode>(ctx, 0);
     bvh.refs = Buffer<std::uint32_t>(ctx, 0);
   } else {
-    detail::RawTree raw = detail::lbvh(ctx, mesh, timer);
+    detail::RawTree raw = detail::lbvh(ctx, mesh, options, timer);
     bvh = detail::collapse_leaves(ctx, raw, mesh.triangle_count, options, timer);
   }
   ctx.finish();

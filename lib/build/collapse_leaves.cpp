@@ -11,18 +11,22 @@ Bvh2 collapse_leaves(Context& ctx, RawTree& t, std::uint32_t triangle_count, con
   const char* src = "build/collapse_leaves.cl";
   std::uint32_t n = t.node_count;
 
-  Buffer<std::uint32_t> counters(ctx, n), sizes(ctx, n), flags(ctx, n);
-  Buffer<float> costs(ctx, n);
-  counters.fill_zero();
-  launch(ctx, impl.kernel(src, "bottom_up", defines), t.leaf_count, 64, t.nodes, t.parents, t.leaves, t.leaf_count,
-         t.refs, t.prim_lo, t.prim_hi, counters, sizes, costs, flags, options.cost.ct, options.cost.ci,
-         options.max_leaf_size);
-  timer.mark("boxes and leaf costs (bottom-up)");
+  if (!t.bottom_up_done) {
+    t.sizes = Buffer<std::uint32_t>(ctx, n);
+    t.flags = Buffer<std::uint32_t>(ctx, n);
+    t.costs = Buffer<float>(ctx, n);
+    Buffer<std::uint32_t> counters(ctx, n);
+    counters.fill_zero();
+    launch(ctx, impl.kernel(src, "bottom_up", defines), t.leaf_count, 64, t.nodes, t.parents, t.leaves,
+           t.leaf_count, t.refs, t.prim_lo, t.prim_hi, counters, t.sizes, t.costs, t.flags, options.cost.ct,
+           options.cost.ci, options.max_leaf_size);
+    t.bottom_up_done = true;
+    timer.mark("boxes and leaf costs (bottom-up)");
+  }
 
-  Buffer<std::uint32_t>& keep = counters;  // the arrival counters are done: reuse their memory
-  Buffer<std::uint32_t> leaf_refs(ctx, n), new_index(ctx, n), new_ref(ctx, n);
-  launch(ctx, impl.kernel(src, "mark", defines), n, 64, t.nodes, t.parents, sizes, flags, n, options.max_leaf_size,
-         keep, leaf_refs);
+  Buffer<std::uint32_t> keep(ctx, n), leaf_refs(ctx, n), new_index(ctx, n), new_ref(ctx, n);
+  launch(ctx, impl.kernel(src, "mark", defines), n, 64, t.nodes, t.parents, t.sizes, t.flags, n,
+         options.max_leaf_size, keep, leaf_refs);
   std::uint32_t node_count = exclusive_scan(ctx, keep, n, new_index);
   std::uint32_t ref_count = exclusive_scan(ctx, leaf_refs, n, new_ref);
   timer.mark("collapse decisions and scans");
@@ -32,7 +36,7 @@ Bvh2 collapse_leaves(Context& ctx, RawTree& t, std::uint32_t triangle_count, con
   bvh.nodes = Buffer<BvhNode>(ctx, node_count);
   bvh.refs = Buffer<std::uint32_t>(ctx, ref_count);
   launch(ctx, impl.kernel(src, "emit", defines), n, 64, t.nodes, t.refs, keep, leaf_refs, new_index, new_ref, n,
-         bvh.nodes, bvh.refs);
+         t.root, bvh.nodes, bvh.refs);
   timer.mark("emit");
   return bvh;
 }

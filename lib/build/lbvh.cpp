@@ -30,16 +30,25 @@ void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<c
   launch(ctx, ctx.impl().kernel(source, "morton_codes"), n, 64, prim_lo, prim_hi, n, centre_bounds, keys, values);
 }
 
-void karras_hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, RawTree& t) {
+void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
+               RawTree& t) {
   t.node_count = 2 * n - 1;
   t.leaf_count = n;
   t.nodes = Buffer<BvhNode>(ctx, t.node_count);
   t.parents = Buffer<std::uint32_t>(ctx, t.node_count);
-  t.leaves = Buffer<std::uint32_t>(ctx, n);
-  launch(ctx, ctx.impl().kernel(source, "karras_hierarchy"), n, 64, sorted_keys, n, t.nodes, t.parents, t.leaves);
+  t.root = Buffer<std::uint32_t>(ctx, 1);
+  t.sizes = Buffer<std::uint32_t>(ctx, t.node_count);
+  t.flags = Buffer<std::uint32_t>(ctx, t.node_count);
+  t.costs = Buffer<float>(ctx, t.node_count);
+  Buffer<std::uint32_t> ends(ctx, n > 1 ? n - 1 : 0);
+  ends.fill_words(BVHKIT_INVALID);
+  launch(ctx, ctx.impl().kernel(source, "hierarchy_bottom_up"), n, 64, sorted_keys, n, t.refs, t.prim_lo, t.prim_hi,
+         t.nodes, t.parents, ends, t.root, t.sizes, t.costs, t.flags, options.cost.ct, options.cost.ci,
+         options.max_leaf_size);
+  t.bottom_up_done = true;
 }
 
-RawTree lbvh(Context& ctx, const DeviceMesh& mesh, PhaseTimer& timer) {
+RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
   RawTree t;
   std::uint32_t n = mesh.triangle_count;
   Buffer<cl_float4> bounds;
@@ -50,8 +59,8 @@ RawTree lbvh(Context& ctx, const DeviceMesh& mesh, PhaseTimer& timer) {
   timer.mark("morton codes");
   radix_sort(ctx, keys, t.refs, n, 60);
   timer.mark("radix sort");
-  karras_hierarchy(ctx, keys, n, t);
-  timer.mark("hierarchy");
+  hierarchy(ctx, keys, n, options, t);
+  timer.mark("hierarchy, boxes and leaf costs (bottom-up)");
   return t;
 }
 

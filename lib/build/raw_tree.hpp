@@ -9,16 +9,21 @@
 
 namespace bvhkit::detail {
 
-/// A binary tree whose leaves hold few references: root at node 0, parent links (BVHKIT_INVALID above the
-/// root), the list of leaf nodes, and per-triangle boxes the leaf boxes are made of. Interior boxes need
-/// not be set yet: collapse_leaves computes them.
+/// A binary tree whose leaves hold few references: parent links (BVHKIT_INVALID above the root), the root's
+/// index (on the device), the list of leaf nodes, and per-triangle boxes the leaf boxes are made of.
+/// Interior boxes need not be set yet: collapse_leaves computes them, with the per-node sizes, costs and
+/// flags of its bottom-up pass, unless the builder already did that pass (bottom_up_done).
 struct RawTree {
   Buffer<BvhNode> nodes;
   Buffer<std::uint32_t> parents;
+  Buffer<std::uint32_t> root;
   Buffer<std::uint32_t> leaves;
   Buffer<std::uint32_t> refs;
   Buffer<cl_float4> prim_lo, prim_hi;
+  Buffer<std::uint32_t> sizes, flags;
+  Buffer<float> costs;
   std::uint32_t node_count = 0, leaf_count = 0;
+  bool bottom_up_done = false;
 };
 
 /// Records phase times when profiling (waiting for the queue at each mark), else costs nothing.
@@ -49,12 +54,14 @@ void triangle_boxes(Context& ctx, const DeviceMesh& mesh, Buffer<cl_float4>& pri
 void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<cl_float4>& prim_hi, std::uint32_t n,
                   const Buffer<cl_float4>& centre_bounds, Buffer<std::uint64_t>& keys, Buffer<std::uint32_t>& values);
 
-/// The binary radix tree over n sorted keys (Karras 2012): nodes, parents and leaves of `tree` are
-/// allocated and filled; leaf i references sorted position i (tree.refs is left to the caller).
-void karras_hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, RawTree& tree);
+/// The binary radix tree over n sorted keys, bottom-up (Apetrei 2014) with boxes and the leaf collapse's
+/// costs: tree.refs (the sorted triangle ids) and prim boxes must be set; everything else is filled, and
+/// tree.bottom_up_done is set.
+void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
+               RawTree& tree);
 
-/// LBVH topology (Karras 2012) as a raw tree of single-reference leaves: all the stages above.
-RawTree lbvh(Context& ctx, const DeviceMesh& mesh, PhaseTimer& timer);
+/// LBVH as a raw tree of single-reference leaves: all the stages above.
+RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
 
 /// The SAH leaf collapse shared by all builders; see kernels/build/collapse_leaves.cl.
 Bvh2 collapse_leaves(Context& ctx, RawTree& tree, std::uint32_t triangle_count, const BuildOptions& options,

@@ -39,7 +39,7 @@ static float area(const Box& b) {
   return 2.0f * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
 }
 
-Collapsed collapse_leaves(const HostBvh& raw, const std::vector<Box>& prim_boxes, float ct, float ci,
+Collapsed collapse_leaves(const HostBvh& raw, std::uint32_t root, const std::vector<Box>& prim_boxes, float ct, float ci,
                           std::uint32_t max_leaf) {
   struct Result {
     Box box;
@@ -88,10 +88,10 @@ Collapsed collapse_leaves(const HostBvh& raw, const std::vector<Box>& prim_boxes
     }
     return r;
   };
-  Result root = visit(0);
+  Result top = visit(root);
   Collapsed c;
-  c.root_cost = root.cost;
-  for (auto& l : root.leaves) {
+  c.root_cost = top.cost;
+  for (auto& l : top.leaves) {
     std::sort(l.begin(), l.end());
     c.leaves.push_back(l);
   }

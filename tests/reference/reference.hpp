@@ -27,7 +27,7 @@ struct Collapsed {
   std::vector<std::vector<std::uint32_t>> leaves;
   float root_cost = 0;
 };
-Collapsed collapse_leaves(const HostBvh& raw, const std::vector<Box>& prim_boxes, float ct, float ci,
+Collapsed collapse_leaves(const HostBvh& raw, std::uint32_t root, const std::vector<Box>& prim_boxes, float ct, float ci,
                           std::uint32_t max_leaf);
 /// Leaf reference sets of a tree, each sorted, the list sorted.
 std::vector<std::vector<std::uint32_t>> leaf_sets(const HostBvh& bvh);

@@ -1,0 +1,41 @@
+/* The leaf collapse's bottom-up rule (see collapse_leaves.cl), shared with builders that fuse it into
+ * their own bottom-up pass. Per node: its box, its reference count (sizes), the cost of the cheaper choice
+ * (costs, in area units) and whether its subtree may become one leaf (flags). */
+#ifndef BVHKIT_LEAF_COST_H
+#define BVHKIT_LEAF_COST_H
+
+typedef struct LeafCost {
+  __global uint* sizes;
+  __global float* costs;
+  __global uint* flags;
+  float ct, ci;
+  uint max_leaf;
+} LeafCost;
+
+/* A raw leaf of `count` references with box (lo, hi): it stays a leaf. */
+inline void finish_leaf(__global BvhNode* nodes, uint node, float4 lo, float4 hi, uint count, LeafCost c) {
+  set_node_box(nodes + node, lo, hi);
+  c.sizes[node] = count;
+  c.costs[node] = c.ci * (float)count * box_area(lo, hi);
+  c.flags[node] = count <= c.max_leaf ? 1u : 0u;
+}
+
+/* An interior node whose children are finished: it becomes a leaf when |N| <= max_leaf and
+ * ci*|N|*A(N) <= ct*A(N) + c(left) + c(right). */
+inline void finish_interior(__global BvhNode* nodes, uint node, LeafCost c) {
+  __global BvhNode* n = nodes + node;
+  uint a = n->left, b = n->right;
+  float4 lo = fmin(node_lo(nodes + a), node_lo(nodes + b));
+  float4 hi = fmax(node_hi(nodes + a), node_hi(nodes + b));
+  set_node_box(n, lo, hi);
+  uint size = c.sizes[a] + c.sizes[b];
+  float area = box_area(lo, hi);
+  float as_interior = c.ct * area + c.costs[a] + c.costs[b];
+  float as_leaf = c.ci * (float)size * area;
+  uint may_be_leaf = size <= c.max_leaf && as_leaf <= as_interior;
+  c.sizes[node] = size;
+  c.costs[node] = may_be_leaf ? as_leaf : as_interior;
+  c.flags[node] = may_be_leaf;
+}
+
+#endif
