@@ -63,6 +63,17 @@ __kernel void morton_codes(__global const float4* prim_lo, __global const float4
   values[t] = t;
 }
 
+/* The boxes in sorted order, so that the bottom-up pass reads them one after another: one streaming
+ * gather here is much cheaper than the same random reads inside the pass's dependent climb. */
+__kernel void gather_boxes(__global const uint* refs, uint n, __global const float4* prim_lo,
+                           __global const float4* prim_hi, __global float4* sorted_lo, __global float4* sorted_hi) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  uint t = refs[i];
+  sorted_lo[i] = prim_lo[t];
+  sorted_hi[i] = prim_hi[t];
+}
+
 /* Length of the common prefix of sorted keys i and i+1; equal keys are told apart by their index
  * (64 + prefix of i ^ (i+1)), so every split is unique. */
 inline int split_prefix(__global const ulong* keys, uint i) {
@@ -76,8 +87,8 @@ inline int split_prefix(__global const ulong* keys, uint i) {
  * with the longer common prefix (split r as its left child, else split l-1 as its right child); it records
  * its far end in the parent with an atomic exchange: the first child to arrive stops, the second knows the
  * parent's whole range and continues. No work-item ever waits for another. */
-__kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global const uint* refs,
-                                  __global const float4* prim_lo, __global const float4* prim_hi,
+__kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global const float4* sorted_lo,
+                                  __global const float4* sorted_hi,
                                   __global BvhNode* nodes, __global uint* parents, __global uint* ends,
                                   __global uint* root, __global uint* sizes, __global float* costs,
                                   __global uint* flags, float ct, float ci, uint max_leaf) {
@@ -87,8 +98,7 @@ __kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global c
   uint node = n - 1 + i;
   nodes[node].left = i;
   nodes[node].right = BVHKIT_LEAF_BIT | 1u;
-  uint t = refs[i];
-  finish_leaf(nodes, node, prim_lo[t], prim_hi[t], 1u, c);
+  finish_leaf(nodes, node, sorted_lo[i], sorted_hi[i], 1u, c);
   uint l = i, r = i;
   while (l != 0 || r != n - 1) {
     uint parent, other;

@@ -42,9 +42,11 @@ void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint
   t.costs = Buffer<float>(ctx, t.node_count);
   Buffer<std::uint32_t> ends(ctx, n > 1 ? n - 1 : 0);
   ends.fill_words(BVHKIT_INVALID);
-  launch(ctx, ctx.impl().kernel(source, "hierarchy_bottom_up"), n, 64, sorted_keys, n, t.refs, t.prim_lo, t.prim_hi,
-         t.nodes, t.parents, ends, t.root, t.sizes, t.costs, t.flags, options.cost.ct, options.cost.ci,
-         options.max_leaf_size);
+  Buffer<cl_float4> sorted_lo(ctx, n), sorted_hi(ctx, n);
+  auto& impl = ctx.impl();
+  launch(ctx, impl.kernel(source, "gather_boxes"), n, 64, t.refs, n, t.prim_lo, t.prim_hi, sorted_lo, sorted_hi);
+  launch(ctx, impl.kernel(source, "hierarchy_bottom_up"), n, 64, sorted_keys, n, sorted_lo, sorted_hi, t.nodes,
+         t.parents, ends, t.root, t.sizes, t.costs, t.flags, options.cost.ct, options.cost.ci, options.max_leaf_size);
   t.bottom_up_done = true;
 }
 

@@ -1,3 +1,4 @@
+#include <string>
 #include <utility>
 
 #include "../cl.hpp"
@@ -5,7 +6,7 @@
 
 namespace bvhkit::detail {
 
-constexpr std::uint32_t radix_bits = 8;
+constexpr std::uint32_t radix_bits = 8;  // measured best on PoCL: 10 and 12 bits were 10-40 % slower
 
 void radix_sort(Context& ctx, Buffer<std::uint64_t>& keys, Buffer<std::uint32_t>& values, std::uint32_t n,
                 std::uint32_t key_bits) {
@@ -16,8 +17,9 @@ void radix_sort(Context& ctx, Buffer<std::uint64_t>& keys, Buffer<std::uint32_t>
   Buffer<std::uint64_t> keys_tmp(ctx, n);
   Buffer<std::uint32_t> values_tmp(ctx, n), hist(ctx, hist_size);
   auto& impl = ctx.impl();
-  auto& histogram = impl.kernel("primitives/radix_sort.cl", "radix_histogram");
-  auto& scatter = impl.kernel("primitives/radix_sort.cl", "radix_scatter");
+  const std::string defines = "-DRADIX_BITS=" + std::to_string(radix_bits);
+  auto& histogram = impl.kernel("primitives/radix_sort.cl", "radix_histogram", defines);
+  auto& scatter = impl.kernel("primitives/radix_sort.cl", "radix_scatter", defines);
   Buffer<std::uint64_t>* kin = &keys;
   Buffer<std::uint64_t>* kout = &keys_tmp;
   Buffer<std::uint32_t>* vin = &values;

@@ -3,7 +3,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <memory>
 
 #include "../common/cli.hpp"
 #include "../common/json.hpp"
@@ -66,13 +68,24 @@ int main(int argc, char** argv) {
     warm_up(ctx, options);
     double compile_ms = ctx.compile_ms();
     std::vector<double> times;
-    BuildStats stats;
+    std::vector<std::pair<std::string, double>> phases;  // the fastest of the repeats: robust to noisy machines
+    const embree::Quality qualities[] = {embree::Quality::Low, embree::Quality::Medium, embree::Quality::High};
+    std::vector<double> commit[3];
+    std::unique_ptr<embree::Device> embree_device;
+    if (vs_embree) embree_device = std::make_unique<embree::Device>();
     Bvh2 bvh;
     for (unsigned r = 0; r < repeat; ++r) {
-      stats = BuildStats{};
+      if (repeat > 1 || vs_embree) progress(("build " + std::to_string(r + 1) + " of " + std::to_string(repeat)).c_str());
+      BuildStats stats;
       bvh = build(ctx, scene.mesh, options, &stats);
       times.push_back(stats.build_ms);
+      phases.resize(stats.phases.size(), {"", INFINITY});
+      for (std::size_t k = 0; k < stats.phases.size(); ++k)
+        phases[k] = {stats.phases[k].first, std::min(phases[k].second, stats.phases[k].second)};
+      // Embree's builds interleaved with ours, so drift in the machine's speed affects both alike.
+      for (int q = 0; vs_embree && q < 3; ++q) commit[q].push_back(embree::commit_ms(*embree_device, scene.mesh, qualities[q]));
     }
+    double first_ms = times.front();
     double build_ms = median(times);
     HostBvh host = bvh.to_host();
     Validation valid = validate(host, scene.mesh);
@@ -81,22 +94,17 @@ int main(int argc, char** argv) {
     if (!out_path.empty()) save_bvh(out_path, host, scene.mesh);
 
     std::vector<EmbreeRow> embree_rows;
-    if (vs_embree) {
-      progress("running Embree");
-      embree::Device dev;
-      for (auto q : {embree::Quality::Low, embree::Quality::Medium, embree::Quality::High}) {
-        std::vector<double> commit;
-        for (unsigned r = 0; r < repeat; ++r) commit.push_back(embree::commit_ms(dev, scene.mesh, q));
-        HostBvh tree = embree::build_bvh(dev, scene.mesh, q, options.max_leaf_size, options.cost);
-        embree_rows.push_back({embree::quality_name(q), median(commit), sah_cost(tree, options.cost)});
-      }
+    for (int q = 0; vs_embree && q < 3; ++q) {
+      HostBvh tree = embree::build_bvh(*embree_device, scene.mesh, qualities[q], options.max_leaf_size, options.cost);
+      embree_rows.push_back({embree::quality_name(qualities[q]), median(commit[q]), sah_cost(tree, options.cost)});
     }
 
     if (json) {
       cli::Json j;
       j.begin_object();
       j.field("method", method_name(options.method)).field("scene", path).field("triangles", scene.mesh.triangle_count());
-      j.field("references", host.refs.size()).field("build_ms", build_ms).field("compile_ms", compile_ms);
+      j.field("references", host.refs.size()).field("build_ms", build_ms).field("first_build_ms", first_ms);
+      j.field("compile_ms", compile_ms);
       j.field("load_ms", load_ms).field("repeat", repeat).field("sah_cost", cost);
       j.field("ct", double(options.cost.ct)).field("ci", double(options.cost.ci)).field("max_leaf_size", options.max_leaf_size);
       j.field("nodes", shape.nodes).field("leaves", shape.leaves).field("average_leaf_size", shape.average_leaf_size);
@@ -105,7 +113,7 @@ int main(int argc, char** argv) {
       j.field("device", ctx.device_name());
       if (profile) {
         j.key("phases").begin_object();
-        for (auto& [name, ms] : stats.phases) j.field(name, ms);
+        for (auto& [name, ms] : phases) j.field(name, ms);
         j.end_object();
       }
       if (vs_embree) {
@@ -126,13 +134,14 @@ int main(int argc, char** argv) {
       std::printf("method         %s (leaf size <= %u, ct %g, ci %g)\n", method_name(options.method).c_str(),
                   options.max_leaf_size, options.cost.ct, options.cost.ci);
       std::printf("triangles      %zu\n", scene.mesh.triangle_count());
-      std::printf("build time     %.2f ms (median of %u; compile %.0f ms excluded; load %.0f ms)\n", build_ms, repeat,
-                  compile_ms, load_ms);
+      std::printf("build time     %.2f ms (median of %u, first %.2f ms; compile %.0f ms excluded; load %.0f ms)\n",
+                  build_ms, repeat, first_ms, compile_ms, load_ms);
       std::printf("SAH cost       %.3f\n", cost);
       std::printf("nodes          %zu (%zu leaves, %.2f references per leaf, depth %u)\n", shape.nodes, shape.leaves,
                   shape.average_leaf_size, shape.max_depth);
       std::printf("valid          %s\n", valid.ok ? "yes" : ("NO: " + valid.error).c_str());
-      for (auto& [name, ms] : stats.phases) std::printf("  %-32s %8.2f ms\n", name.c_str(), ms);
+      if (!phases.empty()) std::printf("phases (fastest of %u builds, waiting after each phase)\n", repeat);
+      for (auto& [name, ms] : phases) std::printf("  %-44s %8.2f ms\n", name.c_str(), ms);
       if (vs_embree) {
         std::printf("\nEmbree 3 (same machine, same run)      time ratio  cost ratio (bvhkit / Embree)\n");
         for (auto& e : embree_rows)
