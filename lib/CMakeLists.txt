@@ -12,6 +12,7 @@ add_library(bvhkit STATIC
   context.cpp scene.cpp mesh_buffer.cpp bvh.cpp cost.cpp validate.cpp io.cpp
   primitives/scan.cpp primitives/radix_sort.cpp
   build/build.cpp build/lbvh.cpp build/collapse_leaves.cpp
+  trace/tracer.cpp rays.cpp
   ${BVHKIT_EMBEDDED})
 target_include_directories(bvhkit PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(bvhkit PRIVATE BVHKIT_DEFAULT_SCENE_DIR="${BVHKIT_SCENE_DIR}")

@@ -289,6 +289,12 @@ void RawBuffer::read(void* dst, std::size_t bytes, std::size_t offset) const {
   check(clEnqueueReadBuffer(ctx_->impl().queue, mem_, CL_TRUE, offset, bytes, dst, 0, nullptr, nullptr),
         "clEnqueueReadBuffer");
 }
+void RawBuffer::copy_from(const RawBuffer& other) {
+  std::size_t n = std::min(bytes_, other.bytes_);
+  if (n)
+    check(clEnqueueCopyBuffer(ctx_->impl().queue, other.mem_, mem_, 0, 0, n, 0, nullptr, nullptr), "clEnqueueCopyBuffer");
+}
+
 void RawBuffer::fill(std::uint32_t word) {
   if (!bytes_) return;
   if (bytes_ % 4) throw Error("RawBuffer::fill: " + std::to_string(bytes_) + " bytes is not a whole number of words");

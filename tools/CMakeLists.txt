@@ -2,9 +2,12 @@ add_library(bvhkit_cli STATIC common/cli.cpp)
 target_link_libraries(bvhkit_cli PUBLIC bvhkit)
 
 # Embree as the reference the tools and tests compare against (not a dependency of the library).
-add_library(bvhkit_embree STATIC embree/embree_reference.cpp)
+add_library(bvhkit_embree STATIC embree/embree_reference.cpp embree/embree_trace.cpp)
 target_link_libraries(bvhkit_embree PUBLIC bvhkit embree)
 target_include_directories(bvhkit_embree PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/embree)
 
 add_executable(bvh-build bvh-build/main.cpp)
 target_link_libraries(bvh-build PRIVATE bvhkit_cli bvhkit_embree)
+
+add_executable(bvh-trace bvh-trace/main.cpp)
+target_link_libraries(bvh-trace PRIVATE bvhkit_cli bvhkit_embree OpenEXR::OpenEXR)

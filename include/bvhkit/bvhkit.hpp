@@ -7,6 +7,8 @@
 #include "bvhkit/error.hpp"
 #include "bvhkit/io.hpp"
 #include "bvhkit/mesh_buffer.hpp"
+#include "bvhkit/rays.hpp"
 #include "bvhkit/scene.hpp"
+#include "bvhkit/trace.hpp"
 #include "bvhkit/types.h"
 #include "bvhkit/validate.hpp"

@@ -31,6 +31,8 @@ class RawBuffer {
   void read(void* dst, std::size_t bytes, std::size_t offset = 0) const;
   /// Sets every 32-bit word to `word` (the size must be a multiple of 4).
   void fill(std::uint32_t word);
+  /// Copies min(bytes(), other.bytes()) bytes from `other` on the device.
+  void copy_from(const RawBuffer& other);
 
  private:
   Context* ctx_ = nullptr;
@@ -66,6 +68,7 @@ class Buffer {
     return v;
   }
   void fill_zero() { raw_.fill(0); }
+  void copy_from(const Buffer& other) { raw_.copy_from(other.raw_); }
   /// Sets every 32-bit word of the buffer to `word`.
   void fill_words(std::uint32_t word) { raw_.fill(word); }
 

@@ -26,7 +26,36 @@ typedef struct BvhNode {
   uint right;
 } BvhNode;
 
+/* A ray: the segment org + t*dir for t in [tmin, tmax] (32 bytes, the record of ray files). A ray with a
+ * non-finite or zero direction, a non-finite origin, tmin < 0, tmin > tmax or a NaN bound is invalid and
+ * misses by definition. */
+typedef struct Ray {
+  float org[3];
+  float tmin;
+  float dir[3];
+  float tmax;
+} Ray;
+
+/* A hit (16 bytes, the record of hit files). The hit point is (1-u-v)*v0 + u*v1 + v*v2 (Embree's
+ * convention). A miss has id BVHKIT_INVALID and t = +inf. */
+typedef struct Hit {
+  float t;
+  uint id;
+  float u, v;
+} Hit;
+
+/* A binary traversal node (Aila & Laine 2009): both children's boxes in the parent, so one 64-byte fetch
+ * tests both. box[c] = {lo.x, hi.x, lo.y, hi.y, lo.z, hi.z} of child c. count[c] = 0: child[c] is a
+ * traversal node index; count[c] > 0: a leaf of count[c] triangles from index child[c] of the triangle
+ * array. */
+typedef struct TraversalNode {
+  float box[2][6];
+  uint child[2];
+  uint count[2];
+} TraversalNode;
+
 #ifndef __OPENCL_VERSION__
+static_assert(sizeof(Ray) == 32 && sizeof(Hit) == 16 && sizeof(TraversalNode) == 64, "host and device layouts differ");
 static_assert(sizeof(BvhNode) == 32, "BvhNode must be 32 bytes on the host as on the device");
 inline bool is_leaf(const BvhNode& n) { return (n.right & BVHKIT_LEAF_BIT) != 0; }
 inline uint leaf_count(const BvhNode& n) { return n.right & ~BVHKIT_LEAF_BIT; }

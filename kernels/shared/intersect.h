@@ -1,0 +1,121 @@
+/* Ray preparation, the conservative ray/box test (Ize 2013) and the watertight ray/triangle test (Woop,
+ * Benthin & Wald 2013). Exact by construction: no fused multiply-add (types.h), no NaN reaches a decision. */
+#ifndef BVHKIT_INTERSECT_H
+#define BVHKIT_INTERSECT_H
+
+#ifdef cl_khr_fp64
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+#define BVHKIT_EDGE_TYPE double
+#else
+#define BVHKIT_EDGE_TYPE float /* devices without doubles: edge-exact cases are resolved in float */
+#endif
+
+/* 1 + 2*gamma(3), gamma(n) = n*eps / (1 - n*eps), eps = 2^-24: scaling a box's exit distance by it means
+ * rounding in the slab test can never cull a box the ray really passes through. */
+#define BVHKIT_BOX_EXIT_SCALE 1.0000003576279f
+
+/* The hot helpers must be inlined into the traversal loop (PoCL otherwise keeps them as calls). */
+#define BVHKIT_INLINE inline __attribute__((always_inline))
+
+typedef struct PreparedRay {
+  float org[3], inv[3];
+  uint near_plane[3], far_plane[3]; /* per axis, the offset of the entry and exit planes in a box record */
+  int kx, ky, kz;                   /* the watertight test's axes: kz where |dir| is largest */
+  float sx, sy, sz;                 /* its shear constants */
+  float tmin, tmax;
+} PreparedRay;
+
+inline bool ray_is_valid(Ray r) {
+  float3 o = (float3)(r.org[0], r.org[1], r.org[2]), d = (float3)(r.dir[0], r.dir[1], r.dir[2]);
+  return all(isfinite(o)) && all(isfinite(d)) && any(d != (float3)(0.0f)) && !isnan(r.tmin) && !isnan(r.tmax) &&
+         r.tmin >= 0.0f && r.tmin <= r.tmax;
+}
+
+/* lo_offset/hi_offset: where box records keep the low and high plane of axis 0 and the stride between axes
+ * (TraversalNode boxes: lo.x, hi.x, lo.y, ...: 0, 1, stride 2; BvhNode: lo[3] at 0, hi[3] at 4: 0, 4, 1). */
+inline PreparedRay prepare_ray(Ray r, uint lo_offset, uint hi_offset, uint stride) {
+  PreparedRay p;
+  float ad[3];
+  for (int k = 0; k < 3; ++k) {
+    p.org[k] = r.org[k];
+    p.inv[k] = 1.0f / r.dir[k]; /* ±inf for ±0: the box test copes (see box_entry) */
+    bool negative = signbit(r.dir[k]) != 0;
+    p.near_plane[k] = k * stride + (negative ? hi_offset : lo_offset);
+    p.far_plane[k] = k * stride + (negative ? lo_offset : hi_offset);
+    ad[k] = fabs(r.dir[k]);
+  }
+  p.kz = ad[0] >= ad[1] ? (ad[0] >= ad[2] ? 0 : 2) : (ad[1] >= ad[2] ? 1 : 2);
+  p.kx = p.kz == 2 ? 0 : p.kz + 1;
+  p.ky = p.kx == 2 ? 0 : p.kx + 1;
+  if (r.dir[p.kz] < 0.0f) { /* keep the winding */
+    int t = p.kx;
+    p.kx = p.ky;
+    p.ky = t;
+  }
+  p.sx = r.dir[p.kx] / r.dir[p.kz];
+  p.sy = r.dir[p.ky] / r.dir[p.kz];
+  p.sz = 1.0f / r.dir[p.kz];
+  p.tmin = r.tmin;
+  p.tmax = r.tmax;
+  return p;
+}
+
+/* Entry distance of the ray into the box record b, or +inf when it misses the box within [tmin, tmax].
+ * A NaN appears only as 0 * inf, when the origin lies on a plane the ray runs parallel to; the comparisons
+ * below are written so that a NaN never wins (x > acc and x < acc are false), which is exactly right: such
+ * a ray lies in the closed slab for every t. */
+BVHKIT_INLINE float box_entry(const float* b, const PreparedRay* r, float tmax) {
+  float entry = r->tmin, exit = INFINITY;
+#pragma unroll
+  for (int k = 0; k < 3; ++k) {
+    float n = (b[r->near_plane[k]] - r->org[k]) * r->inv[k];
+    float f = (b[r->far_plane[k]] - r->org[k]) * r->inv[k];
+    entry = n > entry ? n : entry;
+    exit = f < exit ? f : exit;
+  }
+  exit *= BVHKIT_BOX_EXIT_SCALE;
+  exit = tmax < exit ? tmax : exit;
+  return entry <= exit ? entry : INFINITY;
+}
+
+inline BVHKIT_EDGE_TYPE edge_exact(float ax, float ay, float bx, float by) {
+  return (BVHKIT_EDGE_TYPE)ax * (BVHKIT_EDGE_TYPE)by - (BVHKIT_EDGE_TYPE)ay * (BVHKIT_EDGE_TYPE)bx;
+}
+
+/* Watertight ray/triangle test: a hit in [tmin, tmax] writes t, u, v (Embree's barycentrics) and returns
+ * true. Edge functions of exactly 0 are recomputed in double, so a ray through a shared edge or vertex hits
+ * at least one of the triangles. No division happens before the sign tests. */
+BVHKIT_INLINE bool intersect_triangle(const PreparedRay* r, float4 v0, float4 v1, float4 v2, float tmax, float* t,
+                               float* u, float* v) {
+  float a[3] = {v0.x - r->org[0], v0.y - r->org[1], v0.z - r->org[2]};
+  float b[3] = {v1.x - r->org[0], v1.y - r->org[1], v1.z - r->org[2]};
+  float c[3] = {v2.x - r->org[0], v2.y - r->org[1], v2.z - r->org[2]};
+  float ax = a[r->kx] - r->sx * a[r->kz], ay = a[r->ky] - r->sy * a[r->kz];
+  float bx = b[r->kx] - r->sx * b[r->kz], by = b[r->ky] - r->sy * b[r->kz];
+  float cx = c[r->kx] - r->sx * c[r->kz], cy = c[r->ky] - r->sy * c[r->kz];
+  float U = cx * by - cy * bx, V = ax * cy - ay * cx, W = bx * ay - by * ax;
+  if (U == 0.0f || V == 0.0f || W == 0.0f) {
+    BVHKIT_EDGE_TYPE Ud = edge_exact(cx, cy, bx, by), Vd = edge_exact(ax, ay, cx, cy), Wd = edge_exact(bx, by, ax, ay);
+    U = (float)Ud; /* the sign survives the rounding; exact zeros stay zero */
+    V = (float)Vd;
+    W = (float)Wd;
+    if ((Ud < 0 || Vd < 0 || Wd < 0) && (Ud > 0 || Vd > 0 || Wd > 0)) return false;
+  } else if ((U < 0.0f || V < 0.0f || W < 0.0f) && (U > 0.0f || V > 0.0f || W > 0.0f)) {
+    return false;
+  }
+  float det = U + V + W;
+  if (det == 0.0f) return false;
+  float az = r->sz * a[r->kz], bz = r->sz * b[r->kz], cz = r->sz * c[r->kz];
+  float T = U * az + V * bz + W * cz;
+  /* t = T / det within [tmin, tmax], compared without dividing */
+  if (det > 0.0f ? (T < r->tmin * det || T > tmax * det) : (T > r->tmin * det || T < tmax * det)) return false;
+  float inv_det = 1.0f / det;
+  float tt = T * inv_det;
+  if (!(tt >= r->tmin && tt <= tmax)) return false; /* the division can round across a bound */
+  *t = tt;
+  *u = V * inv_det;
+  *v = W * inv_det;
+  return true;
+}
+
+#endif

@@ -1,0 +1,202 @@
+/* Traversal of a binary BVH for a batch of rays: closest hit or any hit. One source, compile-time options:
+ *   LAYOUT_BVH2     0: TraversalNode (both child boxes in the parent, one 64-byte fetch per visit);
+ *                   1: the builders' BvhNode array (each child's box fetched from the child)
+ *   ANY_HIT         0: closest hit; 1: stop at the first hit in [tmin, tmax]
+ *   ORDERED         1: visit the nearer child first; 0: left first
+ *   RAYS_PER_ITEM   rays traced in lockstep by one work-item: independent fetches overlap in the memory
+ *                   system (PoCL runs each work-item as scalar code)
+ *   PERSISTENT      1: a finished ray's slot takes the next ray from a global counter; 0: fixed batches
+ *   STACK_SIZE      traversal stack entries per ray; a deeper tree sets the overflow flag
+ * Triangles are in leaf order: tris[3*i .. 3*i+2] = vertices of reference i, v0.w = the triangle id. */
+#include "bvhkit/types.h"
+#include "shared/intersect.h"
+
+#ifndef LAYOUT_BVH2
+#define LAYOUT_BVH2 0
+#endif
+#ifndef ANY_HIT
+#define ANY_HIT 0
+#endif
+#ifndef ORDERED
+#define ORDERED 1
+#endif
+#ifndef RAYS_PER_ITEM
+#define RAYS_PER_ITEM 4
+#endif
+#ifndef PERSISTENT
+#define PERSISTENT 1
+#endif
+#ifndef STACK_SIZE
+#define STACK_SIZE 96
+#endif
+
+#if LAYOUT_BVH2
+typedef BvhNode Node;
+#define BOX_LO 0
+#define BOX_HI 4
+#define BOX_STRIDE 1
+#else
+typedef TraversalNode Node;
+#define BOX_LO 0
+#define BOX_HI 1
+#define BOX_STRIDE 2
+#endif
+
+/* The data one visit of an interior node needs: both children's boxes, indices and leaf counts. Loading it
+ * for every slot first, then testing, lets the slots' fetches overlap in the memory system. */
+#if LAYOUT_BVH2
+typedef struct Visit {
+  BvhNode child[2];
+} Visit;
+BVHKIT_INLINE Visit load_visit(__global const BvhNode* nodes, uint node) {
+  Visit v;
+  BvhNode n = nodes[node];
+  v.child[0] = nodes[n.left];
+  v.child[1] = nodes[n.right];
+  v.child[0].left = (v.child[0].right & BVHKIT_LEAF_BIT) ? v.child[0].left : n.left; /* node index when interior */
+  v.child[1].left = (v.child[1].right & BVHKIT_LEAF_BIT) ? v.child[1].left : n.right;
+  return v;
+}
+BVHKIT_INLINE void child_of(const Visit* v, int c, const float** box, uint* index, uint* count) {
+  *box = v->child[c].lo;
+  bool leaf = (v->child[c].right & BVHKIT_LEAF_BIT) != 0;
+  *index = v->child[c].left;
+  *count = leaf ? (v->child[c].right & ~BVHKIT_LEAF_BIT) : 0u;
+}
+#else
+typedef TraversalNode Visit;
+BVHKIT_INLINE Visit load_visit(__global const TraversalNode* nodes, uint node) { return nodes[node]; }
+BVHKIT_INLINE void child_of(const Visit* v, int c, const float** box, uint* index, uint* count) {
+  *box = v->box[c];
+  *index = v->child[c];
+  *count = v->count[c];
+}
+#endif
+
+/* The state of one ray in flight. Slots live in arrays indexed by a compile-time slot number (the slot
+ * loop is unrolled), so that everything but the stack stays in registers. */
+typedef struct Slot {
+  PreparedRay ray;
+  uint index; /* the ray's index, BVHKIT_INVALID for an empty slot */
+  uint node;  /* the interior node to visit next */
+  uint sp;    /* stack depth; BVHKIT_INVALID: the ray is finished */
+  float t, u, v;
+  uint id;
+} Slot;
+
+/* Tests a leaf's triangles; true when an any-hit query may stop. */
+BVHKIT_INLINE bool intersect_leaf(Slot* s, __global const float4* tris, uint first, uint count) {
+  for (uint k = first; k < first + count; ++k) {
+    float t, u, v;
+    if (intersect_triangle(&s->ray, tris[3 * k], tris[3 * k + 1], tris[3 * k + 2], s->t, &t, &u, &v)) {
+      s->t = t;
+      s->u = u;
+      s->v = v;
+      s->id = as_uint(tris[3 * k].w);
+      if (ANY_HIT) return true;
+    }
+  }
+  return false;
+}
+
+BVHKIT_INLINE void start_ray(Slot* s, __global const Ray* rays, uint index) {
+  Ray r = rays[index];
+  s->index = index;
+  s->id = BVHKIT_INVALID;
+  s->u = s->v = 0.0f;
+  s->sp = ray_is_valid(r) ? 0u : BVHKIT_INVALID; /* an invalid ray is finished before it starts: a miss */
+  s->node = 0;
+  s->ray = prepare_ray(r, BOX_LO, BOX_HI, BOX_STRIDE);
+  s->t = r.tmax;
+}
+
+/* One visit of the node loaded into `visit`; false when the ray is finished. */
+BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const float4* tris, __global uint* overflow) {
+  if (s->sp == BVHKIT_INVALID) return false;
+  const float* box0;
+  const float* box1;
+  uint index0, index1, count0, count1;
+  child_of(visit, 0, &box0, &index0, &count0);
+  child_of(visit, 1, &box1, &index1, &count1);
+  float entry0 = box_entry(box0, &s->ray, s->t);
+  float entry1 = box_entry(box1, &s->ray, s->t);
+  if (count0 && entry0 < INFINITY) {
+    if (intersect_leaf(s, tris, index0, count0)) return false;
+    entry0 = INFINITY;
+  }
+  if (count1 && entry1 < INFINITY) {
+    if (intersect_leaf(s, tris, index1, count1)) return false;
+    entry1 = INFINITY;
+  }
+  bool hit0 = entry0 < INFINITY, hit1 = entry1 < INFINITY;
+  if (hit0 && hit1) {
+    bool swap = ORDERED && entry1 < entry0;
+    if (s->sp == STACK_SIZE) {
+      atomic_or(overflow, 1u);
+      return false;
+    }
+    stack[s->sp++] = swap ? index0 : index1;
+    s->node = swap ? index1 : index0;
+  } else if (hit0 || hit1) {
+    s->node = hit0 ? index0 : index1;
+  } else {
+    if (s->sp == 0) return false;
+    s->node = stack[--s->sp];
+  }
+  return true;
+}
+
+BVHKIT_INLINE void finish_ray(const Slot* s, __global Hit* hits) {
+  Hit h;
+  bool hit = s->id != BVHKIT_INVALID;
+  h.t = hit ? s->t : INFINITY;
+  h.id = s->id;
+  h.u = hit ? s->u : 0.0f;
+  h.v = hit ? s->v : 0.0f;
+  hits[s->index] = h;
+}
+
+/* root_leaf_count > 0: the whole tree is one leaf of that many triangles (no interior node to visit).
+ * next_ray: the persistent mode's counter, starting at get_global_size(0) * RAYS_PER_ITEM. */
+__kernel void trace(__global const Node* nodes, __global const float4* tris, uint root_leaf_count,
+                    __global const Ray* rays, uint ray_count, __global Hit* hits, __global uint* next_ray,
+                    __global uint* overflow) {
+  Slot slot[RAYS_PER_ITEM];
+  uint stack[RAYS_PER_ITEM][STACK_SIZE];
+  uint first = get_global_id(0) * RAYS_PER_ITEM;
+#pragma unroll
+  for (int r = 0; r < RAYS_PER_ITEM; ++r) {
+    slot[r].index = BVHKIT_INVALID;
+    if (first + r < ray_count) start_ray(&slot[r], rays, first + r);
+  }
+  if (root_leaf_count) {
+#pragma unroll
+    for (int r = 0; r < RAYS_PER_ITEM; ++r)
+      if (slot[r].index != BVHKIT_INVALID) {
+        if (slot[r].sp != BVHKIT_INVALID) intersect_leaf(&slot[r], tris, 0, root_leaf_count);
+        finish_ray(&slot[r], hits);
+      }
+    return;
+  }
+  bool active = true;
+  while (active) {
+    active = false;
+    Visit visit[RAYS_PER_ITEM];
+#pragma unroll
+    for (int r = 0; r < RAYS_PER_ITEM; ++r)
+      if (slot[r].index != BVHKIT_INVALID && slot[r].sp != BVHKIT_INVALID) visit[r] = load_visit(nodes, slot[r].node);
+#pragma unroll
+    for (int r = 0; r < RAYS_PER_ITEM; ++r) {
+      if (slot[r].index == BVHKIT_INVALID) continue;
+      if (!step(&slot[r], stack[r], &visit[r], tris, overflow)) {
+        finish_ray(&slot[r], hits);
+        slot[r].index = BVHKIT_INVALID;
+#if PERSISTENT
+        uint next = atomic_inc(next_ray);
+        if (next < ray_count) start_ray(&slot[r], rays, next);
+#endif
+      }
+      active |= slot[r].index != BVHKIT_INVALID;
+    }
+  }
+}

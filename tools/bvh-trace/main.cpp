@@ -1,0 +1,379 @@
+// bvh-trace: traces the comparison's rays (camera, shadow, diffuse) or rays from a file through a BVH on
+// the OpenCL device, optionally next to Embree on the same rays.
+#include <unistd.h>
+
+#include <ImfRgbaFile.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iterator>
+#include <memory>
+#include <sstream>
+
+#include "../common/cli.hpp"
+#include "../common/json.hpp"
+#include "bvhkit/bvhkit.hpp"
+#include "embree_trace.hpp"
+
+using namespace bvhkit;
+
+namespace {
+
+void progress(const std::string& what) {
+  if (isatty(2)) std::fprintf(stderr, "%s\n", what.c_str());
+}
+
+double now_ms() {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+std::vector<Ray> read_rays(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot open the ray file");
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (bytes.size() % sizeof(Ray))
+    throw Error(path + ": " + std::to_string(bytes.size()) + " bytes is not a whole number of 32-byte ray records");
+  std::vector<Ray> rays(bytes.size() / sizeof(Ray));
+  if (!rays.empty()) std::memcpy(rays.data(), bytes.data(), bytes.size());
+  return rays;
+}
+
+void write_hits(const std::string& path, const std::vector<Hit>& hits) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  if (!out) throw Error(path + ": cannot open for writing");
+  out.write(reinterpret_cast<const char*>(hits.data()), std::streamsize(hits.size() * sizeof(Hit)));
+  if (!out) throw Error(path + ": write failed");
+}
+
+struct Comparison {
+  std::size_t mismatches = 0;  // hit vs miss, or hits at different distances (ties on shared edges excluded)
+  std::size_t id_ties = 0;     // same distance, other triangle
+  double max_rel_t = 0;
+};
+
+// The relative distance error of two hits: |t1 - t2| over the larger of t and |origin|/|dir|, because a hit
+// distance is only as precise as the coordinates it is computed from (a hit close to a far origin has an
+// absolute error of the origin's rounding).
+double relative_t_error(const Ray& r, float t1, float t2) {
+  double o = std::max({std::fabs(r.org[0]), std::fabs(r.org[1]), std::fabs(r.org[2])});
+  double d = std::sqrt(double(r.dir[0]) * r.dir[0] + double(r.dir[1]) * r.dir[1] + double(r.dir[2]) * r.dir[2]);
+  double scale = std::max({double(std::fabs(t1)), double(std::fabs(t2)), o / d, 1e-30});
+  return std::fabs(double(t1) - double(t2)) / scale;
+}
+
+Comparison compare(const std::vector<Ray>& rays, const std::vector<Hit>& a, const std::vector<Hit>& b, bool any_hit) {
+  Comparison c;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    bool ha = a[i].id != BVHKIT_INVALID, hb = b[i].id != BVHKIT_INVALID;
+    if (ha != hb) {
+      ++c.mismatches;
+      continue;
+    }
+    if (!ha || any_hit) continue;
+    double rel = relative_t_error(rays[i], a[i].t, b[i].t);
+    c.max_rel_t = std::max(c.max_rel_t, rel);
+    if (rel > 1e-5)
+      ++c.mismatches;
+    else if (a[i].id != b[i].id)
+      ++c.id_ties;
+  }
+  return c;
+}
+
+struct RaySet {
+  std::string name;
+  std::vector<Ray> rays;
+  bool any_hit;
+  std::vector<Hit> hits;
+  double trace_ms = 0;
+  double embree_ms = 0, embree_robust_ms = 0;
+  Comparison vs_embree;
+};
+
+void write_exr(const std::string& path, const std::vector<Ray>& rays, const std::vector<Hit>& hits,
+               const Scene& scene, std::uint32_t width, std::uint32_t height) {
+  std::vector<Imf::Rgba> pixels(std::size_t(width) * height);
+  for (std::size_t i = 0; i < pixels.size() && i < hits.size(); ++i) {
+    float rgb[3] = {0, 0, 0};
+    const Hit& h = hits[i];
+    if (h.id != BVHKIT_INVALID) {
+      const float* v[3];
+      for (int k = 0; k < 3; ++k) v[k] = &scene.mesh.positions[3 * std::size_t(scene.mesh.indices[3 * std::size_t(h.id) + k])];
+      float e1[3], e2[3], n[3];
+      for (int k = 0; k < 3; ++k) e1[k] = v[1][k] - v[0][k], e2[k] = v[2][k] - v[0][k];
+      n[0] = e1[1] * e2[2] - e1[2] * e2[1];
+      n[1] = e1[2] * e2[0] - e1[0] * e2[2];
+      n[2] = e1[0] * e2[1] - e1[1] * e2[0];
+      float ln = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+      const float* d = rays[i].dir;
+      float ld = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+      float shade = ln > 0 ? std::fabs(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) / (ln * ld) : 0;
+      std::array<float, 3> base{0.8f, 0.8f, 0.8f};
+      if (!scene.material_ids.empty()) base = scene.materials[scene.material_ids[h.id]].base_color;
+      for (int k = 0; k < 3; ++k) rgb[k] = base[k] * shade;
+    }
+    pixels[i] = Imf::Rgba(rgb[0], rgb[1], rgb[2], 1.0f);
+  }
+  try {
+    Imf::RgbaOutputFile file(path.c_str(), int(width), int(height), Imf::WRITE_RGBA);
+    file.setFrameBuffer(pixels.data(), 1, width);
+    file.writePixels(int(height));
+  } catch (const std::exception& e) {
+    throw Error(path + ": cannot write the EXR image: " + e.what());
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string scene_arg, bvh_path, method_arg = "lbvh", camera_arg = "all", size_arg = "1024x768";
+  std::string types_arg = "primary,shadow,diffuse", exr_path, rays_in, hits_out, layout_arg = "pairs";
+  bool vs_embree = false, json = false, any_hit = false, sweep = false, unordered = false, persistent = false;
+  unsigned repeat = 3;
+  TraceOptions topt;
+  cli::Parser p(
+      "bvh-trace SCENE [--bvh FILE.bvh | -m METHOD] [--camera all|0|1|2] [--size WxH] [--rays primary,shadow,diffuse]\n"
+      "                 [--vs-embree] [--json] [-o OUT.exr] [--rays-in FILE [--any-hit] [--hits-out FILE]]",
+      "Traces rays through a binary BVH of SCENE on the OpenCL device: the scene cameras' primary rays, shadow rays\n"
+      "from their hits to the scene's first light, and cosine-distributed diffuse rays from their hits; or the\n"
+      "rays of a file (little-endian float32 records ox oy oz tmin dx dy dz tmax). Reports per ray type the\n"
+      "count, the trace time (rays and hits on the device; the fastest of --repeat runs) and Mrays/s.\n"
+      "Exit codes: 0 success, 1 failure (bad input; with --vs-embree, hits that disagree), 2 usage.");
+  p.positional("SCENE", scene_arg);
+  p.option("--bvh", "FILE", "trace this .bvh file (built for SCENE) instead of building one", [&](const std::string& v) { bvh_path = v; });
+  p.option("-m,--method", "METHOD", "build method when no --bvh is given (default lbvh)", [&](const std::string& v) { method_arg = v; });
+  p.option("--camera", "all|0|1|2", "which of the scene's cameras (default all)", [&](const std::string& v) { camera_arg = v; });
+  p.option("--size", "WxH", "image size per camera (default 1024x768)", [&](const std::string& v) { size_arg = v; });
+  p.option("--rays", "LIST", "ray types to trace, comma-separated (default primary,shadow,diffuse)", [&](const std::string& v) { types_arg = v; });
+  p.option("--rays-in", "FILE", "trace the rays of this file instead", [&](const std::string& v) { rays_in = v; });
+  p.flag("--any-hit", "with --rays-in: occlusion queries instead of closest hits", any_hit);
+  p.option("--hits-out", "FILE", "with --rays-in: write one record per ray (float t, uint32 id, float u, float v)", [&](const std::string& v) { hits_out = v; });
+  p.option("-o,--output", "OUT.exr", "write the shaded primary hits of the first camera as OpenEXR", [&](const std::string& v) { exr_path = v; });
+  p.flag("--vs-embree", "trace the same rays with Embree (default flags, and RTC_SCENE_FLAG_ROBUST), compare", vs_embree);
+  p.option("--repeat", "N", "trace each set N times, report the fastest (default 3)", [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
+  p.option("--layout", "pairs|nodes", "traversal node layout (default pairs)", [&](const std::string& v) { layout_arg = v; });
+  p.option("--rays-per-item", "N", "rays per work-item traced in lockstep, 1..8 (default 1)", [&](const std::string& v) { topt.rays_per_item = unsigned(cli::to_uint(v)); });
+  p.option("--local-size", "N", "work-group size (default 32)", [&](const std::string& v) { topt.local_size = unsigned(cli::to_uint(v)); });
+  p.flag("--unordered", "visit the left child first instead of the nearer one", unordered);
+  p.flag("--persistent", "finished rays' slots fetch the next ray from a global counter", persistent);
+  p.flag("--sweep", "trace every traversal variant on the same rays and compare their speed", sweep);
+  p.flag("--json", "print one JSON object instead of text", json);
+  p.parse(argc, argv);
+  if (layout_arg != "pairs" && layout_arg != "nodes") p.fail("--layout must be pairs or nodes");
+  topt.layout = layout_arg == "nodes" ? TraceOptions::Layout::Nodes : TraceOptions::Layout::Pairs;
+  topt.nearest_first = !unordered;
+  topt.persistent = persistent;
+  std::uint32_t width = 0, height = 0;
+  if (std::sscanf(size_arg.c_str(), "%ux%u", &width, &height) != 2 || width == 0 || height == 0)
+    p.fail("--size must be WxH, e.g. 1024x768");
+
+  try {
+    std::string path = cli::resolve_scene(scene_arg);
+    progress("loading " + path);
+    Scene scene = load_scene(path, LoadOptions{!exr_path.empty()});
+    Context ctx;
+    DeviceMesh dmesh(ctx, scene.mesh);
+    Bvh2 bvh;
+    std::string method;
+    if (!bvh_path.empty()) {
+      HostBvh host = load_bvh(bvh_path, &scene.mesh);
+      method = host.params.method + " (" + bvh_path + ")";
+      bvh = Bvh2::from_host(ctx, host);
+    } else {
+      BuildOptions bo;
+      bo.method = parse_method(method_arg);
+      method = method_name(bo.method);
+      bvh = build(ctx, dmesh, bo);
+    }
+
+    // The ray sets.
+    std::vector<RaySet> sets;
+    std::vector<Ray> primary;
+    std::vector<std::string> types;
+    {
+      std::stringstream ss(types_arg);
+      for (std::string t; std::getline(ss, t, ',');) {
+        if (t != "primary" && t != "shadow" && t != "diffuse") p.fail("unknown ray type '" + t + "'");
+        types.push_back(t);
+      }
+    }
+    auto wants = [&](const char* t) { return std::find(types.begin(), types.end(), t) != types.end(); };
+    Tracer tracer(ctx, bvh, dmesh, topt);
+    if (!rays_in.empty()) {
+      sets.push_back({"file", read_rays(rays_in), any_hit});
+    } else {
+      if (scene.cameras.empty()) throw Error(path + ": the scene has no camera");
+      std::vector<std::size_t> cams;
+      if (camera_arg == "all")
+        for (std::size_t c = 0; c < scene.cameras.size(); ++c) cams.push_back(c);
+      else {
+        std::size_t c = cli::to_uint(camera_arg);
+        if (c >= scene.cameras.size()) throw Error("camera " + camera_arg + " does not exist (the scene has " + std::to_string(scene.cameras.size()) + ")");
+        cams.push_back(c);
+      }
+      for (std::size_t c : cams) {
+        auto r = camera_rays(scene.cameras[c], width, height);
+        primary.insert(primary.end(), r.begin(), r.end());
+      }
+      std::vector<Hit> primary_hits = tracer.trace(primary);
+      if (wants("primary")) sets.push_back({"primary", primary, false});
+      if (wants("shadow")) {
+        if (scene.lights.empty()) throw Error(path + ": the scene has no light for shadow rays");
+        sets.push_back({"shadow", shadow_rays(primary, primary_hits, scene.lights[0].position).rays, true});
+      }
+      if (wants("diffuse")) sets.push_back({"diffuse", diffuse_rays(primary, primary_hits, scene.mesh).rays, false});
+    }
+
+    // Traces each set `repeat` times on the device; the fastest run counts (the machine is noisy).
+    auto time_device = [&](Tracer& t, RaySet& s) {
+      Buffer<Ray> d_rays(ctx, s.rays);
+      Buffer<Hit> d_hits(ctx, s.rays.size());
+      double best = INFINITY;
+      for (unsigned r = 0; r < repeat; ++r) {
+        double t0 = now_ms();
+        t.trace(d_rays, d_hits, s.any_hit ? Query::Any : Query::Closest);
+        best = std::min(best, now_ms() - t0);
+      }
+      s.hits = d_hits.download();
+      return best;
+    };
+    for (auto& s : sets) {
+      progress("tracing " + std::to_string(s.rays.size()) + " " + s.name + " rays");
+      if (!s.rays.empty()) tracer.trace(std::vector<Ray>(s.rays.begin(), s.rays.begin() + 1), s.any_hit ? Query::Any : Query::Closest);  // compile
+      s.trace_ms = s.rays.empty() ? 0 : time_device(tracer, s);
+    }
+    bool disagree = false;
+    if (vs_embree) {
+      progress("building the Embree scenes");
+      embree::Device dev;
+      embree::Scene plain(dev, scene.mesh), robust(dev, scene.mesh, RTC_SCENE_FLAG_ROBUST);
+      for (auto& s : sets) {
+        progress("Embree: " + s.name);
+        double best = INFINITY, best_robust = INFINITY;
+        std::vector<Hit> reference;
+        for (unsigned r = 0; r < repeat; ++r) {
+          double t0 = now_ms();
+          plain.trace(s.rays, s.any_hit);
+          best = std::min(best, now_ms() - t0);
+          t0 = now_ms();
+          reference = robust.trace(s.rays, s.any_hit);
+          best_robust = std::min(best_robust, now_ms() - t0);
+        }
+        s.embree_ms = best;
+        s.embree_robust_ms = best_robust;
+        s.vs_embree = compare(s.rays, s.hits, reference, s.any_hit);
+        disagree |= s.vs_embree.mismatches > 0;
+      }
+    }
+
+    struct Variant {
+      std::string name;
+      TraceOptions options;
+      std::vector<double> ms;
+    };
+    std::vector<Variant> variants;
+    if (sweep) {
+      for (auto layout : {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes})
+        for (bool ordered : {true, false})
+          for (unsigned rpi : {1u, 2u, 4u, 8u})
+            for (bool persistent : {true, false})
+              for (unsigned ls : {8u, 32u, 128u}) {
+                if ((!ordered || layout == TraceOptions::Layout::Nodes) && (rpi != 4 || !persistent || ls != 32)) continue;
+                if (!persistent && ls != 32) continue;
+                TraceOptions o = topt;
+                o.layout = layout;
+                o.nearest_first = ordered;
+                o.rays_per_item = rpi;
+                o.persistent = persistent;
+                o.local_size = ls;
+                std::string name = std::string(layout == TraceOptions::Layout::Pairs ? "pairs" : "nodes") +
+                                   (ordered ? " nearest-first" : " left-first") + " rays/item " + std::to_string(rpi) +
+                                   (persistent ? " persistent" : " fixed") + " local " + std::to_string(ls);
+                variants.push_back({name, o, {}});
+              }
+      for (auto& v : variants) {
+        progress("sweep: " + v.name);
+        Tracer t(ctx, bvh, dmesh, v.options);
+        for (auto& s : sets) {
+          RaySet copy{s.name, s.rays, s.any_hit};
+          if (!s.rays.empty()) t.trace(std::vector<Ray>(s.rays.begin(), s.rays.begin() + 1), s.any_hit ? Query::Any : Query::Closest);
+          v.ms.push_back(s.rays.empty() ? 0 : time_device(t, copy));
+        }
+      }
+    }
+
+    if (!exr_path.empty() && !primary.empty()) {
+      std::vector<Hit> first(sets[0].name == "primary" ? sets[0].hits : tracer.trace(primary));
+      write_exr(exr_path, primary, first, scene, width, height);
+    }
+    if (!hits_out.empty()) {
+      if (rays_in.empty()) p.fail("--hits-out needs --rays-in");
+      write_hits(hits_out, sets[0].hits);
+    }
+
+    auto mrays = [](std::size_t n, double ms) { return ms > 0 ? double(n) / ms / 1e3 : 0.0; };
+    if (json) {
+      cli::Json j;
+      j.begin_object();
+      j.field("scene", path).field("method", method).field("triangles", scene.mesh.triangle_count());
+      j.field("device", ctx.device_name()).field("variant", describe(topt)).field("repeat", repeat);
+      for (auto& s : sets) {
+        j.key(s.name).begin_object();
+        j.field("rays", s.rays.size()).field("any_hit", s.any_hit).field("trace_ms", s.trace_ms);
+        j.field("mrays_s", mrays(s.rays.size(), s.trace_ms));
+        if (vs_embree) {
+          j.field("embree_mrays_s", mrays(s.rays.size(), s.embree_ms));
+          j.field("embree_robust_mrays_s", mrays(s.rays.size(), s.embree_robust_ms));
+          j.field("ratio_vs_embree", s.embree_ms / s.trace_ms).field("ratio_vs_embree_robust", s.embree_robust_ms / s.trace_ms);
+          j.field("mismatches", s.vs_embree.mismatches).field("id_ties", s.vs_embree.id_ties);
+          j.field("max_rel_t_error", s.vs_embree.max_rel_t);
+        }
+        j.end_object();
+      }
+      if (sweep) {
+        j.key("sweep").begin_array();
+        for (auto& v : variants) {
+          j.begin_object().field("variant", v.name);
+          for (std::size_t k = 0; k < sets.size(); ++k) j.field(sets[k].name + "_mrays_s", mrays(sets[k].rays.size(), v.ms[k]));
+          j.end_object();
+        }
+        j.end_array();
+      }
+      j.end_object();
+      std::printf("%s\n", j.str().c_str());
+    } else {
+      std::printf("scene     %s (%zu triangles)\nBVH       %s\ndevice    %s\nvariant   %s\n", path.c_str(),
+                  scene.mesh.triangle_count(), method.c_str(), ctx.device_name().c_str(), describe(topt).c_str());
+      std::printf("\n%-8s %10s %10s %9s", "rays", "count", "trace ms", "Mrays/s");
+      if (vs_embree) std::printf(" %9s %9s %8s %8s %10s %8s %10s", "Embree", "robust", "ratio", "ratio-r", "mismatch", "ties", "max rel t");
+      std::printf("\n");
+      for (auto& s : sets) {
+        std::printf("%-8s %10zu %10.2f %9.2f", s.name.c_str(), s.rays.size(), s.trace_ms, mrays(s.rays.size(), s.trace_ms));
+        if (vs_embree)
+          std::printf(" %9.2f %9.2f %8.2f %8.2f %10zu %8zu %10.2g", mrays(s.rays.size(), s.embree_ms),
+                      mrays(s.rays.size(), s.embree_robust_ms), s.embree_ms / s.trace_ms, s.embree_robust_ms / s.trace_ms,
+                      s.vs_embree.mismatches, s.vs_embree.id_ties, s.vs_embree.max_rel_t);
+        std::printf("\n");
+      }
+      if (vs_embree) std::printf("(ratio = bvhkit speed / Embree speed, same rays, same run; Mrays/s of the fastest of %u runs)\n", repeat);
+      if (sweep) {
+        std::printf("\nsweep (Mrays/s)%*s", 48, "");
+        for (auto& s : sets) std::printf(" %9s", s.name.c_str());
+        std::printf("\n");
+        for (auto& v : variants) {
+          std::printf("  %-60s", v.name.c_str());
+          for (std::size_t k = 0; k < sets.size(); ++k) std::printf(" %9.2f", mrays(sets[k].rays.size(), v.ms[k]));
+          std::printf("\n");
+        }
+      }
+      if (!exr_path.empty()) std::printf("written   %s\n", exr_path.c_str());
+    }
+    return disagree ? cli::failure : cli::ok;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bvh-trace: %s\n", e.what());
+    return cli::failure;
+  }
+}
