@@ -14,6 +14,7 @@ endfunction()
 
 bvhkit_test(unit_tests test_primitives.cpp test_lbvh_stages.cpp test_lbvh.cpp test_scene.cpp test_io.cpp)
 bvhkit_test(scene_tests test_scenes.cpp)
+bvhkit_test(trace_tests test_trace.cpp)
 
 # The README's API example: compiled, run, and checked to be the README's text.
 add_executable(readme_example readme_example.cpp)

@@ -18,7 +18,7 @@
 #define BVHKIT_INLINE inline __attribute__((always_inline))
 
 typedef struct PreparedRay {
-  float org[3], inv[3];
+  float org[3], dir[3], inv[3];
   uint near_plane[3], far_plane[3]; /* per axis, the offset of the entry and exit planes in a box record */
   int kx, ky, kz;                   /* the watertight test's axes: kz where |dir| is largest */
   float sx, sy, sz;                 /* its shear constants */
@@ -38,6 +38,7 @@ inline PreparedRay prepare_ray(Ray r, uint lo_offset, uint hi_offset, uint strid
   float ad[3];
   for (int k = 0; k < 3; ++k) {
     p.org[k] = r.org[k];
+    p.dir[k] = r.dir[k];
     p.inv[k] = 1.0f / r.dir[k]; /* ±inf for ±0: the box test copes (see box_entry) */
     bool negative = signbit(r.dir[k]) != 0;
     p.near_plane[k] = k * stride + (negative ? hi_offset : lo_offset);
@@ -83,10 +84,13 @@ inline BVHKIT_EDGE_TYPE edge_exact(float ax, float ay, float bx, float by) {
 }
 
 /* Watertight ray/triangle test: a hit in [tmin, tmax] writes t, u, v (Embree's barycentrics) and returns
- * true. Edge functions of exactly 0 are recomputed in double, so a ray through a shared edge or vertex hits
- * at least one of the triangles. No division happens before the sign tests. */
+ * true. The inside test uses the sheared edge functions U, V, W of Woop et al.; those exactly 0 are
+ * recomputed in double, so a ray through a shared edge or vertex hits at least one of the triangles. The
+ * distance comes from the plane equation, t = Ng·(v0 − o) / Ng·d, in double (only for triangles that passed
+ * the inside test, about one per ray): Woop's T / det in float loses digits to cancellation for hits close
+ * to the origin on large triangles (0.3 % on Sponza), and the float plane equation for grazing hits. */
 BVHKIT_INLINE bool intersect_triangle(const PreparedRay* r, float4 v0, float4 v1, float4 v2, float tmax, float* t,
-                               float* u, float* v) {
+                                      float* u, float* v) {
   float a[3] = {v0.x - r->org[0], v0.y - r->org[1], v0.z - r->org[2]};
   float b[3] = {v1.x - r->org[0], v1.y - r->org[1], v1.z - r->org[2]};
   float c[3] = {v2.x - r->org[0], v2.y - r->org[1], v2.z - r->org[2]};
@@ -96,22 +100,27 @@ BVHKIT_INLINE bool intersect_triangle(const PreparedRay* r, float4 v0, float4 v1
   float U = cx * by - cy * bx, V = ax * cy - ay * cx, W = bx * ay - by * ax;
   if (U == 0.0f || V == 0.0f || W == 0.0f) {
     BVHKIT_EDGE_TYPE Ud = edge_exact(cx, cy, bx, by), Vd = edge_exact(ax, ay, cx, cy), Wd = edge_exact(bx, by, ax, ay);
-    U = (float)Ud; /* the sign survives the rounding; exact zeros stay zero */
+    if ((Ud < 0 || Vd < 0 || Wd < 0) && (Ud > 0 || Vd > 0 || Wd > 0)) return false;
+    U = (float)Ud; /* the sign survives the rounding */
     V = (float)Vd;
     W = (float)Wd;
-    if ((Ud < 0 || Vd < 0 || Wd < 0) && (Ud > 0 || Vd > 0 || Wd > 0)) return false;
   } else if ((U < 0.0f || V < 0.0f || W < 0.0f) && (U > 0.0f || V > 0.0f || W > 0.0f)) {
     return false;
   }
   float det = U + V + W;
   if (det == 0.0f) return false;
-  float az = r->sz * a[r->kz], bz = r->sz * b[r->kz], cz = r->sz * c[r->kz];
-  float T = U * az + V * bz + W * cz;
-  /* t = T / det within [tmin, tmax], compared without dividing */
-  if (det > 0.0f ? (T < r->tmin * det || T > tmax * det) : (T > r->tmin * det || T < tmax * det)) return false;
+  typedef BVHKIT_EDGE_TYPE real;
+  real e1[3], e2[3], o[3];
+  for (int k = 0; k < 3; ++k) o[k] = (real)((const float*)&v0)[k] - (real)r->org[k];
+  e1[0] = (real)v1.x - (real)v0.x; e1[1] = (real)v1.y - (real)v0.y; e1[2] = (real)v1.z - (real)v0.z;
+  e2[0] = (real)v2.x - (real)v0.x; e2[1] = (real)v2.y - (real)v0.y; e2[2] = (real)v2.z - (real)v0.z;
+  real ng[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+  real den = ng[0] * r->dir[0] + ng[1] * r->dir[1] + ng[2] * r->dir[2];
+  real num = ng[0] * o[0] + ng[1] * o[1] + ng[2] * o[2];
+  if (den == 0) return false;
+  float tt = (float)(num / den);
+  if (!(tt >= r->tmin && tt <= tmax)) return false;
   float inv_det = 1.0f / det;
-  float tt = T * inv_det;
-  if (!(tt >= r->tmin && tt <= tmax)) return false; /* the division can round across a bound */
   *t = tt;
   *u = V * inv_det;
   *v = W * inv_det;

@@ -1,0 +1,349 @@
+// Traversal: hits against Embree (RTC_SCENE_FLAG_ROBUST) on every shared scene, watertightness, the
+// numerical corner cases, invalid rays, and every traversal variant agreeing with the default.
+#include <random>
+
+#include "common.hpp"
+#include "embree_trace.hpp"
+
+using namespace bvhkit;
+
+namespace {
+
+embree::Device& embree_device() {
+  static embree::Device d;
+  return d;
+}
+
+// |t1 - t2| relative to the larger of t and |origin|/|dir|: a hit distance is only as precise as the
+// coordinates it is computed from.
+double relative_t_error(const Ray& r, float t1, float t2) {
+  double o = std::max({std::fabs(r.org[0]), std::fabs(r.org[1]), std::fabs(r.org[2])});
+  double d = std::sqrt(double(r.dir[0]) * r.dir[0] + double(r.dir[1]) * r.dir[1] + double(r.dir[2]) * r.dir[2]);
+  return std::fabs(double(t1) - double(t2)) / std::max({double(t1), double(t2), o / d, 1e-30});
+}
+
+struct Agreement {
+  std::size_t rays = 0, hit_miss = 0, far_t = 0, ties = 0;
+  double max_rel_t = 0;
+};
+
+Agreement agree(const std::vector<Ray>& rays, const std::vector<Hit>& ours, const std::vector<Hit>& ref, bool any) {
+  Agreement a;
+  a.rays = rays.size();
+  for (std::size_t i = 0; i < rays.size(); ++i) {
+    bool h1 = ours[i].id != BVHKIT_INVALID, h2 = ref[i].id != BVHKIT_INVALID;
+    if (h1 != h2) {
+      ++a.hit_miss;
+      continue;
+    }
+    if (!h1 || any) continue;
+    double e = relative_t_error(rays[i], ours[i].t, ref[i].t);
+    a.max_rel_t = std::max(a.max_rel_t, e);
+    if (e > 1e-5) ++a.far_t;
+    else if (ours[i].id != ref[i].id) ++a.ties;
+  }
+  return a;
+}
+
+// Camera, shadow and diffuse rays of a scene, padded with random rays through its box to at least `least`.
+struct Workload {
+  std::vector<Ray> closest, shadow;
+};
+Workload workload(const Scene& scene, Tracer& tracer, std::uint32_t w, std::uint32_t h, std::size_t least) {
+  Workload out;
+  for (const auto& cam : scene.cameras) {
+    auto r = camera_rays(cam, w, h);
+    out.closest.insert(out.closest.end(), r.begin(), r.end());
+  }
+  std::vector<Ray> primary = out.closest;
+  auto hits = tracer.trace(primary);
+  out.shadow = shadow_rays(primary, hits, scene.lights.at(0).position).rays;
+  auto diffuse = diffuse_rays(primary, hits, scene.mesh).rays;
+  out.closest.insert(out.closest.end(), diffuse.begin(), diffuse.end());
+  float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+  for (std::size_t i = 0; i < scene.mesh.positions.size(); ++i) {
+    lo[i % 3] = std::min(lo[i % 3], scene.mesh.positions[i]);
+    hi[i % 3] = std::max(hi[i % 3], scene.mesh.positions[i]);
+  }
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(0, 1), n(-1, 1);
+  while (out.closest.size() + out.shadow.size() < least) {
+    Ray r{{lo[0] + u(rng) * (hi[0] - lo[0]), lo[1] + u(rng) * (hi[1] - lo[1]), lo[2] + u(rng) * (hi[2] - lo[2])}, 0,
+          {n(rng), n(rng), n(rng)}, INFINITY};
+    out.closest.push_back(r);
+  }
+  return out;
+}
+
+class TraceScene : public ::testing::TestWithParam<int> {};
+
+}  // namespace
+
+TEST_P(TraceScene, HitsAgreeWithEmbreeRobust) {
+  const auto& info = scenes::shared_scenes[GetParam()];
+  if (info.triangles > 1500000) GTEST_SKIP() << "the 2.4M-triangle grid is covered by bvh-trace --vs-embree";
+  Scene scene = load_scene(scene_dir() + "/" + info.file, LoadOptions{false});
+  Context& ctx = test::context();
+  DeviceMesh mesh(ctx, scene.mesh);
+  Bvh2 bvh = build(ctx, mesh);
+  Tracer tracer(ctx, bvh, mesh);
+  Workload work = workload(scene, tracer, 256, 192, 200000);
+  ASSERT_GE(work.closest.size() + work.shadow.size(), 200000u);
+
+  embree::Scene reference(embree_device(), scene.mesh, RTC_SCENE_FLAG_ROBUST);
+  // Closest hits through device buffers (the path tracer's way), occlusion through host arrays.
+  Buffer<Ray> d_rays(ctx, work.closest);
+  Buffer<Hit> d_hits(ctx, work.closest.size());
+  tracer.trace(d_rays, d_hits);
+  Agreement c = agree(work.closest, d_hits.download(), reference.trace(work.closest), false);
+  Agreement s = agree(work.shadow, tracer.trace(work.shadow, Query::Any), reference.trace(work.shadow, true), true);
+  EXPECT_EQ(c.hit_miss, 0u) << info.file << ": closest hit/miss disagreements of " << c.rays;
+  EXPECT_EQ(c.far_t, 0u) << info.file << ": hits at other distances (max relative error " << c.max_rel_t << ")";
+  EXPECT_LE(c.max_rel_t, 1e-5) << info.file;
+  RecordProperty("id_ties", std::to_string(c.ties));  // equal t, other triangle: coplanar or shared-edge hits
+  EXPECT_EQ(s.hit_miss, 0u) << info.file << ": occlusion disagreements of " << s.rays;
+}
+
+INSTANTIATE_TEST_SUITE_P(All, TraceScene, ::testing::Range(0, scenes::shared_scene_count), [](const auto& info) {
+  std::string n = scenes::shared_scenes[info.param].file;
+  n = n.substr(0, n.find('.'));
+  for (char& ch : n)
+    if (!isalnum(ch)) ch = '_';
+  return n;
+});
+
+namespace {
+std::vector<Hit> trace_mesh(const Mesh& m, const std::vector<Ray>& rays, Query q = Query::Closest,
+                            const TraceOptions& o = {}) {
+  Context& ctx = test::context();
+  DeviceMesh mesh(ctx, m);
+  Bvh2 bvh = build(ctx, mesh);
+  Tracer tracer(ctx, bvh, mesh, o);
+  return tracer.trace(rays, q);
+}
+
+std::size_t misses(const std::vector<Hit>& hits) {
+  std::size_t n = 0;
+  for (const Hit& h : hits) n += h.id == BVHKIT_INVALID;
+  return n;
+}
+
+void expect_watertight_sphere(float cx, float cy, float cz) {
+  Mesh sphere = scenes::sphere(720, 360, cx, cy, cz, 1.0f);
+  ASSERT_GE(sphere.triangle_count(), 500000u);
+  std::mt19937 rng(11);
+  std::normal_distribution<float> g(0, 1);
+  std::uniform_real_distribution<float> u(-0.5f, 0.5f);
+  std::vector<Ray> rays(1000000);
+  for (Ray& r : rays) r = Ray{{cx + u(rng), cy + u(rng), cz + u(rng)}, 0, {g(rng), g(rng), g(rng)}, INFINITY};
+  for (std::size_t i = 0; i < 3; ++i) rays[i] = Ray{{cx, cy, cz}, 0, {float(i == 0), float(i == 1), float(i == 2)}, INFINITY};
+  EXPECT_EQ(misses(trace_mesh(sphere, rays)), 0u) << "rays escaped the closed sphere at " << cx << "," << cy << "," << cz;
+  EXPECT_EQ(misses(trace_mesh(sphere, rays, Query::Any)), 0u);
+}
+}  // namespace
+
+TEST(Watertight, ClosedSphereAtOrigin) { expect_watertight_sphere(0, 0, 0); }
+TEST(Watertight, ClosedSphereFarFromOrigin) { expect_watertight_sphere(148376.0f, 1234.0f, -223423.0f); }
+
+TEST(Watertight, RaysThroughSharedVerticesAndEdges) {
+  Mesh grid = scenes::grid(64);  // integer vertices in y = 0, quads split along their diagonal
+  std::vector<Ray> rays;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-3, 3);
+  for (int z = 1; z < 64; ++z)
+    for (int x = 1; x < 64; ++x)
+      for (auto [tx, tz] : {std::pair<float, float>{0, 0}, {0.5f, 0}, {0, 0.5f}, {0.5f, 0.5f}}) {
+        float target[3] = {x + tx, 0, z + tz};  // a vertex, an edge midpoint, or the diagonal's midpoint
+        float o[3] = {target[0] + u(rng), 1.0f + std::fabs(u(rng)), target[2] + u(rng)};
+        rays.push_back(Ray{{o[0], o[1], o[2]}, 0, {target[0] - o[0], target[1] - o[1], target[2] - o[2]}, INFINITY});
+      }
+  auto hits = trace_mesh(grid, rays);
+  EXPECT_EQ(misses(hits), 0u);
+  for (std::size_t i = 0; i < rays.size(); ++i) ASSERT_NEAR(hits[i].t, 1.0f, 1e-6f) << "ray " << i;
+}
+
+TEST(Numerics, AxisParallelRaysAndSignedZeros) {
+  Mesh grid = scenes::grid(16);
+  std::vector<Ray> rays;
+  for (float dx : {0.0f, -0.0f})
+    for (float dz : {0.0f, -0.0f})
+      for (float x : {0.25f, 3.0f, 7.5f, 15.75f}) rays.push_back(Ray{{x, 2.0f, 5.3f}, 0, {dx, -1.0f, dz}, INFINITY});
+  auto hits = trace_mesh(grid, rays);
+  for (std::size_t i = 0; i < rays.size(); ++i) {
+    EXPECT_NE(hits[i].id, BVHKIT_INVALID) << "ray " << i;
+    EXPECT_EQ(hits[i].t, 2.0f) << "ray " << i;
+    EXPECT_TRUE(std::isfinite(hits[i].u) && std::isfinite(hits[i].v));
+  }
+  // Rays parallel to the grid, above it and in its plane: a ray in the plane has a zero determinant
+  // (no hit, as in Embree); the slab test must neither produce NaN nor cull anything wrongly.
+  std::vector<Ray> parallel = {Ray{{-1, 0.5f, 3.5f}, 0, {1, 0, 0}, INFINITY}, Ray{{-1, 0, 3.5f}, 0, {1, 0, -0.0f}, INFINITY},
+                               Ray{{3.5f, 0, -1}, 0, {0.0f, 0.0f, 1}, INFINITY}};
+  auto ph = trace_mesh(grid, parallel);
+  auto ref = embree::Scene(embree_device(), grid, RTC_SCENE_FLAG_ROBUST).trace(parallel);
+  for (std::size_t i = 0; i < parallel.size(); ++i)
+    EXPECT_EQ(ph[i].id == BVHKIT_INVALID, ref[i].id == BVHKIT_INVALID) << "parallel ray " << i;
+  EXPECT_EQ(ph[0].id, BVHKIT_INVALID);
+}
+
+TEST(Numerics, RaysStartingOnATriangle) {
+  Mesh grid = scenes::grid(8);
+  std::vector<Ray> rays = {Ray{{2.3f, 0, 4.1f}, 0, {0.1f, 1, 0.2f}, INFINITY},       // leaves the surface, tmin 0
+                           Ray{{2.3f, 0, 4.1f}, 1e-4f, {0.1f, 1, 0.2f}, INFINITY},   // tmin > 0: the start is skipped
+                           Ray{{2.3f, 0, 4.1f}, 0, {0.1f, -1, 0.2f}, INFINITY},      // into the surface, tmin 0
+                           Ray{{2.3f, 0, 4.1f}, 1e-4f, {0.1f, -1, 0.2f}, INFINITY}};
+  auto hits = trace_mesh(grid, rays);
+  EXPECT_EQ(hits[0].t, 0.0f);  // the start point lies on the surface, and 0 is in [tmin, tmax]
+  EXPECT_EQ(hits[1].id, BVHKIT_INVALID);
+  EXPECT_EQ(hits[2].t, 0.0f);
+  EXPECT_EQ(hits[3].id, BVHKIT_INVALID);
+  auto ref = embree::Scene(embree_device(), grid, RTC_SCENE_FLAG_ROBUST).trace(rays);
+  for (std::size_t i = 0; i < rays.size(); ++i) EXPECT_EQ(hits[i].id == BVHKIT_INVALID, ref[i].id == BVHKIT_INVALID) << "ray " << i;
+}
+
+TEST(Numerics, LongAndShortRaysAndFarGeometry) {
+  Mesh m = scenes::random_triangles(20000, 0.02f);
+  scenes::transform(m, 1000.0f, 1e7f, -1e7f, 5e6f);
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> u(0, 1000), d(-1, 1);
+  std::vector<Ray> rays;
+  for (int i = 0; i < 50000; ++i) {
+    float tmax = i % 3 == 0 ? INFINITY : i % 3 == 1 ? 1e-3f : 1e30f;
+    rays.push_back(Ray{{1e7f + u(rng), -1e7f + u(rng), 5e6f + u(rng)}, 0, {d(rng), d(rng), d(rng)}, tmax});
+  }
+  auto ours = trace_mesh(m, rays);
+  auto ref = embree::Scene(embree_device(), m, RTC_SCENE_FLAG_ROBUST).trace(rays);
+  Agreement a = agree(rays, ours, ref, false);
+  EXPECT_EQ(a.hit_miss, 0u);
+  EXPECT_EQ(a.far_t, 0u) << a.max_rel_t;
+}
+
+TEST(Rays, InvalidRaysMiss) {
+  Mesh grid = scenes::grid(4);
+  std::vector<Ray> rays = {Ray{{1, 1, 1}, 0, {0, 0, 0}, INFINITY},             // zero direction
+                           Ray{{NAN, 1, 1}, 0, {0, -1, 0}, INFINITY},          // non-finite origin
+                           Ray{{1, 1, 1}, 0, {0, -INFINITY, 0}, INFINITY},     // non-finite direction
+                           Ray{{1, 1, 1}, 5, {0, -1, 0}, 2},                   // tmin > tmax
+                           Ray{{1, 1, 1}, -1, {0, -1, 0}, INFINITY},           // tmin < 0
+                           Ray{{1, 1, 1}, 0, {0, -1, 0}, NAN},                 // NaN tmax
+                           Ray{{1, 1, 1}, 0, {0, -1, 0}, INFINITY}};           // valid: hits at t = 1
+  for (Query q : {Query::Closest, Query::Any}) {
+    auto hits = trace_mesh(grid, rays, q);
+    for (std::size_t i = 0; i + 1 < rays.size(); ++i) {
+      EXPECT_EQ(hits[i].id, BVHKIT_INVALID) << "ray " << i;
+      EXPECT_EQ(hits[i].t, INFINITY) << "ray " << i;
+    }
+    EXPECT_NE(hits.back().id, BVHKIT_INVALID);
+  }
+}
+
+TEST(Rays, EmptySceneAndSingleLeafTree) {
+  std::vector<Ray> rays = {Ray{{0.2f, 0.2f, 1}, 0, {0, 0, -1}, INFINITY}, Ray{{5, 5, 1}, 0, {0, 0, -1}, INFINITY}};
+  auto empty = trace_mesh(Mesh{}, rays);
+  EXPECT_EQ(misses(empty), 2u);
+  Mesh one = scenes::identical_triangles(3);  // a tree that is a single leaf
+  auto hits = trace_mesh(one, rays);
+  EXPECT_NE(hits[0].id, BVHKIT_INVALID);
+  EXPECT_FLOAT_EQ(hits[0].t, 1.0f);
+  EXPECT_FLOAT_EQ(hits[0].u, 0.2f);  // hit point = (1-u-v) v0 + u v1 + v v2 with v1 = (1,0,0), v2 = (0,1,0)
+  EXPECT_FLOAT_EQ(hits[0].v, 0.2f);
+  EXPECT_EQ(hits[1].id, BVHKIT_INVALID);
+}
+
+TEST(Rays, AnyHitAgreesWithClosestHit) {
+  Mesh m = scenes::random_triangles(30000, 0.02f);
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<float> u(0, 1), d(-1, 1);
+  std::vector<Ray> rays;
+  for (int i = 0; i < 100000; ++i) rays.push_back(Ray{{u(rng), u(rng), u(rng)}, 0, {d(rng), d(rng), d(rng)}, 0.05f + u(rng) * 0.1f});
+  auto closest = trace_mesh(m, rays);
+  auto any = trace_mesh(m, rays, Query::Any);
+  for (std::size_t i = 0; i < rays.size(); ++i)
+    ASSERT_EQ(closest[i].id == BVHKIT_INVALID, any[i].id == BVHKIT_INVALID) << "ray " << i;
+}
+
+TEST(Variants, EveryVariantGivesTheDefaultsHits) {
+  const Mesh& mesh = test::shared_mesh("stanford_dragon_100k.glb");
+  std::mt19937 rng(4);
+  std::normal_distribution<float> g(0, 1);
+  std::vector<Ray> rays;
+  for (int i = 0; i < 40000; ++i) rays.push_back(Ray{{0.05f * g(rng), 0.1f + 0.05f * g(rng), 0.05f * g(rng)}, 0, {g(rng), g(rng), g(rng)}, INFINITY});
+  auto expect = trace_mesh(mesh, rays);
+  auto expect_any = trace_mesh(mesh, rays, Query::Any);
+  for (auto layout : {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes})
+    for (bool ordered : {true, false})
+      for (unsigned rpi : {1u, 3u, 8u})
+        for (bool persistent : {true, false}) {
+          TraceOptions o;
+          o.layout = layout;
+          o.nearest_first = ordered;
+          o.rays_per_item = rpi;
+          o.persistent = persistent;
+          o.local_size = rpi == 3 ? 7 : 32;
+          auto got = trace_mesh(mesh, rays, Query::Closest, o);
+          auto got_any = trace_mesh(mesh, rays, Query::Any, o);
+          for (std::size_t i = 0; i < rays.size(); ++i) {
+            ASSERT_EQ(got[i].t, expect[i].t) << describe(o) << " ray " << i;
+            ASSERT_EQ(got_any[i].id == BVHKIT_INVALID, expect_any[i].id == BVHKIT_INVALID) << describe(o);
+          }
+        }
+}
+
+TEST(Variants, TreeDeeperThanTheStackIsAnError) {
+  // A caterpillar: each level has the rest of the chain (left) and an interior "pair" node (right), all
+  // boxes on the ray at the same distance, so the pair is pushed at every level while the chain descends.
+  const int depth = 120;
+  Mesh m = scenes::identical_triangles(2 * depth + 1);
+  HostBvh h;
+  h.triangle_count = std::uint32_t(m.triangle_count());
+  auto box = [](BvhNode& n) {
+    n.lo[0] = n.lo[1] = n.lo[2] = 0;
+    n.hi[0] = n.hi[1] = 1;
+    n.hi[2] = 0;
+  };
+  for (std::uint32_t t = 0; t < m.triangle_count(); ++t) h.refs.push_back(t);
+  std::uint32_t ref = 0;
+  h.nodes.resize(1);
+  std::uint32_t chain = 0;
+  for (int level = 0; level < depth; ++level) {
+    std::uint32_t pair = std::uint32_t(h.nodes.size()), next = pair + 1, a = pair + 2, b = pair + 3;
+    h.nodes.resize(h.nodes.size() + 4);
+    for (auto i : {chain, pair, next, a, b}) box(h.nodes[i]);
+    h.nodes[chain].left = next;
+    h.nodes[chain].right = pair;
+    h.nodes[pair].left = a;
+    h.nodes[pair].right = b;
+    h.nodes[a].left = ref++;
+    h.nodes[a].right = BVHKIT_LEAF_BIT | 1;
+    h.nodes[b].left = ref++;
+    h.nodes[b].right = BVHKIT_LEAF_BIT | 1;
+    chain = next;
+  }
+  h.nodes[chain].left = ref++;
+  h.nodes[chain].right = BVHKIT_LEAF_BIT | 1;
+  ASSERT_TRUE(validate(h, m)) << validate(h, m).error;
+  Context& ctx = test::context();
+  DeviceMesh mesh(ctx, m);
+  Bvh2 bvh = Bvh2::from_host(ctx, h);
+  std::vector<Ray> rays = {Ray{{0.2f, 0.2f, 1}, 0, {0, 0, -1}, INFINITY}};
+  Tracer shallow(ctx, bvh, mesh);
+  EXPECT_THROW(shallow.trace(rays), Error);
+  TraceOptions deep;
+  deep.stack_size = 256;
+  Tracer ok(ctx, bvh, mesh, deep);
+  EXPECT_EQ(ok.trace(rays)[0].t, 1.0f);
+}
+
+TEST(Variants, InvalidOptionsAreErrors) {
+  Context& ctx = test::context();
+  Mesh m = scenes::grid(2);
+  DeviceMesh mesh(ctx, m);
+  Bvh2 bvh = build(ctx, mesh);
+  TraceOptions o;
+  o.rays_per_item = 0;
+  EXPECT_THROW(Tracer(ctx, bvh, mesh, o), Error);
+  o = {};
+  o.local_size = 0;
+  EXPECT_THROW(Tracer(ctx, bvh, mesh, o), Error);
+  DeviceMesh other(ctx, scenes::grid(3));
+  EXPECT_THROW(Tracer(ctx, bvh, other), Error);
+}
