@@ -102,7 +102,6 @@ struct Loader {
 
     auto& mesh = scene.mesh;
     std::size_t base = mesh.vertex_count();
-    mesh.positions.reserve(mesh.positions.size() + 3 * nv);
     for (std::size_t i = 0; i < nv; ++i) {
       float p[3];
       std::memcpy(p, pos + i * stride, sizeof p);

@@ -7,11 +7,11 @@ using namespace bvhkit;
 
 namespace {
 
-// LBVH's cost over Embree LOW's (its Morton builder) on the shared scenes, measured on this machine:
-// 0.90–1.10 (see the closing note; 0.952 on crytek_sponza). LBVH with the SAH leaf collapse is
-// expected to be about as good as Embree's Morton tree; 1.25 leaves room for scene-dependent variation
-// while still failing a builder that lost its leaf collapse or its Morton order (those cost 1.5–3x).
-constexpr double lbvh_vs_embree_low = 1.25;
+// LBVH's cost over Embree LOW's (its Morton builder, same leaf limit and costs), measured on the shared
+// scenes: 0.785 (reciprocating_saw) to 0.960 (armadillo), 0.952 on crytek_sponza. Both builders are
+// deterministic, so the ratio only moves when one of them changes; 1.05 keeps a margin above the worst
+// scene and still fails an LBVH that lost its SAH leaf collapse (one triangle per leaf: 1.09 on Sponza).
+constexpr double lbvh_vs_embree_low = 1.05;
 
 class SharedScene : public ::testing::TestWithParam<int> {};
 

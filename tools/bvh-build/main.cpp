@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <thread>
 
 #include "../common/cli.hpp"
 #include "../common/json.hpp"
@@ -74,16 +75,25 @@ int main(int argc, char** argv) {
     std::unique_ptr<embree::Device> embree_device;
     if (vs_embree) embree_device = std::make_unique<embree::Device>();
     Bvh2 bvh;
+    // With Embree in the same process, its worker threads spin for a while after each commit and would
+    // slow whatever runs next on the 2 cores: every timed build, ours and Embree's, starts after a pause.
+    auto settle = [&] {
+      if (vs_embree) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    };
     for (unsigned r = 0; r < repeat; ++r) {
       if (repeat > 1 || vs_embree) progress(("build " + std::to_string(r + 1) + " of " + std::to_string(repeat)).c_str());
       BuildStats stats;
+      settle();
       bvh = build(ctx, scene.mesh, options, &stats);
       times.push_back(stats.build_ms);
       phases.resize(stats.phases.size(), {"", INFINITY});
       for (std::size_t k = 0; k < stats.phases.size(); ++k)
         phases[k] = {stats.phases[k].first, std::min(phases[k].second, stats.phases[k].second)};
       // Embree's builds interleaved with ours, so drift in the machine's speed affects both alike.
-      for (int q = 0; vs_embree && q < 3; ++q) commit[q].push_back(embree::commit_ms(*embree_device, scene.mesh, qualities[q]));
+      for (int q = 0; vs_embree && q < 3; ++q) {
+        settle();
+        commit[q].push_back(embree::commit_ms(*embree_device, scene.mesh, qualities[q]));
+      }
     }
     double first_ms = times.front();
     double build_ms = median(times);
