@@ -3,6 +3,7 @@
 // once per process.
 #include <gtest/gtest.h>
 
+#include <cctype>
 #include <cmath>
 #include <cstring>
 #include <functional>
@@ -26,6 +27,15 @@ inline const Mesh& shared_mesh(const std::string& file) {
   auto it = cache.find(file);
   if (it == cache.end()) it = cache.emplace(file, load_scene(scene_dir() + "/" + file, LoadOptions{false}).mesh).first;
   return it->second;
+}
+
+/// The name of a test instantiated over the shared scenes' indices: the file name without extension.
+inline std::string scene_test_name(const ::testing::TestParamInfo<int>& info) {
+  std::string n = scenes::shared_scenes[info.param].file;
+  n = n.substr(0, n.find('.'));
+  for (char& c : n)
+    if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+  return n;
 }
 
 /// Builds and returns the host copy, asserting nothing; callers validate.

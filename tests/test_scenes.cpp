@@ -53,11 +53,4 @@ TEST_P(SharedScene, EmbreeMediumAndHighTreesAreValidAndBetter) {
   EXPECT_LE(sah_cost(high), sah_cost(medium) * 1.02) << info.file;
 }
 
-INSTANTIATE_TEST_SUITE_P(All, SharedScene, ::testing::Range(0, scenes::shared_scene_count),
-                         [](const auto& info) {
-                           std::string n = scenes::shared_scenes[info.param].file;
-                           n = n.substr(0, n.find('.'));
-                           for (char& c : n)
-                             if (!isalnum(c)) c = '_';
-                           return n;
-                         });
+INSTANTIATE_TEST_SUITE_P(All, SharedScene, ::testing::Range(0, scenes::shared_scene_count), test::scene_test_name);

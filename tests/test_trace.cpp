@@ -14,36 +14,8 @@ embree::Device& embree_device() {
   return d;
 }
 
-// |t1 - t2| relative to the larger of t and |origin|/|dir|: a hit distance is only as precise as the
-// coordinates it is computed from.
-double relative_t_error(const Ray& r, float t1, float t2) {
-  double o = std::max({std::fabs(r.org[0]), std::fabs(r.org[1]), std::fabs(r.org[2])});
-  double d = std::sqrt(double(r.dir[0]) * r.dir[0] + double(r.dir[1]) * r.dir[1] + double(r.dir[2]) * r.dir[2]);
-  return std::fabs(double(t1) - double(t2)) / std::max({double(t1), double(t2), o / d, 1e-30});
-}
-
-struct Agreement {
-  std::size_t rays = 0, hit_miss = 0, far_t = 0, ties = 0;
-  double max_rel_t = 0;
-};
-
-Agreement agree(const std::vector<Ray>& rays, const std::vector<Hit>& ours, const std::vector<Hit>& ref, bool any) {
-  Agreement a;
-  a.rays = rays.size();
-  for (std::size_t i = 0; i < rays.size(); ++i) {
-    bool h1 = ours[i].id != BVHKIT_INVALID, h2 = ref[i].id != BVHKIT_INVALID;
-    if (h1 != h2) {
-      ++a.hit_miss;
-      continue;
-    }
-    if (!h1 || any) continue;
-    double e = relative_t_error(rays[i], ours[i].t, ref[i].t);
-    a.max_rel_t = std::max(a.max_rel_t, e);
-    if (e > 1e-5) ++a.far_t;
-    else if (ours[i].id != ref[i].id) ++a.ties;
-  }
-  return a;
-}
+using embree::Agreement;
+using embree::agree;
 
 // Camera, shadow and diffuse rays of a scene, padded with random rays through its box to at least `least`.
 struct Workload {
@@ -104,13 +76,7 @@ TEST_P(TraceScene, HitsAgreeWithEmbreeRobust) {
   EXPECT_EQ(s.hit_miss, 0u) << info.file << ": occlusion disagreements of " << s.rays;
 }
 
-INSTANTIATE_TEST_SUITE_P(All, TraceScene, ::testing::Range(0, scenes::shared_scene_count), [](const auto& info) {
-  std::string n = scenes::shared_scenes[info.param].file;
-  n = n.substr(0, n.find('.'));
-  for (char& ch : n)
-    if (!isalnum(ch)) ch = '_';
-  return n;
-});
+INSTANTIATE_TEST_SUITE_P(All, TraceScene, ::testing::Range(0, scenes::shared_scene_count), test::scene_test_name);
 
 namespace {
 std::vector<Hit> trace_mesh(const Mesh& m, const std::vector<Ray>& rays, Query q = Query::Closest,

@@ -48,41 +48,6 @@ void write_hits(const std::string& path, const std::vector<Hit>& hits) {
   if (!out) throw Error(path + ": write failed");
 }
 
-struct Comparison {
-  std::size_t mismatches = 0;  // hit vs miss, or hits at different distances (ties on shared edges excluded)
-  std::size_t id_ties = 0;     // same distance, other triangle
-  double max_rel_t = 0;
-};
-
-// The relative distance error of two hits: |t1 - t2| over the larger of t and |origin|/|dir|, because a hit
-// distance is only as precise as the coordinates it is computed from (a hit close to a far origin has an
-// absolute error of the origin's rounding).
-double relative_t_error(const Ray& r, float t1, float t2) {
-  double o = std::max({std::fabs(r.org[0]), std::fabs(r.org[1]), std::fabs(r.org[2])});
-  double d = std::sqrt(double(r.dir[0]) * r.dir[0] + double(r.dir[1]) * r.dir[1] + double(r.dir[2]) * r.dir[2]);
-  double scale = std::max({double(std::fabs(t1)), double(std::fabs(t2)), o / d, 1e-30});
-  return std::fabs(double(t1) - double(t2)) / scale;
-}
-
-Comparison compare(const std::vector<Ray>& rays, const std::vector<Hit>& a, const std::vector<Hit>& b, bool any_hit) {
-  Comparison c;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    bool ha = a[i].id != BVHKIT_INVALID, hb = b[i].id != BVHKIT_INVALID;
-    if (ha != hb) {
-      ++c.mismatches;
-      continue;
-    }
-    if (!ha || any_hit) continue;
-    double rel = relative_t_error(rays[i], a[i].t, b[i].t);
-    c.max_rel_t = std::max(c.max_rel_t, rel);
-    if (rel > 1e-5)
-      ++c.mismatches;
-    else if (a[i].id != b[i].id)
-      ++c.id_ties;
-  }
-  return c;
-}
-
 struct RaySet {
   std::string name;
   std::vector<Ray> rays;
@@ -90,7 +55,7 @@ struct RaySet {
   std::vector<Hit> hits;
   double trace_ms = 0;
   double embree_ms = 0, embree_robust_ms = 0;
-  Comparison vs_embree;
+  embree::Agreement vs_embree;
 };
 
 void write_exr(const std::string& path, const std::vector<Ray>& rays, const std::vector<Hit>& hits,
@@ -264,8 +229,8 @@ int main(int argc, char** argv) {
         }
         s.embree_ms = best;
         s.embree_robust_ms = best_robust;
-        s.vs_embree = compare(s.rays, s.hits, reference, s.any_hit);
-        disagree |= s.vs_embree.mismatches > 0;
+        s.vs_embree = embree::agree(s.rays, s.hits, reference, s.any_hit);
+        disagree |= s.vs_embree.mismatches() > 0;
       }
     }
 
@@ -328,7 +293,7 @@ int main(int argc, char** argv) {
           j.field("embree_mrays_s", mrays(s.rays.size(), s.embree_ms));
           j.field("embree_robust_mrays_s", mrays(s.rays.size(), s.embree_robust_ms));
           j.field("ratio_vs_embree", s.embree_ms / s.trace_ms).field("ratio_vs_embree_robust", s.embree_robust_ms / s.trace_ms);
-          j.field("mismatches", s.vs_embree.mismatches).field("id_ties", s.vs_embree.id_ties);
+          j.field("mismatches", s.vs_embree.mismatches()).field("id_ties", s.vs_embree.ties);
           j.field("max_rel_t_error", s.vs_embree.max_rel_t);
         }
         j.end_object();
@@ -355,7 +320,7 @@ int main(int argc, char** argv) {
         if (vs_embree)
           std::printf(" %9.2f %9.2f %8.2f %8.2f %10zu %8zu %10.2g", mrays(s.rays.size(), s.embree_ms),
                       mrays(s.rays.size(), s.embree_robust_ms), s.embree_ms / s.trace_ms, s.embree_robust_ms / s.trace_ms,
-                      s.vs_embree.mismatches, s.vs_embree.id_ties, s.vs_embree.max_rel_t);
+                      s.vs_embree.mismatches(), s.vs_embree.ties, s.vs_embree.max_rel_t);
         std::printf("\n");
       }
       if (vs_embree) std::printf("(ratio = bvhkit speed / Embree speed, same rays, same run; Mrays/s of the fastest of %u runs)\n", repeat);

@@ -18,6 +18,34 @@ bool ray_is_valid(const Ray& r) {
   return nonzero && !std::isnan(r.tmin) && !std::isnan(r.tmax) && r.tmin >= 0 && r.tmin <= r.tmax;
 }
 
+double relative_t_error(const Ray& r, float t1, float t2) {
+  double o = std::max({std::fabs(r.org[0]), std::fabs(r.org[1]), std::fabs(r.org[2])});
+  double d = std::sqrt(double(r.dir[0]) * r.dir[0] + double(r.dir[1]) * r.dir[1] + double(r.dir[2]) * r.dir[2]);
+  double scale = std::max({double(std::fabs(t1)), double(std::fabs(t2)), o / d, 1e-30});
+  return std::fabs(double(t1) - double(t2)) / scale;
+}
+
+Agreement agree(const std::vector<Ray>& rays, const std::vector<Hit>& ours, const std::vector<Hit>& reference,
+                bool any_hit, double tolerance) {
+  Agreement a;
+  a.rays = rays.size();
+  for (std::size_t i = 0; i < rays.size(); ++i) {
+    bool h1 = ours[i].id != BVHKIT_INVALID, h2 = reference[i].id != BVHKIT_INVALID;
+    if (h1 != h2) {
+      ++a.hit_miss;
+      continue;
+    }
+    if (!h1 || any_hit) continue;
+    double e = relative_t_error(rays[i], ours[i].t, reference[i].t);
+    a.max_rel_t = std::max(a.max_rel_t, e);
+    if (e > tolerance)
+      ++a.far_t;
+    else if (ours[i].id != reference[i].id)
+      ++a.ties;
+  }
+  return a;
+}
+
 Scene::Scene(const Device& device, const Mesh& mesh, RTCSceneFlags flags, Quality quality)
     : vertices_(mesh.positions), indices_(mesh.indices.begin(), mesh.indices.end()) {
   vertices_.push_back(0);

@@ -33,4 +33,21 @@ class Scene {
 /// bvhkit's definition of an invalid ray (types.h), for references that need it on the host.
 bool ray_is_valid(const Ray& r);
 
+/// |t1 − t2| relative to the larger of t and |origin|/|dir|: a hit distance is only as precise as the
+/// coordinates it is computed from (a hit near a far origin carries the origin's rounding).
+double relative_t_error(const Ray& r, float t1, float t2);
+
+/// How two sets of hits for the same rays agree.
+struct Agreement {
+  std::size_t rays = 0;
+  std::size_t hit_miss = 0;  ///< one hits, the other misses
+  std::size_t far_t = 0;     ///< both hit, at distances differing by more than `tolerance` (relative_t_error)
+  std::size_t ties = 0;      ///< both hit at the same distance, on different triangles (shared edges, coplanar)
+  double max_rel_t = 0;      ///< the largest relative_t_error of rays that both hit
+  std::size_t mismatches() const { return hit_miss + far_t; }
+};
+/// Compares hits (for occlusion, only hit vs miss).
+Agreement agree(const std::vector<Ray>& rays, const std::vector<Hit>& ours, const std::vector<Hit>& reference,
+                bool any_hit, double tolerance = 1e-5);
+
 }  // namespace bvhkit::embree
