@@ -7,6 +7,7 @@ endif()
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+include(GNUInstallDirs)
 
 option(BVHKIT_BUILD_TESTS "Build the GoogleTest suites" ON)
 set(BVHKIT_SCENE_DIR "${CMAKE_SOURCE_DIR}/../shared/scenes" CACHE PATH

@@ -14,7 +14,25 @@ add_library(bvhkit STATIC
   build/build.cpp build/lbvh.cpp build/collapse_leaves.cpp
   trace/tracer.cpp rays.cpp
   ${BVHKIT_EMBEDDED})
-target_include_directories(bvhkit PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+configure_file(${CMAKE_CURRENT_SOURCE_DIR}/version.hpp.in ${PROJECT_BINARY_DIR}/include/bvhkit/version.hpp @ONLY)
+target_include_directories(bvhkit
+  PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include> $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/include>
+         $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(bvhkit PRIVATE BVHKIT_DEFAULT_SCENE_DIR="${BVHKIT_SCENE_DIR}")
 target_link_libraries(bvhkit PUBLIC OpenCL::OpenCL PRIVATE glm::glm TinyGLTF::TinyGLTF)
 target_compile_options(bvhkit PRIVATE -Wall -Wextra)
+
+# Install: the static library (kernels embedded), the public headers and a CMake package, so that
+# find_package(bvhkit) gives the imported target bvhkit::bvhkit with its dependencies.
+include(CMakePackageConfigHelpers)
+install(TARGETS bvhkit EXPORT bvhkitTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/include/bvhkit ${PROJECT_BINARY_DIR}/include/bvhkit
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT bvhkitTargets NAMESPACE bvhkit:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bvhkit)
+configure_package_config_file(${CMAKE_CURRENT_SOURCE_DIR}/bvhkitConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/bvhkitConfig.cmake INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bvhkit)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/bvhkitConfigVersion.cmake COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bvhkitConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/bvhkitConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bvhkit)
+add_library(bvhkit::bvhkit ALIAS bvhkit)

@@ -158,6 +158,20 @@ Context::Context(const std::string& selector) : impl_(std::make_unique<Impl>()) 
   check(rc, "clCreateCommandQueue");
 }
 
+Context::Context(_cl_context* context, _cl_command_queue* queue) : impl_(std::make_unique<Impl>()) {
+  if (!context || !queue) throw Error("Context: a null cl_context or cl_command_queue");
+  cl_command_queue_properties props = 0;
+  check(clGetCommandQueueInfo(queue, CL_QUEUE_PROPERTIES, sizeof props, &props, nullptr), "clGetCommandQueueInfo");
+  if (props & CL_QUEUE_OUT_OF_ORDER_EXEC_MODE_ENABLE)
+    throw Error("Context: bvhkit needs an in-order command queue (its stages depend on each other)");
+  check(clGetCommandQueueInfo(queue, CL_QUEUE_DEVICE, sizeof impl_->device, &impl_->device, nullptr), "clGetCommandQueueInfo");
+  check(clGetDeviceInfo(impl_->device, CL_DEVICE_PLATFORM, sizeof impl_->platform, &impl_->platform, nullptr), "clGetDeviceInfo");
+  check(clRetainContext(context), "clRetainContext");
+  impl_->context = context;
+  check(clRetainCommandQueue(queue), "clRetainCommandQueue");
+  impl_->queue = queue;
+}
+
 Context::~Context() {
   if (!impl_) return;
   if (impl_->queue) clFinish(impl_->queue);
@@ -260,24 +274,44 @@ void Context::Impl::release(cl_mem mem, std::size_t capacity) {
 RawBuffer::RawBuffer(Context& ctx, std::size_t bytes) : ctx_(&ctx), bytes_(bytes) {
   mem_ = ctx.impl().acquire(bytes, capacity_);
 }
-RawBuffer::RawBuffer(RawBuffer&& o) noexcept : ctx_(o.ctx_), mem_(o.mem_), bytes_(o.bytes_), capacity_(o.capacity_) {
+RawBuffer RawBuffer::wrap(Context& ctx, _cl_mem* mem, std::size_t bytes) {
+  std::size_t size = 0;
+  check(clGetMemObjectInfo(mem, CL_MEM_SIZE, sizeof size, &size, nullptr), "clGetMemObjectInfo");
+  if (size < bytes) throw_buffer_size_error("wrap", bytes, size);
+  check(clRetainMemObject(mem), "clRetainMemObject");
+  RawBuffer b;
+  b.ctx_ = &ctx;
+  b.mem_ = mem;
+  b.bytes_ = bytes;
+  b.capacity_ = size;
+  b.pooled_ = false;
+  return b;
+}
+RawBuffer::RawBuffer(RawBuffer&& o) noexcept
+    : ctx_(o.ctx_), mem_(o.mem_), bytes_(o.bytes_), capacity_(o.capacity_), pooled_(o.pooled_) {
   o.mem_ = nullptr;
   o.bytes_ = o.capacity_ = 0;
 }
 RawBuffer& RawBuffer::operator=(RawBuffer&& o) noexcept {
   if (this != &o) {
-    if (mem_) ctx_->impl().release(mem_, capacity_);
+    this->~RawBuffer();
     ctx_ = o.ctx_;
     mem_ = o.mem_;
     bytes_ = o.bytes_;
     capacity_ = o.capacity_;
+    pooled_ = o.pooled_;
     o.mem_ = nullptr;
     o.bytes_ = o.capacity_ = 0;
   }
   return *this;
 }
 RawBuffer::~RawBuffer() {
-  if (mem_) ctx_->impl().release(mem_, capacity_);
+  if (!mem_) return;
+  if (pooled_)
+    ctx_->impl().release(mem_, capacity_);
+  else
+    clReleaseMemObject(mem_);
+  mem_ = nullptr;
 }
 void RawBuffer::write(const void* src, std::size_t bytes, std::size_t offset) {
   if (offset + bytes > bytes_) throw_buffer_size_error("write", offset + bytes, bytes_);

@@ -1,5 +1,6 @@
 // The .bvh file format, version 1, little-endian:
-//   char magic[8] = "BVHKIT\0\1"; u32 version; u32 branching (2); u32 layout (0 = BvhNode, 32 bytes);
+//   char magic[8] = "BVHKIT\0\1"; u32 version; u32 writer (bvhkit version, major<<16 | minor<<8 | patch);
+//   u32 branching (2); u32 layout (0 = BvhNode, 32 bytes);
 //   u32 node_size; u64 node_count; u64 ref_count; u32 triangle_count; u64 geometry_hash;
 //   u32 max_leaf_size; f32 ct; f32 ci; u32 method_length; char method[method_length];
 //   BvhNode nodes[node_count]; u32 refs[ref_count]; u64 checksum (FNV-1a of every byte before it).
@@ -10,6 +11,7 @@
 #include <iterator>
 
 #include "bvhkit/error.hpp"
+#include "bvhkit/version.hpp"
 
 namespace bvhkit {
 
@@ -56,6 +58,7 @@ void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh) {
   Writer w;
   w.put_bytes(magic, sizeof magic);
   w.put(bvh_file_version);
+  w.put(std::uint32_t(version_major << 16 | version_minor << 8 | version_patch));
   w.put(std::uint32_t(2));
   w.put(layout_binary);
   w.put(std::uint32_t(sizeof(BvhNode)));
@@ -89,6 +92,7 @@ HostBvh load_bvh(const std::string& path, const Mesh* mesh) {
   if (version != bvh_file_version)
     r.fail("unsupported .bvh version " + std::to_string(version) + " (this library reads version " +
            std::to_string(bvh_file_version) + ")");
+  r.get<std::uint32_t>("the header");  // the writer's version: informative only
   auto branching = r.get<std::uint32_t>("the header");
   auto layout = r.get<std::uint32_t>("the header");
   auto node_size = r.get<std::uint32_t>("the header");

@@ -15,9 +15,17 @@ endfunction()
 bvhkit_test(unit_tests test_context.cpp test_primitives.cpp test_lbvh_stages.cpp test_lbvh.cpp test_scene.cpp test_io.cpp)
 bvhkit_test(scene_tests test_scenes.cpp)
 bvhkit_test(trace_tests test_trace.cpp)
+bvhkit_test(tool_tests test_tools.cpp)
+target_compile_definitions(tool_tests PRIVATE BVHKIT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+add_dependencies(tool_tests bvh-build bvh-trace)
 
 # The README's API example: compiled, run, and checked to be the README's text.
 add_executable(readme_example readme_example.cpp)
 target_link_libraries(readme_example PRIVATE bvhkit)
 add_test(NAME readme_example COMMAND readme_example)
 add_test(NAME readme_example_in_readme COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/readme_check.cmake)
+
+# A separate project using the installed library through find_package(bvhkit).
+add_test(NAME installed_consumer COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR}
+         -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer
+         -DSCENE=${BVHKIT_SCENE_DIR}/stanford_bunny.glb -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "bvhkit/bvhkit.hpp"
+#include "bvhkit/version.hpp"
 #include "procedural.hpp"
 
 namespace bvhkit::test {

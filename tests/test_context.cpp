@@ -67,3 +67,41 @@ TEST(Context, BuffersCheckSizesAndRecycleMemory) {
   Buffer<std::uint32_t> empty(ctx, 0);
   EXPECT_TRUE(empty.download().empty());
 }
+
+TEST(Context, InteropWithTheCallersContextQueueAndBuffers) {
+  cl_platform_id platform;
+  cl_device_id device;
+  ASSERT_EQ(clGetPlatformIDs(1, &platform, nullptr), CL_SUCCESS);
+  ASSERT_EQ(clGetDeviceIDs(platform, CL_DEVICE_TYPE_ALL, 1, &device, nullptr), CL_SUCCESS);
+  cl_int rc;
+  cl_context cl_ctx = clCreateContext(nullptr, 1, &device, nullptr, nullptr, &rc);
+  ASSERT_EQ(rc, CL_SUCCESS);
+  cl_command_queue queue = clCreateCommandQueue(cl_ctx, device, 0, &rc);
+  ASSERT_EQ(rc, CL_SUCCESS);
+  Mesh m = scenes::grid(8);
+  std::vector<Ray> rays = {Ray{{2.5f, 1, 3.25f}, 0, {0, -1, 0}, INFINITY}, Ray{{-5, 1, 3}, 0, {0, -1, 0}, INFINITY}};
+  // The caller's own buffers: rays in, hits out.
+  cl_mem ray_mem = clCreateBuffer(cl_ctx, CL_MEM_READ_WRITE | CL_MEM_COPY_HOST_PTR, rays.size() * sizeof(Ray), rays.data(), &rc);
+  ASSERT_EQ(rc, CL_SUCCESS);
+  cl_mem hit_mem = clCreateBuffer(cl_ctx, CL_MEM_READ_WRITE, rays.size() * sizeof(Hit), nullptr, &rc);
+  ASSERT_EQ(rc, CL_SUCCESS);
+  {
+    Context ctx(cl_ctx, queue);
+    DeviceMesh mesh(ctx, m);
+    Bvh2 bvh = build(ctx, mesh);
+    Tracer tracer(ctx, bvh, mesh);
+    Buffer<Ray> in = Buffer<Ray>::wrap(ctx, ray_mem, rays.size());
+    Buffer<Hit> out = Buffer<Hit>::wrap(ctx, hit_mem, rays.size());
+    tracer.trace(in, out);
+    EXPECT_THROW(Buffer<Hit>::wrap(ctx, hit_mem, rays.size() + 1), Error);
+  }
+  std::vector<Hit> hits(rays.size());
+  ASSERT_EQ(clEnqueueReadBuffer(queue, hit_mem, CL_TRUE, 0, hits.size() * sizeof(Hit), hits.data(), 0, nullptr, nullptr), CL_SUCCESS);
+  EXPECT_EQ(hits[0].t, 1.0f);
+  EXPECT_EQ(hits[1].id, BVHKIT_INVALID);
+  // bvhkit released only its own references: the caller's objects are still valid.
+  EXPECT_EQ(clReleaseMemObject(ray_mem), CL_SUCCESS);
+  EXPECT_EQ(clReleaseMemObject(hit_mem), CL_SUCCESS);
+  EXPECT_EQ(clReleaseCommandQueue(queue), CL_SUCCESS);
+  EXPECT_EQ(clReleaseContext(cl_ctx), CL_SUCCESS);
+}

@@ -5,7 +5,10 @@
 #include <string>
 #include <vector>
 
-struct _cl_mem;  // OpenCL's opaque buffer type (cl_mem), so this header needs no OpenCL include
+// OpenCL's opaque handle types (cl_mem, cl_context, cl_command_queue), so this header needs no OpenCL include.
+struct _cl_mem;
+struct _cl_context;
+struct _cl_command_queue;
 
 namespace bvhkit {
 
@@ -18,6 +21,9 @@ class RawBuffer {
  public:
   RawBuffer() = default;
   RawBuffer(Context& ctx, std::size_t bytes);
+  /// Interop: uses the caller's buffer `mem` (of at least `bytes` bytes, in ctx's OpenCL context), retained
+  /// while this object lives and never pooled.
+  static RawBuffer wrap(Context& ctx, _cl_mem* mem, std::size_t bytes);
   RawBuffer(RawBuffer&& o) noexcept;
   RawBuffer& operator=(RawBuffer&& o) noexcept;
   RawBuffer(const RawBuffer&) = delete;
@@ -38,6 +44,7 @@ class RawBuffer {
   Context* ctx_ = nullptr;
   _cl_mem* mem_ = nullptr;
   std::size_t bytes_ = 0, capacity_ = 0;
+  bool pooled_ = true;
 };
 
 [[noreturn]] void throw_buffer_size_error(const char* what, std::size_t count, std::size_t capacity);
@@ -49,6 +56,13 @@ class Buffer {
   Buffer() = default;
   Buffer(Context& ctx, std::size_t count) : raw_(ctx, count * sizeof(T)), count_(count) {}
   Buffer(Context& ctx, const std::vector<T>& host) : Buffer(ctx, host.size()) { upload(host); }
+  /// Interop: `count` elements of the caller's OpenCL buffer (see RawBuffer::wrap).
+  static Buffer wrap(Context& ctx, _cl_mem* mem, std::size_t count) {
+    Buffer b;
+    b.raw_ = RawBuffer::wrap(ctx, mem, count * sizeof(T));
+    b.count_ = count;
+    return b;
+  }
 
   std::size_t size() const { return count_; }
   const RawBuffer& raw() const { return raw_; }
@@ -88,6 +102,9 @@ class Context {
   Context();
   /// Chooses the device by the same kind of selector as BVHKIT_DEVICE ("" = the default rule).
   explicit Context(const std::string& selector);
+  /// Interop: works in the caller's OpenCL context on its in-order queue (both retained while the Context
+  /// lives), so buffers can be shared with the caller's own kernels. Throws Error for an out-of-order queue.
+  Context(_cl_context* context, _cl_command_queue* queue);
   ~Context();
   Context(const Context&) = delete;
   Context& operator=(const Context&) = delete;

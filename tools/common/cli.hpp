@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "bvhkit/version.hpp"
+
 namespace bvhkit::cli {
 
 /// Exit codes of every tool.
@@ -32,6 +34,10 @@ class Parser {
       std::string a = argv[i];
       if (a == "-h" || a == "--help") {
         print_help();
+        std::exit(ok);
+      }
+      if (a == "--version") {
+        std::printf("%s (bvhkit %s)\n", usage_.substr(0, usage_.find(' ')).c_str(), version_string);
         std::exit(ok);
       }
       if (a.size() > 1 && a[0] == '-') {
@@ -89,6 +95,7 @@ class Parser {
       std::printf("%-28s %s\n", left.c_str(), o.help.c_str());
     }
     std::printf("  %-26s %s\n", "-h,--help", "show this help");
+    std::printf("  %-26s %s\n", "--version", "show the version");
   }
   std::string usage_, about_;
   std::vector<Option> options_;

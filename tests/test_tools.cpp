@@ -1,0 +1,96 @@
+// The command-line tools as a user runs them: help, version, exit codes, JSON keys, files.
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "common.hpp"
+
+namespace {
+
+struct Result {
+  int code;
+  std::string out;
+};
+
+Result run(const std::string& args) {
+  std::string cmd = args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  Result r{-1, ""};
+  if (!p) return r;
+  char buf[4096];
+  while (std::size_t n = fread(buf, 1, sizeof buf, p)) r.out.append(buf, n);
+  int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+const std::string bin = BVHKIT_BIN_DIR;
+const std::string scene = bvhkit::scene_dir() + "/stanford_bunny.glb";
+
+void expect_keys(const std::string& json, std::initializer_list<const char*> keys) {
+  for (const char* k : keys) EXPECT_NE(json.find(std::string("\"") + k + "\":"), std::string::npos) << "no key " << k << " in " << json;
+}
+
+}  // namespace
+
+TEST(Tools, HelpVersionAndUsageErrors) {
+  for (const char* tool : {"bvh-build", "bvh-trace"}) {
+    Result help = run(bin + "/" + tool + " --help");
+    EXPECT_EQ(help.code, 0) << tool;
+    EXPECT_NE(help.out.find("usage: "), std::string::npos) << help.out;
+    Result version = run(bin + "/" + tool + " --version");
+    EXPECT_EQ(version.code, 0);
+    EXPECT_NE(version.out.find(std::string("bvhkit ") + bvhkit::version_string), std::string::npos) << version.out;
+    EXPECT_EQ(run(bin + "/" + tool).code, 2) << tool << " without a scene";
+    EXPECT_EQ(run(bin + "/" + tool + " " + scene + " --no-such-option").code, 2);
+    Result missing = run(bin + "/" + tool + " /nonexistent/scene.glb");
+    EXPECT_EQ(missing.code, 1);
+    EXPECT_NE(missing.out.find("/nonexistent/scene.glb: cannot open"), std::string::npos) << missing.out;
+  }
+  EXPECT_EQ(run(bin + "/bvh-build " + scene + " --leaf-size 0").code, 1);
+  EXPECT_EQ(run(bin + "/bvh-build " + scene + " --leaf-size x").code, 2);
+  EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m nope").code, 1);
+}
+
+TEST(Tools, BuildJsonFileAndTraceFromIt) {
+  std::string out = (std::filesystem::temp_directory_path() / ("bvhkit_tools_" + std::to_string(::getpid()) + ".bvh")).string();
+  Result b = run(bin + "/bvh-build " + scene + " -m lbvh --leaf-size 4 --json -o " + out);
+  ASSERT_EQ(b.code, 0) << b.out;
+  expect_keys(b.out, {"method", "scene", "triangles", "references", "build_ms", "compile_ms", "sah_cost", "ct", "ci",
+                      "nodes", "leaves", "max_depth", "valid"});
+  EXPECT_NE(b.out.find("\"valid\":true"), std::string::npos);
+  Result t = run(bin + "/bvh-trace " + scene + " --bvh " + out + " --size 64x48 --json --vs-embree --repeat 1");
+  ASSERT_EQ(t.code, 0) << t.out;
+  for (const char* type : {"\"primary\":", "\"shadow\":", "\"diffuse\":"}) EXPECT_NE(t.out.find(type), std::string::npos);
+  expect_keys(t.out, {"rays", "trace_ms", "mrays_s", "embree_mrays_s", "embree_robust_mrays_s", "mismatches"});
+  EXPECT_NE(t.out.find("\"mismatches\":0"), std::string::npos) << t.out;
+  std::filesystem::remove(out);
+}
+
+TEST(Tools, TraceRayAndHitFiles) {
+  auto dir = std::filesystem::temp_directory_path();
+  std::string rays_path = (dir / ("bvhkit_rays_" + std::to_string(::getpid()))).string();
+  std::string hits_path = rays_path + ".hits";
+  std::vector<bvhkit::Ray> rays = {bvhkit::Ray{{-0.02f, 0.1f, 1}, 0, {0, 0, -1}, INFINITY},
+                                   bvhkit::Ray{{5, 5, 5}, 0, {0, 0, -1}, INFINITY}};
+  std::ofstream(rays_path, std::ios::binary).write(reinterpret_cast<const char*>(rays.data()), rays.size() * sizeof(bvhkit::Ray));
+  for (const char* mode : {"", " --any-hit"}) {
+    Result t = run(bin + "/bvh-trace " + scene + " --rays-in " + rays_path + mode + " --hits-out " + hits_path);
+    ASSERT_EQ(t.code, 0) << t.out;
+    std::ifstream in(hits_path, std::ios::binary);
+    std::vector<bvhkit::Hit> hits(2);
+    in.read(reinterpret_cast<char*>(hits.data()), 2 * sizeof(bvhkit::Hit));
+    ASSERT_TRUE(in) << "hit file too short";
+    EXPECT_NE(hits[0].id, BVHKIT_INVALID) << mode;
+    EXPECT_EQ(hits[1].id, BVHKIT_INVALID) << mode;
+    EXPECT_EQ(hits[1].t, INFINITY);
+  }
+  std::ofstream(rays_path, std::ios::binary) << "short";
+  Result bad = run(bin + "/bvh-trace " + scene + " --rays-in " + rays_path);
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.out.find("not a whole number of 32-byte ray records"), std::string::npos) << bad.out;
+  std::filesystem::remove(rays_path);
+  std::filesystem::remove(hits_path);
+}
