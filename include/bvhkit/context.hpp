@@ -30,9 +30,12 @@ class RawBuffer {
   RawBuffer& operator=(const RawBuffer&) = delete;
   ~RawBuffer();
 
+  /// The OpenCL buffer (cl_mem), for interop with the caller's kernels.
   _cl_mem* handle() const { return mem_; }
+  /// The size asked for (the pooled allocation behind it may be larger).
   std::size_t bytes() const { return bytes_; }
   Context* context() const { return ctx_; }
+  /// Blocking copies between host memory and the buffer; Error when the range leaves the buffer.
   void write(const void* src, std::size_t bytes, std::size_t offset = 0);
   void read(void* dst, std::size_t bytes, std::size_t offset = 0) const;
   /// Sets every 32-bit word to `word` (the size must be a multiple of 4).
@@ -64,24 +67,30 @@ class Buffer {
     return b;
   }
 
+  /// Number of elements.
   std::size_t size() const { return count_; }
   const RawBuffer& raw() const { return raw_; }
+  /// Copies host elements to the start of the buffer (blocking); Error when they do not fit.
   void upload(const std::vector<T>& host) { upload(host.data(), host.size()); }
   void upload(const T* src, std::size_t count) {
     if (count > count_) throw_size("upload", count);
     if (count) raw_.write(src, count * sizeof(T));
   }
+  /// The whole buffer on the host (blocking).
   std::vector<T> download() const {
     std::vector<T> host(count_);
     if (count_) raw_.read(host.data(), count_ * sizeof(T));
     return host;
   }
+  /// Element i on the host (blocking).
   T download_one(std::size_t i) const {
     T v;
     raw_.read(&v, sizeof(T), i * sizeof(T));
     return v;
   }
+  /// Sets every byte to 0 (queued).
   void fill_zero() { raw_.fill(0); }
+  /// Copies min(size(), other.size()) elements on the device (queued).
   void copy_from(const Buffer& other) { raw_.copy_from(other.raw_); }
   /// Sets every 32-bit word of the buffer to `word`.
   void fill_words(std::uint32_t word) { raw_.fill(word); }
@@ -109,6 +118,7 @@ class Context {
   Context(const Context&) = delete;
   Context& operator=(const Context&) = delete;
 
+  /// Names of the chosen OpenCL device and its platform.
   std::string device_name() const;
   std::string platform_name() const;
   /// Milliseconds spent in clBuildProgram by this Context so far.
@@ -116,6 +126,7 @@ class Context {
   /// Waits for all work queued on this context.
   void finish();
 
+  /// The OpenCL state, for the library's own use (its definition is internal: lib/cl.hpp).
   struct Impl;
   Impl& impl() { return *impl_; }
 
