@@ -24,7 +24,7 @@ struct TraceOptions {
   };
   Layout layout = Layout::Pairs;
   bool nearest_first = true;        ///< visit the nearer child first (else left first)
-  std::uint32_t rays_per_item = 1;  ///< rays one work-item traces in lockstep (1..8)
+  std::uint32_t rays_per_item = 2;  ///< rays one work-item traces in lockstep (1..8)
   bool persistent = false;          ///< finished rays' slots fetch new rays from a global counter
   std::uint32_t local_size = 32;    ///< work-group size
   std::uint32_t stack_size = 96;    ///< traversal stack entries per ray; deeper trees are an Error

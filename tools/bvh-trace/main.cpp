@@ -120,7 +120,7 @@ int main(int argc, char** argv) {
   p.flag("--vs-embree", "trace the same rays with Embree (default flags, and RTC_SCENE_FLAG_ROBUST), compare", vs_embree);
   p.option("--repeat", "N", "trace each set N times, report the fastest (default 3)", [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
   p.option("--layout", "pairs|nodes", "traversal node layout (default pairs)", [&](const std::string& v) { layout_arg = v; });
-  p.option("--rays-per-item", "N", "rays per work-item traced in lockstep, 1..8 (default 1)", [&](const std::string& v) { topt.rays_per_item = unsigned(cli::to_uint(v)); });
+  p.option("--rays-per-item", "N", "rays per work-item traced in lockstep, 1..8 (default 2)", [&](const std::string& v) { topt.rays_per_item = unsigned(cli::to_uint(v)); });
   p.option("--local-size", "N", "work-group size (default 32)", [&](const std::string& v) { topt.local_size = unsigned(cli::to_uint(v)); });
   p.flag("--unordered", "visit the left child first instead of the nearer one", unordered);
   p.flag("--persistent", "finished rays' slots fetch the next ray from a global counter", persistent);
