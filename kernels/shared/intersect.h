@@ -21,7 +21,7 @@ typedef struct PreparedRay {
   float org[3], dir[3], inv[3];
   uint near_plane[3], far_plane[3]; /* per axis, the offset of the entry and exit planes in a box record */
   int kx, ky, kz;                   /* the watertight test's axes: kz where |dir| is largest */
-  float sx, sy, sz;                 /* its shear constants */
+  float sx, sy, smax;               /* its shear constants, and the larger of |sx|, |sy| */
   float tmin, tmax;
 } PreparedRay;
 
@@ -55,7 +55,7 @@ inline PreparedRay prepare_ray(Ray r, uint lo_offset, uint hi_offset, uint strid
   }
   p.sx = r.dir[p.kx] / r.dir[p.kz];
   p.sy = r.dir[p.ky] / r.dir[p.kz];
-  p.sz = 1.0f / r.dir[p.kz];
+  p.smax = fmax(fabs(p.sx), fabs(p.sy));
   p.tmin = r.tmin;
   p.tmax = r.tmax;
   return p;
@@ -79,34 +79,55 @@ BVHKIT_INLINE float box_entry(const float* b, const PreparedRay* r, float tmax) 
   return entry <= exit ? entry : INFINITY;
 }
 
-inline BVHKIT_EDGE_TYPE edge_exact(float ax, float ay, float bx, float by) {
-  return (BVHKIT_EDGE_TYPE)ax * (BVHKIT_EDGE_TYPE)by - (BVHKIT_EDGE_TYPE)ay * (BVHKIT_EDGE_TYPE)bx;
+/* A vertex relative to the ray origin, sheared into the ray's 2D frame, with a bound on the rounding error
+ * of its sheared coordinates (from v - o, the shear product and the rounded shear constants). */
+typedef struct Sheared {
+  float x, y, err;
+} Sheared;
+
+BVHKIT_INLINE Sheared shear(const PreparedRay* r, float4 v, float* p) {
+  p[0] = v.x - r->org[0];
+  p[1] = v.y - r->org[1];
+  p[2] = v.z - r->org[2];
+  Sheared s;
+  s.x = p[r->kx] - r->sx * p[r->kz];
+  s.y = p[r->ky] - r->sy * p[r->kz];
+  /* 3 roundings of at most eps = 2^-24 each, on terms no larger than this */
+  s.err = 3.0f * 5.9604645e-8f * (fabs(p[r->kx]) + fabs(p[r->ky]) + fabs(p[r->kz]) * r->smax + 1e-30f);
+  return s;
+}
+
+/* The edge function of edge (a, b): positive on one side of the ray. Where its float value is within its
+ * rounding error bound of 0 it is recomputed in double from the original floats. The bound and the double
+ * path depend only on the edge's two vertices, and swapping them negates the result exactly, so the
+ * triangles on both sides of an edge always agree on which side the ray passes: watertight. */
+BVHKIT_INLINE float edge_function(const PreparedRay* r, Sheared a, Sheared b, float4 va, float4 vb) {
+  float e = a.x * b.y - a.y * b.x;
+  float bound = 2.0f * (a.err * (fabs(b.x) + fabs(b.y)) + b.err * (fabs(a.x) + fabs(a.y))) +
+                2.0f * 5.9604645e-8f * (fabs(a.x * b.y) + fabs(a.y * b.x));
+  if (fabs(e) > bound) return e;
+  typedef BVHKIT_EDGE_TYPE real;
+  real pa[3] = {(real)va.x - (real)r->org[0], (real)va.y - (real)r->org[1], (real)va.z - (real)r->org[2]};
+  real pb[3] = {(real)vb.x - (real)r->org[0], (real)vb.y - (real)r->org[1], (real)vb.z - (real)r->org[2]};
+  real sx = (real)r->dir[r->kx] / (real)r->dir[r->kz], sy = (real)r->dir[r->ky] / (real)r->dir[r->kz];
+  real ax = pa[r->kx] - sx * pa[r->kz], ay = pa[r->ky] - sy * pa[r->kz];
+  real bx = pb[r->kx] - sx * pb[r->kz], by = pb[r->ky] - sy * pb[r->kz];
+  real d = ax * by - ay * bx;
+  /* keep the sign when the double value is too small for a float */
+  return d > 0 ? fmax((float)d, 1e-37f) : d < 0 ? fmin((float)d, -1e-37f) : 0.0f;
 }
 
 /* Watertight ray/triangle test: a hit in [tmin, tmax] writes t, u, v (Embree's barycentrics) and returns
- * true. The inside test uses the sheared edge functions U, V, W of Woop et al.; those exactly 0 are
- * recomputed in double, so a ray through a shared edge or vertex hits at least one of the triangles. The
+ * true. The inside test uses the sheared edge functions U, V, W of Woop et al. (edge_function above). The
  * distance comes from the plane equation, t = Ng·(v0 − o) / Ng·d, in double (only for triangles that passed
  * the inside test, about one per ray): Woop's T / det in float loses digits to cancellation for hits close
  * to the origin on large triangles (0.3 % on Sponza), and the float plane equation for grazing hits. */
 BVHKIT_INLINE bool intersect_triangle(const PreparedRay* r, float4 v0, float4 v1, float4 v2, float tmax, float* t,
                                       float* u, float* v) {
-  float a[3] = {v0.x - r->org[0], v0.y - r->org[1], v0.z - r->org[2]};
-  float b[3] = {v1.x - r->org[0], v1.y - r->org[1], v1.z - r->org[2]};
-  float c[3] = {v2.x - r->org[0], v2.y - r->org[1], v2.z - r->org[2]};
-  float ax = a[r->kx] - r->sx * a[r->kz], ay = a[r->ky] - r->sy * a[r->kz];
-  float bx = b[r->kx] - r->sx * b[r->kz], by = b[r->ky] - r->sy * b[r->kz];
-  float cx = c[r->kx] - r->sx * c[r->kz], cy = c[r->ky] - r->sy * c[r->kz];
-  float U = cx * by - cy * bx, V = ax * cy - ay * cx, W = bx * ay - by * ax;
-  if (U == 0.0f || V == 0.0f || W == 0.0f) {
-    BVHKIT_EDGE_TYPE Ud = edge_exact(cx, cy, bx, by), Vd = edge_exact(ax, ay, cx, cy), Wd = edge_exact(bx, by, ax, ay);
-    if ((Ud < 0 || Vd < 0 || Wd < 0) && (Ud > 0 || Vd > 0 || Wd > 0)) return false;
-    U = (float)Ud; /* the sign survives the rounding */
-    V = (float)Vd;
-    W = (float)Wd;
-  } else if ((U < 0.0f || V < 0.0f || W < 0.0f) && (U > 0.0f || V > 0.0f || W > 0.0f)) {
-    return false;
-  }
+  float a[3], b[3], c[3];
+  Sheared A = shear(r, v0, a), B = shear(r, v1, b), C = shear(r, v2, c);
+  float U = edge_function(r, C, B, v2, v1), V = edge_function(r, A, C, v0, v2), W = edge_function(r, B, A, v1, v0);
+  if ((U < 0.0f || V < 0.0f || W < 0.0f) && (U > 0.0f || V > 0.0f || W > 0.0f)) return false;
   float det = U + V + W;
   if (det == 0.0f) return false;
   typedef BVHKIT_EDGE_TYPE real;
