@@ -67,13 +67,16 @@ TEST_P(TraceScene, HitsAgreeWithEmbreeRobust) {
   Buffer<Ray> d_rays(ctx, work.closest);
   Buffer<Hit> d_hits(ctx, work.closest.size());
   tracer.trace(d_rays, d_hits);
-  Agreement c = agree(work.closest, d_hits.download(), reference.trace(work.closest), false);
-  Agreement s = agree(work.shadow, tracer.trace(work.shadow, Query::Any), reference.trace(work.shadow, true), true);
-  EXPECT_EQ(c.hit_miss, 0u) << info.file << ": closest hit/miss disagreements of " << c.rays;
-  EXPECT_EQ(c.far_t, 0u) << info.file << ": hits at other distances (max relative error " << c.max_rel_t << ")";
+  Agreement c = agree(scene.mesh, work.closest, d_hits.download(), reference.trace(work.closest), false);
+  Agreement s = agree(scene.mesh, work.shadow, tracer.trace(work.shadow, Query::Any), reference.trace(work.shadow, true), true);
+  std::string verdict = " (exact arithmetic: " + std::to_string(c.ours_wrong + s.ours_wrong) + " ours wrong, " +
+                        std::to_string(c.reference_wrong + s.reference_wrong) + " Embree wrong, " +
+                        std::to_string(c.on_edge + s.on_edge) + " on an edge)";
+  EXPECT_EQ(c.hit_miss, 0u) << info.file << ": closest hit/miss disagreements of " << c.rays << verdict;
+  EXPECT_EQ(c.far_t, 0u) << info.file << ": hits at other distances (max relative error " << c.max_rel_t << ")" << verdict;
   EXPECT_LE(c.max_rel_t, 1e-5) << info.file;
   RecordProperty("id_ties", std::to_string(c.ties));  // equal t, other triangle: coplanar or shared-edge hits
-  EXPECT_EQ(s.hit_miss, 0u) << info.file << ": occlusion disagreements of " << s.rays;
+  EXPECT_EQ(s.hit_miss, 0u) << info.file << ": occlusion disagreements of " << s.rays << verdict;
 }
 
 INSTANTIATE_TEST_SUITE_P(All, TraceScene, ::testing::Range(0, scenes::shared_scene_count), test::scene_test_name);
@@ -178,7 +181,7 @@ TEST(Numerics, LongAndShortRaysAndFarGeometry) {
   }
   auto ours = trace_mesh(m, rays);
   auto ref = embree::Scene(embree_device(), m, RTC_SCENE_FLAG_ROBUST).trace(rays);
-  Agreement a = agree(rays, ours, ref, false);
+  Agreement a = agree(m, rays, ours, ref, false);
   EXPECT_EQ(a.hit_miss, 0u);
   EXPECT_EQ(a.far_t, 0u) << a.max_rel_t;
 }
@@ -225,6 +228,23 @@ TEST(Rays, AnyHitAgreesWithClosestHit) {
   auto any = trace_mesh(m, rays, Query::Any);
   for (std::size_t i = 0; i < rays.size(); ++i)
     ASSERT_EQ(closest[i].id == BVHKIT_INVALID, any[i].id == BVHKIT_INVALID) << "ray " << i;
+}
+
+TEST(Exact, ArbiterJudgesDisagreements) {
+  Mesh grid = scenes::grid(4);
+  Ray down{{1.25f, 1, 2.4f}, 0, {0, -1, 0}, INFINITY};
+  Hit real_hit{1.0f, 0, 0, 0}, miss{INFINITY, BVHKIT_INVALID, 0, 0};
+  // find the triangle the ray really hits
+  for (std::uint32_t t = 0; t < grid.triangle_count(); ++t)
+    if (embree::exact_intersection(grid, down, t).hit) real_hit.id = t;
+  ASSERT_TRUE(embree::exact_intersection(grid, down, real_hit.id).hit);
+  Hit wrong = real_hit;
+  wrong.id = (real_hit.id + 5) % std::uint32_t(grid.triangle_count());
+  auto a = agree(grid, {down, down, down}, {real_hit, miss, wrong}, {miss, real_hit, real_hit}, false);
+  EXPECT_EQ(a.hit_miss, 2u);
+  EXPECT_EQ(a.reference_wrong, 1u);  // the reference missed a real hit
+  EXPECT_EQ(a.ours_wrong, 1u);       // we missed it
+  EXPECT_EQ(a.ties, 1u);             // same t, another triangle: not judged
 }
 
 TEST(Variants, EveryVariantGivesTheDefaultsHits) {

@@ -106,7 +106,7 @@ int main(int argc, char** argv) {
       "from their hits to the scene's first light, and cosine-distributed diffuse rays from their hits; or the\n"
       "rays of a file (little-endian float32 records ox oy oz tmin dx dy dz tmax). Reports per ray type the\n"
       "count, the trace time (rays and hits on the device; the fastest of --repeat runs) and Mrays/s.\n"
-      "Exit codes: 0 success, 1 failure (bad input; with --vs-embree, hits that disagree), 2 usage.");
+      "Exit codes: 0 success, 1 failure (bad input; with --vs-embree, a hit that exact arithmetic shows wrong), 2 usage.");
   p.positional("SCENE", scene_arg);
   p.option("--bvh", "FILE", "trace this .bvh file (built for SCENE) instead of building one", [&](const std::string& v) { bvh_path = v; });
   p.option("-m,--method", "METHOD", "build method when no --bvh is given (default lbvh)", [&](const std::string& v) { method_arg = v; });
@@ -229,8 +229,8 @@ int main(int argc, char** argv) {
         }
         s.embree_ms = best;
         s.embree_robust_ms = best_robust;
-        s.vs_embree = embree::agree(s.rays, s.hits, reference, s.any_hit);
-        disagree |= s.vs_embree.mismatches() > 0;
+        s.vs_embree = embree::agree(scene.mesh, s.rays, s.hits, reference, s.any_hit);
+        disagree |= s.vs_embree.ours_wrong > 0;
       }
     }
 
@@ -294,6 +294,8 @@ int main(int argc, char** argv) {
           j.field("embree_robust_mrays_s", mrays(s.rays.size(), s.embree_robust_ms));
           j.field("ratio_vs_embree", s.embree_ms / s.trace_ms).field("ratio_vs_embree_robust", s.embree_robust_ms / s.trace_ms);
           j.field("mismatches", s.vs_embree.mismatches()).field("id_ties", s.vs_embree.ties);
+          j.field("ours_wrong", s.vs_embree.ours_wrong).field("embree_wrong", s.vs_embree.reference_wrong);
+          j.field("on_edge", s.vs_embree.on_edge);
           j.field("max_rel_t_error", s.vs_embree.max_rel_t);
         }
         j.end_object();
@@ -313,17 +315,23 @@ int main(int argc, char** argv) {
       std::printf("scene     %s (%zu triangles)\nBVH       %s\ndevice    %s\nvariant   %s\n", path.c_str(),
                   scene.mesh.triangle_count(), method.c_str(), ctx.device_name().c_str(), describe(topt).c_str());
       std::printf("\n%-8s %10s %10s %9s", "rays", "count", "trace ms", "Mrays/s");
-      if (vs_embree) std::printf(" %9s %9s %8s %8s %10s %8s %10s", "Embree", "robust", "ratio", "ratio-r", "mismatch", "ties", "max rel t");
+      if (vs_embree)
+        std::printf(" %9s %9s %8s %8s %10s %17s %6s %10s", "Embree", "robust", "ratio", "ratio-r", "mismatch",
+                    "ours/Embree/edge", "ties", "max rel t");
       std::printf("\n");
       for (auto& s : sets) {
         std::printf("%-8s %10zu %10.2f %9.2f", s.name.c_str(), s.rays.size(), s.trace_ms, mrays(s.rays.size(), s.trace_ms));
         if (vs_embree)
-          std::printf(" %9.2f %9.2f %8.2f %8.2f %10zu %8zu %10.2g", mrays(s.rays.size(), s.embree_ms),
+          std::printf(" %9.2f %9.2f %8.2f %8.2f %10zu %7zu/%4zu/%4zu %6zu %10.2g", mrays(s.rays.size(), s.embree_ms),
                       mrays(s.rays.size(), s.embree_robust_ms), s.embree_ms / s.trace_ms, s.embree_robust_ms / s.trace_ms,
-                      s.vs_embree.mismatches(), s.vs_embree.ties, s.vs_embree.max_rel_t);
+                      s.vs_embree.mismatches(), s.vs_embree.ours_wrong, s.vs_embree.reference_wrong, s.vs_embree.on_edge,
+                      s.vs_embree.ties, s.vs_embree.max_rel_t);
         std::printf("\n");
       }
-      if (vs_embree) std::printf("(ratio = bvhkit speed / Embree speed, same rays, same run; Mrays/s of the fastest of %u runs)\n", repeat);
+      if (vs_embree)
+        std::printf("(ratio = bvhkit speed / Embree speed, same rays, same run; Mrays/s of the fastest of %u runs;\n"
+                    " mismatches judged by exact arithmetic: ours wrong / Embree wrong / within float noise of an edge)\n",
+                    repeat);
       if (sweep) {
         std::printf("\nsweep (Mrays/s)%*s", 48, "");
         for (auto& s : sets) std::printf(" %9s", s.name.c_str());

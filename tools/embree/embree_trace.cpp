@@ -25,23 +25,84 @@ double relative_t_error(const Ray& r, float t1, float t2) {
   return std::fabs(double(t1) - double(t2)) / scale;
 }
 
-Agreement agree(const std::vector<Ray>& rays, const std::vector<Hit>& ours, const std::vector<Hit>& reference,
-                bool any_hit, double tolerance) {
+ExactHit exact_intersection(const Mesh& mesh, const Ray& r, std::uint32_t triangle) {
+  using real = long double;
+  real v[3][3];
+  for (int k = 0; k < 3; ++k)
+    for (int c = 0; c < 3; ++c) v[k][c] = mesh.positions[3 * std::size_t(mesh.indices[3 * std::size_t(triangle) + k]) + c];
+  real e1[3], e2[3], s[3], d[3] = {r.dir[0], r.dir[1], r.dir[2]};
+  for (int c = 0; c < 3; ++c) {
+    e1[c] = v[1][c] - v[0][c];
+    e2[c] = v[2][c] - v[0][c];
+    s[c] = real(r.org[c]) - v[0][c];
+  }
+  real p[3] = {d[1] * e2[2] - d[2] * e2[1], d[2] * e2[0] - d[0] * e2[2], d[0] * e2[1] - d[1] * e2[0]};
+  real det = e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2];
+  ExactHit h;
+  if (det == 0) return h;
+  real q[3] = {s[1] * e1[2] - s[2] * e1[1], s[2] * e1[0] - s[0] * e1[2], s[0] * e1[1] - s[1] * e1[0]};
+  real u = (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]) / det;
+  real w = (d[0] * q[0] + d[1] * q[1] + d[2] * q[2]) / det;
+  real t = (e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2]) / det;
+  real b0 = 1 - u - w;
+  h.t = double(t);
+  h.margin = double(std::min({b0, u, w}) / std::max({b0, u, w, real(1e-30)}));
+  h.hit = h.margin >= 0 && t >= r.tmin && t <= r.tmax;
+  return h;
+}
+
+namespace {
+// Within this relative barycentric distance of an edge, float tests may legitimately differ.
+constexpr double edge_noise = 1e-5;
+
+enum class Verdict { Ours, Reference, Edge };
+
+// Which side is right about ray r: the nearest hit that exact arithmetic confirms.
+Verdict judge(const Mesh& mesh, const Ray& r, const Hit& ours, const Hit& ref, bool any_hit) {
+  bool h1 = ours.id != BVHKIT_INVALID, h2 = ref.id != BVHKIT_INVALID;
+  if (any_hit && h2 && !h1) return Verdict::Reference;  // Embree names no occluder: we cannot be shown right
+  ExactHit e1 = h1 ? exact_intersection(mesh, r, ours.id) : ExactHit{};
+  ExactHit e2 = h2 && !any_hit ? exact_intersection(mesh, r, ref.id) : ExactHit{};
+  bool near_edge = (h1 && std::fabs(e1.margin) < edge_noise) || (h2 && !any_hit && std::fabs(e2.margin) < edge_noise);
+  bool ours_valid = h1 && e1.hit, ref_valid = h2 && !any_hit && e2.hit;
+  bool ours_right, ref_right;
+  if (!h1) {  // we missed: right unless the reference's hit is real
+    ours_right = !ref_valid;
+    ref_right = ref_valid;
+  } else if (!h2) {
+    ours_right = ours_valid;
+    ref_right = !ours_valid;
+  } else {  // both hit at different distances: the nearer valid hit is right
+    ours_right = ours_valid && (!ref_valid || e1.t <= e2.t);
+    ref_right = ref_valid && (!ours_valid || e2.t < e1.t);
+  }
+  if (near_edge) return Verdict::Edge;
+  return ours_right && !ref_right ? Verdict::Ours : Verdict::Reference;
+}
+}  // namespace
+
+Agreement agree(const Mesh& mesh, const std::vector<Ray>& rays, const std::vector<Hit>& ours,
+                const std::vector<Hit>& reference, bool any_hit, double tolerance) {
   Agreement a;
   a.rays = rays.size();
   for (std::size_t i = 0; i < rays.size(); ++i) {
     bool h1 = ours[i].id != BVHKIT_INVALID, h2 = reference[i].id != BVHKIT_INVALID;
-    if (h1 != h2) {
-      ++a.hit_miss;
-      continue;
+    bool disagree = h1 != h2;
+    if (!disagree && h1 && !any_hit) {
+      double e = relative_t_error(rays[i], ours[i].t, reference[i].t);
+      a.max_rel_t = std::max(a.max_rel_t, e);
+      if (e > tolerance)
+        disagree = true;
+      else if (ours[i].id != reference[i].id)
+        ++a.ties;
     }
-    if (!h1 || any_hit) continue;
-    double e = relative_t_error(rays[i], ours[i].t, reference[i].t);
-    a.max_rel_t = std::max(a.max_rel_t, e);
-    if (e > tolerance)
-      ++a.far_t;
-    else if (ours[i].id != reference[i].id)
-      ++a.ties;
+    if (!disagree) continue;
+    ++(h1 != h2 ? a.hit_miss : a.far_t);
+    switch (judge(mesh, rays[i], ours[i], reference[i], any_hit)) {
+      case Verdict::Ours: ++a.reference_wrong; break;
+      case Verdict::Reference: ++a.ours_wrong; break;
+      case Verdict::Edge: ++a.on_edge; break;
+    }
   }
   return a;
 }

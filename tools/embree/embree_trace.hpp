@@ -2,6 +2,7 @@
 // Embree 3 traversal as the reference for hits and speed: rtcIntersect1 / rtcOccluded1 on all cores.
 #include <embree3/rtcore.h>
 
+#include <cstdint>
 #include <vector>
 
 #include "bvhkit/scene.hpp"
@@ -37,17 +38,31 @@ bool ray_is_valid(const Ray& r);
 /// coordinates it is computed from (a hit near a far origin carries the origin's rounding).
 double relative_t_error(const Ray& r, float t1, float t2);
 
-/// How two sets of hits for the same rays agree.
+/// The ray's intersection with one triangle in extended precision (long double: products of floats are
+/// exact): whether it hits within [tmin, tmax], its t, and its smallest barycentric coordinate relative to
+/// the largest (negative outside; near 0 on an edge, where float tests may legitimately differ).
+struct ExactHit {
+  bool hit = false;
+  double t = 0, margin = -1;
+};
+ExactHit exact_intersection(const Mesh& mesh, const Ray& ray, std::uint32_t triangle);
+
+/// How two sets of hits for the same rays agree. Disagreements are judged by exact_intersection of the
+/// triangles each side reported: the right answer is the nearest valid hit.
 struct Agreement {
   std::size_t rays = 0;
   std::size_t hit_miss = 0;  ///< one hits, the other misses
   std::size_t far_t = 0;     ///< both hit, at distances differing by more than `tolerance` (relative_t_error)
   std::size_t ties = 0;      ///< both hit at the same distance, on different triangles (shared edges, coplanar)
   double max_rel_t = 0;      ///< the largest relative_t_error of rays that both hit
+  std::size_t ours_wrong = 0;       ///< disagreements where exact arithmetic sides with the reference
+  std::size_t reference_wrong = 0;  ///< disagreements where exact arithmetic sides with us
+  std::size_t on_edge = 0;          ///< disagreements decided by a hit within float noise of an edge
   std::size_t mismatches() const { return hit_miss + far_t; }
 };
-/// Compares hits (for occlusion, only hit vs miss).
-Agreement agree(const std::vector<Ray>& rays, const std::vector<Hit>& ours, const std::vector<Hit>& reference,
-                bool any_hit, double tolerance = 1e-5);
+/// Compares hits (for occlusion, only hit vs miss; an occlusion only the reference reports cannot be
+/// judged, Embree names no triangle, and counts as ours_wrong).
+Agreement agree(const Mesh& mesh, const std::vector<Ray>& rays, const std::vector<Hit>& ours,
+                const std::vector<Hit>& reference, bool any_hit, double tolerance = 1e-5);
 
 }  // namespace bvhkit::embree
