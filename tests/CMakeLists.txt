@@ -16,6 +16,7 @@ bvhkit_test(unit_tests test_context.cpp test_primitives.cpp test_lbvh_stages.cpp
 bvhkit_test(scene_tests test_scenes.cpp)
 bvhkit_test(trace_tests test_trace.cpp)
 bvhkit_test(tool_tests test_tools.cpp)
+bvhkit_test(stress_tests test_stress.cpp)
 target_compile_definitions(tool_tests PRIVATE BVHKIT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
 add_dependencies(tool_tests bvh-build bvh-trace)
 

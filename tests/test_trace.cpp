@@ -68,7 +68,7 @@ TEST_P(TraceScene, HitsAgreeWithEmbreeRobust) {
   Buffer<Hit> d_hits(ctx, work.closest.size());
   tracer.trace(d_rays, d_hits);
   Agreement c = agree(scene.mesh, work.closest, d_hits.download(), reference.trace(work.closest), false);
-  Agreement s = agree(scene.mesh, work.shadow, tracer.trace(work.shadow, Query::Any), reference.trace(work.shadow, true), true);
+  Agreement s = agree(scene.mesh, work.shadow, tracer.trace(work.shadow, Query::Any), reference.trace(work.shadow, true, 0, true), true);
   std::string verdict = " (exact arithmetic: " + std::to_string(c.ours_wrong + s.ours_wrong) + " ours wrong, " +
                         std::to_string(c.reference_wrong + s.reference_wrong) + " Embree wrong, " +
                         std::to_string(c.on_edge + s.on_edge) + " on an edge)";

@@ -229,6 +229,7 @@ int main(int argc, char** argv) {
         }
         s.embree_ms = best;
         s.embree_robust_ms = best_robust;
+        if (s.any_hit) reference = robust.trace(s.rays, true, 0, true);  // name the occluders for judging
         s.vs_embree = embree::agree(scene.mesh, s.rays, s.hits, reference, s.any_hit);
         disagree |= s.vs_embree.ours_wrong > 0;
       }

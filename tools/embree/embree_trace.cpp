@@ -60,16 +60,19 @@ enum class Verdict { Ours, Reference, Edge };
 // Which side is right about ray r: the nearest hit that exact arithmetic confirms.
 Verdict judge(const Mesh& mesh, const Ray& r, const Hit& ours, const Hit& ref, bool any_hit) {
   bool h1 = ours.id != BVHKIT_INVALID, h2 = ref.id != BVHKIT_INVALID;
-  if (any_hit && h2 && !h1) return Verdict::Reference;  // Embree names no occluder: we cannot be shown right
+  // Embree's occlusion test names no occluder unless asked to (id 0 is then ambiguous): such a disagreement
+  // cannot show us right.
+  bool ref_named = h2 && (!any_hit || ref.t != r.tmin || ref.id != 0);
+  if (any_hit && h2 && !h1 && !ref_named) return Verdict::Reference;
   ExactHit e1 = h1 ? exact_intersection(mesh, r, ours.id) : ExactHit{};
-  ExactHit e2 = h2 && !any_hit ? exact_intersection(mesh, r, ref.id) : ExactHit{};
-  bool near_edge = (h1 && std::fabs(e1.margin) < edge_noise) || (h2 && !any_hit && std::fabs(e2.margin) < edge_noise);
-  bool ours_valid = h1 && e1.hit, ref_valid = h2 && !any_hit && e2.hit;
+  ExactHit e2 = ref_named ? exact_intersection(mesh, r, ref.id) : ExactHit{};
+  bool near_edge = (h1 && std::fabs(e1.margin) < edge_noise) || (ref_named && std::fabs(e2.margin) < edge_noise);
+  bool ours_valid = h1 && e1.hit, ref_valid = ref_named && e2.hit;
   bool ours_right, ref_right;
   if (!h1) {  // we missed: right unless the reference's hit is real
     ours_right = !ref_valid;
     ref_right = ref_valid;
-  } else if (!h2) {
+  } else if (!h2 || (any_hit && !ref_named)) {
     ours_right = ours_valid;
     ref_right = !ours_valid;
   } else {  // both hit at different distances: the nearer valid hit is right
@@ -129,7 +132,7 @@ Scene::Scene(const Device& device, const Mesh& mesh, RTCSceneFlags flags, Qualit
 
 Scene::~Scene() { rtcReleaseScene(scene_); }
 
-std::vector<Hit> Scene::trace(const std::vector<Ray>& rays, bool any_hit, unsigned threads) const {
+std::vector<Hit> Scene::trace(const std::vector<Ray>& rays, bool any_hit, unsigned threads, bool name_occluders) const {
   std::vector<Hit> hits(rays.size(), Hit{INFINITY, BVHKIT_INVALID, 0, 0});
   if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());
   std::atomic<std::size_t> next{0};
@@ -159,7 +162,13 @@ std::vector<Hit> Scene::trace(const std::vector<Ray>& rays, bool any_hit, unsign
         rh.ray.flags = 0;
         if (any_hit) {
           rtcOccluded1(scene_, &context, &rh.ray);
-          if (rh.ray.tfar == -INFINITY) hits[i] = Hit{r.tmin, 0, 0, 0};
+          if (rh.ray.tfar != -INFINITY) continue;
+          hits[i] = Hit{r.tmin, 0, 0, 0};
+          if (!name_occluders) continue;
+          rh.ray.tfar = r.tmax;
+          rh.hit.geomID = rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+          rtcIntersect1(scene_, &context, &rh);
+          if (rh.hit.geomID != RTC_INVALID_GEOMETRY_ID) hits[i] = Hit{rh.ray.tfar, rh.hit.primID, rh.hit.u, rh.hit.v};
         } else {
           rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
           rh.hit.primID = RTC_INVALID_GEOMETRY_ID;

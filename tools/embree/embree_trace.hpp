@@ -20,10 +20,12 @@ class Scene {
   Scene(const Scene&) = delete;
   Scene& operator=(const Scene&) = delete;
 
-  /// Closest hits, or with any_hit occlusion (Embree says only whether a ray is occluded: id 0 for occluded
-  /// rays, BVHKIT_INVALID otherwise), on `threads` threads (0: all cores). Rays that bvhkit calls invalid
-  /// are misses here too, without reaching Embree.
-  std::vector<Hit> trace(const std::vector<Ray>& rays, bool any_hit = false, unsigned threads = 0) const;
+  /// Closest hits, or with any_hit occlusion, on `threads` threads (0: all cores). Embree says only whether
+  /// a ray is occluded: the id is 0 for occluded rays unless name_occluders, which asks rtcIntersect1 for
+  /// the nearest occluder of each occluded ray (for judging disagreements; not for timing). Rays that bvhkit
+  /// calls invalid are misses here too, without reaching Embree.
+  std::vector<Hit> trace(const std::vector<Ray>& rays, bool any_hit = false, unsigned threads = 0,
+                         bool name_occluders = false) const;
 
  private:
   RTCScene scene_;
@@ -60,8 +62,8 @@ struct Agreement {
   std::size_t on_edge = 0;          ///< disagreements decided by a hit within float noise of an edge
   std::size_t mismatches() const { return hit_miss + far_t; }
 };
-/// Compares hits (for occlusion, only hit vs miss; an occlusion only the reference reports cannot be
-/// judged, Embree names no triangle, and counts as ours_wrong).
+/// Compares hits (for occlusion, only hit vs miss; an occlusion only the reference reports counts as
+/// ours_wrong unless the reference names its occluder, see Scene::trace).
 Agreement agree(const Mesh& mesh, const std::vector<Ray>& rays, const std::vector<Hit>& ours,
                 const std::vector<Hit>& reference, bool any_hit, double tolerance = 1e-5);
 
