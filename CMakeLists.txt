@@ -10,6 +10,11 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 include(GNUInstallDirs)
 
 option(BVHKIT_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(BVHKIT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+if(BVHKIT_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 set(BVHKIT_SCENE_DIR "${CMAKE_SOURCE_DIR}/../shared/scenes" CACHE PATH
     "Default folder of the shared .glb scenes (BVHKIT_SCENES overrides it at run time)")
 

@@ -9,7 +9,7 @@ add_custom_command(
   COMMENT "Embedding OpenCL kernel sources")
 
 add_library(bvhkit STATIC
-  context.cpp scene.cpp mesh_buffer.cpp bvh.cpp cost.cpp validate.cpp io.cpp
+  context.cpp scene.cpp mesh_buffer.cpp bvh.cpp bvh_stats.cpp cost.cpp validate.cpp io.cpp
   primitives/scan.cpp primitives/radix_sort.cpp
   build/build.cpp build/lbvh.cpp build/collapse_leaves.cpp
   trace/tracer.cpp rays.cpp

@@ -49,6 +49,19 @@ struct Reader {
     return v;
   }
 };
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot open the file");
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+void write_file(const std::string& path, const void* data, std::size_t bytes) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  if (!out) throw Error(path + ": cannot open for writing");
+  out.write(static_cast<const char*>(data), std::streamsize(bytes));
+  if (!out) throw Error(path + ": write failed");
+}
 }  // namespace
 
 void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh) {
@@ -74,16 +87,31 @@ void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh) {
   w.put_bytes(bvh.nodes.data(), bvh.nodes.size() * sizeof(BvhNode));
   w.put_bytes(bvh.refs.data(), bvh.refs.size() * sizeof(std::uint32_t));
   w.put(fnv1a(reinterpret_cast<const unsigned char*>(w.bytes.data()), w.bytes.size()));
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) throw Error(path + ": cannot open for writing");
-  out.write(w.bytes.data(), std::streamsize(w.bytes.size()));
-  if (!out) throw Error(path + ": write failed");
+  write_file(path, w.bytes.data(), w.bytes.size());
 }
 
-HostBvh load_bvh(const std::string& path, const Mesh* mesh) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path + ": cannot open the file");
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+
+HostBvh load_bvh(const std::string& path, const Mesh* mesh) { return parse_bvh(read_file(path), path, mesh); }
+
+std::vector<Ray> read_rays(const std::string& path) { return parse_rays(read_file(path), path); }
+
+std::vector<Ray> parse_rays(const std::string& bytes, const std::string& name) {
+  if (bytes.size() % sizeof(Ray))
+    throw Error(name + ": " + std::to_string(bytes.size()) + " bytes is not a whole number of 32-byte ray records");
+  std::vector<Ray> rays(bytes.size() / sizeof(Ray));
+  if (!rays.empty()) std::memcpy(rays.data(), bytes.data(), bytes.size());
+  return rays;
+}
+
+void write_rays(const std::string& path, const std::vector<Ray>& rays) {
+  write_file(path, rays.data(), rays.size() * sizeof(Ray));
+}
+
+void write_hits(const std::string& path, const std::vector<Hit>& hits) {
+  write_file(path, hits.data(), hits.size() * sizeof(Hit));
+}
+
+HostBvh parse_bvh(const std::string& bytes, const std::string& path, const Mesh* mesh) {
   Reader r{path, bytes};
   r.need(sizeof magic, "the magic number");
   if (std::memcmp(bytes.data(), magic, sizeof magic) != 0) r.fail("not a bvhkit .bvh file (bad magic number)");

@@ -6,6 +6,7 @@
 #include <cstring>
 #include <fstream>
 #include <functional>
+#include <iterator>
 #include <glm/glm.hpp>
 #include <glm/gtc/matrix_transform.hpp>
 #include <glm/gtc/quaternion.hpp>
@@ -247,24 +248,32 @@ struct Loader {
 
 }  // namespace
 
-Scene load_scene(const std::string& path, const LoadOptions& options) {
-  {
-    std::ifstream probe(path, std::ios::binary);
-    if (!probe) throw Error(path + ": cannot open the file");
-  }
+Scene load_scene_from_memory(const std::string& bytes, const std::string& name, const std::string& base_dir,
+                             const LoadOptions& options) {
   tinygltf::TinyGLTF gltf;
   gltf.SetImageLoader(skip_image, nullptr);
   tinygltf::Model model;
   std::string err, warn;
-  bool binary = path.size() >= 4 && (path.compare(path.size() - 4, 4, ".glb") == 0 || path.compare(path.size() - 4, 4, ".GLB") == 0);
-  bool ok = binary ? gltf.LoadBinaryFromFile(&model, &err, &warn, path) : gltf.LoadASCIIFromFile(&model, &err, &warn, path);
+  bool binary = bytes.size() >= 4 && bytes.compare(0, 4, "glTF") == 0;
+  bool ok = binary ? gltf.LoadBinaryFromMemory(&model, &err, &warn, reinterpret_cast<const unsigned char*>(bytes.data()),
+                                               unsigned(bytes.size()), base_dir)
+                   : gltf.LoadASCIIFromString(&model, &err, &warn, bytes.data(), unsigned(bytes.size()), base_dir);
   if (!ok) {
     while (!err.empty() && err.back() == '\n') err.pop_back();
-    throw Error(path + ": not a valid glTF file: " + (err.empty() ? "unknown parse error" : err));
+    throw Error(name + ": not a valid glTF file: " + (err.empty() ? "unknown parse error" : err));
   }
-  Loader loader{path, model, options, {}};
+  Loader loader{name, model, options, {}};
   loader.run();
   return std::move(loader.scene);
+}
+
+Scene load_scene(const std::string& path, const LoadOptions& options) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot open the file");
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (bytes.size() >= (std::size_t(1) << 32)) throw Error(path + ": larger than 4 GiB, not supported");
+  std::string dir = path.find('/') == std::string::npos ? "" : path.substr(0, path.rfind('/'));
+  return load_scene_from_memory(bytes, path, dir, options);
 }
 
 }  // namespace bvhkit

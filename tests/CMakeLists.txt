@@ -30,3 +30,17 @@ add_test(NAME readme_example_in_readme COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${P
 add_test(NAME installed_consumer COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR}
          -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer
          -DSCENE=${BVHKIT_SCENE_DIR}/stanford_bunny.glb -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
+
+# The fuzz targets (clang, libFuzzer, ASan, UBSan) for the glTF loader, the .bvh reader and the ray file
+# reader: built separately and run for a bounded time on their seed corpus.
+set(BVHKIT_FUZZ_SECONDS 20 CACHE STRING "Seconds each fuzz target runs in the test suite")
+add_test(NAME fuzz COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/fuzz
+         -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/fuzz -DVERSION_INCLUDE=${PROJECT_BINARY_DIR}/include
+         -DSECONDS=${BVHKIT_FUZZ_SECONDS} -P ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run.cmake)
+
+# The host code and its unit tests under AddressSanitizer + UndefinedBehaviorSanitizer (a second build).
+if(NOT BVHKIT_SANITIZE)
+  add_test(NAME sanitized_unit_tests COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+           -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/sanitized -DSCENE_DIR=${BVHKIT_SCENE_DIR}
+           -P ${CMAKE_CURRENT_SOURCE_DIR}/sanitize.cmake)
+endif()

@@ -1,6 +1,7 @@
 #pragma once
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "bvhkit/bvh.hpp"
 #include "bvhkit/scene.hpp"
@@ -17,5 +18,15 @@ void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh);
 /// Reads a .bvh file, checking magic, version, layout, sizes, checksum and node/reference ranges; when
 /// `mesh` is given, also that the file was built for that geometry. Throws Error naming the problem.
 HostBvh load_bvh(const std::string& path, const Mesh* mesh = nullptr);
+/// The same from the file's bytes in memory; `name` is used in error messages.
+HostBvh parse_bvh(const std::string& bytes, const std::string& name, const Mesh* mesh = nullptr);
+
+/// Ray files: 32-byte little-endian records (float ox, oy, oz, tmin, dx, dy, dz, tmax). Throws Error when
+/// the file cannot be read or is not a whole number of records.
+std::vector<Ray> read_rays(const std::string& path);
+std::vector<Ray> parse_rays(const std::string& bytes, const std::string& name);
+void write_rays(const std::string& path, const std::vector<Ray>& rays);
+/// Hit files: one 16-byte record per ray (float t, uint32 id, float u, float v).
+void write_hits(const std::string& path, const std::vector<Hit>& hits);
 
 }  // namespace bvhkit

@@ -63,6 +63,10 @@ struct LoadOptions {
 /// Loads a glTF 2.0 file (.gltf with external or embedded buffers, or .glb). Images are never decoded.
 /// Throws Error naming the file and the problem for anything malformed or unsupported.
 Scene load_scene(const std::string& path, const LoadOptions& options = {});
+/// The same from bytes in memory: binary glTF (.glb) when they start with "glTF", else glTF JSON whose
+/// external files are looked up in `base_dir`. `name` is used in error messages.
+Scene load_scene_from_memory(const std::string& bytes, const std::string& name, const std::string& base_dir = "",
+                             const LoadOptions& options = {});
 
 /// The folder of the shared scenes: $BVHKIT_SCENES if set, else the folder configured at build time.
 std::string scene_dir();

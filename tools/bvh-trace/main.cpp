@@ -30,24 +30,6 @@ double now_ms() {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-std::vector<Ray> read_rays(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path + ": cannot open the ray file");
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (bytes.size() % sizeof(Ray))
-    throw Error(path + ": " + std::to_string(bytes.size()) + " bytes is not a whole number of 32-byte ray records");
-  std::vector<Ray> rays(bytes.size() / sizeof(Ray));
-  if (!rays.empty()) std::memcpy(rays.data(), bytes.data(), bytes.size());
-  return rays;
-}
-
-void write_hits(const std::string& path, const std::vector<Hit>& hits) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) throw Error(path + ": cannot open for writing");
-  out.write(reinterpret_cast<const char*>(hits.data()), std::streamsize(hits.size() * sizeof(Hit)));
-  if (!out) throw Error(path + ": write failed");
-}
-
 struct RaySet {
   std::string name;
   std::vector<Ray> rays;

@@ -1,0 +1,21 @@
+# Builds the library and the unit tests with AddressSanitizer + UndefinedBehaviorSanitizer (BVHKIT_SANITIZE)
+# in WORK_DIR and runs them; any sanitizer report fails the test.
+execute_process(COMMAND ${CMAKE_COMMAND} -S ${SOURCE_DIR} -B ${WORK_DIR} -DBVHKIT_SANITIZE=ON
+                        -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBVHKIT_SCENE_DIR=${SCENE_DIR}
+                RESULT_VARIABLE rc OUTPUT_QUIET)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "configuring the sanitizer build failed")
+endif()
+execute_process(COMMAND ${CMAKE_COMMAND} --build ${WORK_DIR} -j2 --target unit_tests
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "building the sanitizer build failed:\n${out}${err}")
+endif()
+execute_process(COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=1:halt_on_error=1
+                        UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 ${WORK_DIR}/bin/unit_tests --gtest_brief=1
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+string(REGEX MATCH "\\[  PASSED  \\][^\n]*" summary "${out}")
+message("sanitized unit tests: ${summary}")
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "the sanitized unit tests failed:\n${out}${err}")
+endif()
