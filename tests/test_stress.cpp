@@ -69,6 +69,7 @@ void stress(const Mesh& m, const char* what, std::size_t ray_count = 20000) {
     Tracer tracer(ctx, bvh, mesh, o);
     auto c = embree::agree(m, rays, tracer.trace(rays), reference.trace(rays), false);
     auto a = embree::agree(m, rays, tracer.trace(rays, Query::Any), reference.trace(rays, true, 0, true), true);
+    ::testing::Test::RecordProperty(std::string(what) + (layout == TraceOptions::Layout::Pairs ? " pairs" : " nodes"), std::to_string(c.mismatches()) + " closest / " + std::to_string(a.mismatches()) + " occlusion disagreements, " + std::to_string(c.reference_wrong + a.reference_wrong) + " Embree wrong, " + std::to_string(c.on_edge + a.on_edge) + " on an edge");
     EXPECT_EQ(c.ours_wrong, 0u) << "closest: " << c.mismatches() << " disagreements, " << c.reference_wrong
                                 << " Embree wrong, " << c.on_edge << " on an edge";
     EXPECT_EQ(a.ours_wrong, 0u) << "occlusion: " << a.mismatches() << " disagreements, " << a.reference_wrong
