@@ -22,7 +22,8 @@ struct Stages {
   Mesh mesh = stage_mesh();
   DeviceMesh dmesh{test::context(), mesh};
   Buffer<cl_float4> lo, hi, bounds;
-  Stages() { detail::triangle_boxes(test::context(), dmesh, lo, hi, bounds); }
+  Buffer<std::uint32_t> errors;
+  Stages() { detail::triangle_boxes(test::context(), dmesh, lo, hi, bounds, errors); }
 };
 
 }  // namespace
@@ -46,6 +47,8 @@ TEST(LbvhStages, TriangleBoxesAndCentreBounds) {
     EXPECT_EQ(b[0].s[k], clo[k]);
     EXPECT_EQ(b[1].s[k], chi[k]);
   }
+  EXPECT_EQ(s.errors.download_one(0), 0u);
+  EXPECT_NO_THROW(detail::throw_input_errors(s.errors));
 }
 
 TEST(LbvhStages, MortonCodesMatchBitByBitReference) {

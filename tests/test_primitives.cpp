@@ -24,6 +24,26 @@ TEST_P(Scan, MatchesStdExclusiveScan) {
 }
 INSTANTIATE_TEST_SUITE_P(Sizes, Scan, ::testing::Values(1u, 2u, 7u, 4095u, 4096u, 4097u, 100000u, 1000003u));
 
+TEST(Scan, TwoPackedCountsInOne64BitScan) {
+  const std::uint32_t n = 300001;
+  std::mt19937 rng(3);
+  std::vector<std::uint64_t> in(n);
+  std::uint64_t lo = 0, hi = 0;
+  for (auto& v : in) {
+    std::uint64_t a = rng() % 2, b = rng() % 9;
+    v = b << 32 | a;
+  }
+  Buffer<std::uint64_t> d_in(test::context(), in), d_out(test::context(), n);
+  std::uint64_t total = detail::exclusive_scan(test::context(), d_in, n, d_out);
+  auto out = d_out.download();
+  for (std::uint32_t i = 0; i < n; ++i) {
+    ASSERT_EQ(out[i], hi << 32 | lo) << "at " << i;
+    lo += in[i] & 0xFFFFFFFFu;
+    hi += in[i] >> 32;
+  }
+  EXPECT_EQ(total, hi << 32 | lo);
+}
+
 TEST(Scan, InPlace) {
   std::vector<std::uint32_t> in(50000, 1);
   Buffer<std::uint32_t> d(test::context(), in);

@@ -2,7 +2,7 @@
  * links, the root's index in a one-element buffer) to SAH-chosen leaves. A subtree N becomes one leaf when |N| <= MAX_LEAF and
  * ci*|N|*A(N) <= ct*A(N) + c(left) + c(right), where c is the cheaper of the two for each child.
  * Three passes: bottom_up (boxes, sizes, costs, decisions), mark (which nodes the final tree keeps), and
- * after two scans of mark's output, emit (the compacted tree, root at 0, leaves' references contiguous). */
+ * after one scan of mark's output, emit (the compacted tree, root at 0, leaves' references contiguous). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "build/leaf_cost.h"
@@ -35,10 +35,10 @@ __kernel void bottom_up(__global BvhNode* nodes, __global const uint* parents, _
 
 /* A node is kept when no ancestor becomes a leaf; a kept node is a leaf root when it becomes a leaf. Only
  * ancestors with at most MAX_LEAF references can become leaves, and sizes grow upwards, so the climb stops
- * after at most MAX_LEAF steps. keep[i] = 1 for kept nodes; leaf_refs[i] = references of a leaf root. */
+ * after at most MAX_LEAF steps. marks[i] = (references of a leaf root) << 32 | (1 for a kept node), so one
+ * 64-bit scan numbers the kept nodes (low half) and places the leaves' references (high half). */
 __kernel void mark(__global const BvhNode* nodes, __global const uint* parents, __global const uint* sizes,
-                   __global const uint* flags, uint node_count, uint max_leaf, __global uint* keep,
-                   __global uint* leaf_refs) {
+                   __global const uint* flags, uint node_count, uint max_leaf, __global ulong* marks) {
   uint i = get_global_id(0);
   if (i >= node_count) return;
   uint kept = 1;
@@ -48,37 +48,36 @@ __kernel void mark(__global const BvhNode* nodes, __global const uint* parents, 
       break;
     }
   uint becomes_leaf = flags[i] || (nodes[i].right & BVHKIT_LEAF_BIT);
-  keep[i] = kept;
-  leaf_refs[i] = kept && becomes_leaf ? sizes[i] : 0u;
+  marks[i] = (ulong)(kept && becomes_leaf ? sizes[i] : 0u) << 32 | kept;
 }
 
-/* The final index of kept node i: the root goes first, the others keep their order. */
-inline uint final_index(__global const uint* new_index, uint i, uint root) {
-  uint k = new_index[i];
-  return i == root ? 0u : k + (k < new_index[root] ? 1u : 0u);
+/* The final index of kept node i from the scanned marks: the root goes first, the others keep their order. */
+inline uint final_index(__global const ulong* scanned, uint i, uint root) {
+  uint k = (uint)scanned[i], r = (uint)scanned[root];
+  return i == root ? 0u : k + (k < r ? 1u : 0u);
 }
 
 /* Writes kept node i at its final index (the root at 0). A leaf root gathers the references of its subtree
  * depth first (left before right) from new_ref[i] on, with a small stack: its subtree has at most MAX_LEAF
  * raw leaves. */
-__kernel void emit(__global const BvhNode* nodes, __global const uint* refs, __global const uint* keep,
-                   __global const uint* leaf_refs, __global const uint* new_index, __global const uint* new_ref,
-                   uint node_count, __global const uint* root_node, __global BvhNode* out_nodes,
-                   __global uint* out_refs) {
+__kernel void emit(__global const BvhNode* nodes, __global const uint* refs, __global const ulong* marks,
+                   __global const ulong* scanned, uint node_count, __global const uint* root_node,
+                   __global BvhNode* out_nodes, __global uint* out_refs) {
   uint i = get_global_id(0);
-  if (i >= node_count || !keep[i]) return;
+  if (i >= node_count || !(marks[i] & 1u)) return;
   uint root = root_node[0];
+  uint leaf_refs = (uint)(marks[i] >> 32);
   __global const BvhNode* n = nodes + i;
-  __global BvhNode* o = out_nodes + final_index(new_index, i, root);
+  __global BvhNode* o = out_nodes + final_index(scanned, i, root);
   *o = *n;
-  if (leaf_refs[i] == 0) {
-    o->left = final_index(new_index, n->left, root);
-    o->right = final_index(new_index, n->right, root);
+  if (leaf_refs == 0) {
+    o->left = final_index(scanned, n->left, root);
+    o->right = final_index(scanned, n->right, root);
     return;
   }
-  uint at = new_ref[i];
+  uint at = (uint)(scanned[i] >> 32);
   o->left = at;
-  o->right = BVHKIT_LEAF_BIT | leaf_refs[i];
+  o->right = BVHKIT_LEAF_BIT | leaf_refs;
   uint stack[MAX_LEAF + 1];
   uint top = 0;
   stack[top++] = i;

@@ -37,6 +37,7 @@ Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, Bu
   } else {
     detail::RawTree raw = detail::lbvh(ctx, mesh, options, timer);
     bvh = detail::collapse_leaves(ctx, raw, mesh.triangle_count, options, timer);
+    detail::throw_input_errors(raw.input_errors);
   }
   ctx.finish();
   bvh.triangle_count = mesh.triangle_count;

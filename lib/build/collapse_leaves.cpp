@@ -24,19 +24,19 @@ Bvh2 collapse_leaves(Context& ctx, RawTree& t, std::uint32_t triangle_count, con
     timer.mark("boxes and leaf costs (bottom-up)");
   }
 
-  Buffer<std::uint32_t> keep(ctx, n), leaf_refs(ctx, n), new_index(ctx, n), new_ref(ctx, n);
+  Buffer<std::uint64_t> marks(ctx, n), scanned(ctx, n);
   launch(ctx, impl.kernel(src, "mark", defines), n, 64, t.nodes, t.parents, t.sizes, t.flags, n,
-         options.max_leaf_size, keep, leaf_refs);
-  std::uint32_t node_count = exclusive_scan(ctx, keep, n, new_index);
-  std::uint32_t ref_count = exclusive_scan(ctx, leaf_refs, n, new_ref);
-  timer.mark("collapse decisions and scans");
+         options.max_leaf_size, marks);
+  std::uint64_t totals = exclusive_scan(ctx, marks, n, scanned);  // kept nodes (low), leaf references (high)
+  std::uint32_t node_count = std::uint32_t(totals), ref_count = std::uint32_t(totals >> 32);
+  timer.mark("collapse decisions and scan");
 
   Bvh2 bvh;
   bvh.triangle_count = triangle_count;
   bvh.nodes = Buffer<BvhNode>(ctx, node_count);
   bvh.refs = Buffer<std::uint32_t>(ctx, ref_count);
-  launch(ctx, impl.kernel(src, "emit", defines), n, 64, t.nodes, t.refs, keep, leaf_refs, new_index, new_ref, n,
-         t.root, bvh.nodes, bvh.refs);
+  launch(ctx, impl.kernel(src, "emit", defines), n, 64, t.nodes, t.refs, marks, scanned, n, t.root, bvh.nodes,
+         bvh.refs);
   timer.mark("emit");
   return bvh;
 }

@@ -7,18 +7,21 @@ namespace bvhkit::detail {
 static const char* source = "build/lbvh.cl";
 
 void triangle_boxes(Context& ctx, const DeviceMesh& mesh, Buffer<cl_float4>& prim_lo, Buffer<cl_float4>& prim_hi,
-                    Buffer<cl_float4>& centre_bounds) {
+                    Buffer<cl_float4>& centre_bounds, Buffer<std::uint32_t>& flags) {
   std::uint32_t n = mesh.triangle_count;
   std::uint32_t chunks = chunk_count(n), chunk = (n + chunks - 1) / chunks;
   prim_lo = Buffer<cl_float4>(ctx, n);
   prim_hi = Buffer<cl_float4>(ctx, n);
   centre_bounds = Buffer<cl_float4>(ctx, 2 * chunks);
-  Buffer<std::uint32_t> flags(ctx, chunks);
+  flags = Buffer<std::uint32_t>(ctx, chunks);
   auto& impl = ctx.impl();
   launch(ctx, impl.kernel(source, "triangle_boxes"), chunks, 1, mesh.positions, mesh.indices, n, mesh.vertex_count,
          chunk, prim_lo, prim_hi, centre_bounds, flags);
   launch(ctx, impl.kernel(source, "reduce_bounds"), 1, 1, centre_bounds, flags, chunks);
-  std::uint32_t flag = flags.download_one(0);
+}
+
+void throw_input_errors(const Buffer<std::uint32_t>& errors) {
+  std::uint32_t flag = errors.download_one(0);
   if (flag & 1u) throw Error("build: the mesh has a non-finite vertex position");
   if (flag & 2u) throw Error("build: the mesh has a vertex index out of range");
 }
@@ -54,7 +57,7 @@ RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, 
   RawTree t;
   std::uint32_t n = mesh.triangle_count;
   Buffer<cl_float4> bounds;
-  triangle_boxes(ctx, mesh, t.prim_lo, t.prim_hi, bounds);
+  triangle_boxes(ctx, mesh, t.prim_lo, t.prim_hi, bounds, t.input_errors);
   timer.mark("triangle boxes and bounds");
   Buffer<std::uint64_t> keys;
   morton_codes(ctx, t.prim_lo, t.prim_hi, n, bounds, keys, t.refs);

@@ -22,6 +22,7 @@ struct RawTree {
   Buffer<cl_float4> prim_lo, prim_hi;
   Buffer<std::uint32_t> sizes, flags;
   Buffer<float> costs;
+  Buffer<std::uint32_t> input_errors;  ///< from triangle_boxes: checked once the build is done
   std::uint32_t node_count = 0, leaf_count = 0;
   bool bottom_up_done = false;
 };
@@ -45,10 +46,13 @@ class PhaseTimer {
   std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
 };
 
-/// Triangle boxes of the mesh on the device, with the bounds of their centres (bounds[0..1]). Throws
-/// Error for a non-finite vertex or an index out of range (one read of a flag).
+/// Triangle boxes of the mesh on the device, with the bounds of their centres (bounds[0..1]), and
+/// errors[0]: bit 0 a non-finite vertex, bit 1 an index out of range (the kernels stay in bounds either way;
+/// throw_input_errors reports them once the build is done, so no host round trip waits for it).
 void triangle_boxes(Context& ctx, const DeviceMesh& mesh, Buffer<cl_float4>& prim_lo, Buffer<cl_float4>& prim_hi,
-                    Buffer<cl_float4>& centre_bounds);
+                    Buffer<cl_float4>& centre_bounds, Buffer<std::uint32_t>& errors);
+/// Throws Error when triangle_boxes flagged bad input.
+void throw_input_errors(const Buffer<std::uint32_t>& errors);
 
 /// 60-bit Morton codes of the box centres over `centre_bounds`; values = triangle ids 0..n-1.
 void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<cl_float4>& prim_hi, std::uint32_t n,

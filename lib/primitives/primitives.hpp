@@ -13,6 +13,9 @@ std::uint32_t chunk_count(std::size_t n);
 /// out[i] = in[0] + ... + in[i-1] for i < n; returns the total (one blocking read). in and out may alias.
 std::uint32_t exclusive_scan(Context& ctx, const Buffer<std::uint32_t>& in, std::uint32_t n,
                              Buffer<std::uint32_t>& out);
+/// The same for 64-bit values: two 32-bit counts packed as (high << 32 | low) are scanned at once as long
+/// as the low counts' total fits 32 bits.
+std::uint64_t exclusive_scan(Context& ctx, const Buffer<std::uint64_t>& in, std::uint32_t n, Buffer<std::uint64_t>& out);
 /// The same without reading the total back (it stays on the device).
 void exclusive_scan_async(Context& ctx, const Buffer<std::uint32_t>& in, std::uint32_t n, Buffer<std::uint32_t>& out);
 

@@ -1,4 +1,5 @@
 #include <algorithm>
+#include <string>
 
 #include "../cl.hpp"
 #include "primitives.hpp"
@@ -9,26 +10,28 @@ std::uint32_t chunk_count(std::size_t n) {
   return std::uint32_t(std::clamp<std::size_t>(n / 4096, 1, 256));
 }
 
-static void scan(Context& ctx, const Buffer<std::uint32_t>& in, std::uint32_t n, Buffer<std::uint32_t>& out,
-                 Buffer<std::uint32_t>& sums, std::uint32_t chunks) {
-  std::uint32_t chunk = (n + chunks - 1) / chunks;
+template <class T>
+static T scan(Context& ctx, const Buffer<T>& in, std::uint32_t n, Buffer<T>& out, bool read_total) {
+  std::uint32_t chunks = chunk_count(n), chunk = (n + chunks - 1) / chunks;
+  Buffer<T> sums(ctx, chunks + 1);
+  const std::string defines = sizeof(T) == 8 ? "-DSCAN_TYPE=ulong" : "";
   auto& impl = ctx.impl();
-  launch(ctx, impl.kernel("primitives/scan.cl", "scan_chunk_sums"), chunks, 1, in, n, chunk, sums);
-  launch(ctx, impl.kernel("primitives/scan.cl", "scan_partials"), 1, 1, sums, chunks);
-  launch(ctx, impl.kernel("primitives/scan.cl", "scan_chunks"), chunks, 1, in, n, chunk, sums, out);
+  launch(ctx, impl.kernel("primitives/scan.cl", "scan_chunk_sums", defines), chunks, 1, in, n, chunk, sums);
+  launch(ctx, impl.kernel("primitives/scan.cl", "scan_partials", defines), 1, 1, sums, chunks);
+  launch(ctx, impl.kernel("primitives/scan.cl", "scan_chunks", defines), chunks, 1, in, n, chunk, sums, out);
+  return read_total ? sums.download_one(chunks) : T(0);
 }
 
 void exclusive_scan_async(Context& ctx, const Buffer<std::uint32_t>& in, std::uint32_t n, Buffer<std::uint32_t>& out) {
-  std::uint32_t chunks = chunk_count(n);
-  Buffer<std::uint32_t> sums(ctx, chunks + 1);
-  scan(ctx, in, n, out, sums, chunks);
+  scan(ctx, in, n, out, false);
 }
 
 std::uint32_t exclusive_scan(Context& ctx, const Buffer<std::uint32_t>& in, std::uint32_t n, Buffer<std::uint32_t>& out) {
-  std::uint32_t chunks = chunk_count(n);
-  Buffer<std::uint32_t> sums(ctx, chunks + 1);
-  scan(ctx, in, n, out, sums, chunks);
-  return sums.download_one(chunks);
+  return scan(ctx, in, n, out, true);
+}
+
+std::uint64_t exclusive_scan(Context& ctx, const Buffer<std::uint64_t>& in, std::uint32_t n, Buffer<std::uint64_t>& out) {
+  return scan(ctx, in, n, out, true);
 }
 
 }  // namespace bvhkit::detail
