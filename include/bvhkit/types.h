@@ -45,11 +45,11 @@ typedef struct Hit {
 } Hit;
 
 /* A binary traversal node (Aila & Laine 2009): both children's boxes in the parent, so one 64-byte fetch
- * tests both. box[c] = {lo.x, hi.x, lo.y, hi.y, lo.z, hi.z} of child c. count[c] = 0: child[c] is a
- * traversal node index; count[c] > 0: a leaf of count[c] triangles from index child[c] of the triangle
- * array. */
+ * tests both. bounds[axis][0][c] and bounds[axis][1][c] are the low and high plane of child c on that axis
+ * (both children side by side, so one vector operation tests both). count[c] = 0: child[c] is a traversal
+ * node index; count[c] > 0: a leaf of count[c] triangles from index child[c] of the triangle array. */
 typedef struct TraversalNode {
-  float box[2][6];
+  float bounds[3][2][2];
   uint child[2];
   uint count[2];
 } TraversalNode;

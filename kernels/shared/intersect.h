@@ -20,6 +20,7 @@
 typedef struct PreparedRay {
   float org[3], dir[3], inv[3];
   uint near_plane[3], far_plane[3]; /* per axis, the offset of the entry and exit planes in a box record */
+  int neg[3];                       /* per axis, 1 when the direction is negative (-0 included) */
   int kx, ky, kz;                   /* the watertight test's axes: kz where |dir| is largest */
   float sx, sy, smax;               /* its shear constants, and the larger of |sx|, |sy| */
   float tmin, tmax;
@@ -41,6 +42,7 @@ inline PreparedRay prepare_ray(Ray r, uint lo_offset, uint hi_offset, uint strid
     p.dir[k] = r.dir[k];
     p.inv[k] = 1.0f / r.dir[k]; /* ±inf for ±0: the box test copes (see box_entry) */
     bool negative = signbit(r.dir[k]) != 0;
+    p.neg[k] = negative;
     p.near_plane[k] = k * stride + (negative ? hi_offset : lo_offset);
     p.far_plane[k] = k * stride + (negative ? lo_offset : hi_offset);
     ad[k] = fabs(r.dir[k]);
@@ -65,6 +67,22 @@ inline PreparedRay prepare_ray(Ray r, uint lo_offset, uint hi_offset, uint strid
  * A NaN appears only as 0 * inf, when the origin lies on a plane the ray runs parallel to; the comparisons
  * below are written so that a NaN never wins (x > acc and x < acc are false), which is exactly right: such
  * a ray lies in the closed slab for every t. */
+/* The same test for both children of a TraversalNode at once (lanes x and y), on its side-by-side planes. */
+BVHKIT_INLINE float2 pair_entry(const TraversalNode* n, const PreparedRay* r, float tmax) {
+  float2 entry = (float2)(r->tmin), exit = (float2)(INFINITY);
+#pragma unroll
+  for (int k = 0; k < 3; ++k) {
+    float2 n_plane = vload2(0, n->bounds[k][r->neg[k]]), f_plane = vload2(0, n->bounds[k][1 - r->neg[k]]);
+    float2 tn = (n_plane - r->org[k]) * r->inv[k];
+    float2 tf = (f_plane - r->org[k]) * r->inv[k];
+    entry = select(entry, tn, isgreater(tn, entry)); /* a NaN lane never wins, as in box_entry */
+    exit = select(exit, tf, isless(tf, exit));
+  }
+  exit *= BVHKIT_BOX_EXIT_SCALE;
+  exit = select(exit, (float2)(tmax), isless((float2)(tmax), exit));
+  return select((float2)(INFINITY), entry, islessequal(entry, exit));
+}
+
 BVHKIT_INLINE float box_entry(const float* b, const PreparedRay* r, float tmax) {
   float entry = r->tmin, exit = INFINITY;
 #pragma unroll

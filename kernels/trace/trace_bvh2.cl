@@ -67,7 +67,7 @@ BVHKIT_INLINE void child_of(const Visit* v, int c, const float** box, uint* inde
 typedef TraversalNode Visit;
 BVHKIT_INLINE Visit load_visit(__global const TraversalNode* nodes, uint node) { return nodes[node]; }
 BVHKIT_INLINE void child_of(const Visit* v, int c, const float** box, uint* index, uint* count) {
-  *box = v->box[c];
+  *box = 0; /* the pair is tested at once by pair_entry */
   *index = v->child[c];
   *count = v->count[c];
 }
@@ -118,8 +118,13 @@ BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const
   uint index0, index1, count0, count1;
   child_of(visit, 0, &box0, &index0, &count0);
   child_of(visit, 1, &box1, &index1, &count1);
+#if LAYOUT_BVH2
   float entry0 = box_entry(box0, &s->ray, s->t);
   float entry1 = box_entry(box1, &s->ray, s->t);
+#else
+  float2 entry = pair_entry(visit, &s->ray, s->t);
+  float entry0 = entry.x, entry1 = entry.y;
+#endif
   if (count0 && entry0 < INFINITY) {
     if (intersect_leaf(s, tris, index0, count0)) return false;
     entry0 = INFINITY;

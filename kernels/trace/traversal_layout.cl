@@ -16,8 +16,8 @@ __kernel void traversal_nodes(__global const BvhNode* nodes, uint n, __global co
   for (int c = 0; c < 2; ++c) {
     __global const BvhNode* child = nodes + (c ? nodes[i].right : nodes[i].left);
     for (int k = 0; k < 3; ++k) {
-      t.box[c][2 * k] = child->lo[k];
-      t.box[c][2 * k + 1] = child->hi[k];
+      t.bounds[k][0][c] = child->lo[k];
+      t.bounds[k][1][c] = child->hi[k];
     }
     bool leaf = (child->right & BVHKIT_LEAF_BIT) != 0;
     t.child[c] = leaf ? child->left : new_index[c ? nodes[i].right : nodes[i].left];
