@@ -57,20 +57,23 @@ BVHKIT_INLINE Visit load_visit(__global const BvhNode* nodes, uint node) {
   v.child[1].left = (v.child[1].right & BVHKIT_LEAF_BIT) ? v.child[1].left : n.right;
   return v;
 }
-BVHKIT_INLINE void child_of(const Visit* v, int c, const float** box, uint* index, uint* count) {
-  *box = v->child[c].lo;
+BVHKIT_INLINE void child_of(const Visit* v, int c, uint* index, uint* count) {
   bool leaf = (v->child[c].right & BVHKIT_LEAF_BIT) != 0;
   *index = v->child[c].left;
   *count = leaf ? (v->child[c].right & ~BVHKIT_LEAF_BIT) : 0u;
 }
+/* Entry distances into both children (+inf: missed). */
+BVHKIT_INLINE float2 child_entries(const Visit* v, const PreparedRay* r, float tmax) {
+  return (float2)(box_entry(v->child[0].lo, r, tmax), box_entry(v->child[1].lo, r, tmax));
+}
 #else
 typedef TraversalNode Visit;
 BVHKIT_INLINE Visit load_visit(__global const TraversalNode* nodes, uint node) { return nodes[node]; }
-BVHKIT_INLINE void child_of(const Visit* v, int c, const float** box, uint* index, uint* count) {
-  *box = 0; /* the pair is tested at once by pair_entry */
+BVHKIT_INLINE void child_of(const Visit* v, int c, uint* index, uint* count) {
   *index = v->child[c];
   *count = v->count[c];
 }
+BVHKIT_INLINE float2 child_entries(const Visit* v, const PreparedRay* r, float tmax) { return pair_entry(v, r, tmax); }
 #endif
 
 /* The state of one ray in flight. Slots live in arrays indexed by a compile-time slot number (the slot
@@ -113,18 +116,11 @@ BVHKIT_INLINE void start_ray(Slot* s, __global const Ray* rays, uint index) {
 /* One visit of the node loaded into `visit`; false when the ray is finished. */
 BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const float4* tris, __global uint* overflow) {
   if (s->sp == BVHKIT_INVALID) return false;
-  const float* box0;
-  const float* box1;
   uint index0, index1, count0, count1;
-  child_of(visit, 0, &box0, &index0, &count0);
-  child_of(visit, 1, &box1, &index1, &count1);
-#if LAYOUT_BVH2
-  float entry0 = box_entry(box0, &s->ray, s->t);
-  float entry1 = box_entry(box1, &s->ray, s->t);
-#else
-  float2 entry = pair_entry(visit, &s->ray, s->t);
+  child_of(visit, 0, &index0, &count0);
+  child_of(visit, 1, &index1, &count1);
+  float2 entry = child_entries(visit, &s->ray, s->t);
   float entry0 = entry.x, entry1 = entry.y;
-#endif
   if (count0 && entry0 < INFINITY) {
     if (intersect_leaf(s, tris, index0, count0)) return false;
     entry0 = INFINITY;
