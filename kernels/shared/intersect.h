@@ -19,8 +19,8 @@
 
 typedef struct PreparedRay {
   float org[3], dir[3], inv[3];
-  uint near_plane[3], far_plane[3]; /* per axis, the offset of the entry and exit planes in a box record */
-  int neg[3];                       /* per axis, 1 when the direction is negative (-0 included) */
+  int neg[3];                       /* per axis, 1 when the direction is negative (-0 included): the ray
+                                       enters a box through its high plane there */
   int kx, ky, kz;                   /* the watertight test's axes: kz where |dir| is largest */
   float sx, sy, smax;               /* its shear constants, and the larger of |sx|, |sy| */
   float tmin, tmax;
@@ -32,19 +32,14 @@ inline bool ray_is_valid(Ray r) {
          r.tmin >= 0.0f && r.tmin <= r.tmax;
 }
 
-/* lo_offset/hi_offset: where box records keep the low and high plane of axis 0 and the stride between axes
- * (TraversalNode boxes: lo.x, hi.x, lo.y, ...: 0, 1, stride 2; BvhNode: lo[3] at 0, hi[3] at 4: 0, 4, 1). */
-inline PreparedRay prepare_ray(Ray r, uint lo_offset, uint hi_offset, uint stride) {
+inline PreparedRay prepare_ray(Ray r) {
   PreparedRay p;
   float ad[3];
   for (int k = 0; k < 3; ++k) {
     p.org[k] = r.org[k];
     p.dir[k] = r.dir[k];
     p.inv[k] = 1.0f / r.dir[k]; /* ±inf for ±0: the box test copes (see box_entry) */
-    bool negative = signbit(r.dir[k]) != 0;
-    p.neg[k] = negative;
-    p.near_plane[k] = k * stride + (negative ? hi_offset : lo_offset);
-    p.far_plane[k] = k * stride + (negative ? lo_offset : hi_offset);
+    p.neg[k] = signbit(r.dir[k]) != 0;
     ad[k] = fabs(r.dir[k]);
   }
   p.kz = ad[0] >= ad[1] ? (ad[0] >= ad[2] ? 0 : 2) : (ad[1] >= ad[2] ? 1 : 2);
@@ -63,10 +58,24 @@ inline PreparedRay prepare_ray(Ray r, uint lo_offset, uint hi_offset, uint strid
   return p;
 }
 
-/* Entry distance of the ray into the box record b, or +inf when it misses the box within [tmin, tmax].
+/* Entry distance of the ray into the box of node b, or +inf when it misses the box within [tmin, tmax].
  * A NaN appears only as 0 * inf, when the origin lies on a plane the ray runs parallel to; the comparisons
  * below are written so that a NaN never wins (x > acc and x < acc are false), which is exactly right: such
  * a ray lies in the closed slab for every t. */
+BVHKIT_INLINE float box_entry(const BvhNode* b, const PreparedRay* r, float tmax) {
+  float entry = r->tmin, exit = INFINITY;
+#pragma unroll
+  for (int k = 0; k < 3; ++k) {
+    float n = ((r->neg[k] ? b->hi[k] : b->lo[k]) - r->org[k]) * r->inv[k];
+    float f = ((r->neg[k] ? b->lo[k] : b->hi[k]) - r->org[k]) * r->inv[k];
+    entry = n > entry ? n : entry;
+    exit = f < exit ? f : exit;
+  }
+  exit *= BVHKIT_BOX_EXIT_SCALE;
+  exit = tmax < exit ? tmax : exit;
+  return entry <= exit ? entry : INFINITY;
+}
+
 /* The same test for both children of a TraversalNode at once (lanes x and y), on its side-by-side planes. */
 BVHKIT_INLINE float2 pair_entry(const TraversalNode* n, const PreparedRay* r, float tmax) {
   float2 entry = (float2)(r->tmin), exit = (float2)(INFINITY);
@@ -81,20 +90,6 @@ BVHKIT_INLINE float2 pair_entry(const TraversalNode* n, const PreparedRay* r, fl
   exit *= BVHKIT_BOX_EXIT_SCALE;
   exit = select(exit, (float2)(tmax), isless((float2)(tmax), exit));
   return select((float2)(INFINITY), entry, islessequal(entry, exit));
-}
-
-BVHKIT_INLINE float box_entry(const float* b, const PreparedRay* r, float tmax) {
-  float entry = r->tmin, exit = INFINITY;
-#pragma unroll
-  for (int k = 0; k < 3; ++k) {
-    float n = (b[r->near_plane[k]] - r->org[k]) * r->inv[k];
-    float f = (b[r->far_plane[k]] - r->org[k]) * r->inv[k];
-    entry = n > entry ? n : entry;
-    exit = f < exit ? f : exit;
-  }
-  exit *= BVHKIT_BOX_EXIT_SCALE;
-  exit = tmax < exit ? tmax : exit;
-  return entry <= exit ? entry : INFINITY;
 }
 
 /* A vertex relative to the ray origin, sheared into the ray's 2D frame, with a bound on the rounding error

@@ -32,14 +32,8 @@
 
 #if LAYOUT_BVH2
 typedef BvhNode Node;
-#define BOX_LO 0
-#define BOX_HI 4
-#define BOX_STRIDE 1
 #else
 typedef TraversalNode Node;
-#define BOX_LO 0
-#define BOX_HI 1
-#define BOX_STRIDE 2
 #endif
 
 /* The data one visit of an interior node needs: both children's boxes, indices and leaf counts. Loading it
@@ -64,7 +58,7 @@ BVHKIT_INLINE void child_of(const Visit* v, int c, uint* index, uint* count) {
 }
 /* Entry distances into both children (+inf: missed). */
 BVHKIT_INLINE float2 child_entries(const Visit* v, const PreparedRay* r, float tmax) {
-  return (float2)(box_entry(v->child[0].lo, r, tmax), box_entry(v->child[1].lo, r, tmax));
+  return (float2)(box_entry(&v->child[0], r, tmax), box_entry(&v->child[1], r, tmax));
 }
 #else
 typedef TraversalNode Visit;
@@ -109,7 +103,7 @@ BVHKIT_INLINE void start_ray(Slot* s, __global const Ray* rays, uint index) {
   s->u = s->v = 0.0f;
   s->sp = ray_is_valid(r) ? 0u : BVHKIT_INVALID; /* an invalid ray is finished before it starts: a miss */
   s->node = 0;
-  s->ray = prepare_ray(r, BOX_LO, BOX_HI, BOX_STRIDE);
+  s->ray = prepare_ray(r);
   s->t = r.tmax;
 }
 
