@@ -1,5 +1,6 @@
 #include "procedural.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -71,6 +72,17 @@ Mesh random_triangles(std::uint32_t count, float size, std::uint32_t seed) {
     m.indices.insert(m.indices.end(), {3 * i, 3 * i + 1, 3 * i + 2});
   }
   return m;
+}
+
+void bounds(const Mesh& m, float lo[3], float hi[3]) {
+  for (int k = 0; k < 3; ++k) {
+    lo[k] = INFINITY;
+    hi[k] = -INFINITY;
+  }
+  for (std::size_t i = 0; i < m.positions.size(); ++i) {
+    lo[i % 3] = std::min(lo[i % 3], m.positions[i]);
+    hi[i % 3] = std::max(hi[i % 3], m.positions[i]);
+  }
 }
 
 void append(Mesh& a, const Mesh& b) {

@@ -15,6 +15,8 @@ Mesh grid(std::uint32_t n, float x0 = 0, float z0 = 0);
 Mesh identical_triangles(std::uint32_t count);
 /// `count` random triangles in the unit cube (each edge at most `size` long), from a fixed seed.
 Mesh random_triangles(std::uint32_t count, float size, std::uint32_t seed = 1);
+/// The bounding box of the mesh's vertices (lo > hi for an empty mesh).
+void bounds(const Mesh& m, float lo[3], float hi[3]);
 /// Appends b to a.
 void append(Mesh& a, const Mesh& b);
 /// Scales every position by s, then translates by (dx, dy, dz).

@@ -12,6 +12,7 @@
 
 #include "bvhkit/bvhkit.hpp"
 #include "bvhkit/version.hpp"
+#include "embree_reference.hpp"
 #include "procedural.hpp"
 
 namespace bvhkit::test {
@@ -37,6 +38,12 @@ inline std::string scene_test_name(const ::testing::TestParamInfo<int>& info) {
   for (char& c : n)
     if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
   return n;
+}
+
+/// One Embree device per process, for the reference builds and traces.
+inline embree::Device& embree_device() {
+  static embree::Device d;
+  return d;
 }
 
 /// Builds and returns the host copy, asserting nothing; callers validate.

@@ -15,11 +15,6 @@ constexpr double lbvh_vs_embree_low = 1.05;
 
 class SharedScene : public ::testing::TestWithParam<int> {};
 
-embree::Device& embree_device() {
-  static embree::Device d;
-  return d;
-}
-
 }  // namespace
 
 TEST_P(SharedScene, LbvhValidAndNearEmbreeLow) {
@@ -30,7 +25,7 @@ TEST_P(SharedScene, LbvhValidAndNearEmbreeLow) {
   ASSERT_TRUE(v.ok) << info.file << ": " << v.error;
   double cost = sah_cost(bvh);
 
-  HostBvh low = embree::build_bvh(embree_device(), mesh, embree::Quality::Low, 8, CostModel{});
+  HostBvh low = embree::build_bvh(test::embree_device(), mesh, embree::Quality::Low, 8, CostModel{});
   ASSERT_TRUE(validate(low, mesh)) << validate(low, mesh).error;
   double low_cost = sah_cost(low);
   EXPECT_LE(cost, lbvh_vs_embree_low * low_cost) << info.file << ": LBVH " << cost << " vs Embree LOW " << low_cost;
@@ -42,9 +37,9 @@ TEST_P(SharedScene, EmbreeMediumAndHighTreesAreValidAndBetter) {
   const auto& info = scenes::shared_scenes[GetParam()];
   const Mesh& mesh = test::shared_mesh(info.file);
   if (mesh.triangle_count() > 1500000) GTEST_SKIP() << "HIGH on 2.4M triangles is left to bvh-build --vs-embree";
-  HostBvh low = embree::build_bvh(embree_device(), mesh, embree::Quality::Low, 8, CostModel{});
-  HostBvh medium = embree::build_bvh(embree_device(), mesh, embree::Quality::Medium, 8, CostModel{});
-  HostBvh high = embree::build_bvh(embree_device(), mesh, embree::Quality::High, 8, CostModel{});
+  HostBvh low = embree::build_bvh(test::embree_device(), mesh, embree::Quality::Low, 8, CostModel{});
+  HostBvh medium = embree::build_bvh(test::embree_device(), mesh, embree::Quality::Medium, 8, CostModel{});
+  HostBvh high = embree::build_bvh(test::embree_device(), mesh, embree::Quality::High, 8, CostModel{});
   ASSERT_TRUE(validate(medium, mesh)) << validate(medium, mesh).error;
   ValidateOptions dup;
   dup.allow_duplicate_references = true;

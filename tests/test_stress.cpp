@@ -10,19 +10,11 @@ using namespace bvhkit;
 
 namespace {
 
-embree::Device& embree_device() {
-  static embree::Device d;
-  return d;
-}
-
 // Rays from random points of the mesh's box in random directions, plus rays aimed at triangle centroids
 // from outside (so most of them hit), with random tmax: long, short and infinite.
 std::vector<Ray> stress_rays(const Mesh& m, std::size_t count, std::uint32_t seed) {
-  float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
-  for (std::size_t i = 0; i < m.positions.size(); ++i) {
-    lo[i % 3] = std::min(lo[i % 3], m.positions[i]);
-    hi[i % 3] = std::max(hi[i % 3], m.positions[i]);
-  }
+  float lo[3], hi[3];
+  scenes::bounds(m, lo, hi);
   std::mt19937 rng(seed);
   std::uniform_real_distribution<float> u(0, 1), d(-1, 1);
   std::vector<Ray> rays;
@@ -62,7 +54,7 @@ void stress(const Mesh& m, const char* what, std::size_t ray_count = 20000) {
   double cost = sah_cost(host);
   EXPECT_TRUE(std::isfinite(cost)) << cost;
   std::vector<Ray> rays = stress_rays(m, ray_count, 17);
-  embree::Scene reference(embree_device(), m, RTC_SCENE_FLAG_ROBUST);
+  embree::Scene reference(test::embree_device(), m, RTC_SCENE_FLAG_ROBUST);
   for (auto layout : {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes}) {
     TraceOptions o;
     o.layout = layout;

@@ -9,11 +9,6 @@ using namespace bvhkit;
 
 namespace {
 
-embree::Device& embree_device() {
-  static embree::Device d;
-  return d;
-}
-
 using embree::Agreement;
 using embree::agree;
 
@@ -32,11 +27,8 @@ Workload workload(const Scene& scene, Tracer& tracer, std::uint32_t w, std::uint
   out.shadow = shadow_rays(primary, hits, scene.lights.at(0).position).rays;
   auto diffuse = diffuse_rays(primary, hits, scene.mesh).rays;
   out.closest.insert(out.closest.end(), diffuse.begin(), diffuse.end());
-  float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
-  for (std::size_t i = 0; i < scene.mesh.positions.size(); ++i) {
-    lo[i % 3] = std::min(lo[i % 3], scene.mesh.positions[i]);
-    hi[i % 3] = std::max(hi[i % 3], scene.mesh.positions[i]);
-  }
+  float lo[3], hi[3];
+  scenes::bounds(scene.mesh, lo, hi);
   std::mt19937 rng(5);
   std::uniform_real_distribution<float> u(0, 1), n(-1, 1);
   while (out.closest.size() + out.shadow.size() < least) {
@@ -62,7 +54,7 @@ TEST_P(TraceScene, HitsAgreeWithEmbreeRobust) {
   Workload work = workload(scene, tracer, 256, 192, 200000);
   ASSERT_GE(work.closest.size() + work.shadow.size(), 200000u);
 
-  embree::Scene reference(embree_device(), scene.mesh, RTC_SCENE_FLAG_ROBUST);
+  embree::Scene reference(test::embree_device(), scene.mesh, RTC_SCENE_FLAG_ROBUST);
   // Closest hits through device buffers (the path tracer's way), occlusion through host arrays.
   Buffer<Ray> d_rays(ctx, work.closest);
   Buffer<Hit> d_hits(ctx, work.closest.size());
@@ -148,7 +140,7 @@ TEST(Numerics, AxisParallelRaysAndSignedZeros) {
   std::vector<Ray> parallel = {Ray{{-1, 0.5f, 3.5f}, 0, {1, 0, 0}, INFINITY}, Ray{{-1, 0, 3.5f}, 0, {1, 0, -0.0f}, INFINITY},
                                Ray{{3.5f, 0, -1}, 0, {0.0f, 0.0f, 1}, INFINITY}};
   auto ph = trace_mesh(grid, parallel);
-  auto ref = embree::Scene(embree_device(), grid, RTC_SCENE_FLAG_ROBUST).trace(parallel);
+  auto ref = embree::Scene(test::embree_device(), grid, RTC_SCENE_FLAG_ROBUST).trace(parallel);
   for (std::size_t i = 0; i < parallel.size(); ++i)
     EXPECT_EQ(ph[i].id == BVHKIT_INVALID, ref[i].id == BVHKIT_INVALID) << "parallel ray " << i;
   EXPECT_EQ(ph[0].id, BVHKIT_INVALID);
@@ -165,7 +157,7 @@ TEST(Numerics, RaysStartingOnATriangle) {
   EXPECT_EQ(hits[1].id, BVHKIT_INVALID);
   EXPECT_EQ(hits[2].t, 0.0f);
   EXPECT_EQ(hits[3].id, BVHKIT_INVALID);
-  auto ref = embree::Scene(embree_device(), grid, RTC_SCENE_FLAG_ROBUST).trace(rays);
+  auto ref = embree::Scene(test::embree_device(), grid, RTC_SCENE_FLAG_ROBUST).trace(rays);
   for (std::size_t i = 0; i < rays.size(); ++i) EXPECT_EQ(hits[i].id == BVHKIT_INVALID, ref[i].id == BVHKIT_INVALID) << "ray " << i;
 }
 
@@ -180,7 +172,7 @@ TEST(Numerics, LongAndShortRaysAndFarGeometry) {
     rays.push_back(Ray{{1e7f + u(rng), -1e7f + u(rng), 5e6f + u(rng)}, 0, {d(rng), d(rng), d(rng)}, tmax});
   }
   auto ours = trace_mesh(m, rays);
-  auto ref = embree::Scene(embree_device(), m, RTC_SCENE_FLAG_ROBUST).trace(rays);
+  auto ref = embree::Scene(test::embree_device(), m, RTC_SCENE_FLAG_ROBUST).trace(rays);
   Agreement a = agree(m, rays, ours, ref, false);
   EXPECT_EQ(a.hit_miss, 0u);
   EXPECT_EQ(a.far_t, 0u) << a.max_rel_t;

@@ -1,6 +1,4 @@
 // bvh-build: builds a BVH of a scene, reports its time and quality, optionally next to Embree's builders.
-#include <unistd.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -25,10 +23,6 @@ struct EmbreeRow {
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v[v.size() / 2];
-}
-
-void progress(const char* what) {
-  if (isatty(2)) std::fprintf(stderr, "%s\n", what);
 }
 
 }  // namespace
@@ -60,7 +54,7 @@ int main(int argc, char** argv) {
     options.method = parse_method(method_arg);
     options.profile = profile;
     std::string path = cli::resolve_scene(scene_arg);
-    progress(("loading " + path).c_str());
+    cli::progress("loading " + path);
     auto t_load = std::chrono::steady_clock::now();
     Scene scene = load_scene(path, LoadOptions{false});
     double load_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_load).count();
@@ -81,7 +75,7 @@ int main(int argc, char** argv) {
       if (vs_embree) std::this_thread::sleep_for(std::chrono::milliseconds(50));
     };
     for (unsigned r = 0; r < repeat; ++r) {
-      if (repeat > 1 || vs_embree) progress(("build " + std::to_string(r + 1) + " of " + std::to_string(repeat)).c_str());
+      if (repeat > 1 || vs_embree) cli::progress("build " + std::to_string(r + 1) + " of " + std::to_string(repeat));
       BuildStats stats;
       settle();
       bvh = build(ctx, scene.mesh, options, &stats);

@@ -1,7 +1,5 @@
 // bvh-trace: traces the comparison's rays (camera, shadow, diffuse) or rays from a file through a BVH on
 // the OpenCL device, optionally next to Embree on the same rays.
-#include <unistd.h>
-
 #include <ImfRgbaFile.h>
 
 #include <algorithm>
@@ -19,10 +17,6 @@
 using namespace bvhkit;
 
 namespace {
-
-void progress(const std::string& what) {
-  if (isatty(2)) std::fprintf(stderr, "%s\n", what.c_str());
-}
 
 double now_ms() {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -117,7 +111,7 @@ int main(int argc, char** argv) {
 
   try {
     std::string path = cli::resolve_scene(scene_arg);
-    progress("loading " + path);
+    cli::progress("loading " + path);
     Scene scene = load_scene(path, LoadOptions{!exr_path.empty()});
     Context ctx;
     DeviceMesh dmesh(ctx, scene.mesh);
@@ -186,17 +180,17 @@ int main(int argc, char** argv) {
       return best;
     };
     for (auto& s : sets) {
-      progress("tracing " + std::to_string(s.rays.size()) + " " + s.name + " rays");
+      cli::progress("tracing " + std::to_string(s.rays.size()) + " " + s.name + " rays");
       if (!s.rays.empty()) tracer.trace(std::vector<Ray>(s.rays.begin(), s.rays.begin() + 1), s.any_hit ? Query::Any : Query::Closest);  // compile
       s.trace_ms = s.rays.empty() ? 0 : time_device(tracer, s);
     }
     bool disagree = false;
     if (vs_embree) {
-      progress("building the Embree scenes");
+      cli::progress("building the Embree scenes");
       embree::Device dev;
       embree::Scene plain(dev, scene.mesh), robust(dev, scene.mesh, RTC_SCENE_FLAG_ROBUST);
       for (auto& s : sets) {
-        progress("Embree: " + s.name);
+        cli::progress("Embree: " + s.name);
         double best = INFINITY, best_robust = INFINITY;
         std::vector<Hit> reference;
         for (unsigned r = 0; r < repeat; ++r) {
@@ -241,7 +235,7 @@ int main(int argc, char** argv) {
                 variants.push_back({name, o, {}});
               }
       for (auto& v : variants) {
-        progress("sweep: " + v.name);
+        cli::progress("sweep: " + v.name);
         Tracer t(ctx, bvh, dmesh, v.options);
         for (auto& s : sets) {
           RaySet copy{s.name, s.rays, s.any_hit};

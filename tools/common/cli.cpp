@@ -1,10 +1,16 @@
 #include "cli.hpp"
 
+#include <unistd.h>
+
 #include <fstream>
 
 #include "bvhkit/scene.hpp"
 
 namespace bvhkit::cli {
+
+void progress(const std::string& what) {
+  if (isatty(2)) std::fprintf(stderr, "%s\n", what.c_str());
+}
 
 std::string resolve_scene(const std::string& arg) {
   if (std::ifstream(arg)) return arg;

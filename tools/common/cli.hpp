@@ -102,6 +102,9 @@ class Parser {
   std::vector<Positional> positionals_;
 };
 
+/// A progress line on stderr, only when a person watches it (a terminal).
+void progress(const std::string& what);
+
 /// Parses a whole non-negative integer or throws.
 inline unsigned long to_uint(const std::string& s) {
   std::size_t used = 0;
