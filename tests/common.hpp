@@ -40,6 +40,16 @@ inline std::string scene_test_name(const ::testing::TestParamInfo<int>& info) {
   return n;
 }
 
+/// The message of the bvhkit::Error that f throws, or "" when it throws none.
+inline std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
 /// One Embree device per process, for the reference builds and traces.
 inline embree::Device& embree_device() {
   static embree::Device d;

@@ -4,16 +4,7 @@
 
 using namespace bvhkit;
 
-namespace {
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
-}  // namespace
+using test::error_of;
 
 TEST(Context, DefaultDeviceIsPoclCpu) {
   Context& ctx = test::context();

@@ -56,23 +56,15 @@ TEST(Lbvh, RejectsNonFinitePositions) {
   m.positions[17] = NAN;
   EXPECT_THROW(build(test::context(), m), Error);
   m.positions[17] = INFINITY;
-  try {
-    build(test::context(), m);
-    FAIL() << "no error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("non-finite"), std::string::npos) << e.what();
-  }
+  std::string e = test::error_of([&] { build(test::context(), m); });
+  EXPECT_NE(e.find("non-finite"), std::string::npos) << "error: '" << e << "'";
 }
 
 TEST(Lbvh, RejectsIndexOutOfRange) {
   Mesh m = scenes::random_triangles(100, 0.1f);
   m.indices[50] = 100000;
-  try {
-    build(test::context(), m);
-    FAIL() << "no error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("out of range"), std::string::npos) << e.what();
-  }
+  std::string e = test::error_of([&] { build(test::context(), m); });
+  EXPECT_NE(e.find("out of range"), std::string::npos) << "error: '" << e << "'";
 }
 
 TEST(Lbvh, RejectsInvalidOptions) {
