@@ -91,5 +91,33 @@ void launch(Context& ctx, Kernel& k, std::size_t global, std::size_t local, cons
         ("clEnqueueNDRangeKernel(" + k.name + ")").c_str());
 }
 
+/// A non-blocking read of a few bytes from a buffer into host memory that must outlive it; wait() blocks
+/// until they have arrived (the destructor waits too), so the host can look at a result of work still
+/// queued without draining the queue.
+class AsyncRead {
+ public:
+  AsyncRead(Context& ctx, const RawBuffer& buffer, std::size_t offset, std::size_t bytes, void* dst) {
+    check(clEnqueueReadBuffer(ctx.impl().queue, buffer.handle(), CL_FALSE, offset, bytes, dst, 0, nullptr, &event_),
+          "clEnqueueReadBuffer");
+  }
+  AsyncRead(const AsyncRead&) = delete;
+  AsyncRead& operator=(const AsyncRead&) = delete;
+  ~AsyncRead() {
+    if (event_) {
+      clWaitForEvents(1, &event_);
+      clReleaseEvent(event_);
+    }
+  }
+  void wait() {
+    cl_int code = clWaitForEvents(1, &event_);
+    clReleaseEvent(event_);
+    event_ = nullptr;
+    check(code, "clWaitForEvents");
+  }
+
+ private:
+  cl_event event_ = nullptr;
+};
+
 }  // namespace detail
 }  // namespace bvhkit

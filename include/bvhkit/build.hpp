@@ -11,6 +11,19 @@ namespace bvhkit {
 
 enum class Method {
   Lbvh,  ///< Karras 2012: 60-bit Morton codes, radix sort, binary radix tree (fastest, lowest quality)
+  Ploc,  ///< Meister & Bittner 2018 in the PLOC++ form: agglomerative clustering over the Morton order
+};
+
+/// PLOC's parameters (BuildOptions::ploc).
+struct PlocOptions {
+  /// Neighbours searched on each side of a cluster in Morton order (1..256; default 16). Larger finds
+  /// better pairs at a cost linear in the radius.
+  std::uint32_t radius = 16;
+  /// Doubles the radius each time the clusters quarter, up to 4 x radius (cheap once few are left).
+  bool adaptive = false;
+  /// The last `tail` clusters are merged in one work-group without host round trips (0: never; at most
+  /// what the device's local memory holds, 76 bytes a cluster; default 4096).
+  std::uint32_t tail = 4096;
 };
 
 /// "lbvh" → Method::Lbvh; throws Error naming the valid methods for anything else.
@@ -23,6 +36,7 @@ struct BuildOptions {
   std::uint32_t max_leaf_size = 8;
   /// The constants the leaf collapse minimises (default ct = 3, ci = 2).
   CostModel cost;
+  PlocOptions ploc;
   /// Wait after each phase and record its time in BuildStats::phases (slightly slower builds).
   bool profile = false;
 };

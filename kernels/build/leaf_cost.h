@@ -20,21 +20,25 @@ inline void finish_leaf(__global BvhNode* nodes, uint node, float4 lo, float4 hi
   c.flags[node] = count <= c.max_leaf ? 1u : 0u;
 }
 
-/* An interior node whose children are finished: it becomes a leaf when |N| <= max_leaf and
- * ci*|N|*A(N) <= ct*A(N) + c(left) + c(right). */
+/* The rule for an interior node of box area `area`, `size` references and children costing `children`
+ * (their costs summed): becomes a leaf when size <= max_leaf and ci*size*A <= ct*A + children. Returns
+ * the node's cost, *may_be_leaf the decision. */
+inline float interior_cost(float area, uint size, float children, LeafCost c, uint* may_be_leaf) {
+  float as_interior = c.ct * area + children, as_leaf = c.ci * (float)size * area;
+  *may_be_leaf = size <= c.max_leaf && as_leaf <= as_interior;
+  return *may_be_leaf ? as_leaf : as_interior;
+}
+
+/* An interior node whose children are finished, from their stored boxes, sizes and costs. */
 inline void finish_interior(__global BvhNode* nodes, uint node, LeafCost c) {
   __global BvhNode* n = nodes + node;
   uint a = n->left, b = n->right;
   float4 lo = fmin(node_lo(nodes + a), node_lo(nodes + b));
   float4 hi = fmax(node_hi(nodes + a), node_hi(nodes + b));
   set_node_box(n, lo, hi);
-  uint size = c.sizes[a] + c.sizes[b];
-  float area = box_area(lo, hi);
-  float as_interior = c.ct * area + c.costs[a] + c.costs[b];
-  float as_leaf = c.ci * (float)size * area;
-  uint may_be_leaf = size <= c.max_leaf && as_leaf <= as_interior;
+  uint size = c.sizes[a] + c.sizes[b], may_be_leaf;
+  c.costs[node] = interior_cost(box_area(lo, hi), size, c.costs[a] + c.costs[b], c, &may_be_leaf);
   c.sizes[node] = size;
-  c.costs[node] = may_be_leaf ? as_leaf : as_interior;
   c.flags[node] = may_be_leaf;
 }
 

@@ -9,12 +9,14 @@ namespace bvhkit {
 
 Method parse_method(const std::string& name) {
   if (name == "lbvh") return Method::Lbvh;
-  throw Error("unknown build method '" + name + "' (valid: lbvh)");
+  if (name == "ploc") return Method::Ploc;
+  throw Error("unknown build method '" + name + "' (valid: lbvh, ploc)");
 }
 
 std::string method_name(Method m) {
   switch (m) {
     case Method::Lbvh: return "lbvh";
+    case Method::Ploc: return "ploc";
   }
   return "unknown";
 }
@@ -24,6 +26,8 @@ static void check_options(const BuildOptions& o) {
     throw Error("build: max_leaf_size must be in 1..64, got " + std::to_string(o.max_leaf_size));
   if (!(o.cost.ct > 0) || !(o.cost.ci > 0) || !std::isfinite(o.cost.ct) || !std::isfinite(o.cost.ci))
     throw Error("build: cost constants ct and ci must be finite and positive");
+  if (o.ploc.radius < 1 || o.ploc.radius > 256)
+    throw Error("build: ploc.radius must be in 1..256, got " + std::to_string(o.ploc.radius));
 }
 
 Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, BuildStats* stats) {
@@ -35,7 +39,8 @@ Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, Bu
     bvh.nodes = Buffer<BvhNode>(ctx, 0);
     bvh.refs = Buffer<std::uint32_t>(ctx, 0);
   } else {
-    detail::RawTree raw = detail::lbvh(ctx, mesh, options, timer);
+    detail::RawTree raw = options.method == Method::Ploc ? detail::ploc(ctx, mesh, options, timer)
+                                                         : detail::lbvh(ctx, mesh, options, timer);
     bvh = detail::collapse_leaves(ctx, raw, mesh.triangle_count, options, timer);
     detail::throw_input_errors(raw.input_errors);
   }

@@ -53,8 +53,7 @@ void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint
   t.bottom_up_done = true;
 }
 
-RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
-  RawTree t;
+Buffer<std::uint64_t> morton_order(Context& ctx, const DeviceMesh& mesh, RawTree& t, PhaseTimer& timer) {
   std::uint32_t n = mesh.triangle_count;
   Buffer<cl_float4> bounds;
   triangle_boxes(ctx, mesh, t.prim_lo, t.prim_hi, bounds, t.input_errors);
@@ -64,7 +63,13 @@ RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, 
   timer.mark("morton codes");
   radix_sort(ctx, keys, t.refs, n, 60);
   timer.mark("radix sort");
-  hierarchy(ctx, keys, n, options, t);
+  return keys;
+}
+
+RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
+  RawTree t;
+  Buffer<std::uint64_t> keys = morton_order(ctx, mesh, t, timer);
+  hierarchy(ctx, keys, mesh.triangle_count, options, t);
   timer.mark("hierarchy, boxes and leaf costs (bottom-up)");
   return t;
 }

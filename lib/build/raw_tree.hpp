@@ -64,8 +64,15 @@ void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<c
 void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
                RawTree& tree);
 
+/// Triangle boxes (tree.prim_lo/hi, tree.input_errors), their Morton codes sorted, and tree.refs = the
+/// triangle ids in that order; returns the sorted keys.
+Buffer<std::uint64_t> morton_order(Context& ctx, const DeviceMesh& mesh, RawTree& tree, PhaseTimer& timer);
+
 /// LBVH as a raw tree of single-reference leaves: all the stages above.
 RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+
+/// PLOC (PLOC++ form) over the Morton order: see kernels/build/ploc.cl.
+RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
 
 /// The SAH leaf collapse shared by all builders; see kernels/build/collapse_leaves.cl.
 Bvh2 collapse_leaves(Context& ctx, RawTree& tree, std::uint32_t triangle_count, const BuildOptions& options,

@@ -18,6 +18,7 @@ std::uint32_t exclusive_scan(Context& ctx, const Buffer<std::uint32_t>& in, std:
 std::uint64_t exclusive_scan(Context& ctx, const Buffer<std::uint64_t>& in, std::uint32_t n, Buffer<std::uint64_t>& out);
 /// The same without reading the total back (it stays on the device).
 void exclusive_scan_async(Context& ctx, const Buffer<std::uint32_t>& in, std::uint32_t n, Buffer<std::uint32_t>& out);
+void exclusive_scan_async(Context& ctx, const Buffer<std::uint64_t>& in, std::uint32_t n, Buffer<std::uint64_t>& out);
 
 /// Stable sort of (keys, values) by the low `key_bits` bits of the keys, on the device. The result is in
 /// keys/values; tmp buffers are allocated internally.

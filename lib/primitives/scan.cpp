@@ -26,6 +26,10 @@ void exclusive_scan_async(Context& ctx, const Buffer<std::uint32_t>& in, std::ui
   scan(ctx, in, n, out, false);
 }
 
+void exclusive_scan_async(Context& ctx, const Buffer<std::uint64_t>& in, std::uint32_t n, Buffer<std::uint64_t>& out) {
+  scan(ctx, in, n, out, false);
+}
+
 std::uint32_t exclusive_scan(Context& ctx, const Buffer<std::uint32_t>& in, std::uint32_t n, Buffer<std::uint32_t>& out) {
   return scan(ctx, in, n, out, true);
 }

@@ -1,0 +1,117 @@
+// PLOC in the PLOC++ form (kernels/build/ploc.cl): the host only enqueues iterations. It sizes each one by
+// the cluster count of the iteration before last, read back without draining the queue, so the device
+// never waits for the host; the kernels read the exact count from the device.
+#include <algorithm>
+#include <deque>
+#include <memory>
+#include <string>
+
+#include "../cl.hpp"
+#include "../primitives/primitives.hpp"
+#include "raw_tree.hpp"
+
+namespace bvhkit::detail {
+
+namespace {
+constexpr std::uint32_t group = 256, tail_group = 256;
+constexpr std::uint32_t tail_bytes_per_cluster = 76;  // two copies of (box, node) and a neighbour
+
+std::uint32_t power_of_two_at_least(std::uint32_t v) {
+  std::uint32_t p = 1;
+  while (p < v) p <<= 1;
+  return p;
+}
+
+// The tail the device can hold: local memory for 76 bytes a cluster, less 32 KiB for the rest.
+std::uint32_t tail_limit(Context& ctx, std::uint32_t wanted) {
+  cl_ulong local_bytes = 0;
+  check(clGetDeviceInfo(ctx.impl().device, CL_DEVICE_LOCAL_MEM_SIZE, sizeof local_bytes, &local_bytes, nullptr),
+        "clGetDeviceInfo(CL_DEVICE_LOCAL_MEM_SIZE)");
+  cl_ulong fits = local_bytes > 32768 ? (local_bytes - 32768) / tail_bytes_per_cluster : 0;
+  return std::uint32_t(std::min<cl_ulong>(wanted, fits));
+}
+}  // namespace
+
+RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
+  RawTree t;
+  const std::uint32_t n = mesh.triangle_count;
+  const PlocOptions& po = options.ploc;
+  morton_order(ctx, mesh, t, timer);
+
+  const std::uint32_t max_radius = po.adaptive ? std::min(4 * po.radius, 256u) : po.radius;
+  const std::uint32_t tail = po.tail > 1 ? tail_limit(ctx, po.tail) : 0;
+  const std::string defines = "-DGROUP=" + std::to_string(group) + " -DMAX_RADIUS=" +
+                              std::to_string(power_of_two_at_least(max_radius)) +
+                              " -DTAIL=" + std::to_string(std::max(tail, 1u)) +
+                              " -DTAIL_GROUP=" + std::to_string(tail_group);
+  const char* src = "build/ploc.cl";
+  auto& impl = ctx.impl();
+  const CostModel& cost = options.cost;
+  const std::uint32_t leaf = options.max_leaf_size;
+
+  t.node_count = 2 * n - 1;
+  t.leaf_count = n;
+  t.nodes = Buffer<BvhNode>(ctx, t.node_count);
+  t.parents = Buffer<std::uint32_t>(ctx, t.node_count);
+  t.root = Buffer<std::uint32_t>(ctx, 1);
+  t.sizes = Buffer<std::uint32_t>(ctx, t.node_count);
+  t.flags = Buffer<std::uint32_t>(ctx, t.node_count);
+  t.costs = Buffer<float>(ctx, t.node_count);
+  t.bottom_up_done = true;
+  Buffer<cl_float4> lo[2] = {{ctx, n}, {ctx, n}}, hi[2] = {{ctx, n}, {ctx, n}};
+  Buffer<std::uint32_t> node[2] = {{ctx, n}, {ctx, n}}, state[2] = {{ctx, 2}, {ctx, 2}};
+  launch(ctx, impl.kernel(src, "ploc_init", defines), n, 64, t.refs, n, t.prim_lo, t.prim_hi, lo[0], hi[0], node[0],
+         t.nodes, t.parents, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf, state[0], t.root);
+  timer.mark("ploc: leaf clusters");
+
+  // Adaptive: twice the radius each time the clusters have quartered.
+  auto radius_at = [&](std::uint32_t count) {
+    std::uint32_t r = po.radius;
+    for (std::uint64_t c = count; po.adaptive && c * 4 <= n && r * 2 <= max_radius; c *= 4) r *= 2;
+    return r;
+  };
+  std::uint32_t bound = n;  // an upper bound on the current cluster count
+  int cur = 0;
+  if (bound > std::max(tail, 1u)) {
+    const std::uint32_t max_groups = (n + group - 1) / group;
+    Buffer<std::uint32_t> partner(ctx, n), offsets(ctx, n);
+    Buffer<std::uint64_t> group_counts(ctx, max_groups), group_offsets(ctx, max_groups);
+    struct Pending {
+      std::uint32_t count = 0;
+      std::unique_ptr<AsyncRead> read;
+    };
+    std::deque<Pending> pending;
+    std::uint32_t iterations = 0, last_bound = 0, stalled = 0;
+    while (bound > std::max(tail, 1u)) {
+      const std::uint32_t radius = radius_at(bound);
+      const std::uint32_t groups = (bound + group - 1) / group;
+      launch(ctx, impl.kernel(src, "ploc_step", defines), groups * group, group, state[cur], cl_int(radius), lo[cur],
+             hi[cur], partner, offsets, group_counts);
+      exclusive_scan_async(ctx, group_counts, groups, group_offsets);
+      launch(ctx, impl.kernel(src, "ploc_compact", defines), bound, 64, state[cur], state[1 - cur], partner, offsets,
+             group_counts, group_offsets, lo[cur], hi[cur], node[cur], lo[1 - cur], hi[1 - cur], node[1 - cur],
+             t.nodes, t.parents, n, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf);
+      cur = 1 - cur;
+      if (getenv("PLOC_TRACE")) { ctx.finish(); fprintf(stderr, "iter %u bound %u count %u radius %u\n", iterations, bound, state[cur].download_one(0), radius); timer.mark("iter"); }
+      pending.emplace_back();
+      pending.back().read = std::make_unique<AsyncRead>(ctx, state[cur].raw(), 0, 4, &pending.back().count);
+      if (pending.size() > 1) {  // the count of the iteration before this one: already done or nearly
+        pending.front().read->wait();
+        bound = pending.front().count;
+        pending.pop_front();
+      }
+      // Every iteration merges at least one pair (see ploc.cl); guard the loop all the same.
+      stalled = bound == last_bound ? stalled + 1 : 0;
+      last_bound = bound;
+      if (++iterations > n + 2 || stalled > 2) throw Error("ploc: clustering made no progress (internal error)");
+    }
+  }
+  timer.mark("ploc: iterations");
+  if (tail > 1 && n > 1)
+    launch(ctx, impl.kernel(src, "ploc_tail", defines), tail_group, tail_group, state[cur], cl_int(radius_at(bound)), lo[cur],
+           hi[cur], node[cur], t.nodes, t.parents, n, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf);
+  timer.mark("ploc: tail in one work-group");
+  return t;
+}
+
+}  // namespace bvhkit::detail
