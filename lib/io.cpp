@@ -84,6 +84,8 @@ void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh) {
   w.put(bvh.params.cost.ci);
   w.put(std::uint32_t(bvh.params.method.size()));
   w.put_bytes(bvh.params.method.data(), bvh.params.method.size());
+  w.put(std::uint32_t(bvh.params.settings.size()));
+  w.put_bytes(bvh.params.settings.data(), bvh.params.settings.size());
   w.put_bytes(bvh.nodes.data(), bvh.nodes.size() * sizeof(BvhNode));
   w.put_bytes(bvh.refs.data(), bvh.refs.size() * sizeof(std::uint32_t));
   w.put(fnv1a(reinterpret_cast<const unsigned char*>(w.bytes.data()), w.bytes.size()));
@@ -117,9 +119,9 @@ HostBvh parse_bvh(const std::string& bytes, const std::string& path, const Mesh*
   if (std::memcmp(bytes.data(), magic, sizeof magic) != 0) r.fail("not a bvhkit .bvh file (bad magic number)");
   r.at = sizeof magic;
   auto version = r.get<std::uint32_t>("the header");
-  if (version != bvh_file_version)
+  if (version != 1 && version != bvh_file_version)
     r.fail("unsupported .bvh version " + std::to_string(version) + " (this library reads version " +
-           std::to_string(bvh_file_version) + ")");
+           std::to_string(bvh_file_version) + " and 1)");
   r.get<std::uint32_t>("the header");  // the writer's version: informative only
   auto branching = r.get<std::uint32_t>("the header");
   auto layout = r.get<std::uint32_t>("the header");
@@ -139,6 +141,13 @@ HostBvh parse_bvh(const std::string& bytes, const std::string& path, const Mesh*
   r.need(method_length, "the method name");
   bvh.params.method.assign(bytes.data() + r.at, method_length);
   r.at += method_length;
+  if (version >= 2) {
+    auto settings_length = r.get<std::uint32_t>("the header");
+    if (settings_length > 1024) r.fail("corrupt header (settings of " + std::to_string(settings_length) + " bytes)");
+    r.need(settings_length, "the method's settings");
+    bvh.params.settings.assign(bytes.data() + r.at, settings_length);
+    r.at += settings_length;
+  }
   // Sizes are checked against the file before anything is allocated, so a corrupt count cannot ask for
   // terabytes.
   std::size_t remaining = bytes.size() - r.at;

@@ -53,6 +53,19 @@ TEST_F(BvhFile, RoundTrip) {
   EXPECT_TRUE(validate(back, mesh));
 }
 
+TEST_F(BvhFile, KeepsTheMethodsSettings) {
+  BuildOptions o;
+  o.method = Method::Ploc;
+  o.ploc = {24, true, 1024};
+  HostBvh ploc = test::build_host(mesh, o);
+  EXPECT_EQ(ploc.params.settings, "radius=24 adaptive=yes tail=1024");
+  save_bvh(path, ploc, mesh);
+  HostBvh back = load_bvh(path, &mesh);
+  EXPECT_EQ(back.params.method, "ploc");
+  EXPECT_EQ(back.params.settings, ploc.params.settings);
+  EXPECT_EQ(back.refs, ploc.refs);
+}
+
 TEST_F(BvhFile, RejectsTruncatedFiles) {
   std::string bytes = read_all(path);
   for (std::size_t cut : {std::size_t(0), std::size_t(5), std::size_t(30), bytes.size() / 2, bytes.size() - 1}) {

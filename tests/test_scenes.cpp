@@ -1,7 +1,9 @@
-// LBVH on every shared scene, and the Embree tree oracle: Embree's rtcBuildBVH trees (LOW, MEDIUM, and
+// Every builder on every shared scene, and the Embree tree oracle: Embree's rtcBuildBVH trees (LOW, MEDIUM, and
 // HIGH with triangle-clipping spatial splits), scored by bvhkit's own cost function.
 #include "common.hpp"
 #include "embree_reference.hpp"
+
+#include <map>
 
 using namespace bvhkit;
 
@@ -14,6 +16,22 @@ namespace {
 constexpr double lbvh_vs_embree_low = 1.05;
 
 class SharedScene : public ::testing::TestWithParam<int> {};
+
+// LBVH's and Embree MEDIUM's costs per scene, computed once.
+double lbvh_cost(const Mesh& mesh) {
+  static std::map<const Mesh*, double> costs;
+  auto it = costs.find(&mesh);
+  return it != costs.end() ? it->second : costs[&mesh] = sah_cost(test::build_host(mesh));
+}
+double embree_medium_cost(const Mesh& mesh) {
+  static std::map<const Mesh*, double> costs;
+  auto it = costs.find(&mesh);
+  if (it != costs.end()) return it->second;
+  return costs[&mesh] = sah_cost(embree::build_bvh(test::embree_device(), mesh, embree::Quality::Medium, 8, CostModel{}));
+}
+
+// The builders that optimise what LBVH only orders: each must beat LBVH's tree on every scene.
+class SceneAndMethod : public ::testing::TestWithParam<std::tuple<int, Method>> {};
 
 }  // namespace
 
@@ -32,6 +50,28 @@ TEST_P(SharedScene, LbvhValidAndNearEmbreeLow) {
   RecordProperty("lbvh_cost", std::to_string(cost));
   RecordProperty("embree_low_cost", std::to_string(low_cost));
 }
+
+TEST_P(SceneAndMethod, ValidAndBelowLbvh) {
+  const auto& info = scenes::shared_scenes[std::get<0>(GetParam())];
+  const Mesh& mesh = test::shared_mesh(info.file);
+  BuildOptions o;
+  o.method = std::get<1>(GetParam());
+  HostBvh bvh = test::build_host(mesh, o);
+  Validation v = validate(bvh, mesh);
+  ASSERT_TRUE(v.ok) << info.file << ": " << v.error;
+  double cost = sah_cost(bvh), lbvh = lbvh_cost(mesh), medium = embree_medium_cost(mesh);
+  EXPECT_LT(cost, lbvh) << info.file << ": " << method_name(o.method) << " " << cost << " vs LBVH " << lbvh;
+  RecordProperty("cost", std::to_string(cost));
+  RecordProperty("cost_over_lbvh", std::to_string(cost / lbvh));
+  RecordProperty("cost_over_embree_medium", std::to_string(cost / medium));
+}
+
+INSTANTIATE_TEST_SUITE_P(All, SceneAndMethod,
+                         ::testing::Combine(::testing::Range(0, scenes::shared_scene_count), ::testing::Values(Method::Ploc)),
+                         [](const ::testing::TestParamInfo<std::tuple<int, Method>>& info) {
+                           return test::scene_test_name({std::get<0>(info.param), info.index}) + "_" +
+                                  method_name(std::get<1>(info.param));
+                         });
 
 TEST_P(SharedScene, EmbreeMediumAndHighTreesAreValidAndBetter) {
   const auto& info = scenes::shared_scenes[GetParam()];

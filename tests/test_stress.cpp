@@ -43,31 +43,40 @@ std::vector<Ray> stress_rays(const Mesh& m, std::size_t count, std::uint32_t see
   return rays;
 }
 
-void stress(const Mesh& m, const char* what, std::size_t ray_count = 20000) {
-  SCOPED_TRACE(what);
+void stress(const Mesh& m, const char* what_scene, std::size_t ray_count = 20000) {
   Context& ctx = test::context();
   DeviceMesh mesh(ctx, m);
-  Bvh2 bvh = build(ctx, mesh);
-  HostBvh host = bvh.to_host();
-  Validation v = validate(host, m);
-  ASSERT_TRUE(v.ok) << v.error;
-  double cost = sah_cost(host);
-  EXPECT_TRUE(std::isfinite(cost)) << cost;
   std::vector<Ray> rays = stress_rays(m, ray_count, 17);
   embree::Scene reference(test::embree_device(), m, RTC_SCENE_FLAG_ROBUST);
-  for (auto layout : {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes}) {
-    TraceOptions o;
-    o.layout = layout;
-    Tracer tracer(ctx, bvh, mesh, o);
-    auto c = embree::agree(m, rays, tracer.trace(rays), reference.trace(rays), false);
-    auto a = embree::agree(m, rays, tracer.trace(rays, Query::Any), reference.trace(rays, true, 0, true), true);
-    ::testing::Test::RecordProperty(std::string(what) + (layout == TraceOptions::Layout::Pairs ? " pairs" : " nodes"), std::to_string(c.mismatches()) + " closest / " + std::to_string(a.mismatches()) + " occlusion disagreements, " + std::to_string(c.reference_wrong + a.reference_wrong) + " Embree wrong, " + std::to_string(c.on_edge + a.on_edge) + " on an edge");
-    EXPECT_EQ(c.ours_wrong, 0u) << "closest: " << c.mismatches() << " disagreements, " << c.reference_wrong
-                                << " Embree wrong, " << c.on_edge << " on an edge";
-    EXPECT_EQ(a.ours_wrong, 0u) << "occlusion: " << a.mismatches() << " disagreements, " << a.reference_wrong
-                                << " Embree wrong, " << a.on_edge << " on an edge";
-    for (const Hit& h : tracer.trace(rays))
-      if (h.id != BVHKIT_INVALID) ASSERT_TRUE(std::isfinite(h.t) && std::isfinite(h.u) && std::isfinite(h.v));
+  for (Method method : all_methods()) {
+    const std::string what = std::string(what_scene) + ", " + method_name(method);
+    SCOPED_TRACE(what);
+    BuildOptions bo;
+    bo.method = method;
+    Bvh2 bvh = build(ctx, mesh, bo);
+    HostBvh host = bvh.to_host();
+    Validation v = validate(host, m);
+    ASSERT_TRUE(v.ok) << v.error;
+    double cost = sah_cost(host);
+    EXPECT_TRUE(std::isfinite(cost)) << cost;
+    for (auto layout : {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes}) {
+      TraceOptions o;
+      o.layout = layout;
+      Tracer tracer(ctx, bvh, mesh, o);
+      auto c = embree::agree(m, rays, tracer.trace(rays), reference.trace(rays), false);
+      auto a = embree::agree(m, rays, tracer.trace(rays, Query::Any), reference.trace(rays, true, 0, true), true);
+      ::testing::Test::RecordProperty(what + (layout == TraceOptions::Layout::Pairs ? " pairs" : " nodes"),
+                                      std::to_string(c.mismatches()) + " closest / " + std::to_string(a.mismatches()) +
+                                          " occlusion disagreements, " +
+                                          std::to_string(c.reference_wrong + a.reference_wrong) + " Embree wrong, " +
+                                          std::to_string(c.on_edge + a.on_edge) + " on an edge");
+      EXPECT_EQ(c.ours_wrong, 0u) << "closest: " << c.mismatches() << " disagreements, " << c.reference_wrong
+                                  << " Embree wrong, " << c.on_edge << " on an edge";
+      EXPECT_EQ(a.ours_wrong, 0u) << "occlusion: " << a.mismatches() << " disagreements, " << a.reference_wrong
+                                  << " Embree wrong, " << a.on_edge << " on an edge";
+      for (const Hit& h : tracer.trace(rays))
+        if (h.id != BVHKIT_INVALID) ASSERT_TRUE(std::isfinite(h.t) && std::isfinite(h.u) && std::isfinite(h.v));
+    }
   }
 }
 
@@ -101,9 +110,9 @@ TEST(Stress, TinyAndDegenerateTrianglesAmongNormalOnes) {
   std::uint32_t base = std::uint32_t(m.vertex_count());
   m.positions.insert(m.positions.end(), {0.3f, 0.3f, 0.3f, 0.6f, 0.6f, 0.6f, 0.9f, 0.9f, 0.9f, 0.2f, 0.7f, 0.4f});
   for (int i = 0; i < 300; ++i) {
-    m.indices.insert(m.indices.end(), {base, base + 1, base + 2});  // collinear
+    m.indices.insert(m.indices.end(), {base, base + 1, base + 2});      // collinear
     m.indices.insert(m.indices.end(), {base + 3, base + 3, base + 3});  // a point
-    m.indices.insert(m.indices.end(), {base, base, base + 3});  // repeated vertex
+    m.indices.insert(m.indices.end(), {base, base, base + 3});          // repeated vertex
   }
   stress(m, "tiny and degenerate");
 }
@@ -114,19 +123,26 @@ TEST(Stress, AllOnOnePlane) {
   stress(m, "one plane");
 }
 
+// Every distance equal: LBVH splits duplicates by index, PLOC's tie order pairs them up (a balanced tree
+// in log n iterations, not one merge per iteration).
 TEST(Stress, TwoToTheTwentyIdenticalTriangles) {
   Mesh m = scenes::identical_triangles(1u << 20);
   Context& ctx = test::context();
   DeviceMesh mesh(ctx, m);
-  Bvh2 bvh = build(ctx, mesh);
-  HostBvh host = bvh.to_host();
-  ASSERT_TRUE(validate(host, m)) << validate(host, m).error;
-  BvhStats st = statistics(host);
-  EXPECT_LE(st.max_depth, 64u);  // duplicates are split by index: a balanced tree, not a chain
-  Tracer tracer(ctx, bvh, mesh);
-  std::vector<Ray> rays = {Ray{{0.2f, 0.2f, 1}, 0, {0, 0, -1}, INFINITY}, Ray{{0.2f, 0.2f, 1}, 0, {0, 0, -1}, 0.5f}};
-  auto hits = tracer.trace(rays);
-  EXPECT_EQ(hits[0].t, 1.0f);
-  EXPECT_EQ(hits[1].id, BVHKIT_INVALID);
-  EXPECT_NE(tracer.trace(rays, Query::Any)[0].id, BVHKIT_INVALID);
+  for (Method method : all_methods()) {
+    SCOPED_TRACE(method_name(method));
+    BuildOptions bo;
+    bo.method = method;
+    Bvh2 bvh = build(ctx, mesh, bo);
+    HostBvh host = bvh.to_host();
+    ASSERT_TRUE(validate(host, m)) << validate(host, m).error;
+    BvhStats st = statistics(host);
+    EXPECT_LE(st.max_depth, 64u);  // a balanced tree, not a chain
+    Tracer tracer(ctx, bvh, mesh);
+    std::vector<Ray> rays = {Ray{{0.2f, 0.2f, 1}, 0, {0, 0, -1}, INFINITY}, Ray{{0.2f, 0.2f, 1}, 0, {0, 0, -1}, 0.5f}};
+    auto hits = tracer.trace(rays);
+    EXPECT_EQ(hits[0].t, 1.0f);
+    EXPECT_EQ(hits[1].id, BVHKIT_INVALID);
+    EXPECT_NE(tracer.trace(rays, Query::Any)[0].id, BVHKIT_INVALID);
+  }
 }

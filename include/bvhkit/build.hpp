@@ -29,6 +29,8 @@ struct PlocOptions {
 /// "lbvh" → Method::Lbvh; throws Error naming the valid methods for anything else.
 Method parse_method(const std::string& name);
 std::string method_name(Method m);
+/// Every method, in the order of the enum.
+std::vector<Method> all_methods();
 
 struct BuildOptions {
   Method method = Method::Lbvh;
@@ -40,6 +42,10 @@ struct BuildOptions {
   /// Wait after each phase and record its time in BuildStats::phases (slightly slower builds).
   bool profile = false;
 };
+
+/// The parameters of the chosen method that shaped the tree, as "key=value ..." (empty for LBVH): printed
+/// by the tools and stored in .bvh files (BuildParams::settings).
+std::string method_settings(const BuildOptions& options);
 
 struct BuildStats {
   /// Wall time from the call to the BVH ready on the device, kernel compilation excluded (see

@@ -12,6 +12,7 @@ namespace bvhkit {
 /// What a BVH was built with; stored in .bvh files.
 struct BuildParams {
   std::string method = "lbvh";
+  std::string settings;  ///< the method's own parameters as "key=value ..." (empty when it has none)
   std::uint32_t max_leaf_size = 8;
   CostModel cost;
 };

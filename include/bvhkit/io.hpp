@@ -9,7 +9,8 @@
 namespace bvhkit {
 
 /// Current version of the .bvh format (see lib/io.cpp for the layout).
-constexpr std::uint32_t bvh_file_version = 1;
+/// Version 2 adds the method's settings after its name; version 1 files (no settings) still load.
+constexpr std::uint32_t bvh_file_version = 2;
 
 /// Writes a binary BVH with its build parameters and the identity of the mesh (triangle count and
 /// Mesh::geometry_hash). Throws Error when the file cannot be written.

@@ -6,8 +6,8 @@
  * survivors, and ploc_tail finishes the last TAIL clusters in one work-group without host round trips.
  * Merges create nodes downwards from n-2, so the root is node 0; each node gets its box and the leaf
  * collapse's costs when it is created (its children are complete), which replaces the generic bottom-up
- * pass. Equal distances go to the smaller position: with that strict order on pairs the globally closest
- * pair is always mutual, so every iteration merges at least once and the loop always ends.
+ * pass. Equal distances are ordered too (candidate_keys): with that strict order on pairs the globally
+ * closest pair is always mutual, so every iteration merges at least once and the loop always ends.
  * Compile-time: GROUP (ploc_step's local size), MAX_RADIUS, TAIL, TAIL_GROUP (ploc_tail's local size). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
@@ -46,11 +46,13 @@ inline float4 row_hi(__local const float* rows, int stride, int at) {
   return (float4)(rows[3 * stride + at], rows[4 * stride + at], rows[5 * stride + at], rows[7 * stride + at]);
 }
 
-/* Keys (half the merged box's area << 32 | position) of 16 candidates at offsets k0 .. k0+15 from the
- * cluster at position p (stored at `at`); candidates outside [-radius, radius], at offset 0 or outside
- * [0, count) get ULONG_MAX. Areas >= 0 order as their bits; the position breaks ties. */
-__attribute__((always_inline)) inline ulong16 candidate_keys(__local const float* rows, int stride, int at, int p, int k0, int radius, int count,
-                              float4 lo, float4 hi) {
+/* Keys of 16 candidates at offsets k0 .. k0+15 from the cluster at position p (stored at `at`):
+ * half the merged box's area << 32 | tie rank << 16 | (offset + 256). Candidates outside [-radius, radius],
+ * at offset 0 or outside [0, count) get ULONG_MAX. Areas >= 0 order as their bits. Ties follow one strict
+ * order on pairs: the nearer offset first, then the pair whose lower position is even, so that equal
+ * distances (duplicate triangles) pair up (0,1), (2,3), ... instead of merging one pair per iteration. */
+__attribute__((always_inline)) inline ulong16 candidate_keys(__local const float* rows, int stride, int at, int p,
+                                                              int k0, int radius, int count, float4 lo, float4 hi) {
   const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   int16 k = k0 + lane, j = p + k;
   int s = at + k0;
@@ -60,14 +62,19 @@ __attribute__((always_inline)) inline ulong16 candidate_keys(__local const float
   float16 dz = max16((float16)(hi.z), vload16(0, rows + 5 * stride + s)) -
                min16((float16)(lo.z), vload16(0, rows + 2 * stride + s));
   float16 area = dx * dy + dy * dz + dz * dx;
-  ulong16 key = convert_ulong16(as_uint16(area)) << 32 | convert_ulong16(as_uint16(j));
+  /* of the two pairs at distance |k|, (p-|k|, p) comes first when its lower position's parity, j & 1
+   * (the same for both), is not above p's */
+  int16 left_first = (j & 1) <= (p & 1);
+  int16 rank = select(left_first & 1, ~left_first & 1, k < 0);
+  uint16 tie = as_uint16((as_int16(abs(k)) << 1 | rank) << 16 | (k + 256));
+  ulong16 key = convert_ulong16(as_uint16(area)) << 32 | convert_ulong16(tie);
   int16 valid = (k != 0) & (k >= -radius) & (k <= radius) & (j >= 0) & (j < count);
   return select((ulong16)(ULONG_MAX), key, convert_long16(valid));
 }
 
 /* The nearest neighbour of the cluster at position p (stored at `at`) among positions p-radius ..
  * p+radius inside [0, count); p itself when there is none. The rows must be readable from at-radius to
- * at+radius+15. Equal distances go to the smaller position. */
+ * at+radius+15. */
 inline uint nearest(__local const float* rows, int stride, int at, int p, int radius, int count) {
   float4 lo = row_lo(rows, stride, at), hi = row_hi(rows, stride, at);
   ulong16 best = (ulong16)(ULONG_MAX);
@@ -77,7 +84,14 @@ inline uint nearest(__local const float* rows, int stride, int at, int p, int ra
   ulong4 b4 = min(b8.lo, b8.hi);
   ulong2 b2 = min(b4.lo, b4.hi);
   ulong b = min(b2.x, b2.y);
-  return b == ULONG_MAX ? (uint)p : (uint)b;
+  return b == ULONG_MAX ? (uint)p : (uint)(p + (int)(b & 0xffffu) - 256);
+}
+
+/* The search radius at `count` of n clusters: `radius`, doubled each time the clusters have quartered, up to
+ * max_radius (= radius when not adaptive). */
+inline int radius_at(uint count, uint n, int radius, int max_radius) {
+  for (ulong c = count; c * 4 <= n && radius * 2 <= max_radius; c *= 4) radius *= 2;
+  return radius;
 }
 
 /* Clusters carry their node's cost in lo.w and reference count in hi.w (as bits), so a merge needs no
@@ -131,12 +145,12 @@ __kernel void ploc_init(__global const uint* refs, uint n, __global const float4
  * INVALID, offsets[i] = (merges before i in the group) << 16 | (survivors before i in the group), and
  * group_counts[g] = merges << 32 | survivors. */
 __kernel __attribute__((reqd_work_group_size(GROUP, 1, 1)))
-void ploc_step(__global const uint* state, int radius, __global const float4* c_lo, __global const float4* c_hi,
+void ploc_step(__global const uint* state, uint n, int base_radius, int max_radius, __global const float4* c_lo, __global const float4* c_hi,
                __global uint* partner, __global uint* offsets, __global ulong* group_counts) {
   __local float rows[8 * STAGE];
   __local uint nn[GROUP + 2 * MAX_RADIUS];
   __local uint survives[GROUP], merges[GROUP];
-  int count = (int)state[0];
+  int count = (int)state[0], radius = radius_at(count, n, base_radius, max_radius);
   int g = get_group_id(0), lid = get_local_id(0), base = g * GROUP;
   if (base >= count) {  /* the whole group: the grid is sized by an upper bound of count */
     if (lid == 0) group_counts[g] = 0;
@@ -216,7 +230,7 @@ __kernel void ploc_compact(__global const uint* state, __global uint* state_out,
  * clusters in local memory (two copies, swapped each round; cluster i at row position PAD + i) and each
  * work-item deciding a contiguous chunk of positions. */
 __kernel __attribute__((reqd_work_group_size(TAIL_GROUP, 1, 1)))
-void ploc_tail(__global const uint* state, int radius, __global const float4* c_lo, __global const float4* c_hi,
+void ploc_tail(__global const uint* state, int base_radius, int max_radius, __global const float4* c_lo, __global const float4* c_hi,
                __global const uint* c_node, __global BvhNode* nodes, __global uint* parents, uint n,
                __global uint* sizes, __global float* costs, __global uint* flags, float ct, float ci,
                uint max_leaf) {
@@ -235,6 +249,7 @@ void ploc_tail(__global const uint* state, int radius, __global const float4* c_
   __local uint *node = node_a, *next_node = node_b;
   barrier(CLK_LOCAL_MEM_FENCE);
   while (count > 1) {
+    int radius = radius_at(count, n, base_radius, max_radius);
     for (int p = lid; p < count; p += TAIL_GROUP) nn[p] = nearest(rows, TAIL_ROW, PAD + p, p, radius, count);
     barrier(CLK_LOCAL_MEM_FENCE);
     int chunk = (count + TAIL_GROUP - 1) / TAIL_GROUP, begin = min(count, lid * chunk);

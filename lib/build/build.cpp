@@ -7,10 +7,15 @@
 
 namespace bvhkit {
 
+std::vector<Method> all_methods() { return {Method::Lbvh, Method::Ploc}; }
+
 Method parse_method(const std::string& name) {
-  if (name == "lbvh") return Method::Lbvh;
-  if (name == "ploc") return Method::Ploc;
-  throw Error("unknown build method '" + name + "' (valid: lbvh, ploc)");
+  std::string valid;
+  for (Method m : all_methods()) {
+    if (name == method_name(m)) return m;
+    valid += (valid.empty() ? "" : ", ") + method_name(m);
+  }
+  throw Error("unknown build method '" + name + "' (valid: " + valid + ")");
 }
 
 std::string method_name(Method m) {
@@ -19,6 +24,16 @@ std::string method_name(Method m) {
     case Method::Ploc: return "ploc";
   }
   return "unknown";
+}
+
+std::string method_settings(const BuildOptions& o) {
+  switch (o.method) {
+    case Method::Lbvh: return "";
+    case Method::Ploc:
+      return "radius=" + std::to_string(o.ploc.radius) + " adaptive=" + (o.ploc.adaptive ? "yes" : "no") +
+             " tail=" + std::to_string(o.ploc.tail);
+  }
+  return "";
 }
 
 static void check_options(const BuildOptions& o) {
@@ -30,6 +45,15 @@ static void check_options(const BuildOptions& o) {
     throw Error("build: ploc.radius must be in 1..256, got " + std::to_string(o.ploc.radius));
 }
 
+// The method's binary tree before the shared leaf collapse.
+static detail::RawTree raw_tree(Context& ctx, const DeviceMesh& mesh, const BuildOptions& o, detail::PhaseTimer& timer) {
+  switch (o.method) {
+    case Method::Lbvh: return detail::lbvh(ctx, mesh, o, timer);
+    case Method::Ploc: return detail::ploc(ctx, mesh, o, timer);
+  }
+  throw Error("build: unknown method");
+}
+
 Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, BuildStats* stats) {
   check_options(options);
   auto t0 = std::chrono::steady_clock::now();
@@ -39,14 +63,13 @@ Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, Bu
     bvh.nodes = Buffer<BvhNode>(ctx, 0);
     bvh.refs = Buffer<std::uint32_t>(ctx, 0);
   } else {
-    detail::RawTree raw = options.method == Method::Ploc ? detail::ploc(ctx, mesh, options, timer)
-                                                         : detail::lbvh(ctx, mesh, options, timer);
+    detail::RawTree raw = raw_tree(ctx, mesh, options, timer);
     bvh = detail::collapse_leaves(ctx, raw, mesh.triangle_count, options, timer);
     detail::throw_input_errors(raw.input_errors);
   }
   ctx.finish();
   bvh.triangle_count = mesh.triangle_count;
-  bvh.params = BuildParams{method_name(options.method), options.max_leaf_size, options.cost};
+  bvh.params = BuildParams{method_name(options.method), method_settings(options), options.max_leaf_size, options.cost};
   if (stats) stats->build_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return bvh;
 }

@@ -34,14 +34,18 @@ std::uint32_t tail_limit(Context& ctx, std::uint32_t wanted) {
 
 RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
   RawTree t;
-  const std::uint32_t n = mesh.triangle_count;
-  const PlocOptions& po = options.ploc;
   morton_order(ctx, mesh, t, timer);
+  ploc_clusters(ctx, mesh.triangle_count, options, t, timer);
+  return t;
+}
 
-  const std::uint32_t max_radius = po.adaptive ? std::min(4 * po.radius, 256u) : po.radius;
+void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& t, PhaseTimer& timer) {
+  const PlocOptions& po = options.ploc;
+
+  const cl_int radius = cl_int(po.radius), max_radius = po.adaptive ? std::min(4 * radius, 256) : radius;
   const std::uint32_t tail = po.tail > 1 ? tail_limit(ctx, po.tail) : 0;
   const std::string defines = "-DGROUP=" + std::to_string(group) + " -DMAX_RADIUS=" +
-                              std::to_string(power_of_two_at_least(max_radius)) +
+                              std::to_string(power_of_two_at_least(std::uint32_t(max_radius))) +
                               " -DTAIL=" + std::to_string(std::max(tail, 1u)) +
                               " -DTAIL_GROUP=" + std::to_string(tail_group);
   const char* src = "build/ploc.cl";
@@ -64,12 +68,6 @@ RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, 
          t.nodes, t.parents, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf, state[0], t.root);
   timer.mark("ploc: leaf clusters");
 
-  // Adaptive: twice the radius each time the clusters have quartered.
-  auto radius_at = [&](std::uint32_t count) {
-    std::uint32_t r = po.radius;
-    for (std::uint64_t c = count; po.adaptive && c * 4 <= n && r * 2 <= max_radius; c *= 4) r *= 2;
-    return r;
-  };
   std::uint32_t bound = n;  // an upper bound on the current cluster count
   int cur = 0;
   if (bound > std::max(tail, 1u)) {
@@ -83,16 +81,14 @@ RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, 
     std::deque<Pending> pending;
     std::uint32_t iterations = 0, last_bound = 0, stalled = 0;
     while (bound > std::max(tail, 1u)) {
-      const std::uint32_t radius = radius_at(bound);
       const std::uint32_t groups = (bound + group - 1) / group;
-      launch(ctx, impl.kernel(src, "ploc_step", defines), groups * group, group, state[cur], cl_int(radius), lo[cur],
+      launch(ctx, impl.kernel(src, "ploc_step", defines), groups * group, group, state[cur], n, radius, max_radius, lo[cur],
              hi[cur], partner, offsets, group_counts);
       exclusive_scan_async(ctx, group_counts, groups, group_offsets);
       launch(ctx, impl.kernel(src, "ploc_compact", defines), bound, 64, state[cur], state[1 - cur], partner, offsets,
              group_counts, group_offsets, lo[cur], hi[cur], node[cur], lo[1 - cur], hi[1 - cur], node[1 - cur],
              t.nodes, t.parents, n, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf);
       cur = 1 - cur;
-      if (getenv("PLOC_TRACE")) { ctx.finish(); fprintf(stderr, "iter %u bound %u count %u radius %u\n", iterations, bound, state[cur].download_one(0), radius); timer.mark("iter"); }
       pending.emplace_back();
       pending.back().read = std::make_unique<AsyncRead>(ctx, state[cur].raw(), 0, 4, &pending.back().count);
       if (pending.size() > 1) {  // the count of the iteration before this one: already done or nearly
@@ -108,10 +104,9 @@ RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, 
   }
   timer.mark("ploc: iterations");
   if (tail > 1 && n > 1)
-    launch(ctx, impl.kernel(src, "ploc_tail", defines), tail_group, tail_group, state[cur], cl_int(radius_at(bound)), lo[cur],
+    launch(ctx, impl.kernel(src, "ploc_tail", defines), tail_group, tail_group, state[cur], radius, max_radius, lo[cur],
            hi[cur], node[cur], t.nodes, t.parents, n, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf);
   timer.mark("ploc: tail in one work-group");
-  return t;
 }
 
 }  // namespace bvhkit::detail

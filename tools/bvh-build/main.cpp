@@ -111,8 +111,9 @@ int main(int argc, char** argv) {
     if (json) {
       cli::Json j;
       j.begin_object();
-      j.field("method", method_name(options.method)).field("scene", path).field("triangles", scene.mesh.triangle_count());
+      j.field("method", method_name(options.method)).field("settings", method_settings(options)).field("scene", path).field("triangles", scene.mesh.triangle_count());
       j.field("references", host.refs.size()).field("build_ms", build_ms).field("first_build_ms", first_ms);
+      j.field("fastest_build_ms", *std::min_element(times.begin(), times.end()));
       j.field("compile_ms", compile_ms);
       j.field("load_ms", load_ms).field("repeat", repeat).field("sah_cost", cost);
       j.field("ct", double(options.cost.ct)).field("ci", double(options.cost.ci)).field("max_leaf_size", options.max_leaf_size);
@@ -140,8 +141,9 @@ int main(int argc, char** argv) {
     } else {
       std::printf("scene          %s\n", path.c_str());
       std::printf("device         %s\n", ctx.device_name().c_str());
-      std::printf("method         %s (leaf size <= %u, ct %g, ci %g)\n", method_name(options.method).c_str(),
-                  options.max_leaf_size, options.cost.ct, options.cost.ci);
+      std::string settings = method_settings(options);
+      std::printf("method         %s (%sleaf size <= %u, ct %g, ci %g)\n", method_name(options.method).c_str(),
+                  settings.empty() ? "" : (settings + ", ").c_str(), options.max_leaf_size, options.cost.ct, options.cost.ci);
       std::printf("triangles      %zu\n", scene.mesh.triangle_count());
       std::printf("build time     %.2f ms (median of %u, first %.2f ms; compile %.0f ms excluded; load %.0f ms)\n",
                   build_ms, repeat, first_ms, compile_ms, load_ms);

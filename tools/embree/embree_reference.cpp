@@ -155,7 +155,7 @@ HostBvh build_bvh(const Device& device, const Mesh& mesh, Quality quality, std::
   const std::size_t n = mesh.triangle_count();
   HostBvh out;
   out.triangle_count = std::uint32_t(n);
-  out.params = BuildParams{std::string("embree-") + quality_name(quality), max_leaf_size, cost};
+  out.params = BuildParams{std::string("embree-") + quality_name(quality), "", max_leaf_size, cost};
   if (n == 0) return out;
   std::size_t capacity = quality == Quality::High ? 2 * n : n;
   std::vector<RTCBuildPrimitive> prims(capacity);

@@ -1,11 +1,23 @@
-// LBVH end to end: valid trees on procedural edge cases and errors for bad input. (Shared scenes: test_scenes.cpp.)
+// Every builder end to end: valid trees on procedural edge cases, determinism, and errors for bad input.
+// (Shared scenes: test_scenes.cpp; each device stage against its host reference: test_*_stages.cpp.)
 #include "common.hpp"
 
 using namespace bvhkit;
 
 namespace {
-void expect_valid(const Mesh& mesh, std::uint32_t max_leaf = 8) {
-  BuildOptions o;
+class Builder : public ::testing::TestWithParam<Method> {
+ protected:
+  BuildOptions options() const {
+    BuildOptions o;
+    o.method = GetParam();
+    return o;
+  }
+  HostBvh build(const Mesh& mesh) const { return test::build_host(mesh, options()); }
+  void expect_valid(const Mesh& mesh, std::uint32_t max_leaf = 8) const;
+};
+
+void Builder::expect_valid(const Mesh& mesh, std::uint32_t max_leaf) const {
+  BuildOptions o = options();
   o.max_leaf_size = max_leaf;
   HostBvh bvh = test::build_host(mesh, o);
   Validation v = validate(bvh, mesh);
@@ -17,57 +29,57 @@ void expect_valid(const Mesh& mesh, std::uint32_t max_leaf = 8) {
 }
 }  // namespace
 
-TEST(Lbvh, OneTriangle) {
+TEST_P(Builder, OneTriangle) {
   Mesh m = scenes::identical_triangles(1);
-  HostBvh bvh = test::build_host(m);
+  HostBvh bvh = build(m);
   ASSERT_TRUE(validate(bvh, m));
   ASSERT_EQ(bvh.nodes.size(), 1u);
   EXPECT_TRUE(is_leaf(bvh.nodes[0]));
   EXPECT_DOUBLE_EQ(sah_cost(bvh), 2.0);  // ci · 1 · A(root) / A(root)
 }
 
-TEST(Lbvh, TwoTriangles) { expect_valid(scenes::random_triangles(2, 0.1f)); }
-TEST(Lbvh, ThousandIdenticalTriangles) {
+TEST_P(Builder, TwoTriangles) { expect_valid(scenes::random_triangles(2, 0.1f)); }
+TEST_P(Builder, ThousandIdenticalTriangles) {
   expect_valid(scenes::identical_triangles(1000));
   expect_valid(scenes::identical_triangles(1000), 1);
 }
-TEST(Lbvh, FlatGrid) { expect_valid(scenes::grid(200)); }
-TEST(Lbvh, TessellatedSphere) { expect_valid(scenes::sphere(256, 128)); }
-TEST(Lbvh, FarFromOrigin) {
+TEST_P(Builder, FlatGrid) { expect_valid(scenes::grid(200)); }
+TEST_P(Builder, TessellatedSphere) { expect_valid(scenes::sphere(256, 128)); }
+TEST_P(Builder, FarFromOrigin) {
   Mesh m = scenes::sphere(128, 64);
   scenes::transform(m, 1.0f, 148376.0f, 1234.0f, -223423.0f);
   expect_valid(m);
 }
-TEST(Lbvh, LeafSizes) {
+TEST_P(Builder, LeafSizes) {
   Mesh m = scenes::random_triangles(30000, 0.01f);
   for (std::uint32_t s : {1u, 2u, 3u, 8u, 31u, 64u}) expect_valid(m, s);
 }
 
-TEST(Lbvh, EmptyMeshGivesEmptyTree) {
+TEST_P(Builder, EmptyMeshGivesEmptyTree) {
   Mesh m;
-  HostBvh bvh = test::build_host(m);
+  HostBvh bvh = build(m);
   EXPECT_TRUE(bvh.nodes.empty());
   EXPECT_TRUE(validate(bvh, m));
   EXPECT_EQ(sah_cost(bvh), 0.0);
 }
 
-TEST(Lbvh, RejectsNonFinitePositions) {
+TEST_P(Builder, RejectsNonFinitePositions) {
   Mesh m = scenes::random_triangles(100, 0.1f);
   m.positions[17] = NAN;
-  EXPECT_THROW(build(test::context(), m), Error);
+  EXPECT_THROW(bvhkit::build(test::context(), m, options()), Error);
   m.positions[17] = INFINITY;
-  std::string e = test::error_of([&] { build(test::context(), m); });
+  std::string e = test::error_of([&] { bvhkit::build(test::context(), m, options()); });
   EXPECT_NE(e.find("non-finite"), std::string::npos) << "error: '" << e << "'";
 }
 
-TEST(Lbvh, RejectsIndexOutOfRange) {
+TEST_P(Builder, RejectsIndexOutOfRange) {
   Mesh m = scenes::random_triangles(100, 0.1f);
   m.indices[50] = 100000;
-  std::string e = test::error_of([&] { build(test::context(), m); });
+  std::string e = test::error_of([&] { bvhkit::build(test::context(), m, options()); });
   EXPECT_NE(e.find("out of range"), std::string::npos) << "error: '" << e << "'";
 }
 
-TEST(Lbvh, RejectsInvalidOptions) {
+TEST(BuildOptions, RejectsInvalidOptions) {
   Mesh m = scenes::random_triangles(10, 0.1f);
   BuildOptions o;
   o.max_leaf_size = 0;
@@ -80,13 +92,16 @@ TEST(Lbvh, RejectsInvalidOptions) {
   EXPECT_THROW(parse_method("nope"), Error);
 }
 
-TEST(Lbvh, DeterministicAcrossBuilds) {
+TEST_P(Builder, DeterministicAcrossBuilds) {
   Mesh m = scenes::random_triangles(50000, 0.01f);
-  HostBvh a = test::build_host(m), b = test::build_host(m);
+  HostBvh a = build(m), b = build(m);
   ASSERT_EQ(a.nodes.size(), b.nodes.size());
   EXPECT_EQ(0, std::memcmp(a.nodes.data(), b.nodes.data(), a.nodes.size() * sizeof(BvhNode)));
   EXPECT_EQ(a.refs, b.refs);
 }
+
+INSTANTIATE_TEST_SUITE_P(AllMethods, Builder, ::testing::ValuesIn(all_methods()),
+                         [](const ::testing::TestParamInfo<Method>& info) { return method_name(info.param); });
 
 TEST(Validate, CatchesBrokenTrees) {
   Mesh m = scenes::random_triangles(1000, 0.01f);
