@@ -44,6 +44,7 @@ struct Context::Impl {
   };
   std::vector<Pooled> pool;  // released buffers, oldest first
   std::size_t pool_bytes = 0;
+  std::size_t pool_limit = 0;  // a quarter of the device's global memory, set on first use
 
   /// A buffer of at least `bytes` (its capacity returned): a pooled one that fits without wasting more than
   /// half of it, else a new one.

@@ -239,7 +239,6 @@ void throw_buffer_size_error(const char* what, std::size_t count, std::size_t ca
 }
 
 // Released buffers kept for reuse, at most this many bytes (the oldest go first).
-constexpr std::size_t pool_limit = std::size_t(1) << 30;
 
 cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
   std::size_t best = pool.size();
@@ -261,7 +260,14 @@ cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
   return m;
 }
 
+// The pool keeps up to a quarter of the device's memory: enough that repeated builds of a 2.4M-triangle
+// scene reuse all their buffers (a fresh page costs more than the kernels that fill it).
 void Context::Impl::release(cl_mem mem, std::size_t capacity) {
+  if (pool_limit == 0) {
+    cl_ulong global = 0;
+    clGetDeviceInfo(device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof global, &global, nullptr);
+    pool_limit = std::max<std::size_t>(std::size_t(global / 4), std::size_t(256) << 20);
+  }
   pool.push_back({mem, capacity});
   pool_bytes += capacity;
   while (pool_bytes > pool_limit) {

@@ -1,5 +1,7 @@
 // PLOC's clustering on the device against the plain host reference (reference::ploc): the same tree,
 // node for node, for every radius, adaptive or not, with and without the one-work-group tail.
+#include <functional>
+
 #include "../lib/build/raw_tree.hpp"
 #include "common.hpp"
 #include "reference/reference.hpp"
@@ -46,8 +48,6 @@ void expect_matches_reference(const Case& c) {
   auto parents = t.parents.download();
   auto sizes = t.sizes.download();
   ASSERT_EQ(nodes.size(), 2 * n - 1);
-  EXPECT_EQ(t.root.download_one(0), 0u);
-  EXPECT_EQ(parents[0], BVHKIT_INVALID);
   for (std::uint32_t k = 0; k < n; ++k) {
     const BvhNode& leaf = nodes[n - 1 + k];
     ASSERT_TRUE(is_leaf(leaf));
@@ -55,19 +55,30 @@ void expect_matches_reference(const Case& c) {
     ASSERT_EQ(leaf_count(leaf), 1u);
     ASSERT_EQ(sizes[n - 1 + k], 1u);
   }
-  for (std::uint32_t p = n - 1; p-- > 0;) {  // children before parents: sizes accumulate upwards
+  for (std::uint32_t p = 0; p + 1 < n; ++p) {
     const BvhNode& nd = nodes[p];
     ASSERT_FALSE(is_leaf(nd)) << "node " << p;
     ASSERT_EQ(nd.left, expected[p].first) << "node " << p;
     ASSERT_EQ(nd.right, expected[p].second) << "node " << p;
     ASSERT_EQ(parents[nd.left], p);
     ASSERT_EQ(parents[nd.right], p);
-    ASSERT_EQ(sizes[p], sizes[nd.left] + sizes[nd.right]);
-    for (int k = 0; k < 3; ++k) {
-      ASSERT_EQ(nd.lo[k], std::min(nodes[nd.left].lo[k], nodes[nd.right].lo[k]));
-      ASSERT_EQ(nd.hi[k], std::max(nodes[nd.left].hi[k], nodes[nd.right].hi[k]));
-    }
   }
+  // From the root down: every node's box is its children's union and its size their sum.
+  std::uint32_t root = t.root.download_one(0);
+  ASSERT_LT(root, nodes.size());
+  EXPECT_EQ(parents[root], BVHKIT_INVALID);
+  std::function<std::uint32_t(std::uint32_t)> check = [&](std::uint32_t i) -> std::uint32_t {
+    const BvhNode& nd = nodes[i];
+    if (is_leaf(nd)) return 1;
+    std::uint32_t size = check(nd.left) + check(nd.right);
+    EXPECT_EQ(sizes[i], size) << "node " << i;
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_EQ(nd.lo[k], std::min(nodes[nd.left].lo[k], nodes[nd.right].lo[k])) << "node " << i;
+      EXPECT_EQ(nd.hi[k], std::max(nodes[nd.left].hi[k], nodes[nd.right].hi[k])) << "node " << i;
+    }
+    return size;
+  };
+  EXPECT_EQ(check(root), n);
 }
 
 }  // namespace

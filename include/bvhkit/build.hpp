@@ -22,7 +22,7 @@ struct PlocOptions {
   /// Doubles the radius each time the clusters quarter, up to 4 x radius (cheap once few are left).
   bool adaptive = false;
   /// The last `tail` clusters are merged in one work-group without host round trips (0: never; at most
-  /// what the device's local memory holds, 76 bytes a cluster; default 4096).
+  /// what the device's local memory holds, 84 bytes a cluster; default 4096).
   std::uint32_t tail = 4096;
 };
 

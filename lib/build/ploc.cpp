@@ -1,6 +1,6 @@
-// PLOC in the PLOC++ form (kernels/build/ploc.cl): the host only enqueues iterations. It sizes each one by
-// the cluster count of the iteration before last, read back without draining the queue, so the device
-// never waits for the host; the kernels read the exact count from the device.
+// PLOC in the PLOC++ form (kernels/build/ploc.cl): the host only enqueues iterations, two kernels each. It
+// sizes each one by the cluster count of the iteration before last, read back without draining the queue,
+// so the device never waits for the host; the kernels read the exact count from the device.
 #include <algorithm>
 #include <deque>
 #include <memory>
@@ -14,7 +14,7 @@ namespace bvhkit::detail {
 
 namespace {
 constexpr std::uint32_t group = 256, tail_group = 256;
-constexpr std::uint32_t tail_bytes_per_cluster = 76;  // two copies of (box, node) and a neighbour
+constexpr std::uint32_t tail_bytes_per_cluster = 84;  // two copies of (box, cost, size, node, rep) and a neighbour
 
 std::uint32_t power_of_two_at_least(std::uint32_t v) {
   std::uint32_t p = 1;
@@ -22,7 +22,7 @@ std::uint32_t power_of_two_at_least(std::uint32_t v) {
   return p;
 }
 
-// The tail the device can hold: local memory for 76 bytes a cluster, less 32 KiB for the rest.
+// The tail the device can hold: local memory for 84 bytes a cluster, less 32 KiB for the rest.
 std::uint32_t tail_limit(Context& ctx, std::uint32_t wanted) {
   cl_ulong local_bytes = 0;
   check(clGetDeviceInfo(ctx.impl().device, CL_DEVICE_LOCAL_MEM_SIZE, sizeof local_bytes, &local_bytes, nullptr),
@@ -62,18 +62,20 @@ void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, R
   t.flags = Buffer<std::uint32_t>(ctx, t.node_count);
   t.costs = Buffer<float>(ctx, t.node_count);
   t.bottom_up_done = true;
-  Buffer<cl_float4> lo[2] = {{ctx, n}, {ctx, n}}, hi[2] = {{ctx, n}, {ctx, n}};
-  Buffer<std::uint32_t> node[2] = {{ctx, n}, {ctx, n}}, state[2] = {{ctx, 2}, {ctx, 2}};
-  launch(ctx, impl.kernel(src, "ploc_init", defines), n, 64, t.refs, n, t.prim_lo, t.prim_hi, lo[0], hi[0], node[0],
-         t.nodes, t.parents, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf, state[0], t.root);
+  // Clusters, twice (each iteration reads one copy and writes the other), in groups (see ploc.cl).
+  const std::uint32_t max_groups = (n + group - 1) / group;
+  Buffer<cl_float4> lo[2] = {{ctx, n}, {ctx, max_groups * group}}, hi[2] = {{ctx, n}, {ctx, max_groups * group}};
+  Buffer<cl_uint2> id[2] = {{ctx, n}, {ctx, max_groups * group}};
+  Buffer<std::uint32_t> cnt[2] = {{ctx, max_groups}, {ctx, max_groups}}, pre[2] = {{ctx, max_groups}, {ctx, max_groups}};
+  Buffer<std::uint32_t> state[2] = {{ctx, 1}, {ctx, 1}};
+  launch(ctx, impl.kernel(src, "ploc_init", defines), n, 64, t.refs, n, t.prim_lo, t.prim_hi, lo[0], hi[0], id[0],
+         cnt[0], pre[0], t.nodes, t.parents, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf, state[0], t.root);
   timer.mark("ploc: leaf clusters");
 
   std::uint32_t bound = n;  // an upper bound on the current cluster count
+  std::uint32_t in_groups = max_groups;
   int cur = 0;
   if (bound > std::max(tail, 1u)) {
-    const std::uint32_t max_groups = (n + group - 1) / group;
-    Buffer<std::uint32_t> partner(ctx, n), offsets(ctx, n);
-    Buffer<std::uint64_t> group_counts(ctx, max_groups), group_offsets(ctx, max_groups);
     struct Pending {
       std::uint32_t count = 0;
       std::unique_ptr<AsyncRead> read;
@@ -82,13 +84,13 @@ void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, R
     std::uint32_t iterations = 0, last_bound = 0, stalled = 0;
     while (bound > std::max(tail, 1u)) {
       const std::uint32_t groups = (bound + group - 1) / group;
-      launch(ctx, impl.kernel(src, "ploc_step", defines), groups * group, group, state[cur], n, radius, max_radius, lo[cur],
-             hi[cur], partner, offsets, group_counts);
-      exclusive_scan_async(ctx, group_counts, groups, group_offsets);
-      launch(ctx, impl.kernel(src, "ploc_compact", defines), bound, 64, state[cur], state[1 - cur], partner, offsets,
-             group_counts, group_offsets, lo[cur], hi[cur], node[cur], lo[1 - cur], hi[1 - cur], node[1 - cur],
-             t.nodes, t.parents, n, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf);
-      cur = 1 - cur;
+      const int out = 1 - cur;
+      launch(ctx, impl.kernel(src, "ploc_step", defines), groups * group, group, state[cur], n, radius, max_radius,
+             cnt[cur], pre[cur], in_groups, lo[cur], hi[cur], id[cur], cnt[out], lo[out], hi[out], id[out], t.nodes,
+             t.parents, t.root, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf);
+      launch(ctx, impl.kernel(src, "ploc_offsets", defines), 1, 1, cnt[out], groups, pre[out], state[out]);
+      cur = out;
+      in_groups = groups;
       pending.emplace_back();
       pending.back().read = std::make_unique<AsyncRead>(ctx, state[cur].raw(), 0, 4, &pending.back().count);
       if (pending.size() > 1) {  // the count of the iteration before this one: already done or nearly
@@ -104,8 +106,9 @@ void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, R
   }
   timer.mark("ploc: iterations");
   if (tail > 1 && n > 1)
-    launch(ctx, impl.kernel(src, "ploc_tail", defines), tail_group, tail_group, state[cur], radius, max_radius, lo[cur],
-           hi[cur], node[cur], t.nodes, t.parents, n, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf);
+    launch(ctx, impl.kernel(src, "ploc_tail", defines), tail_group, tail_group, state[cur], n, radius, max_radius,
+           pre[cur], in_groups, lo[cur], hi[cur], id[cur], t.nodes, t.parents, t.root, t.sizes, t.costs, t.flags,
+           cost.ct, cost.ci, leaf);
   timer.mark("ploc: tail in one work-group");
 }
 

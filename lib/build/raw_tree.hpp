@@ -74,7 +74,8 @@ RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, 
 /// PLOC (PLOC++ form) over the Morton order: see kernels/build/ploc.cl.
 RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
 /// Its clustering stage over n references in the order of tree.refs (prim boxes set): fills the rest of the
-/// tree (interior nodes n-2 downward in merge order, root 0; leaf k = node n-1+k) and bottom_up_done.
+/// tree (leaf k = node n-1+k; a merge creates node (lowest leaf position of the higher cluster) - 1) and
+/// bottom_up_done.
 void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
 
 /// The SAH leaf collapse shared by all builders; see kernels/build/collapse_leaves.cl.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <functional>
 #include <tuple>
 
@@ -117,34 +118,33 @@ std::vector<std::pair<std::uint32_t, std::uint32_t>> ploc(const std::vector<Box>
   const std::uint32_t n = std::uint32_t(boxes.size());
   struct Cluster {
     Box box;
-    std::uint32_t node;
+    std::uint32_t node, rep;  // rep: the lowest leaf position in the cluster
   };
   std::vector<Cluster> clusters;
-  for (std::uint32_t k = 0; k < n; ++k) clusters.push_back({boxes[k], n - 1 + k});
+  for (std::uint32_t k = 0; k < n; ++k) clusters.push_back({boxes[k], n - 1 + k, k});
   std::vector<std::pair<std::uint32_t, std::uint32_t>> children(n > 0 ? n - 1 : 0);
-  std::uint32_t merges = 0;
-  auto distance = [](const Box& a, const Box& b) {
+  // The distance's float bits without their low 10 bits, then the offset, then the pair whose lower
+  // position is even: a strict order on pairs.
+  auto order = [&](std::uint32_t i, std::uint32_t j) {
+    const Box &a = clusters[i].box, &b = clusters[j].box;
     float d[3];
     for (int k = 0; k < 3; ++k) d[k] = std::max(a.hi[k], b.hi[k]) - std::min(a.lo[k], b.lo[k]);
-    return d[0] * d[1] + d[1] * d[2] + d[2] * d[0];
+    float area = d[0] * d[1] + d[1] * d[2] + d[2] * d[0];
+    std::uint32_t bits;
+    std::memcpy(&bits, &area, 4);
+    std::uint32_t low = std::min(i, j);
+    return std::make_tuple(bits & ~0x3ffu, std::max(i, j) - low, low & 1u, low);
   };
   while (clusters.size() > 1) {
     const std::uint32_t count = std::uint32_t(clusters.size());
     std::uint32_t r = radius;
     for (std::uint64_t c = count; c * 4 <= n && r * 2 <= max_radius; c *= 4) r *= 2;
-    // Candidates ordered by (distance, offset, the pair whose lower position is even first).
-    auto order = [](float dist, std::uint32_t i, std::uint32_t j) {
-      std::uint32_t low = std::min(i, j), d = std::max(i, j) - low;
-      return std::make_tuple(dist, d, low & 1u, low);
-    };
     std::vector<std::uint32_t> nn(count);
     for (std::uint32_t i = 0; i < count; ++i) {
-      std::uint32_t best_j = i;
+      std::uint32_t best = i;
       for (std::uint32_t j = i > r ? i - r : 0; j <= std::min(count - 1, i + r); ++j)
-        if (j != i && (best_j == i || order(distance(clusters[i].box, clusters[j].box), i, j) <
-                                          order(distance(clusters[i].box, clusters[best_j].box), i, best_j)))
-          best_j = j;
-      nn[i] = best_j;
+        if (j != i && (best == i || order(i, j) < order(i, best))) best = j;
+      nn[i] = best;
     }
     std::vector<Cluster> next;
     for (std::uint32_t i = 0; i < count; ++i) {
@@ -152,9 +152,10 @@ std::vector<std::pair<std::uint32_t, std::uint32_t>> ploc(const std::vector<Box>
       bool mutual = nn[j] == i;
       if (!mutual) next.push_back(clusters[i]);
       if (!mutual || j < i) continue;
-      std::uint32_t p = n - 2 - merges++;
+      // The new node is numbered by the higher cluster's rep (each leaf position but 0 is that once).
+      std::uint32_t p = clusters[j].rep - 1;
       children[p] = {clusters[i].node, clusters[j].node};
-      Cluster c{{}, p};
+      Cluster c{{}, p, clusters[i].rep};
       for (int k = 0; k < 3; ++k) {
         c.box.lo[k] = std::min(clusters[i].box.lo[k], clusters[j].box.lo[k]);
         c.box.hi[k] = std::max(clusters[i].box.hi[k], clusters[j].box.hi[k]);

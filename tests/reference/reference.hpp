@@ -30,10 +30,11 @@ struct Collapsed {
 Collapsed collapse_leaves(const HostBvh& raw, std::uint32_t root, const std::vector<Box>& prim_boxes, float ct, float ci,
                           std::uint32_t max_leaf);
 /// PLOC as plainly as possible: clusters in the given order; each finds its nearest neighbour within the
-/// radius (distance: dx*dy + dy*dz + dz*dx of the merged box in float, as the kernel computes it; ties to
-/// the nearer offset, then to the pair whose lower position is even); mutual pairs merge into the lower position; repeat. The radius doubles each time
-/// the clusters have quartered, up to max_radius. Interior nodes are numbered n-2 downwards in merge order
-/// (iteration, then position), leaf k is node n-1+k. Returns each interior node's (left, right) children.
+/// radius (distance: dx*dy + dy*dz + dz*dx of the merged box in float as the kernel computes it, compared
+/// on its bits less the low 10; ties to the nearer offset, then to the pair whose lower position is even);
+/// mutual pairs merge into the lower position; repeat. The radius doubles each time the clusters have
+/// quartered, up to max_radius. A merge creates node (lowest leaf position of the higher cluster) - 1; leaf
+/// k is node n-1+k. Returns each interior node's (left, right) children.
 std::vector<std::pair<std::uint32_t, std::uint32_t>> ploc(const std::vector<Box>& boxes, std::uint32_t radius,
                                                           std::uint32_t max_radius);
 
