@@ -11,19 +11,30 @@ namespace bvhkit {
 
 enum class Method {
   Lbvh,  ///< Karras 2012: 60-bit Morton codes, radix sort, binary radix tree (fastest, lowest quality)
-  Ploc,  ///< Meister & Bittner 2018 in the PLOC++ form: agglomerative clustering over the Morton order
+  Ploc,   ///< Meister & Bittner 2018 in the PLOC++ form: agglomerative clustering over the Morton order
+  Hploc,  ///< Benthin et al. 2024: PLOC on short cluster lists in one bottom-up pass over the LBVH
 };
 
 /// PLOC's parameters (BuildOptions::ploc).
 struct PlocOptions {
-  /// Neighbours searched on each side of a cluster in Morton order (1..256; default 16). Larger finds
-  /// better pairs at a cost linear in the radius.
-  std::uint32_t radius = 16;
-  /// Doubles the radius each time the clusters quarter, up to 4 x radius (cheap once few are left).
-  bool adaptive = false;
+  /// Neighbours searched on each side of a cluster in Morton order (1..256; default 8). Larger finds
+  /// better pairs at a cost linear in the radius (tested 8 at a time, on both sides at once).
+  std::uint32_t radius = 8;
+  /// Doubles the radius each time the clusters quarter, up to 4 x radius: the later, smaller iterations
+  /// afford it. On (the default) it gives 8 -> 32 a better tree than a fixed 16, in less time.
+  bool adaptive = true;
   /// The last `tail` clusters are merged in one work-group without host round trips (0: never; at most
   /// what the device's local memory holds, 84 bytes a cluster; default 4096).
   std::uint32_t tail = 4096;
+};
+
+/// H-PLOC's parameters (BuildOptions::hploc).
+struct HplocOptions {
+  /// Neighbours searched on each side within a subtree's cluster list (1..32; default 8).
+  std::uint32_t radius = 8;
+  /// Clusters a subtree hands up to its parent; more are merged first (2..32; default 16, half the
+  /// paper's warp of 32).
+  std::uint32_t max_clusters = 16;
 };
 
 /// "lbvh" → Method::Lbvh; throws Error naming the valid methods for anything else.
@@ -39,6 +50,7 @@ struct BuildOptions {
   /// The constants the leaf collapse minimises (default ct = 3, ci = 2).
   CostModel cost;
   PlocOptions ploc;
+  HplocOptions hploc;
   /// Wait after each phase and record its time in BuildStats::phases (slightly slower builds).
   bool profile = false;
 };

@@ -5,6 +5,7 @@
 #include "shared/aabb.h"
 #include "shared/morton.h"
 #include "build/leaf_cost.h"
+#include "build/radix_tree.h"
 
 /* One work-item per contiguous chunk: writes each triangle's box and this chunk's bounds of box centres
  * (bounds[2c], bounds[2c+1]), and flags[c] = 1 for a non-finite vertex, 2 for an index out of range. */
@@ -74,13 +75,6 @@ __kernel void gather_boxes(__global const uint* refs, uint n, __global const flo
   sorted_hi[i] = prim_hi[t];
 }
 
-/* Length of the common prefix of sorted keys i and i+1; equal keys are told apart by their index
- * (64 + prefix of i ^ (i+1)), so every split is unique. */
-inline int split_prefix(__global const ulong* keys, uint i) {
-  ulong a = keys[i], b = keys[i + 1];
-  return a == b ? 64 + (int)clz(i ^ (i + 1)) : (int)clz(a ^ b);
-}
-
 /* Apetrei 2014: the binary radix tree over the sorted keys built bottom-up in one pass, fused with the
  * leaf collapse's bottom-up rule (leaf_cost.h). Internal node i splits between keys i and i+1; leaf i is
  * node n-1+i and references sorted position i. A node covering [l, r] hangs below the neighbouring split
@@ -102,7 +96,7 @@ __kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global c
   uint l = i, r = i;
   while (l != 0 || r != n - 1) {
     uint parent, other;
-    if (l == 0 || (r != n - 1 && split_prefix(keys, r) > split_prefix(keys, l - 1))) {
+    if (parent_is_right_split(keys, n, l, r)) {
       parent = r;
       nodes[parent].left = node;
       parents[node] = parent;

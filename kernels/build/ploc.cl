@@ -5,123 +5,26 @@
  * in local memory with its halo) and writes the survivors group by group; a one-work-item pass sums the
  * groups' counts; ploc_tail finishes the last TAIL clusters in one work-group without host round trips.
  * Each node gets its box and the leaf collapse's costs when it is created (its children are complete),
- * which replaces the generic bottom-up pass. Equal distances are ordered too (candidate_keys): with that strict order on pairs the globally
- * closest pair is always mutual, so every iteration merges at least once and the loop always ends.
+ * which replaces the generic bottom-up pass. Equal distances are ordered too (candidate_keys, clusters.h):
+ * with that strict order on pairs the globally closest pair is always mutual, so every iteration merges
+ * at least once and the loop always ends.
  * Compile-time: GROUP (ploc_step's local size), MAX_RADIUS, TAIL, TAIL_GROUP (ploc_tail's local size). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "build/leaf_cost.h"
+#include "build/clusters.h"
 
 /* Local rows: the staged chunk with its halo, and the tail's clusters, each with the padding that
  * nearest() reads past the ends. */
-#define STAGE (GROUP + 4 * MAX_RADIUS + 16)
-#define PAD (MAX_RADIUS < 16 ? 16 : MAX_RADIUS)
-#define TAIL_ROW (TAIL + 2 * PAD + 16)
-
-/* Boxes here are finite, so plain comparisons replace the NaN-handling fmin/fmax. */
-inline float4 min4(float4 a, float4 b) { return select(b, a, isless(a, b)); }
-inline float4 max4(float4 a, float4 b) { return select(b, a, isgreater(a, b)); }
-inline float16 min16(float16 a, float16 b) { return select(b, a, isless(a, b)); }
-inline float16 max16(float16 a, float16 b) { return select(b, a, isgreater(a, b)); }
-
-/* Clusters staged in local memory as eight rows (lo.x, lo.y, lo.z, hi.x, hi.y, hi.z, lo.w, hi.w) of
- * `stride` floats, so that 16 neighbours' coordinates load as one float16: PoCL does not vectorise this
- * loop across work-items, so each work-item tests 16 candidates at once instead. */
-inline void stage_box(__local float* rows, int stride, int at, float4 lo, float4 hi) {
-  rows[at] = lo.x;
-  rows[stride + at] = lo.y;
-  rows[2 * stride + at] = lo.z;
-  rows[3 * stride + at] = hi.x;
-  rows[4 * stride + at] = hi.y;
-  rows[5 * stride + at] = hi.z;
-  rows[6 * stride + at] = lo.w;
-  rows[7 * stride + at] = hi.w;
-}
-
-inline float4 row_lo(__local const float* rows, int stride, int at) {
-  return (float4)(rows[at], rows[stride + at], rows[2 * stride + at], rows[6 * stride + at]);
-}
-inline float4 row_hi(__local const float* rows, int stride, int at) {
-  return (float4)(rows[3 * stride + at], rows[4 * stride + at], rows[5 * stride + at], rows[7 * stride + at]);
-}
-
-/* Keys of 16 candidates at offsets k0 .. k0+15 from the cluster at position p (stored at `at`): the bits
- * of half the merged box's area (>= 0, so they order as the areas) with the low 10 bits replaced by a tie
- * rank, |k| << 1 | side. Candidates outside [-radius, radius], at offset 0 or outside [0, count) get
- * UINT_MAX. Ties follow one strict order on pairs: the nearer offset first, then the pair whose lower
- * position is even, so that equal distances (duplicate triangles) pair up (0,1), (2,3), ... instead of
- * merging one pair per iteration. */
-__attribute__((always_inline)) inline uint16 candidate_keys(__local const float* rows, int stride, int at, int p,
-                                                             int k0, int radius, int count, float4 lo, float4 hi) {
-  const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  int16 k = k0 + lane, j = p + k;
-  int s = at + k0;
-  float16 dx = max16((float16)(hi.x), vload16(0, rows + 3 * stride + s)) - min16((float16)(lo.x), vload16(0, rows + s));
-  float16 dy = max16((float16)(hi.y), vload16(0, rows + 4 * stride + s)) -
-               min16((float16)(lo.y), vload16(0, rows + stride + s));
-  float16 dz = max16((float16)(hi.z), vload16(0, rows + 5 * stride + s)) -
-               min16((float16)(lo.z), vload16(0, rows + 2 * stride + s));
-  float16 area = dx * dy + dy * dz + dz * dx;
-  /* of the two pairs at distance |k|, (p-|k|, p) comes first when the parity of its lower position (that
-   * of j for both) is not above p's */
-  int16 left_first = (j & 1) <= (p & 1);
-  int16 side = select(left_first & 1, ~left_first & 1, k < 0);
-  uint16 key = (as_uint16(area) & ~0x3ffu) | as_uint16(as_int16(abs(k)) << 1 | side);
-  int16 valid = (k != 0) & (k >= -radius) & (k <= radius) & (j >= 0) & (j < count);
-  return select((uint16)(UINT_MAX), key, as_uint16(valid));
-}
-
-/* The nearest neighbour of the cluster at position p (stored at `at`) among positions p-radius ..
- * p+radius inside [0, count); p itself when there is none. The rows must be readable from at-radius to
- * at+radius+15. */
-inline int nearest(__local const float* rows, int stride, int at, int p, int radius, int count) {
-  float4 lo = row_lo(rows, stride, at), hi = row_hi(rows, stride, at);
-  uint16 best = (uint16)(UINT_MAX);
-  for (int k0 = -radius; k0 < 0; k0 += 16) best = min(best, candidate_keys(rows, stride, at, p, k0, radius, count, lo, hi));
-  for (int k0 = 1; k0 <= radius; k0 += 16) best = min(best, candidate_keys(rows, stride, at, p, k0, radius, count, lo, hi));
-  uint8 b8 = min(best.lo, best.hi);
-  uint4 b4 = min(b8.lo, b8.hi);
-  uint2 b2 = min(b4.lo, b4.hi);
-  uint b = min(b2.x, b2.y);
-  if (b == UINT_MAX) return p;
-  int d = (int)(b & 0x3ffu) >> 1, left_first = ((p - d) & 1) <= (p & 1);
-  return ((b & 1u) == 0) == left_first ? p - d : p + d;
-}
+#define PAD NEAREST_REACH(MAX_RADIUS)
+#define STAGE (GROUP + 2 * MAX_RADIUS + 2 * PAD)
+#define TAIL_ROW (TAIL + 2 * PAD)
 
 /* The search radius at `count` of n clusters: `radius`, doubled each time the clusters have quartered, up to
  * max_radius (= radius when not adaptive). */
 inline int radius_at(uint count, uint n, int radius, int max_radius) {
   for (ulong c = count; c * 4 <= n && radius * 2 <= max_radius; c *= 4) radius *= 2;
   return radius;
-}
-
-/* Clusters carry their node's cost in lo.w and reference count in hi.w (as bits), and (node, rep): rep is
- * the lowest leaf position in the cluster. Merging a with b (a lower) creates node rep_b - 1: every leaf
- * position but 0 is the rep of the higher cluster of exactly one merge, so interior nodes are numbered
- * 0..n-2 without any counter, deterministically, next to their leaves as in LBVH. */
-inline uint2 create_node(__global BvhNode* nodes, __global uint* parents, uint2 a, uint2 b, float4* lo, float4* hi,
-                         float4 lo_b, float4 hi_b, LeafCost c) {
-  uint p = b.y - 1;
-  nodes[p].left = a.x;
-  nodes[p].right = b.x;
-  parents[a.x] = p;
-  parents[b.x] = p;
-  float4 l = min4(*lo, lo_b), h = max4(*hi, hi_b);
-  set_node_box(nodes + p, l, h);
-  uint size = as_uint(hi->w) + as_uint(hi_b.w), may_be_leaf;
-  float cost = interior_cost(box_area((float4)(l.xyz, 0.0f), (float4)(h.xyz, 0.0f)), size, lo->w + lo_b.w, c,
-                             &may_be_leaf);
-  c.sizes[p] = size;
-  c.flags[p] = may_be_leaf;
-  *lo = (float4)(l.xyz, cost);
-  *hi = (float4)(h.xyz, as_float(size));
-  return (uint2)(p, a.y);
-}
-
-/* The last merge makes the root. */
-inline void finish_root(__global uint* root, __global uint* parents, uint p) {
-  root[0] = p;
-  parents[p] = BVHKIT_INVALID;
 }
 
 /* Clusters live in groups of GROUP slots: group h holds positions pre[h] .. pre[h]+cnt[h]-1 of the
@@ -192,7 +95,9 @@ void ploc_step(__global const uint* state, uint n, int base_radius, int max_radi
     if (lid == 0) out_cnt[g] = 0;
     return;
   }
-  int first = base - 2 * radius, span = GROUP + 4 * radius;
+  /* positions first .. first+span-1 are staged; neighbours are found for base-radius .. base+GROUP+radius-1
+   * (position base-radius+q is staged at q+reach) */
+  int reach = NEAREST_REACH(radius), first = base - radius - reach, span = GROUP + 2 * (radius + reach);
   if (lid == 0) first_group = group_of(in_pre, in_groups, (uint)max(first, 0));
   barrier(CLK_LOCAL_MEM_FENCE);
   for (int s = lid; s < span; s += GROUP) {
@@ -202,9 +107,8 @@ void ploc_step(__global const uint* state, uint n, int base_radius, int max_radi
     ids[s] = in_id[slot];
   }
   barrier(CLK_LOCAL_MEM_FENCE);
-  /* positions base-radius .. base+GROUP+radius-1 (position base-radius+q is staged at q+radius) */
   for (int q = lid; q < GROUP + 2 * radius; q += GROUP)
-    nn[q] = nearest(rows, STAGE, q + radius, base - radius + q, radius, count);
+    nn[q] = nearest(rows, STAGE, q + reach, base - radius + q, radius, count);
   barrier(CLK_LOCAL_MEM_FENCE);
   int i = base + lid, j = nn[lid + radius];
   int mutual = i < count && j != i && nn[j - base + radius] == i;

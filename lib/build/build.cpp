@@ -7,7 +7,7 @@
 
 namespace bvhkit {
 
-std::vector<Method> all_methods() { return {Method::Lbvh, Method::Ploc}; }
+std::vector<Method> all_methods() { return {Method::Lbvh, Method::Ploc, Method::Hploc}; }
 
 Method parse_method(const std::string& name) {
   std::string valid;
@@ -22,6 +22,7 @@ std::string method_name(Method m) {
   switch (m) {
     case Method::Lbvh: return "lbvh";
     case Method::Ploc: return "ploc";
+    case Method::Hploc: return "hploc";
   }
   return "unknown";
 }
@@ -32,6 +33,8 @@ std::string method_settings(const BuildOptions& o) {
     case Method::Ploc:
       return "radius=" + std::to_string(o.ploc.radius) + " adaptive=" + (o.ploc.adaptive ? "yes" : "no") +
              " tail=" + std::to_string(o.ploc.tail);
+    case Method::Hploc:
+      return "radius=" + std::to_string(o.hploc.radius) + " max_clusters=" + std::to_string(o.hploc.max_clusters);
   }
   return "";
 }
@@ -43,6 +46,10 @@ static void check_options(const BuildOptions& o) {
     throw Error("build: cost constants ct and ci must be finite and positive");
   if (o.ploc.radius < 1 || o.ploc.radius > 256)
     throw Error("build: ploc.radius must be in 1..256, got " + std::to_string(o.ploc.radius));
+  if (o.hploc.radius < 1 || o.hploc.radius > 32)
+    throw Error("build: hploc.radius must be in 1..32, got " + std::to_string(o.hploc.radius));
+  if (o.hploc.max_clusters < 2 || o.hploc.max_clusters > 32)
+    throw Error("build: hploc.max_clusters must be in 2..32, got " + std::to_string(o.hploc.max_clusters));
 }
 
 // The method's binary tree before the shared leaf collapse.
@@ -50,6 +57,7 @@ static detail::RawTree raw_tree(Context& ctx, const DeviceMesh& mesh, const Buil
   switch (o.method) {
     case Method::Lbvh: return detail::lbvh(ctx, mesh, o, timer);
     case Method::Ploc: return detail::ploc(ctx, mesh, o, timer);
+    case Method::Hploc: return detail::hploc(ctx, mesh, o, timer);
   }
   throw Error("build: unknown method");
 }

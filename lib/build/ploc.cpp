@@ -13,7 +13,7 @@
 namespace bvhkit::detail {
 
 namespace {
-constexpr std::uint32_t group = 256, tail_group = 256;
+constexpr std::uint32_t group = 512, tail_group = 256;
 constexpr std::uint32_t tail_bytes_per_cluster = 84;  // two copies of (box, cost, size, node, rep) and a neighbour
 
 std::uint32_t power_of_two_at_least(std::uint32_t v) {

@@ -78,6 +78,9 @@ RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, 
 /// bottom_up_done.
 void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
 
+/// H-PLOC over the Morton order in one bottom-up pass: see kernels/build/hploc.cl.
+RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+
 /// The SAH leaf collapse shared by all builders; see kernels/build/collapse_leaves.cl.
 Bvh2 collapse_leaves(Context& ctx, RawTree& tree, std::uint32_t triangle_count, const BuildOptions& options,
                      PhaseTimer& timer);

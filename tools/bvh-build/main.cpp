@@ -37,16 +37,22 @@ int main(int argc, char** argv) {
                 "device and reports build time (mesh on the host to BVH on the device, compilation excluded), SAH\n"
                 "cost, and the tree's shape. Exit codes: 0 success, 1 failure (bad input, invalid tree), 2 usage.");
   p.positional("SCENE", scene_arg);
-  p.option("-m,--method", "METHOD", "build method: lbvh, ploc (default lbvh)", [&](const std::string& v) { method_arg = v; });
+  p.option("-m,--method", "METHOD", "build method: lbvh, ploc, hploc (default lbvh)", [&](const std::string& v) { method_arg = v; });
   p.option("--leaf-size", "N", "maximum references per leaf, 1..64 (default 8)",
            [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
   p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = cli::to_float(v); });
   p.option("--ci", "Y", "SAH intersection cost (default 2)", [&](const std::string& v) { options.cost.ci = cli::to_float(v); });
-  p.option("--radius", "R", "ploc: neighbours searched on each side, 1..256 (default 16)",
+  p.option("--radius", "R", "ploc: neighbours searched on each side, 1..256 (default 8)",
            [&](const std::string& v) { options.ploc.radius = unsigned(cli::to_uint(v)); });
-  p.flag("--adaptive-radius", "ploc: double the radius each time the clusters quarter (up to 4x)", options.ploc.adaptive);
+  bool fixed_radius = false;
+  p.flag("--fixed-radius", "ploc: keep the radius (default: double it each time the clusters quarter, up to 4x)",
+         fixed_radius);
   p.option("--tail", "N", "ploc: merge the last N clusters in one work-group, 0 = never (default 4096)",
            [&](const std::string& v) { options.ploc.tail = unsigned(cli::to_uint(v)); });
+  p.option("--hploc-radius", "R", "hploc: neighbours searched on each side in a cluster list, 1..32 (default 8)",
+           [&](const std::string& v) { options.hploc.radius = unsigned(cli::to_uint(v)); });
+  p.option("--max-clusters", "N", "hploc: clusters a subtree hands up, 2..32 (default 16)",
+           [&](const std::string& v) { options.hploc.max_clusters = unsigned(cli::to_uint(v)); });
   p.option("-o,--output", "OUT.bvh", "write the BVH to a file", [&](const std::string& v) { out_path = v; });
   p.option("--repeat", "N", "build N times and report the median time (default 1)",
            [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
@@ -57,6 +63,7 @@ int main(int argc, char** argv) {
 
   try {
     options.method = parse_method(method_arg);
+    options.ploc.adaptive = !fixed_radius;
     options.profile = profile;
     std::string path = cli::resolve_scene(scene_arg);
     cli::progress("loading " + path);

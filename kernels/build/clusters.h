@@ -1,0 +1,110 @@
+/* Clusters of the agglomerative builders (PLOC, H-PLOC): boxes staged in local memory for the
+ * nearest-neighbour search, and the merge that creates a node. */
+#ifndef BVHKIT_CLUSTERS_H
+#define BVHKIT_CLUSTERS_H
+
+/* Boxes here are finite, so plain comparisons replace the NaN-handling fmin/fmax. */
+inline float4 min4(float4 a, float4 b) { return select(b, a, isless(a, b)); }
+inline float4 max4(float4 a, float4 b) { return select(b, a, isgreater(a, b)); }
+inline float16 min16(float16 a, float16 b) { return select(b, a, isless(a, b)); }
+inline float16 max16(float16 a, float16 b) { return select(b, a, isgreater(a, b)); }
+
+/* Clusters staged in local memory as eight rows (lo.x, lo.y, lo.z, hi.x, hi.y, hi.z, lo.w, hi.w) of
+ * `stride` floats, so that 16 neighbours' coordinates load as one float16: PoCL does not vectorise this
+ * loop across work-items, so each work-item tests 16 candidates at once instead. */
+inline void stage_box(__local float* rows, int stride, int at, float4 lo, float4 hi) {
+  rows[at] = lo.x;
+  rows[stride + at] = lo.y;
+  rows[2 * stride + at] = lo.z;
+  rows[3 * stride + at] = hi.x;
+  rows[4 * stride + at] = hi.y;
+  rows[5 * stride + at] = hi.z;
+  rows[6 * stride + at] = lo.w;
+  rows[7 * stride + at] = hi.w;
+}
+
+inline float4 row_lo(__local const float* rows, int stride, int at) {
+  return (float4)(rows[at], rows[stride + at], rows[2 * stride + at], rows[6 * stride + at]);
+}
+inline float4 row_hi(__local const float* rows, int stride, int at) {
+  return (float4)(rows[3 * stride + at], rows[4 * stride + at], rows[5 * stride + at], rows[7 * stride + at]);
+}
+
+/* Keys of 16 candidates of the cluster at position p (stored at `at`): offsets kl .. kl+7 in lanes 0..7 and
+ * kr .. kr+7 in lanes 8..15. A key is the bits of half the merged box's area (>= 0, so they order as the
+ * areas) with the low 10 bits replaced by a tie rank, |k| << 1 | side. Candidates outside [-radius,
+ * radius], at offset 0 or outside [0, count) get UINT_MAX. Ties follow one strict order on pairs: the
+ * nearer offset first, then the pair whose lower position is even, so that equal distances (duplicate
+ * triangles) pair up (0,1), (2,3), ... instead of merging one pair per iteration. */
+__attribute__((always_inline)) inline uint16 candidate_keys(__local const float* rows, int stride, int at, int p,
+                                                             int kl, int kr, int radius, int count, float4 lo,
+                                                             float4 hi) {
+  const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 0, 1, 2, 3, 4, 5, 6, 7);
+  int16 k = lane + (int16)((int8)(kl), (int8)(kr)), j = p + k;
+  __local const float* l = rows + at + kl;
+  __local const float* r = rows + at + kr;
+#define ROW16(row) (float16)(vload8(0, l + (row) * stride), vload8(0, r + (row) * stride))
+  float16 dx = max16((float16)(hi.x), ROW16(3)) - min16((float16)(lo.x), ROW16(0));
+  float16 dy = max16((float16)(hi.y), ROW16(4)) - min16((float16)(lo.y), ROW16(1));
+  float16 dz = max16((float16)(hi.z), ROW16(5)) - min16((float16)(lo.z), ROW16(2));
+#undef ROW16
+  float16 area = dx * dy + dy * dz + dz * dx;
+  /* of the two pairs at distance |k|, (p-|k|, p) comes first when the parity of its lower position (that
+   * of j for both) is not above p's */
+  int16 left_first = (j & 1) <= (p & 1);
+  int16 side = select(left_first & 1, ~left_first & 1, k < 0);
+  uint16 key = (as_uint16(area) & ~0x3ffu) | as_uint16(as_int16(abs(k)) << 1 | side);
+  int16 valid = (k != 0) & (k >= -radius) & (k <= radius) & (j >= 0) & (j < count);
+  return select((uint16)(UINT_MAX), key, as_uint16(valid));
+}
+
+/* Rows must be readable this far on each side of a cluster that nearest() is asked about. */
+#define NEAREST_REACH(max_radius) ((max_radius) + 8)
+
+/* The nearest neighbour of the cluster at position p (stored at `at`) among positions p-radius ..
+ * p+radius inside [0, count); p itself when there is none. Offsets go in pairs of 8-wide halves, one on
+ * each side, so a radius of 8 takes one 16-wide test. */
+inline int nearest(__local const float* rows, int stride, int at, int p, int radius, int count) {
+  float4 lo = row_lo(rows, stride, at), hi = row_hi(rows, stride, at);
+  uint16 best = (uint16)(UINT_MAX);
+  for (int m = 0; 8 * m < radius; ++m)
+    best = min(best, candidate_keys(rows, stride, at, p, -8 * m - 8, 8 * m + 1, radius, count, lo, hi));
+  uint8 b8 = min(best.lo, best.hi);
+  uint4 b4 = min(b8.lo, b8.hi);
+  uint2 b2 = min(b4.lo, b4.hi);
+  uint b = min(b2.x, b2.y);
+  if (b == UINT_MAX) return p;
+  int d = (int)(b & 0x3ffu) >> 1, left_first = ((p - d) & 1) <= (p & 1);
+  return ((b & 1u) == 0) == left_first ? p - d : p + d;
+}
+
+/* Clusters carry their node's cost in lo.w and reference count in hi.w (as bits), and (node, rep): rep is
+ * the lowest leaf position in the cluster. Merging a with b (a lower) creates node rep_b - 1: every leaf
+ * position but 0 is the rep of the higher cluster of exactly one merge, so interior nodes are numbered
+ * 0..n-2 without any counter, deterministically, next to their leaves as in LBVH. */
+inline uint2 create_node(__global BvhNode* nodes, __global uint* parents, uint2 a, uint2 b, float4* lo, float4* hi,
+                         float4 lo_b, float4 hi_b, LeafCost c) {
+  uint p = b.y - 1;
+  nodes[p].left = a.x;
+  nodes[p].right = b.x;
+  parents[a.x] = p;
+  parents[b.x] = p;
+  float4 l = min4(*lo, lo_b), h = max4(*hi, hi_b);
+  set_node_box(nodes + p, l, h);
+  uint size = as_uint(hi->w) + as_uint(hi_b.w), may_be_leaf;
+  float cost = interior_cost(box_area((float4)(l.xyz, 0.0f), (float4)(h.xyz, 0.0f)), size, lo->w + lo_b.w, c,
+                             &may_be_leaf);
+  c.sizes[p] = size;
+  c.flags[p] = may_be_leaf;
+  *lo = (float4)(l.xyz, cost);
+  *hi = (float4)(h.xyz, as_float(size));
+  return (uint2)(p, a.y);
+}
+
+/* The last merge makes the root. */
+inline void finish_root(__global uint* root, __global uint* parents, uint p) {
+  root[0] = p;
+  parents[p] = BVHKIT_INVALID;
+}
+
+#endif

@@ -1,0 +1,48 @@
+// H-PLOC (kernels/build/hploc.cl): one bottom-up pass over the Morton order, after the shared sort.
+#include <string>
+
+#include "../cl.hpp"
+#include "raw_tree.hpp"
+
+namespace bvhkit::detail {
+
+namespace {
+constexpr std::uint32_t group = 64;
+
+std::uint32_t power_of_two_at_least(std::uint32_t v) {
+  std::uint32_t p = 1;
+  while (p < v) p <<= 1;
+  return p;
+}
+}  // namespace
+
+RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
+  RawTree t;
+  const std::uint32_t n = mesh.triangle_count;
+  Buffer<std::uint64_t> keys = morton_order(ctx, mesh, t, timer);
+  const HplocOptions& ho = options.hploc;
+  const std::string defines = "-DHGROUP=" + std::to_string(group) + " -DMAX_CLUSTERS=" +
+                              std::to_string(ho.max_clusters) +
+                              " -DMAX_RADIUS=" + std::to_string(power_of_two_at_least(ho.radius));
+  t.node_count = 2 * n - 1;
+  t.leaf_count = n;
+  t.nodes = Buffer<BvhNode>(ctx, t.node_count);
+  t.parents = Buffer<std::uint32_t>(ctx, t.node_count);
+  t.root = Buffer<std::uint32_t>(ctx, 1);
+  t.sizes = Buffer<std::uint32_t>(ctx, t.node_count);
+  t.flags = Buffer<std::uint32_t>(ctx, t.node_count);
+  t.costs = Buffer<float>(ctx, t.node_count);
+  t.bottom_up_done = true;
+  Buffer<cl_float4> lo(ctx, n), hi(ctx, n);
+  Buffer<cl_uint2> id(ctx, n);
+  Buffer<std::uint32_t> counts(ctx, n), ends(ctx, n > 1 ? n - 1 : 0);
+  ends.fill_words(BVHKIT_INVALID);
+  const CostModel& cost = options.cost;
+  launch(ctx, ctx.impl().kernel("build/hploc.cl", "hploc", defines), n, group, keys, n, t.refs, t.prim_lo, t.prim_hi,
+         lo, hi, id, counts, ends, t.nodes, t.parents, t.root, t.sizes, t.costs, t.flags, cost.ct, cost.ci,
+         options.max_leaf_size, cl_int(ho.radius));
+  timer.mark("h-ploc: bottom-up clustering");
+  return t;
+}
+
+}  // namespace bvhkit::detail
