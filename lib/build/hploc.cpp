@@ -18,8 +18,13 @@ std::uint32_t power_of_two_at_least(std::uint32_t v) {
 
 RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
   RawTree t;
-  const std::uint32_t n = mesh.triangle_count;
   Buffer<std::uint64_t> keys = morton_order(ctx, mesh, t, timer);
+  hploc_clusters(ctx, keys, mesh.triangle_count, options, t, timer);
+  return t;
+}
+
+void hploc_clusters(Context& ctx, const Buffer<std::uint64_t>& keys, std::uint32_t n, const BuildOptions& options,
+                    RawTree& t, PhaseTimer& timer) {
   const HplocOptions& ho = options.hploc;
   const std::string defines = "-DHGROUP=" + std::to_string(group) + " -DMAX_CLUSTERS=" +
                               std::to_string(ho.max_clusters) +
@@ -42,7 +47,6 @@ RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options,
          lo, hi, id, counts, ends, t.nodes, t.parents, t.root, t.sizes, t.costs, t.flags, cost.ct, cost.ci,
          options.max_leaf_size, cl_int(ho.radius));
   timer.mark("h-ploc: bottom-up clustering");
-  return t;
 }
 
 }  // namespace bvhkit::detail

@@ -80,6 +80,9 @@ void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, R
 
 /// H-PLOC over the Morton order in one bottom-up pass: see kernels/build/hploc.cl.
 RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+/// Its clustering over n sorted keys (tree.refs and prim boxes set); numbering as in ploc_clusters.
+void hploc_clusters(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n,
+                    const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
 
 /// The SAH leaf collapse shared by all builders; see kernels/build/collapse_leaves.cl.
 Bvh2 collapse_leaves(Context& ctx, RawTree& tree, std::uint32_t triangle_count, const BuildOptions& options,

@@ -113,18 +113,17 @@ std::vector<std::vector<std::uint32_t>> leaf_sets(const HostBvh& bvh) {
   return out;
 }
 
-std::vector<std::pair<std::uint32_t, std::uint32_t>> ploc(const std::vector<Box>& boxes, std::uint32_t radius,
-                                                          std::uint32_t max_radius) {
-  const std::uint32_t n = std::uint32_t(boxes.size());
-  struct Cluster {
-    Box box;
-    std::uint32_t node, rep;  // rep: the lowest leaf position in the cluster
-  };
-  std::vector<Cluster> clusters;
-  for (std::uint32_t k = 0; k < n; ++k) clusters.push_back({boxes[k], n - 1 + k, k});
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> children(n > 0 ? n - 1 : 0);
-  // The distance's float bits without their low 10 bits, then the offset, then the pair whose lower
-  // position is even: a strict order on pairs.
+namespace {
+struct Cluster {
+  Box box;
+  std::uint32_t node, rep;  // rep: the lowest leaf position in the cluster
+};
+using Children = std::vector<std::pair<std::uint32_t, std::uint32_t>>;
+
+// One PLOC iteration over clusters in order: each finds its nearest neighbour within r positions (the
+// merged box's float area compared on its bits less the low 10, then the offset, then the pair whose lower
+// position is even: a strict order on pairs), and mutual pairs merge into the lower position.
+void ploc_iteration(std::vector<Cluster>& clusters, std::uint32_t r, Children& children) {
   auto order = [&](std::uint32_t i, std::uint32_t j) {
     const Box &a = clusters[i].box, &b = clusters[j].box;
     float d[3];
@@ -135,35 +134,71 @@ std::vector<std::pair<std::uint32_t, std::uint32_t>> ploc(const std::vector<Box>
     std::uint32_t low = std::min(i, j);
     return std::make_tuple(bits & ~0x3ffu, std::max(i, j) - low, low & 1u, low);
   };
-  while (clusters.size() > 1) {
-    const std::uint32_t count = std::uint32_t(clusters.size());
-    std::uint32_t r = radius;
-    for (std::uint64_t c = count; c * 4 <= n && r * 2 <= max_radius; c *= 4) r *= 2;
-    std::vector<std::uint32_t> nn(count);
-    for (std::uint32_t i = 0; i < count; ++i) {
-      std::uint32_t best = i;
-      for (std::uint32_t j = i > r ? i - r : 0; j <= std::min(count - 1, i + r); ++j)
-        if (j != i && (best == i || order(i, j) < order(i, best))) best = j;
-      nn[i] = best;
-    }
-    std::vector<Cluster> next;
-    for (std::uint32_t i = 0; i < count; ++i) {
-      std::uint32_t j = nn[i];
-      bool mutual = nn[j] == i;
-      if (!mutual) next.push_back(clusters[i]);
-      if (!mutual || j < i) continue;
-      // The new node is numbered by the higher cluster's rep (each leaf position but 0 is that once).
-      std::uint32_t p = clusters[j].rep - 1;
-      children[p] = {clusters[i].node, clusters[j].node};
-      Cluster c{{}, p, clusters[i].rep};
-      for (int k = 0; k < 3; ++k) {
-        c.box.lo[k] = std::min(clusters[i].box.lo[k], clusters[j].box.lo[k]);
-        c.box.hi[k] = std::max(clusters[i].box.hi[k], clusters[j].box.hi[k]);
-      }
-      next.push_back(c);
-    }
-    clusters = std::move(next);
+  const std::uint32_t count = std::uint32_t(clusters.size());
+  std::vector<std::uint32_t> nn(count);
+  for (std::uint32_t i = 0; i < count; ++i) {
+    std::uint32_t best = i;
+    for (std::uint32_t j = i > r ? i - r : 0; j <= std::min(count - 1, i + r); ++j)
+      if (j != i && (best == i || order(i, j) < order(i, best))) best = j;
+    nn[i] = best;
   }
+  std::vector<Cluster> next;
+  for (std::uint32_t i = 0; i < count; ++i) {
+    std::uint32_t j = nn[i];
+    bool mutual = nn[j] == i;
+    if (!mutual) next.push_back(clusters[i]);
+    if (!mutual || j < i) continue;
+    // The new node is numbered by the higher cluster's rep (each leaf position but 0 is that once).
+    std::uint32_t p = clusters[j].rep - 1;
+    children[p] = {clusters[i].node, clusters[j].node};
+    Cluster c{{}, p, clusters[i].rep};
+    for (int k = 0; k < 3; ++k) {
+      c.box.lo[k] = std::min(clusters[i].box.lo[k], clusters[j].box.lo[k]);
+      c.box.hi[k] = std::max(clusters[i].box.hi[k], clusters[j].box.hi[k]);
+    }
+    next.push_back(c);
+  }
+  clusters = std::move(next);
+}
+
+std::vector<Cluster> leaf_clusters(const std::vector<Box>& boxes) {
+  std::vector<Cluster> clusters;
+  const std::uint32_t n = std::uint32_t(boxes.size());
+  for (std::uint32_t k = 0; k < n; ++k) clusters.push_back({boxes[k], n - 1 + k, k});
+  return clusters;
+}
+}  // namespace
+
+Children ploc(const std::vector<Box>& boxes, std::uint32_t radius, std::uint32_t max_radius) {
+  const std::uint32_t n = std::uint32_t(boxes.size());
+  std::vector<Cluster> clusters = leaf_clusters(boxes);
+  Children children(n > 0 ? n - 1 : 0);
+  while (clusters.size() > 1) {
+    std::uint32_t r = radius;
+    for (std::uint64_t c = clusters.size(); c * 4 <= n && r * 2 <= max_radius; c *= 4) r *= 2;
+    ploc_iteration(clusters, r, children);
+  }
+  return children;
+}
+
+Children hploc(const std::vector<std::uint64_t>& keys, const std::vector<Box>& boxes, std::uint32_t radius,
+               std::uint32_t max_clusters) {
+  const std::uint32_t n = std::uint32_t(boxes.size());
+  std::vector<Cluster> leaves = leaf_clusters(boxes);
+  Children children(n > 0 ? n - 1 : 0);
+  if (n == 0) return children;
+  // The clusters a subtree hands up: its children's, merged below max_clusters (to one at the root).
+  std::function<std::vector<Cluster>(std::uint32_t, std::uint32_t)> visit = [&](std::uint32_t first,
+                                                                                std::uint32_t last) {
+    if (first == last) return std::vector<Cluster>{leaves[first]};
+    std::uint32_t split = radix_split(keys, first, last);
+    std::vector<Cluster> list = visit(first, split), right = visit(split + 1, last);
+    list.insert(list.end(), right.begin(), right.end());
+    bool at_root = first == 0 && last == n - 1;
+    while (list.size() > (at_root ? 1u : max_clusters)) ploc_iteration(list, radius, children);
+    return list;
+  };
+  visit(0, n - 1);
   return children;
 }
 

@@ -37,6 +37,12 @@ Collapsed collapse_leaves(const HostBvh& raw, std::uint32_t root, const std::vec
 /// k is node n-1+k. Returns each interior node's (left, right) children.
 std::vector<std::pair<std::uint32_t, std::uint32_t>> ploc(const std::vector<Box>& boxes, std::uint32_t radius,
                                                           std::uint32_t max_radius);
+/// H-PLOC as plainly as possible: recursively over the radix tree of the sorted keys, a subtree's clusters
+/// are its children's in order, merged by the PLOC iterations above (fixed radius) until at most
+/// max_clusters are left, at the root until one is. Numbered as ploc() numbers them.
+std::vector<std::pair<std::uint32_t, std::uint32_t>> hploc(const std::vector<std::uint64_t>& keys,
+                                                           const std::vector<Box>& boxes, std::uint32_t radius,
+                                                           std::uint32_t max_clusters);
 
 /// Leaf reference sets of a tree, each sorted, the list sorted.
 std::vector<std::vector<std::uint32_t>> leaf_sets(const HostBvh& bvh);
@@ -47,14 +53,20 @@ inline int common_prefix(const std::vector<std::uint64_t>& k, std::uint32_t i, s
   return __builtin_clzll(k[i] ^ k[j]);
 }
 
-template <class Visit>
-void radix_tree(const std::vector<std::uint64_t>& keys, std::uint32_t first, std::uint32_t last, Visit&& visit) {
-  if (first == last) return;
-  // The split is the last index whose common prefix with `first` is longer than the range's.
+// The split of [first, last] (first < last): the last index whose common prefix with `first` is longer
+// than the range's.
+inline std::uint32_t radix_split(const std::vector<std::uint64_t>& keys, std::uint32_t first, std::uint32_t last) {
   int node_prefix = common_prefix(keys, first, last);
   std::uint32_t split = first;
   for (std::uint32_t i = first + 1; i <= last; ++i)
     if (common_prefix(keys, first, i) > node_prefix) split = i;
+  return split;
+}
+
+template <class Visit>
+void radix_tree(const std::vector<std::uint64_t>& keys, std::uint32_t first, std::uint32_t last, Visit&& visit) {
+  if (first == last) return;
+  std::uint32_t split = radix_split(keys, first, last);
   visit(first, last, split);
   radix_tree(keys, first, split, visit);
   radix_tree(keys, split + 1, last, visit);

@@ -1,5 +1,6 @@
-// PLOC's clustering on the device against the plain host reference (reference::ploc): the same tree,
-// node for node, for every radius, adaptive or not, with and without the one-work-group tail.
+// The agglomerative builders' clustering on the device against the plain host references: PLOC
+// (reference::ploc) for every radius, adaptive or not, with and without the one-work-group tail, and
+// H-PLOC (reference::hploc) for several radii and list sizes. The same tree, node for node.
 #include <functional>
 
 #include "../lib/build/raw_tree.hpp"
@@ -17,33 +18,23 @@ Mesh ploc_mesh(std::uint32_t n) {
   return m;
 }
 
+// The triangles' boxes in the tree's reference order.
+std::vector<reference::Box> sorted_boxes(const Mesh& mesh, const detail::RawTree& t) {
+  auto all = reference::triangle_boxes(mesh);
+  std::vector<reference::Box> boxes;
+  for (std::uint32_t r : t.refs.download()) boxes.push_back(all[r]);
+  return boxes;
+}
+
 struct Case {
   std::uint32_t triangles, radius;
   bool adaptive;
   std::uint32_t tail;
 };
 
-void expect_matches_reference(const Case& c) {
-  SCOPED_TRACE("triangles " + std::to_string(c.triangles) + " radius " + std::to_string(c.radius) +
-               (c.adaptive ? " adaptive" : "") + " tail " + std::to_string(c.tail));
-  Context& ctx = test::context();
-  Mesh mesh = c.triangles == 1 ? scenes::identical_triangles(1) : ploc_mesh(c.triangles);
-  DeviceMesh dmesh(ctx, mesh);
-  const std::uint32_t n = dmesh.triangle_count;
-  BuildOptions o;
-  o.method = Method::Ploc;
-  o.ploc = {c.radius, c.adaptive, c.tail};
-  detail::PhaseTimer timer(ctx, nullptr, false);
-  detail::RawTree t;
-  detail::morton_order(ctx, dmesh, t, timer);
-  detail::ploc_clusters(ctx, n, o, t, timer);
-
-  auto refs = t.refs.download();
-  auto all_boxes = reference::triangle_boxes(mesh);
-  std::vector<reference::Box> boxes;
-  for (std::uint32_t r : refs) boxes.push_back(all_boxes[r]);
-  auto expected = reference::ploc(boxes, c.radius, c.adaptive ? std::min(4 * c.radius, 256u) : c.radius);
-
+// The raw tree against the reference's children of every interior node; boxes and sizes from the root.
+void expect_tree(const detail::RawTree& t, std::uint32_t n,
+                 const std::vector<std::pair<std::uint32_t, std::uint32_t>>& expected) {
   auto nodes = t.nodes.download();
   auto parents = t.parents.download();
   auto sizes = t.sizes.download();
@@ -81,6 +72,37 @@ void expect_matches_reference(const Case& c) {
   EXPECT_EQ(check(root), n);
 }
 
+void expect_ploc_matches_reference(const Case& c) {
+  SCOPED_TRACE("triangles " + std::to_string(c.triangles) + " radius " + std::to_string(c.radius) +
+               (c.adaptive ? " adaptive" : "") + " tail " + std::to_string(c.tail));
+  Context& ctx = test::context();
+  Mesh mesh = c.triangles == 1 ? scenes::identical_triangles(1) : ploc_mesh(c.triangles);
+  DeviceMesh dmesh(ctx, mesh);
+  BuildOptions o;
+  o.ploc = {c.radius, c.adaptive, c.tail};
+  detail::PhaseTimer timer(ctx, nullptr, false);
+  detail::RawTree t;
+  detail::morton_order(ctx, dmesh, t, timer);
+  detail::ploc_clusters(ctx, dmesh.triangle_count, o, t, timer);
+  expect_tree(t, dmesh.triangle_count,
+              reference::ploc(sorted_boxes(mesh, t), c.radius, c.adaptive ? std::min(4 * c.radius, 256u) : c.radius));
+}
+
+void expect_hploc_matches_reference(std::uint32_t triangles, std::uint32_t radius, std::uint32_t max_clusters) {
+  SCOPED_TRACE("triangles " + std::to_string(triangles) + " radius " + std::to_string(radius) + " max clusters " +
+               std::to_string(max_clusters));
+  Context& ctx = test::context();
+  Mesh mesh = triangles == 1 ? scenes::identical_triangles(1) : ploc_mesh(triangles);
+  DeviceMesh dmesh(ctx, mesh);
+  BuildOptions o;
+  o.hploc = {radius, max_clusters};
+  detail::PhaseTimer timer(ctx, nullptr, false);
+  detail::RawTree t;
+  Buffer<std::uint64_t> keys = detail::morton_order(ctx, dmesh, t, timer);
+  detail::hploc_clusters(ctx, keys, dmesh.triangle_count, o, t, timer);
+  expect_tree(t, dmesh.triangle_count, reference::hploc(keys.download(), sorted_boxes(mesh, t), radius, max_clusters));
+}
+
 }  // namespace
 
 TEST(PlocStages, ClusteringMatchesHostReference) {
@@ -88,7 +110,14 @@ TEST(PlocStages, ClusteringMatchesHostReference) {
   for (Case c : {Case{1, 16, false, 4096}, Case{2, 16, false, 4096}, Case{3, 1, false, 4096}, Case{500, 16, false, 0},
                  Case{500, 16, false, 4096}, Case{20000, 16, false, 4096}, Case{20000, 16, false, 0},
                  Case{20000, 1, false, 4096}, Case{20000, 5, true, 4096}, Case{20000, 100, false, 0}})
-    expect_matches_reference(c);
+    expect_ploc_matches_reference(c);
+}
+
+TEST(HplocStages, ClusteringMatchesHostReference) {
+  for (std::uint32_t n : {1u, 2u, 3u, 40u, 20000u}) expect_hploc_matches_reference(n, 8, 16);
+  expect_hploc_matches_reference(20000, 3, 4);
+  expect_hploc_matches_reference(20000, 16, 32);
+  expect_hploc_matches_reference(5000, 1, 2);
 }
 
 TEST(PlocStages, TailDoesNotChangeTheTree) {
