@@ -61,4 +61,23 @@ inline HostBvh build_host(const Mesh& mesh, const BuildOptions& options = {}) {
   return build(context(), mesh, options).to_host();
 }
 
+/// A raw tree of n single-reference leaves as the builders leave it: from `root` down, every interior
+/// node's box is the union of its children's and its size their sum, and the tree covers all n leaves.
+inline void expect_consistent_raw_tree(const std::vector<BvhNode>& nodes, const std::vector<std::uint32_t>& sizes,
+                                       std::uint32_t root, std::uint32_t n) {
+  ASSERT_LT(root, nodes.size());
+  std::function<std::uint32_t(std::uint32_t)> check = [&](std::uint32_t i) -> std::uint32_t {
+    const BvhNode& nd = nodes[i];
+    if (is_leaf(nd)) return 1;
+    std::uint32_t size = check(nd.left) + check(nd.right);
+    EXPECT_EQ(sizes[i], size) << "node " << i;
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_EQ(nd.lo[k], std::min(nodes[nd.left].lo[k], nodes[nd.right].lo[k])) << "node " << i;
+      EXPECT_EQ(nd.hi[k], std::max(nodes[nd.left].hi[k], nodes[nd.right].hi[k])) << "node " << i;
+    }
+    return size;
+  };
+  EXPECT_EQ(check(root), n);
+}
+
 }  // namespace bvhkit::test

@@ -1,8 +1,6 @@
 // The agglomerative builders' clustering on the device against the plain host references: PLOC
 // (reference::ploc) for every radius, adaptive or not, with and without the one-work-group tail, and
 // H-PLOC (reference::hploc) for several radii and list sizes. The same tree, node for node.
-#include <functional>
-
 #include "../lib/build/raw_tree.hpp"
 #include "common.hpp"
 #include "reference/reference.hpp"
@@ -54,22 +52,9 @@ void expect_tree(const detail::RawTree& t, std::uint32_t n,
     ASSERT_EQ(parents[nd.left], p);
     ASSERT_EQ(parents[nd.right], p);
   }
-  // From the root down: every node's box is its children's union and its size their sum.
   std::uint32_t root = t.root.download_one(0);
-  ASSERT_LT(root, nodes.size());
   EXPECT_EQ(parents[root], BVHKIT_INVALID);
-  std::function<std::uint32_t(std::uint32_t)> check = [&](std::uint32_t i) -> std::uint32_t {
-    const BvhNode& nd = nodes[i];
-    if (is_leaf(nd)) return 1;
-    std::uint32_t size = check(nd.left) + check(nd.right);
-    EXPECT_EQ(sizes[i], size) << "node " << i;
-    for (int k = 0; k < 3; ++k) {
-      EXPECT_EQ(nd.lo[k], std::min(nodes[nd.left].lo[k], nodes[nd.right].lo[k])) << "node " << i;
-      EXPECT_EQ(nd.hi[k], std::max(nodes[nd.left].hi[k], nodes[nd.right].hi[k])) << "node " << i;
-    }
-    return size;
-  };
-  EXPECT_EQ(check(root), n);
+  test::expect_consistent_raw_tree(nodes, sizes, root, n);
 }
 
 void expect_ploc_matches_reference(const Case& c) {

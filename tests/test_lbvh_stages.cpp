@@ -181,3 +181,66 @@ TEST(LbvhStages, LeafCollapseMatchesHostReference) {
     }
   }
 }
+
+// HLBVH's rebuild of the levels above the clusters, on the LBVH raw tree, against reference::hlbvh_top;
+// the subtrees below the clusters stay the LBVH's.
+TEST(HlbvhStages, TopLevelsMatchHostReference) {
+  Context& ctx = test::context();
+  for (std::uint32_t top_bits : {6u, 9u, 15u}) {
+    SCOPED_TRACE("top bits " + std::to_string(top_bits));
+    Mesh mesh = stage_mesh();
+    DeviceMesh dmesh(ctx, mesh);
+    const std::uint32_t n = dmesh.triangle_count;
+    BuildOptions o;
+    o.hlbvh.top_bits = top_bits;
+    detail::PhaseTimer timer(ctx, nullptr, false);
+    detail::RawTree t;
+    Buffer<std::uint64_t> keys = detail::morton_order(ctx, dmesh, t, timer);
+    detail::hierarchy(ctx, keys, n, o, t);
+    auto lbvh = t.nodes.download();
+    auto lbvh_parents = t.parents.download();
+    auto sizes = t.sizes.download();
+    auto k = keys.download();
+    const std::uint32_t shift = 60 - top_bits;
+    auto top = [&](std::uint32_t i) { return (k[i] >> shift) != (k[i + 1] >> shift); };
+    std::vector<std::uint32_t> roots, cluster_sizes;
+    std::vector<reference::Box> boxes;
+    for (std::uint32_t i = 0; i < n; ++i) {
+      if (i > 0 && !top(i - 1)) continue;
+      std::uint32_t node = n - 1 + i;
+      while (lbvh_parents[node] != BVHKIT_INVALID && !top(lbvh_parents[node])) node = lbvh_parents[node];
+      roots.push_back(node);
+      cluster_sizes.push_back(sizes[node]);
+      reference::Box b;
+      for (int a = 0; a < 3; ++a) {
+        b.lo[a] = lbvh[node].lo[a];
+        b.hi[a] = lbvh[node].hi[a];
+      }
+      boxes.push_back(b);
+    }
+    ASSERT_GT(roots.size(), 1u);
+    reference::TopTree expected = reference::hlbvh_top(k, top_bits, roots, boxes, cluster_sizes);
+    ASSERT_EQ(expected.nodes.size(), roots.size() - 1);
+
+    detail::hlbvh_top(ctx, keys, n, o, t, timer);
+    auto nodes = t.nodes.download();
+    auto parents = t.parents.download();
+    ASSERT_EQ(t.root.download_one(0), expected.root);
+    EXPECT_EQ(parents[expected.root], BVHKIT_INVALID);
+    for (const auto& [node, left, right] : expected.nodes) {
+      ASSERT_EQ(nodes[node].left, left) << "node " << node;
+      ASSERT_EQ(nodes[node].right, right) << "node " << node;
+      ASSERT_EQ(parents[left], node);
+      ASSERT_EQ(parents[right], node);
+    }
+    // Below the clusters nothing changed.
+    std::vector<bool> is_top_node(nodes.size(), false);
+    for (const auto& e : expected.nodes) is_top_node[e[0]] = true;
+    for (std::uint32_t i = 0; i + 1 < n; ++i)
+      if (!is_top_node[i]) {
+        ASSERT_EQ(nodes[i].left, lbvh[i].left) << "node " << i;
+        ASSERT_EQ(nodes[i].right, lbvh[i].right) << "node " << i;
+      }
+    test::expect_consistent_raw_tree(nodes, t.sizes.download(), expected.root, n);
+  }
+}

@@ -11,8 +11,16 @@ namespace bvhkit {
 
 enum class Method {
   Lbvh,  ///< Karras 2012: 60-bit Morton codes, radix sort, binary radix tree (fastest, lowest quality)
+  Hlbvh,  ///< Garanzha et al. 2011: LBVH below Morton-grid clusters, binned SAH above them
   Ploc,   ///< Meister & Bittner 2018 in the PLOC++ form: agglomerative clustering over the Morton order
   Hploc,  ///< Benthin et al. 2024: PLOC on short cluster lists in one bottom-up pass over the LBVH
+};
+
+/// HLBVH's parameters (BuildOptions::hlbvh).
+struct HlbvhOptions {
+  /// Keys sharing their top bits form a cluster, a cell of the Morton grid (6..15; default 15, a 32^3
+  /// grid, as in the comparison). The cells are the SAH bins above the clusters.
+  std::uint32_t top_bits = 15;
 };
 
 /// PLOC's parameters (BuildOptions::ploc).
@@ -49,6 +57,7 @@ struct BuildOptions {
   std::uint32_t max_leaf_size = 8;
   /// The constants the leaf collapse minimises (default ct = 3, ci = 2).
   CostModel cost;
+  HlbvhOptions hlbvh;
   PlocOptions ploc;
   HplocOptions hploc;
   /// Wait after each phase and record its time in BuildStats::phases (slightly slower builds).

@@ -7,7 +7,7 @@
 
 namespace bvhkit {
 
-std::vector<Method> all_methods() { return {Method::Lbvh, Method::Ploc, Method::Hploc}; }
+std::vector<Method> all_methods() { return {Method::Lbvh, Method::Hlbvh, Method::Ploc, Method::Hploc}; }
 
 Method parse_method(const std::string& name) {
   std::string valid;
@@ -21,6 +21,7 @@ Method parse_method(const std::string& name) {
 std::string method_name(Method m) {
   switch (m) {
     case Method::Lbvh: return "lbvh";
+    case Method::Hlbvh: return "hlbvh";
     case Method::Ploc: return "ploc";
     case Method::Hploc: return "hploc";
   }
@@ -30,6 +31,7 @@ std::string method_name(Method m) {
 std::string method_settings(const BuildOptions& o) {
   switch (o.method) {
     case Method::Lbvh: return "";
+    case Method::Hlbvh: return "top_bits=" + std::to_string(o.hlbvh.top_bits);
     case Method::Ploc:
       return "radius=" + std::to_string(o.ploc.radius) + " adaptive=" + (o.ploc.adaptive ? "yes" : "no") +
              " tail=" + std::to_string(o.ploc.tail);
@@ -44,6 +46,8 @@ static void check_options(const BuildOptions& o) {
     throw Error("build: max_leaf_size must be in 1..64, got " + std::to_string(o.max_leaf_size));
   if (!(o.cost.ct > 0) || !(o.cost.ci > 0) || !std::isfinite(o.cost.ct) || !std::isfinite(o.cost.ci))
     throw Error("build: cost constants ct and ci must be finite and positive");
+  if (o.hlbvh.top_bits < 6 || o.hlbvh.top_bits > 15)
+    throw Error("build: hlbvh.top_bits must be in 6..15, got " + std::to_string(o.hlbvh.top_bits));
   if (o.ploc.radius < 1 || o.ploc.radius > 256)
     throw Error("build: ploc.radius must be in 1..256, got " + std::to_string(o.ploc.radius));
   if (o.hploc.radius < 1 || o.hploc.radius > 32)
@@ -56,6 +60,7 @@ static void check_options(const BuildOptions& o) {
 static detail::RawTree raw_tree(Context& ctx, const DeviceMesh& mesh, const BuildOptions& o, detail::PhaseTimer& timer) {
   switch (o.method) {
     case Method::Lbvh: return detail::lbvh(ctx, mesh, o, timer);
+    case Method::Hlbvh: return detail::hlbvh(ctx, mesh, o, timer);
     case Method::Ploc: return detail::ploc(ctx, mesh, o, timer);
     case Method::Hploc: return detail::hploc(ctx, mesh, o, timer);
   }

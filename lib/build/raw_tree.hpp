@@ -84,6 +84,12 @@ RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options,
 void hploc_clusters(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n,
                     const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
 
+/// HLBVH: the LBVH with its top levels rebuilt by binned SAH over clusters; see kernels/build/hlbvh.cl.
+RawTree hlbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+/// Its rebuild of the levels above the clusters, on the LBVH raw tree that hierarchy() made of these keys.
+void hlbvh_top(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
+               RawTree& tree, PhaseTimer& timer);
+
 /// The SAH leaf collapse shared by all builders; see kernels/build/collapse_leaves.cl.
 Bvh2 collapse_leaves(Context& ctx, RawTree& tree, std::uint32_t triangle_count, const BuildOptions& options,
                      PhaseTimer& timer);

@@ -202,4 +202,68 @@ Children hploc(const std::vector<std::uint64_t>& keys, const std::vector<Box>& b
   return children;
 }
 
+TopTree hlbvh_top(const std::vector<std::uint64_t>& keys, std::uint32_t top_bits,
+                  const std::vector<std::uint32_t>& cluster_roots, const std::vector<Box>& cluster_boxes,
+                  const std::vector<std::uint32_t>& cluster_sizes) {
+  const std::uint32_t n = std::uint32_t(keys.size()), shift = 60 - top_bits;
+  std::vector<std::uint32_t> top_nodes;  // radix-tree splits between clusters, in order
+  std::vector<std::array<std::uint32_t, 3>> cells;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    if (i + 1 < n && (keys[i] >> shift) != (keys[i + 1] >> shift)) top_nodes.push_back(i);
+    if (i == 0 || (keys[i] >> shift) != (keys[i - 1] >> shift)) {
+      std::array<std::uint32_t, 3> c = {0, 0, 0};
+      for (std::uint32_t t = 0; t < top_bits; ++t) c[t % 3] = c[t % 3] << 1 | std::uint32_t((keys[i] >> (59 - t)) & 1);
+      cells.push_back(c);
+    }
+  }
+  auto area = [](const float lo[3], const float hi[3]) {
+    float d[3];
+    for (int k = 0; k < 3; ++k) d[k] = std::max(hi[k] - lo[k], 0.0f);
+    return 2.0f * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
+  };
+  TopTree out;
+  std::vector<std::uint32_t> order(cells.size());
+  for (std::uint32_t c = 0; c < order.size(); ++c) order[c] = c;
+  // Returns the node of order[first, end).
+  std::function<std::uint32_t(std::uint32_t, std::uint32_t)> split = [&](std::uint32_t first, std::uint32_t end) {
+    if (end - first == 1) return cluster_roots[order[first]];
+    float best_cost = INFINITY;
+    std::uint32_t best_axis = 0, best_cell = 0;
+    for (std::uint32_t axis = 0; axis < 3; ++axis)
+      for (std::uint32_t cell = 0; cell + 1 < 32; ++cell) {
+        float llo[3] = {INFINITY, INFINITY, INFINITY}, lhi[3] = {-INFINITY, -INFINITY, -INFINITY};
+        float rlo[3] = {INFINITY, INFINITY, INFINITY}, rhi[3] = {-INFINITY, -INFINITY, -INFINITY};
+        std::uint32_t lc = 0, rc = 0;
+        for (std::uint32_t i = first; i < end; ++i) {
+          std::uint32_t c = order[i];
+          bool left = cells[c][axis] <= cell;
+          (left ? lc : rc) += cluster_sizes[c];
+          for (int k = 0; k < 3; ++k) {
+            float& lo = left ? llo[k] : rlo[k];
+            float& hi = left ? lhi[k] : rhi[k];
+            lo = std::min(lo, cluster_boxes[c].lo[k]);
+            hi = std::max(hi, cluster_boxes[c].hi[k]);
+          }
+        }
+        if (lc == 0 || rc == 0) continue;
+        float cost = area(llo, lhi) * float(lc) + area(rlo, rhi) * float(rc);
+        if (cost < best_cost) {
+          best_cost = cost;
+          best_axis = axis;
+          best_cell = cell;
+        }
+      }
+    std::stable_partition(order.begin() + first, order.begin() + end,
+                          [&](std::uint32_t c) { return cells[c][best_axis] <= best_cell; });
+    std::uint32_t s = first;
+    while (cells[order[s]][best_axis] <= best_cell) ++s;
+    std::uint32_t node = top_nodes[s - 1];
+    std::uint32_t left = split(first, s), right = split(s, end);
+    out.nodes.push_back({node, left, right});
+    return node;
+  };
+  out.root = split(0, std::uint32_t(cells.size()));
+  return out;
+}
+
 }  // namespace bvhkit::reference

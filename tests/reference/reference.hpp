@@ -1,5 +1,6 @@
 #pragma once
 // Small, obviously correct host implementations used as oracles for the device stages.
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -43,6 +44,20 @@ std::vector<std::pair<std::uint32_t, std::uint32_t>> ploc(const std::vector<Box>
 std::vector<std::pair<std::uint32_t, std::uint32_t>> hploc(const std::vector<std::uint64_t>& keys,
                                                            const std::vector<Box>& boxes, std::uint32_t radius,
                                                            std::uint32_t max_clusters);
+
+/// HLBVH's levels above its clusters as plainly as possible. Clusters are the runs of sorted keys sharing
+/// their top `top_bits` bits, given with their subtree roots, boxes and reference counts. A range of
+/// clusters splits at the cell boundary (axes in order, then cells in order; the first of equal costs)
+/// with the least A(L) N(L) + A(R) N(R) in float as the kernel computes it, partitioned stably, down to
+/// single clusters; the node splitting before position s of the order takes the (s-1)-th split between
+/// clusters of the radix tree as its index. Returns (node, left, right) of each new node and the root.
+struct TopTree {
+  std::uint32_t root = 0;
+  std::vector<std::array<std::uint32_t, 3>> nodes;
+};
+TopTree hlbvh_top(const std::vector<std::uint64_t>& keys, std::uint32_t top_bits,
+                  const std::vector<std::uint32_t>& cluster_roots, const std::vector<Box>& cluster_boxes,
+                  const std::vector<std::uint32_t>& cluster_sizes);
 
 /// Leaf reference sets of a tree, each sorted, the list sorted.
 std::vector<std::vector<std::uint32_t>> leaf_sets(const HostBvh& bvh);
