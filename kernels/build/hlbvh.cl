@@ -75,8 +75,8 @@ __kernel void top_level(__global const uint4* tasks, uint task_count, __global u
   uint4 task = tasks[k];
   uint first = task.x, end = task.y;
   float best_cost = INFINITY;
-  int best_axis = 0;
-  uint best_cell = 0;
+  int best_axis = -1;
+  uint best_cell = 0, spread_axis = 0, spread_cell = 0;
   for (int axis = 0; axis < 3; ++axis) {
     uint count[BINS];
     float4 lo[BINS], hi[BINS];
@@ -85,11 +85,18 @@ __kernel void top_level(__global const uint4* tasks, uint task_count, __global u
       lo[b] = (float4)(INFINITY);
       hi[b] = (float4)(-INFINITY);
     }
+    uint lowest = BINS, highest = 0;
     for (uint i = first; i < end; ++i) {
       uint c = order[i], b = cell_on(cl_cell[c], axis);
+      lowest = min(lowest, b);
+      highest = max(highest, b);
       count[b] += as_uint(cl_lo[c].w);
       lo[b] = fmin(lo[b], cl_lo[c]);
       hi[b] = fmax(hi[b], cl_hi[c]);
+    }
+    if (lowest < highest) {  /* a split that leaves neither side empty, whatever the costs */
+      spread_axis = axis;
+      spread_cell = lowest;
     }
     /* right-to-left prefix areas, then the left-to-right sweep */
     float right_area[BINS];
@@ -118,8 +125,13 @@ __kernel void top_level(__global const uint4* tasks, uint task_count, __global u
       }
     }
   }
-  /* stable partition: cells <= best_cell to the left; distinct clusters always differ in some cell, so
-   * both sides are non-empty */
+  /* Distinct clusters differ in some cell, so a split exists; only non-finite boxes (bad input, reported
+   * when the build ends) leave every cost unusable. */
+  if (best_axis < 0) {
+    best_axis = spread_axis;
+    best_cell = spread_cell;
+  }
+  /* stable partition: cells <= best_cell to the left, both sides non-empty */
   uint split = first;
   for (uint i = first; i < end; ++i)
     if (cell_on(cl_cell[order[i]], best_axis) <= best_cell) out_order[split++] = order[i];
