@@ -12,6 +12,7 @@ namespace bvhkit {
 enum class Method {
   Lbvh,  ///< Karras 2012: 60-bit Morton codes, radix sort, binary radix tree (fastest, lowest quality)
   Hlbvh,  ///< Garanzha et al. 2011: LBVH below Morton-grid clusters, binned SAH above them
+  Atrbvh, ///< Domingues & Pedrini 2015: the LBVH optimised by agglomerative treelet restructuring
   Ploc,   ///< Meister & Bittner 2018 in the PLOC++ form: agglomerative clustering over the Morton order
   Hploc,  ///< Benthin et al. 2024: PLOC on short cluster lists in one bottom-up pass over the LBVH
 };
@@ -21,6 +22,15 @@ struct HlbvhOptions {
   /// Keys sharing their top bits form a cluster, a cell of the Morton grid (6..15; default 15, a 32^3
   /// grid, as in the comparison). The cells are the SAH bins above the clusters.
   std::uint32_t top_bits = 15;
+};
+
+/// ATRBVH's parameters (BuildOptions::atrbvh).
+struct AtrbvhOptions {
+  /// Leaves of a treelet (3..16; default 9, the paper's).
+  std::uint32_t treelet = 9;
+  /// Restructuring passes; pass k treats subtrees of at least treelet * 2^k references, and passes past
+  /// the scene's size are skipped (default 20, as in the comparison).
+  std::uint32_t iterations = 20;
 };
 
 /// PLOC's parameters (BuildOptions::ploc).
@@ -58,6 +68,7 @@ struct BuildOptions {
   /// The constants the leaf collapse minimises (default ct = 3, ci = 2).
   CostModel cost;
   HlbvhOptions hlbvh;
+  AtrbvhOptions atrbvh;
   PlocOptions ploc;
   HplocOptions hploc;
   /// Wait after each phase and record its time in BuildStats::phases (slightly slower builds).

@@ -7,7 +7,7 @@
 
 namespace bvhkit {
 
-std::vector<Method> all_methods() { return {Method::Lbvh, Method::Hlbvh, Method::Ploc, Method::Hploc}; }
+std::vector<Method> all_methods() { return {Method::Lbvh, Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc}; }
 
 Method parse_method(const std::string& name) {
   std::string valid;
@@ -22,6 +22,7 @@ std::string method_name(Method m) {
   switch (m) {
     case Method::Lbvh: return "lbvh";
     case Method::Hlbvh: return "hlbvh";
+    case Method::Atrbvh: return "atrbvh";
     case Method::Ploc: return "ploc";
     case Method::Hploc: return "hploc";
   }
@@ -32,6 +33,8 @@ std::string method_settings(const BuildOptions& o) {
   switch (o.method) {
     case Method::Lbvh: return "";
     case Method::Hlbvh: return "top_bits=" + std::to_string(o.hlbvh.top_bits);
+    case Method::Atrbvh:
+      return "treelet=" + std::to_string(o.atrbvh.treelet) + " iterations=" + std::to_string(o.atrbvh.iterations);
     case Method::Ploc:
       return "radius=" + std::to_string(o.ploc.radius) + " adaptive=" + (o.ploc.adaptive ? "yes" : "no") +
              " tail=" + std::to_string(o.ploc.tail);
@@ -48,6 +51,8 @@ static void check_options(const BuildOptions& o) {
     throw Error("build: cost constants ct and ci must be finite and positive");
   if (o.hlbvh.top_bits < 6 || o.hlbvh.top_bits > 15)
     throw Error("build: hlbvh.top_bits must be in 6..15, got " + std::to_string(o.hlbvh.top_bits));
+  if (o.atrbvh.treelet < 3 || o.atrbvh.treelet > 16)
+    throw Error("build: atrbvh.treelet must be in 3..16, got " + std::to_string(o.atrbvh.treelet));
   if (o.ploc.radius < 1 || o.ploc.radius > 256)
     throw Error("build: ploc.radius must be in 1..256, got " + std::to_string(o.ploc.radius));
   if (o.hploc.radius < 1 || o.hploc.radius > 32)
@@ -61,6 +66,7 @@ static detail::RawTree raw_tree(Context& ctx, const DeviceMesh& mesh, const Buil
   switch (o.method) {
     case Method::Lbvh: return detail::lbvh(ctx, mesh, o, timer);
     case Method::Hlbvh: return detail::hlbvh(ctx, mesh, o, timer);
+    case Method::Atrbvh: return detail::atrbvh(ctx, mesh, o, timer);
     case Method::Ploc: return detail::ploc(ctx, mesh, o, timer);
     case Method::Hploc: return detail::hploc(ctx, mesh, o, timer);
   }

@@ -90,6 +90,11 @@ RawTree hlbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options,
 void hlbvh_top(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
                RawTree& tree, PhaseTimer& timer);
 
+/// ATRBVH: the LBVH restructured by agglomerative treelets; see kernels/build/atrbvh.cl.
+RawTree atrbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+/// Its restructuring passes on a raw tree of n single-reference leaves (nodes n-1+i) with costs set.
+void atrbvh_passes(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
+
 /// The SAH leaf collapse shared by all builders; see kernels/build/collapse_leaves.cl.
 Bvh2 collapse_leaves(Context& ctx, RawTree& tree, std::uint32_t triangle_count, const BuildOptions& options,
                      PhaseTimer& timer);

@@ -266,4 +266,123 @@ TopTree hlbvh_top(const std::vector<std::uint64_t>& keys, std::uint32_t top_bits
   return out;
 }
 
+namespace {
+float box_area(const float lo[3], const float hi[3]) {
+  float d[3];
+  for (int k = 0; k < 3; ++k) d[k] = std::max(hi[k] - lo[k], 0.0f);
+  return 2.0f * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
+}
+struct Cost {
+  float cost;
+  std::uint32_t may_be_leaf;
+};
+Cost interior_cost(float area, std::uint32_t size, float children, float ct, float ci, std::uint32_t max_leaf) {
+  float as_interior = ct * area + children, as_leaf = ci * float(size) * area;
+  bool leaf = size <= max_leaf && as_leaf <= as_interior;
+  return {leaf ? as_leaf : as_interior, leaf ? 1u : 0u};
+}
+}  // namespace
+
+void atrbvh_pass(RawTree& t, std::uint32_t gamma, std::uint32_t treelet, float ct, float ci, std::uint32_t max_leaf) {
+  auto& nodes = t.nodes;
+  auto area_of = [&](std::uint32_t i) { return box_area(nodes[i].lo, nodes[i].hi); };
+  struct Cluster {
+    std::uint32_t id, size;
+    Box box;
+    float cost;
+  };
+  auto restructure = [&](std::uint32_t root) {
+    std::vector<std::uint32_t> leaves = {nodes[root].left, nodes[root].right}, interior = {root};
+    while (leaves.size() < treelet) {
+      int widest = -1;
+      float widest_area = -1;
+      for (std::size_t k = 0; k < leaves.size(); ++k)
+        if (!is_leaf(nodes[leaves[k]]) && area_of(leaves[k]) > widest_area) {
+          widest_area = area_of(leaves[k]);
+          widest = int(k);
+        }
+      if (widest < 0) break;
+      std::uint32_t x = leaves[widest];
+      interior.push_back(x);
+      leaves[widest] = nodes[x].left;
+      leaves.push_back(nodes[x].right);
+    }
+    if (leaves.size() < 3) return;
+    std::vector<Cluster> clusters;
+    for (std::uint32_t l : leaves) {
+      Cluster c{l, t.sizes[l], {}, t.costs[l]};
+      std::memcpy(c.box.lo, nodes[l].lo, sizeof c.box.lo);
+      std::memcpy(c.box.hi, nodes[l].hi, sizeof c.box.hi);
+      clusters.push_back(c);
+    }
+    auto merged = [](const Box& a, const Box& b) {
+      Box m;
+      for (int k = 0; k < 3; ++k) {
+        m.lo[k] = std::min(a.lo[k], b.lo[k]);
+        m.hi[k] = std::max(a.hi[k], b.hi[k]);
+      }
+      return m;
+    };
+    struct Made {
+      std::uint32_t left, right, size, flag;
+      Box box;
+      float cost;
+    };
+    std::vector<Made> made(leaves.size() - 1);
+    while (clusters.size() > 1) {
+      std::size_t best_a = 0, best_b = 1;
+      float best = INFINITY;
+      for (std::size_t a = 0; a < clusters.size(); ++a)
+        for (std::size_t b = a + 1; b < clusters.size(); ++b) {
+          Box m = merged(clusters[a].box, clusters[b].box);
+          if (box_area(m.lo, m.hi) < best) {
+            best = box_area(m.lo, m.hi);
+            best_a = a;
+            best_b = b;
+          }
+        }
+      std::size_t slot = clusters.size() - 2;  // the last merge makes the root, interior[0]
+      const Cluster &a = clusters[best_a], &b = clusters[best_b];
+      Made m{a.id, b.id, a.size + b.size, 0, merged(a.box, b.box), 0};
+      Cost c = interior_cost(box_area(m.box.lo, m.box.hi), m.size, a.cost + b.cost, ct, ci, max_leaf);
+      m.cost = c.cost;
+      m.flag = c.may_be_leaf;
+      made[slot] = m;
+      clusters[best_a] = {interior[slot], m.size, m.box, m.cost};
+      clusters[best_b] = clusters.back();  // the last cluster takes the second one's place
+      clusters.pop_back();
+    }
+    if (!(made[0].cost < t.costs[root])) return;
+    for (std::size_t slot = 0; slot < made.size(); ++slot) {
+      std::uint32_t p = interior[slot];
+      nodes[p].left = made[slot].left;
+      nodes[p].right = made[slot].right;
+      t.parents[made[slot].left] = p;
+      t.parents[made[slot].right] = p;
+      std::memcpy(nodes[p].lo, made[slot].box.lo, sizeof nodes[p].lo);
+      std::memcpy(nodes[p].hi, made[slot].box.hi, sizeof nodes[p].hi);
+      t.sizes[p] = made[slot].size;
+      t.costs[p] = made[slot].cost;
+      t.flags[p] = made[slot].flag;
+    }
+  };
+  std::function<void(std::uint32_t)> visit = [&](std::uint32_t i) {
+    BvhNode& n = nodes[i];
+    if (is_leaf(n)) return;
+    visit(n.left);
+    visit(n.right);
+    std::uint32_t a = nodes[i].left, b = nodes[i].right;
+    for (int k = 0; k < 3; ++k) {
+      nodes[i].lo[k] = std::min(nodes[a].lo[k], nodes[b].lo[k]);
+      nodes[i].hi[k] = std::max(nodes[a].hi[k], nodes[b].hi[k]);
+    }
+    t.sizes[i] = t.sizes[a] + t.sizes[b];
+    Cost c = interior_cost(area_of(i), t.sizes[i], t.costs[a] + t.costs[b], ct, ci, max_leaf);
+    t.costs[i] = c.cost;
+    t.flags[i] = c.may_be_leaf;
+    if (t.sizes[i] >= gamma) restructure(i);
+  };
+  visit(t.root);
+}
+
 }  // namespace bvhkit::reference

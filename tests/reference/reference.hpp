@@ -59,6 +59,20 @@ TopTree hlbvh_top(const std::vector<std::uint64_t>& keys, std::uint32_t top_bits
                   const std::vector<std::uint32_t>& cluster_roots, const std::vector<Box>& cluster_boxes,
                   const std::vector<std::uint32_t>& cluster_sizes);
 
+/// A raw binary tree with the leaf collapse's per-node values, as the builders keep it on the device.
+struct RawTree {
+  std::vector<BvhNode> nodes;
+  std::vector<std::uint32_t> parents, sizes, flags;
+  std::vector<float> costs;
+  std::uint32_t root = 0;
+};
+/// One ATRBVH pass as plainly as possible, in post-order: each interior node gets its box, size and leaf
+/// collapse cost from its children; one with at least gamma references forms a treelet of `treelet`
+/// leaves (expanding the leaf of largest area, the first of equals), rebuilds it by merging the closest
+/// pair (merged box area; the first pair of equals) and keeps it when its cost drops. The same float
+/// arithmetic as the kernel.
+void atrbvh_pass(RawTree& tree, std::uint32_t gamma, std::uint32_t treelet, float ct, float ci, std::uint32_t max_leaf);
+
 /// Leaf reference sets of a tree, each sorted, the list sorted.
 std::vector<std::vector<std::uint32_t>> leaf_sets(const HostBvh& bvh);
 

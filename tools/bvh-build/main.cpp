@@ -37,13 +37,17 @@ int main(int argc, char** argv) {
                 "device and reports build time (mesh on the host to BVH on the device, compilation excluded), SAH\n"
                 "cost, and the tree's shape. Exit codes: 0 success, 1 failure (bad input, invalid tree), 2 usage.");
   p.positional("SCENE", scene_arg);
-  p.option("-m,--method", "METHOD", "build method: lbvh, hlbvh, ploc, hploc (default lbvh)", [&](const std::string& v) { method_arg = v; });
+  p.option("-m,--method", "METHOD", "build method: lbvh, hlbvh, atrbvh, ploc, hploc (default lbvh)", [&](const std::string& v) { method_arg = v; });
   p.option("--leaf-size", "N", "maximum references per leaf, 1..64 (default 8)",
            [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
   p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = cli::to_float(v); });
   p.option("--ci", "Y", "SAH intersection cost (default 2)", [&](const std::string& v) { options.cost.ci = cli::to_float(v); });
   p.option("--top-bits", "B", "hlbvh: Morton bits that make a cluster, 6..15 (default 15)",
            [&](const std::string& v) { options.hlbvh.top_bits = unsigned(cli::to_uint(v)); });
+  p.option("--treelet", "N", "atrbvh: leaves of a treelet, 3..16 (default 9)",
+           [&](const std::string& v) { options.atrbvh.treelet = unsigned(cli::to_uint(v)); });
+  p.option("--iterations", "N", "atrbvh: restructuring passes (default 20; those past the scene's size are skipped)",
+           [&](const std::string& v) { options.atrbvh.iterations = unsigned(cli::to_uint(v)); });
   p.option("--radius", "R", "ploc: neighbours searched on each side, 1..256 (default 8)",
            [&](const std::string& v) { options.ploc.radius = unsigned(cli::to_uint(v)); });
   bool fixed_radius = false;

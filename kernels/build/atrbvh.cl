@@ -1,0 +1,126 @@
+/* ATRBVH (Domingues & Pedrini 2015): treelet restructuring of the LBVH by agglomerative clustering. One
+ * pass climbs the tree bottom-up (the second child to arrive goes on, as in collapse_leaves.cl); at every
+ * node with at least `gamma` references it forms a treelet of TREELET leaves (expanding the leaf of
+ * largest area, from the node's two children), rebuilds it by repeatedly merging the pair whose merged
+ * box is smallest, and keeps the new treelet only when its cost drops. The cost is the leaf collapse's
+ * (leaf_cost.h), so the optimisation sees the leaves the final tree will have. The treelet's interior
+ * nodes are reused (its root stays the root), so the node count never changes. Ties go to the first
+ * candidate, so the result does not depend on which work-item arrives first. Compile-time: TREELET. */
+#include "bvhkit/types.h"
+#include "shared/aabb.h"
+#include "build/leaf_cost.h"
+
+inline bool is_raw_leaf(__global const BvhNode* nodes, uint i) { return (nodes[i].right & BVHKIT_LEAF_BIT) != 0; }
+inline float node_area(__global const BvhNode* nodes, uint i) { return box_area(node_lo(nodes + i), node_hi(nodes + i)); }
+
+/* Restructures the treelet under node `root` (finished: box, size and cost current). */
+inline void restructure(__global BvhNode* nodes, __global uint* parents, uint root, LeafCost c) {
+  /* the treelet: its leaves and the interior nodes above them (the root first) */
+  uint leaf[TREELET], interior[TREELET - 1];
+  int leaves = 2, interiors = 1;
+  interior[0] = root;
+  leaf[0] = nodes[root].left;
+  leaf[1] = nodes[root].right;
+  while (leaves < TREELET) {
+    int widest = -1;
+    float widest_area = -1.0f;
+    for (int k = 0; k < leaves; ++k)
+      if (!is_raw_leaf(nodes, leaf[k]) && node_area(nodes, leaf[k]) > widest_area) {
+        widest_area = node_area(nodes, leaf[k]);
+        widest = k;
+      }
+    if (widest < 0) break;
+    uint x = leaf[widest];
+    interior[interiors++] = x;
+    leaf[widest] = nodes[x].left;
+    leaf[leaves++] = nodes[x].right;
+  }
+  if (leaves < 3) return;  /* two leaves have one topology */
+
+  /* agglomerative clustering over the leaves; cluster k: node id, box, size, cost */
+  uint id[TREELET], size[TREELET];
+  float4 lo[TREELET], hi[TREELET];
+  float cost[TREELET], dist[TREELET * TREELET];
+  for (int k = 0; k < leaves; ++k) {
+    id[k] = leaf[k];
+    lo[k] = node_lo(nodes + leaf[k]);
+    hi[k] = node_hi(nodes + leaf[k]);
+    size[k] = c.sizes[leaf[k]];
+    cost[k] = c.costs[leaf[k]];
+  }
+  for (int a = 0; a < leaves; ++a)
+    for (int b = a + 1; b < leaves; ++b) dist[a * TREELET + b] = box_area(fmin(lo[a], lo[b]), fmax(hi[a], hi[b]));
+  /* the m-th merge creates interior[leaves - 2 - m]: the last one is the root */
+  uint new_left[TREELET - 1], new_right[TREELET - 1], new_size[TREELET - 1], new_flag[TREELET - 1];
+  float4 new_lo[TREELET - 1], new_hi[TREELET - 1];
+  float new_cost[TREELET - 1];
+  for (int count = leaves; count > 1; --count) {
+    int best_a = 0, best_b = 1;
+    float best = INFINITY;
+    for (int a = 0; a < count; ++a)
+      for (int b = a + 1; b < count; ++b)
+        if (dist[a * TREELET + b] < best) {
+          best = dist[a * TREELET + b];
+          best_a = a;
+          best_b = b;
+        }
+    int slot = count - 2;
+    new_left[slot] = id[best_a];
+    new_right[slot] = id[best_b];
+    new_lo[slot] = fmin(lo[best_a], lo[best_b]);
+    new_hi[slot] = fmax(hi[best_a], hi[best_b]);
+    new_size[slot] = size[best_a] + size[best_b];
+    new_cost[slot] = interior_cost(box_area(new_lo[slot], new_hi[slot]), new_size[slot],
+                                   cost[best_a] + cost[best_b], c, &new_flag[slot]);
+    /* cluster best_a becomes the merged one, best_b takes the last one's place */
+    id[best_a] = interior[slot];
+    lo[best_a] = new_lo[slot];
+    hi[best_a] = new_hi[slot];
+    size[best_a] = new_size[slot];
+    cost[best_a] = new_cost[slot];
+    int last = count - 1;
+    if (best_b != last) {
+      id[best_b] = id[last];
+      lo[best_b] = lo[last];
+      hi[best_b] = hi[last];
+      size[best_b] = size[last];
+      cost[best_b] = cost[last];
+    }
+    /* the distances of the two changed clusters, recomputed */
+    for (int k = 0; k < last; ++k)
+      for (int side = 0; side < 2; ++side) {
+        int x = side ? best_b : best_a;
+        if (k == x || x == last) continue;
+        dist[min(k, x) * TREELET + max(k, x)] = box_area(fmin(lo[k], lo[x]), fmax(hi[k], hi[x]));
+      }
+  }
+  if (!(new_cost[0] < c.costs[root])) return;
+  for (int slot = 0; slot < leaves - 1; ++slot) {
+    uint p = interior[slot];
+    nodes[p].left = new_left[slot];
+    nodes[p].right = new_right[slot];
+    parents[new_left[slot]] = p;
+    parents[new_right[slot]] = p;
+    set_node_box(nodes + p, new_lo[slot], new_hi[slot]);
+    c.sizes[p] = new_size[slot];
+    c.costs[p] = new_cost[slot];
+    c.flags[p] = new_flag[slot];
+  }
+}
+
+/* One pass: one work-item per raw leaf (node n-1+i), climbing while it is the second child to arrive
+ * (counters zeroed), refreshing each node's box and cost and restructuring it when it has at least gamma
+ * references. */
+__kernel void atrbvh_pass(__global BvhNode* nodes, __global uint* parents, uint n, __global uint* counters,
+                          __global uint* sizes, __global float* costs, __global uint* flags, float ct, float ci,
+                          uint max_leaf, uint gamma) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
+  for (uint p = parents[n - 1 + i]; p != BVHKIT_INVALID; p = parents[p]) {
+    mem_fence(CLK_GLOBAL_MEM_FENCE);  /* our subtree is complete before the sibling sees the count */
+    if (atomic_inc(&counters[p]) == 0) return;
+    finish_interior(nodes, p, c);
+    if (sizes[p] >= gamma) restructure(nodes, parents, p, c);
+  }
+}
