@@ -76,6 +76,11 @@ void set_arg(const Kernel& k, cl_uint i, T v) {
 }
 
 inline std::size_t round_up(std::size_t n, std::size_t m) { return (n + m - 1) / m * m; }
+inline std::uint32_t power_of_two_at_least(std::uint32_t v) {
+  std::uint32_t p = 1;
+  while (p < v) p <<= 1;
+  return p;
+}
 
 /// Enqueues `k` over `global` work-items (padded up to a multiple of `local`; kernels check their
 /// bound) with the given arguments; the count must match the kernel's parameter list.

@@ -8,12 +8,6 @@ namespace bvhkit::detail {
 
 namespace {
 constexpr std::uint32_t group = 64;
-
-std::uint32_t power_of_two_at_least(std::uint32_t v) {
-  std::uint32_t p = 1;
-  while (p < v) p <<= 1;
-  return p;
-}
 }  // namespace
 
 RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {

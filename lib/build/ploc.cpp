@@ -16,12 +16,6 @@ namespace {
 constexpr std::uint32_t group = 512, tail_group = 256;
 constexpr std::uint32_t tail_bytes_per_cluster = 84;  // two copies of (box, cost, size, node, rep) and a neighbour
 
-std::uint32_t power_of_two_at_least(std::uint32_t v) {
-  std::uint32_t p = 1;
-  while (p < v) p <<= 1;
-  return p;
-}
-
 // The tail the device can hold: local memory for 84 bytes a cluster, less 32 KiB for the rest.
 std::uint32_t tail_limit(Context& ctx, std::uint32_t wanted) {
   cl_ulong local_bytes = 0;
