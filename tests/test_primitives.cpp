@@ -52,6 +52,22 @@ TEST(Scan, InPlace) {
   for (std::uint32_t i = 0; i < 50000; ++i) ASSERT_EQ(out[i], i);
 }
 
+TEST(Scan, SmallInPlaceWithTotal) {
+  for (std::uint32_t count : {0u, 1u, 7u, 5000u}) {
+    std::vector<std::uint32_t> in(count + 1, 99);  // the last slot receives the total
+    for (std::uint32_t i = 0; i < count; ++i) in[i] = (i * 2654435761u) % 513;
+    Buffer<std::uint32_t> d(test::context(), in);
+    detail::exclusive_scan_small(test::context(), d, count);
+    auto out = d.download();
+    std::uint32_t sum = 0;
+    for (std::uint32_t i = 0; i < count; ++i) {
+      ASSERT_EQ(out[i], sum) << "at " << i;
+      sum += in[i];
+    }
+    EXPECT_EQ(out[count], sum);
+  }
+}
+
 struct SortCase {
   std::uint32_t n;
   std::uint64_t key_mask;  // small masks give many duplicate keys

@@ -2,8 +2,8 @@
  * iteration each cluster finds its nearest neighbour within `radius` positions (distance = area of the
  * merged box), mutual nearest neighbours merge (the lower position keeps the new cluster), and the
  * survivors keep their order. One fused kernel per iteration does it all for a work-group's chunk (staged
- * in local memory with its halo) and writes the survivors group by group; a one-work-item pass sums the
- * groups' counts; ploc_tail finishes the last TAIL clusters in one work-group without host round trips.
+ * in local memory with its halo) and writes the survivors group by group; one small scan of the groups'
+ * counts places them; ploc_tail finishes the last TAIL clusters in one work-group without host round trips.
  * Each node gets its box and the leaf collapse's costs when it is created (its children are complete),
  * which replaces the generic bottom-up pass. Equal distances are ordered too (candidate_keys, clusters.h):
  * with that strict order on pairs the globally closest pair is always mutual, so every iteration merges
@@ -27,9 +27,21 @@ inline int radius_at(uint count, uint n, int radius, int max_radius) {
   return radius;
 }
 
-/* Clusters live in groups of GROUP slots: group h holds positions pre[h] .. pre[h]+cnt[h]-1 of the
- * current order in its first cnt[h] slots (each iteration writes its survivors group by group, so no
- * separate compaction pass is needed). The slot of position c, walking forward from group h <= its own. */
+/* One work-item's exclusive scan of a work-group's counts, in place; returns the total. A serial scan of a
+ * few hundred values is cheap next to the neighbour search. */
+inline uint exclusive_scan_local(__local uint* v, int count) {
+  uint total = 0;
+  for (int k = 0; k < count; ++k) {
+    uint x = v[k];
+    v[k] = total;
+    total += x;
+  }
+  return total;
+}
+
+/* Clusters live in groups of GROUP slots: group h of `groups` holds positions pre[h] .. pre[h+1]-1 of the
+ * current order in its first slots, and pre[groups] is the cluster count (each iteration writes its
+ * survivors group by group and their counts, which one exclusive scan turns into pre: no compaction). The slot of position c, walking forward from group h <= its own. */
 inline uint slot_of(__global const uint* pre, uint groups, uint h, uint c) {
   while (h + 1 < groups && pre[h + 1] <= c) ++h;
   return h * GROUP + (c - pre[h]);
@@ -44,13 +56,13 @@ inline uint group_of(__global const uint* pre, uint groups, uint c) {
   return lo;
 }
 
-/* Leaf clusters: sorted position k is leaf node n-1+k referencing refs[k], stored in order (full groups);
- * state[0] = n. The only leaf is the root when n = 1. */
+/* Leaf clusters: sorted position k is leaf node n-1+k referencing refs[k], stored in order (full groups,
+ * pre[groups] = n). The only leaf is the root when n = 1. */
 __kernel void ploc_init(__global const uint* refs, uint n, __global const float4* prim_lo,
                         __global const float4* prim_hi, __global float4* c_lo, __global float4* c_hi,
-                        __global uint2* c_id, __global uint* cnt, __global uint* pre, __global BvhNode* nodes,
+                        __global uint2* c_id, __global uint* pre, uint groups, __global BvhNode* nodes,
                         __global uint* parents, __global uint* sizes, __global float* costs, __global uint* flags,
-                        float ct, float ci, uint max_leaf, __global uint* state, __global uint* root) {
+                        float ct, float ci, uint max_leaf, __global uint* root) {
   uint k = get_global_id(0);
   if (k >= n) return;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
@@ -62,24 +74,21 @@ __kernel void ploc_init(__global const uint* refs, uint n, __global const float4
   c_lo[k] = (float4)(lo.xyz, c.costs[node]);
   c_hi[k] = (float4)(hi.xyz, as_float(1u));
   c_id[k] = (uint2)(node, k);
-  if (k % GROUP == 0) {
-    cnt[k / GROUP] = min((uint)GROUP, n - k);
-    pre[k / GROUP] = k;
-  }
+  if (k % GROUP == 0) pre[k / GROUP] = k;
   if (k == 0) {
-    state[0] = n;
+    pre[groups] = n;
     if (n == 1) finish_root(root, parents, 0);
   }
 }
 
 /* One iteration for positions g*GROUP .. g*GROUP+GROUP-1 of the current order (in_groups groups of input).
- * Stages the chunk with 2*radius clusters on each side, finds neighbours for the chunk with radius on each
- * side (so that every partner's own neighbour is known), merges mutual pairs (the lower position creates
- * the node) and writes the survivors, in order, to output group g: out_cnt[g] of them. */
+ * Stages the chunk with its halo, finds neighbours for the chunk with radius on each side (so that every
+ * partner's own neighbour is known), merges mutual pairs (the lower position creates the node) and
+ * writes the survivors, in order, to output group g and their number to out_counts[g]. */
 __kernel __attribute__((reqd_work_group_size(GROUP, 1, 1)))
-void ploc_step(__global const uint* state, uint n, int base_radius, int max_radius, __global const uint* in_cnt,
-               __global const uint* in_pre, uint in_groups, __global const float4* in_lo,
-               __global const float4* in_hi, __global const uint2* in_id, __global uint* out_cnt,
+void ploc_step(uint n, int base_radius, int max_radius, __global const uint* in_pre, uint in_groups,
+               __global const float4* in_lo, __global const float4* in_hi, __global const uint2* in_id,
+               __global uint* out_counts,
                __global float4* out_lo, __global float4* out_hi, __global uint2* out_id,
                __global BvhNode* nodes, __global uint* parents, __global uint* root, __global uint* sizes,
                __global float* costs, __global uint* flags, float ct, float ci, uint max_leaf) {
@@ -89,10 +98,10 @@ void ploc_step(__global const uint* state, uint n, int base_radius, int max_radi
   __local uint survive_before[GROUP];
   __local uint first_group;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
-  int count = (int)state[0], radius = radius_at(count, n, base_radius, max_radius);
+  int count = (int)in_pre[in_groups], radius = radius_at(count, n, base_radius, max_radius);
   int g = get_group_id(0), lid = get_local_id(0), base = g * GROUP;
   if (base >= count) {  /* the whole group: the grid is sized by an upper bound of count */
-    if (lid == 0) out_cnt[g] = 0;
+    if (lid == 0) out_counts[g] = 0;
     return;
   }
   /* positions first .. first+span-1 are staged; neighbours are found for base-radius .. base+GROUP+radius-1
@@ -115,15 +124,7 @@ void ploc_step(__global const uint* state, uint n, int base_radius, int max_radi
   int survives = i < count && !(mutual && j < i);
   survive_before[lid] = survives;
   barrier(CLK_LOCAL_MEM_FENCE);
-  if (lid == 0) {  /* a serial scan of GROUP flags is cheap next to the neighbour search */
-    uint total = 0;
-    for (int k = 0; k < GROUP; ++k) {
-      uint v = survive_before[k];
-      survive_before[k] = total;
-      total += v;
-    }
-    out_cnt[g] = total;
-  }
+  if (lid == 0) out_counts[g] = exclusive_scan_local(survive_before, GROUP);
   barrier(CLK_LOCAL_MEM_FENCE);
   if (!survives) return;
   int qi = i - first, qj = j - first;
@@ -139,23 +140,11 @@ void ploc_step(__global const uint* state, uint n, int base_radius, int max_radi
   out_id[at] = id;
 }
 
-/* Single work-item: the groups' first positions from their counts, and the new cluster count. */
-__kernel void ploc_offsets(__global const uint* cnt, uint groups, __global uint* pre, __global uint* state) {
-  if (get_global_id(0) != 0) return;
-  uint total = 0;
-  for (uint h = 0; h < groups; ++h) {
-    pre[h] = total;
-    total += cnt[h];
-  }
-  state[0] = total;
-}
-
-/* The last state[0] <= TAIL clusters, to the root, in one work-group: the same iteration with the
+/* The last (at most TAIL) clusters, to the root, in one work-group: the same iteration with the
  * clusters in local memory (two copies, swapped each round; cluster i at row position PAD + i) and each
  * work-item deciding a contiguous chunk of positions. */
 __kernel __attribute__((reqd_work_group_size(TAIL_GROUP, 1, 1)))
-void ploc_tail(__global const uint* state, uint n, int base_radius, int max_radius, __global const uint* in_pre,
-               uint in_groups, __global const float4* in_lo, __global const float4* in_hi,
+void ploc_tail(uint n, int base_radius, int max_radius, __global const uint* in_pre, uint in_groups, __global const float4* in_lo, __global const float4* in_hi,
                __global const uint2* in_id, __global BvhNode* nodes, __global uint* parents, __global uint* root,
                __global uint* sizes, __global float* costs, __global uint* flags, float ct, float ci,
                uint max_leaf) {
@@ -165,7 +154,7 @@ void ploc_tail(__global const uint* state, uint n, int base_radius, int max_radi
   __local uint survive_before[TAIL_GROUP], total;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
   int lid = get_local_id(0);
-  int count = (int)state[0];
+  int count = (int)in_pre[in_groups];
   for (int i = lid; i < count; i += TAIL_GROUP) {
     uint slot = slot_of(in_pre, in_groups, group_of(in_pre, in_groups, (uint)i), (uint)i);
     stage_box(rows_a, TAIL_ROW, PAD + i, in_lo[slot], in_hi[slot]);
@@ -185,13 +174,8 @@ void ploc_tail(__global const uint* state, uint n, int base_radius, int max_radi
     survive_before[lid] = s;
     barrier(CLK_LOCAL_MEM_FENCE);
     if (lid == 0) {
-      uint t = 0;
-      for (int k = 0; k < TAIL_GROUP; ++k) {
-        uint v = survive_before[k];
-        survive_before[k] = t;
-        t += v;
-      }
-      total = t;  /* read by all after the next barriers, rewritten only after two more */
+      /* read by all after the next barriers, rewritten only after two more */
+      total = exclusive_scan_local(survive_before, TAIL_GROUP);
     }
     barrier(CLK_LOCAL_MEM_FENCE);
     uint at = survive_before[lid];

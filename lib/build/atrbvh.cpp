@@ -7,12 +7,8 @@
 namespace bvhkit::detail {
 
 RawTree atrbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
-  RawTree t;
-  const std::uint32_t n = mesh.triangle_count;
-  Buffer<std::uint64_t> keys = morton_order(ctx, mesh, t, timer);
-  hierarchy(ctx, keys, n, options, t);
-  timer.mark("hierarchy, boxes and leaf costs (bottom-up)");
-  atrbvh_passes(ctx, n, options, t, timer);
+  RawTree t = lbvh(ctx, mesh, options, timer);
+  atrbvh_passes(ctx, mesh.triangle_count, options, t, timer);
   return t;
 }
 

@@ -9,12 +9,9 @@
 namespace bvhkit::detail {
 
 RawTree hlbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
-  RawTree t;
-  const std::uint32_t n = mesh.triangle_count;
-  Buffer<std::uint64_t> keys = morton_order(ctx, mesh, t, timer);
-  hierarchy(ctx, keys, n, options, t);
-  timer.mark("hierarchy, boxes and leaf costs (bottom-up)");
-  hlbvh_top(ctx, keys, n, options, t, timer);
+  Buffer<std::uint64_t> keys;
+  RawTree t = lbvh(ctx, mesh, options, timer, &keys);
+  hlbvh_top(ctx, keys, mesh.triangle_count, options, t, timer);
   return t;
 }
 

@@ -23,14 +23,7 @@ void hploc_clusters(Context& ctx, const Buffer<std::uint64_t>& keys, std::uint32
   const std::string defines = "-DHGROUP=" + std::to_string(group) + " -DMAX_CLUSTERS=" +
                               std::to_string(ho.max_clusters) +
                               " -DMAX_RADIUS=" + std::to_string(power_of_two_at_least(ho.radius));
-  t.node_count = 2 * n - 1;
-  t.leaf_count = n;
-  t.nodes = Buffer<BvhNode>(ctx, t.node_count);
-  t.parents = Buffer<std::uint32_t>(ctx, t.node_count);
-  t.root = Buffer<std::uint32_t>(ctx, 1);
-  t.sizes = Buffer<std::uint32_t>(ctx, t.node_count);
-  t.flags = Buffer<std::uint32_t>(ctx, t.node_count);
-  t.costs = Buffer<float>(ctx, t.node_count);
+  t.allocate_binary(ctx, n);
   t.bottom_up_done = true;
   Buffer<cl_float4> lo(ctx, n), hi(ctx, n);
   Buffer<cl_uint2> id(ctx, n);

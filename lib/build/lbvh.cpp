@@ -35,14 +35,7 @@ void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<c
 
 void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
                RawTree& t) {
-  t.node_count = 2 * n - 1;
-  t.leaf_count = n;
-  t.nodes = Buffer<BvhNode>(ctx, t.node_count);
-  t.parents = Buffer<std::uint32_t>(ctx, t.node_count);
-  t.root = Buffer<std::uint32_t>(ctx, 1);
-  t.sizes = Buffer<std::uint32_t>(ctx, t.node_count);
-  t.flags = Buffer<std::uint32_t>(ctx, t.node_count);
-  t.costs = Buffer<float>(ctx, t.node_count);
+  t.allocate_binary(ctx, n);
   Buffer<std::uint32_t> ends(ctx, n > 1 ? n - 1 : 0);
   ends.fill_words(BVHKIT_INVALID);
   Buffer<cl_float4> sorted_lo(ctx, n), sorted_hi(ctx, n);
@@ -66,11 +59,13 @@ Buffer<std::uint64_t> morton_order(Context& ctx, const DeviceMesh& mesh, RawTree
   return keys;
 }
 
-RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
+RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer,
+             Buffer<std::uint64_t>* keys_out) {
   RawTree t;
   Buffer<std::uint64_t> keys = morton_order(ctx, mesh, t, timer);
   hierarchy(ctx, keys, mesh.triangle_count, options, t);
   timer.mark("hierarchy, boxes and leaf costs (bottom-up)");
+  if (keys_out) *keys_out = std::move(keys);
   return t;
 }
 

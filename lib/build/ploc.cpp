@@ -47,23 +47,16 @@ void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, R
   const CostModel& cost = options.cost;
   const std::uint32_t leaf = options.max_leaf_size;
 
-  t.node_count = 2 * n - 1;
-  t.leaf_count = n;
-  t.nodes = Buffer<BvhNode>(ctx, t.node_count);
-  t.parents = Buffer<std::uint32_t>(ctx, t.node_count);
-  t.root = Buffer<std::uint32_t>(ctx, 1);
-  t.sizes = Buffer<std::uint32_t>(ctx, t.node_count);
-  t.flags = Buffer<std::uint32_t>(ctx, t.node_count);
-  t.costs = Buffer<float>(ctx, t.node_count);
+  t.allocate_binary(ctx, n);
   t.bottom_up_done = true;
-  // Clusters, twice (each iteration reads one copy and writes the other), in groups (see ploc.cl).
+  // Clusters, twice (each iteration reads one copy and writes the other), in groups (see ploc.cl), with
+  // each group's first position and the count at pre[groups].
   const std::uint32_t max_groups = (n + group - 1) / group;
   Buffer<cl_float4> lo[2] = {{ctx, n}, {ctx, max_groups * group}}, hi[2] = {{ctx, n}, {ctx, max_groups * group}};
   Buffer<cl_uint2> id[2] = {{ctx, n}, {ctx, max_groups * group}};
-  Buffer<std::uint32_t> cnt[2] = {{ctx, max_groups}, {ctx, max_groups}}, pre[2] = {{ctx, max_groups}, {ctx, max_groups}};
-  Buffer<std::uint32_t> state[2] = {{ctx, 1}, {ctx, 1}};
+  Buffer<std::uint32_t> pre[2] = {{ctx, max_groups + 1}, {ctx, max_groups + 1}};
   launch(ctx, impl.kernel(src, "ploc_init", defines), n, 64, t.refs, n, t.prim_lo, t.prim_hi, lo[0], hi[0], id[0],
-         cnt[0], pre[0], t.nodes, t.parents, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf, state[0], t.root);
+         pre[0], max_groups, t.nodes, t.parents, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf, t.root);
   timer.mark("ploc: leaf clusters");
 
   std::uint32_t bound = n;  // an upper bound on the current cluster count
@@ -79,14 +72,15 @@ void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, R
     while (bound > std::max(tail, 1u)) {
       const std::uint32_t groups = (bound + group - 1) / group;
       const int out = 1 - cur;
-      launch(ctx, impl.kernel(src, "ploc_step", defines), groups * group, group, state[cur], n, radius, max_radius,
-             cnt[cur], pre[cur], in_groups, lo[cur], hi[cur], id[cur], cnt[out], lo[out], hi[out], id[out], t.nodes,
-             t.parents, t.root, t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf);
-      launch(ctx, impl.kernel(src, "ploc_offsets", defines), 1, 1, cnt[out], groups, pre[out], state[out]);
+      launch(ctx, impl.kernel(src, "ploc_step", defines), groups * group, group, n, radius, max_radius, pre[cur],
+             in_groups, lo[cur], hi[cur], id[cur], pre[out], lo[out], hi[out], id[out], t.nodes, t.parents, t.root,
+             t.sizes, t.costs, t.flags, cost.ct, cost.ci, leaf);
+      exclusive_scan_small(ctx, pre[out], groups);  // counts -> first positions, the total at [groups]
       cur = out;
       in_groups = groups;
       pending.emplace_back();
-      pending.back().read = std::make_unique<AsyncRead>(ctx, state[cur].raw(), 0, 4, &pending.back().count);
+      pending.back().read =
+          std::make_unique<AsyncRead>(ctx, pre[cur].raw(), std::size_t(groups) * 4, 4, &pending.back().count);
       if (pending.size() > 1) {  // the count of the iteration before this one: already done or nearly
         pending.front().read->wait();
         bound = pending.front().count;
@@ -100,9 +94,9 @@ void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, R
   }
   timer.mark("ploc: iterations");
   if (tail > 1 && n > 1)
-    launch(ctx, impl.kernel(src, "ploc_tail", defines), tail_group, tail_group, state[cur], n, radius, max_radius,
-           pre[cur], in_groups, lo[cur], hi[cur], id[cur], t.nodes, t.parents, t.root, t.sizes, t.costs, t.flags,
-           cost.ct, cost.ci, leaf);
+    launch(ctx, impl.kernel(src, "ploc_tail", defines), tail_group, tail_group, n, radius, max_radius, pre[cur],
+           in_groups, lo[cur], hi[cur], id[cur], t.nodes, t.parents, t.root, t.sizes, t.costs, t.flags, cost.ct,
+           cost.ci, leaf);
   timer.mark("ploc: tail in one work-group");
 }
 

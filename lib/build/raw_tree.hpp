@@ -25,6 +25,18 @@ struct RawTree {
   Buffer<std::uint32_t> input_errors;  ///< from triangle_boxes: checked once the build is done
   std::uint32_t node_count = 0, leaf_count = 0;
   bool bottom_up_done = false;
+
+  /// The node arrays of a binary tree of n single-reference leaves (2n-1 nodes) and its root.
+  void allocate_binary(Context& ctx, std::uint32_t n) {
+    node_count = 2 * n - 1;
+    leaf_count = n;
+    nodes = Buffer<BvhNode>(ctx, node_count);
+    parents = Buffer<std::uint32_t>(ctx, node_count);
+    root = Buffer<std::uint32_t>(ctx, 1);
+    sizes = Buffer<std::uint32_t>(ctx, node_count);
+    flags = Buffer<std::uint32_t>(ctx, node_count);
+    costs = Buffer<float>(ctx, node_count);
+  }
 };
 
 /// Records phase times when profiling (waiting for the queue at each mark), else costs nothing.
@@ -68,8 +80,10 @@ void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint
 /// triangle ids in that order; returns the sorted keys.
 Buffer<std::uint64_t> morton_order(Context& ctx, const DeviceMesh& mesh, RawTree& tree, PhaseTimer& timer);
 
-/// LBVH as a raw tree of single-reference leaves: all the stages above.
-RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+/// LBVH as a raw tree of single-reference leaves: all the stages above; the sorted keys go to *keys if
+/// asked for (the builders that refine the LBVH need them).
+RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer,
+             Buffer<std::uint64_t>* keys = nullptr);
 
 /// PLOC (PLOC++ form) over the Morton order: see kernels/build/ploc.cl.
 RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);

@@ -20,6 +20,10 @@ std::uint64_t exclusive_scan(Context& ctx, const Buffer<std::uint64_t>& in, std:
 void exclusive_scan_async(Context& ctx, const Buffer<std::uint32_t>& in, std::uint32_t n, Buffer<std::uint32_t>& out);
 void exclusive_scan_async(Context& ctx, const Buffer<std::uint64_t>& in, std::uint32_t n, Buffer<std::uint64_t>& out);
 
+/// In place, for a few thousand values: values[i] = values[0] + ... + values[i-1] for i < count, and
+/// values[count] = the total (the buffer holds count + 1), in one work-item on the device.
+void exclusive_scan_small(Context& ctx, Buffer<std::uint32_t>& values, std::uint32_t count);
+
 /// Stable sort of (keys, values) by the low `key_bits` bits of the keys, on the device. The result is in
 /// keys/values; tmp buffers are allocated internally.
 void radix_sort(Context& ctx, Buffer<std::uint64_t>& keys, Buffer<std::uint32_t>& values, std::uint32_t n,

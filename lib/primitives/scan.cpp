@@ -30,6 +30,10 @@ void exclusive_scan_async(Context& ctx, const Buffer<std::uint64_t>& in, std::ui
   scan(ctx, in, n, out, false);
 }
 
+void exclusive_scan_small(Context& ctx, Buffer<std::uint32_t>& values, std::uint32_t count) {
+  launch(ctx, ctx.impl().kernel("primitives/scan.cl", "scan_partials"), 1, 1, values, count);
+}
+
 std::uint32_t exclusive_scan(Context& ctx, const Buffer<std::uint32_t>& in, std::uint32_t n, Buffer<std::uint32_t>& out) {
   return scan(ctx, in, n, out, true);
 }
