@@ -17,7 +17,7 @@ namespace {
 
 struct EmbreeRow {
   std::string quality;
-  double commit_ms, sah_cost;
+  double commit_ms, fastest_commit_ms, sah_cost;
 };
 
 double median(std::vector<double> v) {
@@ -109,6 +109,7 @@ int main(int argc, char** argv) {
     }
     double first_ms = times.front();
     double build_ms = median(times);
+    double fastest_ms = *std::min_element(times.begin(), times.end());
     HostBvh host = bvh.to_host();
     Validation valid = validate(host, scene.mesh);
     double cost = sah_cost(host, options.cost);
@@ -118,7 +119,8 @@ int main(int argc, char** argv) {
     std::vector<EmbreeRow> embree_rows;
     for (int q = 0; vs_embree && q < 3; ++q) {
       HostBvh tree = embree::build_bvh(*embree_device, scene.mesh, qualities[q], options.max_leaf_size, options.cost);
-      embree_rows.push_back({embree::quality_name(qualities[q]), median(commit[q]), sah_cost(tree, options.cost)});
+      embree_rows.push_back({embree::quality_name(qualities[q]), median(commit[q]),
+                             *std::min_element(commit[q].begin(), commit[q].end()), sah_cost(tree, options.cost)});
     }
 
     if (json) {
@@ -126,7 +128,7 @@ int main(int argc, char** argv) {
       j.begin_object();
       j.field("method", method_name(options.method)).field("settings", method_settings(options)).field("scene", path).field("triangles", scene.mesh.triangle_count());
       j.field("references", host.refs.size()).field("build_ms", build_ms).field("first_build_ms", first_ms);
-      j.field("fastest_build_ms", *std::min_element(times.begin(), times.end()));
+      j.field("fastest_build_ms", fastest_ms);
       j.field("compile_ms", compile_ms);
       j.field("load_ms", load_ms).field("repeat", repeat).field("sah_cost", cost);
       j.field("ct", double(options.cost.ct)).field("ci", double(options.cost.ci)).field("max_leaf_size", options.max_leaf_size);
@@ -145,6 +147,8 @@ int main(int argc, char** argv) {
           j.key(e.quality).begin_object();
           j.field("commit_ms", e.commit_ms).field("sah_cost", e.sah_cost);
           j.field("build_time_ratio", build_ms / e.commit_ms).field("cost_ratio", cost / e.sah_cost);
+          // the fastest of each side's repeats: less sensitive to a noisy machine than the medians
+          j.field("fastest_commit_ms", e.fastest_commit_ms).field("fastest_time_ratio", fastest_ms / e.fastest_commit_ms);
           j.end_object();
         }
         j.end_object();
@@ -167,10 +171,11 @@ int main(int argc, char** argv) {
       if (!phases.empty()) std::printf("phases (fastest of %u builds, waiting after each phase)\n", repeat);
       for (auto& [name, ms] : phases) std::printf("  %-44s %8.2f ms\n", name.c_str(), ms);
       if (vs_embree) {
-        std::printf("\nEmbree 3 (same machine, same run)      time ratio  cost ratio (bvhkit / Embree)\n");
+        std::printf("\nEmbree 3 (same machine, same run)      time ratio  cost ratio (bvhkit / Embree; times are\n"
+                    "medians, fastest-of-repeats time ratio in brackets)\n");
         for (auto& e : embree_rows)
-          std::printf("  %-7s commit %8.2f ms  SAH %7.3f   %8.2f   %8.3f\n", e.quality.c_str(), e.commit_ms, e.sah_cost,
-                      build_ms / e.commit_ms, cost / e.sah_cost);
+          std::printf("  %-7s commit %8.2f ms  SAH %7.3f   %8.2f (%.2f)  %8.3f\n", e.quality.c_str(), e.commit_ms,
+                      e.sah_cost, build_ms / e.commit_ms, fastest_ms / e.fastest_commit_ms, cost / e.sah_cost);
       }
       if (!out_path.empty()) std::printf("written        %s\n", out_path.c_str());
     }
