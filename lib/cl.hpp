@@ -45,6 +45,8 @@ struct Context::Impl {
   std::vector<Pooled> pool;  // released buffers, oldest first
   std::size_t pool_bytes = 0;
   std::size_t pool_limit = 0;  // a quarter of the device's global memory, set on first use
+  std::size_t in_use = 0, peak_in_use = 0;  // bytes of live buffers (pooled ones not counted)
+  std::string purpose;                      // what is being allocated for, named in allocation errors
 
   /// A buffer of at least `bytes` (its capacity returned): a pooled one that fits without wasting more than
   /// half of it, else a new one.
@@ -96,6 +98,22 @@ void launch(Context& ctx, Kernel& k, std::size_t global, std::size_t local, cons
   check(clEnqueueNDRangeKernel(ctx.impl().queue, k.handle, 1, nullptr, &g, &local, 0, nullptr, nullptr),
         ("clEnqueueNDRangeKernel(" + k.name + ")").c_str());
 }
+
+/// Names what the buffers allocated while it lives are for, so that an allocation failure says so
+/// ("... for the ploc build of 2368503 triangles"); nests.
+class AllocationPurpose {
+ public:
+  AllocationPurpose(Context& ctx, std::string what) : impl_(ctx.impl()), previous_(std::move(impl_.purpose)) {
+    impl_.purpose = std::move(what);
+  }
+  ~AllocationPurpose() { impl_.purpose = std::move(previous_); }
+  AllocationPurpose(const AllocationPurpose&) = delete;
+  AllocationPurpose& operator=(const AllocationPurpose&) = delete;
+
+ private:
+  Context::Impl& impl_;
+  std::string previous_;
+};
 
 /// A non-blocking read of a few bytes from a buffer into host memory that must outlive it; wait() blocks
 /// until they have arrived (the destructor waits too), so the host can look at a result of work still

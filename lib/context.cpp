@@ -182,6 +182,11 @@ Context::~Context() {
   if (impl_->context) clReleaseContext(impl_->context);
 }
 
+Context::MemoryUse Context::memory_use() const {
+  return {impl_->in_use, impl_->peak_in_use, impl_->pool_bytes};
+}
+void Context::reset_peak_memory() { impl_->peak_in_use = impl_->in_use; }
+
 std::string Context::device_name() const { return detail::device_info(impl_->device, CL_DEVICE_NAME); }
 std::string Context::platform_name() const { return detail::platform_info(impl_->platform, CL_PLATFORM_NAME); }
 double Context::compile_ms() const { return impl_->compile_ms; }
@@ -246,23 +251,33 @@ cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
     if (pool[i].capacity >= bytes && pool[i].capacity <= 2 * bytes + 65536 &&
         (best == pool.size() || pool[i].capacity < pool[best].capacity))
       best = i;
+  cl_mem m = nullptr;
   if (best < pool.size()) {
-    cl_mem m = pool[best].mem;
+    m = pool[best].mem;
     capacity = pool[best].capacity;
     pool_bytes -= capacity;
     pool.erase(pool.begin() + std::ptrdiff_t(best));
-    return m;
+  } else {
+    capacity = std::max<std::size_t>(bytes, 64);  // a zero-sized OpenCL buffer is invalid
+    cl_ulong max_alloc = 0;
+    clGetDeviceInfo(device, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof max_alloc, &max_alloc, nullptr);
+    cl_int rc = CL_INVALID_BUFFER_SIZE;
+    if (max_alloc == 0 || capacity <= max_alloc) m = clCreateBuffer(context, CL_MEM_READ_WRITE, capacity, nullptr, &rc);
+    if (rc != CL_SUCCESS)
+      throw Error("device allocation of " + std::to_string(bytes) + " bytes" +
+                  (purpose.empty() ? std::string() : " for " + purpose) + " failed: " + detail::cl_error_name(rc) +
+                  " (the device allows " + std::to_string(max_alloc) + " bytes per buffer; " +
+                  std::to_string(in_use) + " bytes are in use)");
   }
-  capacity = std::max<std::size_t>(bytes, 64);  // a zero-sized OpenCL buffer is invalid
-  cl_int rc;
-  cl_mem m = clCreateBuffer(context, CL_MEM_READ_WRITE, capacity, nullptr, &rc);
-  check(rc, ("clCreateBuffer(" + std::to_string(bytes) + " bytes)").c_str());
+  in_use += capacity;
+  peak_in_use = std::max(peak_in_use, in_use);
   return m;
 }
 
 // The pool keeps up to a quarter of the device's memory: enough that repeated builds of a 2.4M-triangle
 // scene reuse all their buffers (a fresh page costs more than the kernels that fill it).
 void Context::Impl::release(cl_mem mem, std::size_t capacity) {
+  in_use -= capacity;
   if (pool_limit == 0) {
     cl_ulong global = 0;
     clGetDeviceInfo(device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof global, &global, nullptr);

@@ -1,6 +1,7 @@
 #include "bvhkit/mesh_buffer.hpp"
 
 #include "bvhkit/error.hpp"
+#include "cl.hpp"
 
 namespace bvhkit {
 
@@ -11,6 +12,7 @@ DeviceMesh::DeviceMesh(Context& ctx, const Mesh& mesh) {
     throw Error("mesh: more than 2^31 triangles or vertices are not supported");
   triangle_count = std::uint32_t(mesh.triangle_count());
   vertex_count = std::uint32_t(mesh.vertex_count());
+  detail::AllocationPurpose purpose(ctx, "the mesh's " + std::to_string(triangle_count) + " triangles on the device");
   positions = Buffer<float>(ctx, mesh.positions);
   indices = Buffer<std::uint32_t>(ctx, mesh.indices);
 }

@@ -96,3 +96,26 @@ TEST(Context, InteropWithTheCallersContextQueueAndBuffers) {
   EXPECT_EQ(clReleaseCommandQueue(queue), CL_SUCCESS);
   EXPECT_EQ(clReleaseContext(cl_ctx), CL_SUCCESS);
 }
+
+TEST(Context, AllocationFailureNamesWhatAndHowMuch) {
+  Context& ctx = test::context();
+  std::string e = test::error_of([&] {
+    detail::AllocationPurpose purpose(ctx, "a test's terabyte");
+    Buffer<char> huge(ctx, std::size_t(1) << 40);
+  });
+  EXPECT_NE(e.find("1099511627776 bytes"), std::string::npos) << e;
+  EXPECT_NE(e.find("for a test's terabyte"), std::string::npos) << e;
+}
+
+TEST(Context, MemoryUseCountsLiveAndPooledBuffers) {
+  Context& ctx = test::context();
+  Context::MemoryUse before = ctx.memory_use();
+  ctx.reset_peak_memory();
+  {
+    Buffer<std::uint32_t> a(ctx, 1 << 20);
+    EXPECT_GE(ctx.memory_use().in_use, before.in_use + (4u << 20));
+  }
+  EXPECT_EQ(ctx.memory_use().in_use, before.in_use);
+  EXPECT_GE(ctx.memory_use().peak, before.in_use + (4u << 20));
+  EXPECT_GE(ctx.memory_use().pooled, std::size_t(4) << 20);  // released into the pool, not freed
+}

@@ -1,5 +1,5 @@
 add_library(bvhkit_cli STATIC common/cli.cpp)
-target_link_libraries(bvhkit_cli PUBLIC bvhkit)
+target_link_libraries(bvhkit_cli PUBLIC bvhkit bvhkit_scenes)
 
 # Embree as the reference the tools and tests compare against (not a dependency of the library).
 add_library(bvhkit_embree STATIC embree/embree_reference.cpp embree/embree_trace.cpp)

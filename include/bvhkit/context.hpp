@@ -126,6 +126,14 @@ class Context {
   /// Waits for all work queued on this context.
   void finish();
 
+  /// Device memory of this Context's buffers: in use by live buffers, the most in use since the last
+  /// reset_peak_memory() (or since the Context was made), and held in the pool of released buffers.
+  struct MemoryUse {
+    std::size_t in_use = 0, peak = 0, pooled = 0;
+  };
+  MemoryUse memory_use() const;
+  void reset_peak_memory();
+
   /// The OpenCL state, for the library's own use (its definition is internal: lib/cl.hpp).
   struct Impl;
   Impl& impl() { return *impl_; }

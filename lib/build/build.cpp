@@ -77,6 +77,8 @@ Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, Bu
   check_options(options);
   auto t0 = std::chrono::steady_clock::now();
   detail::PhaseTimer timer(ctx, stats, options.profile);
+  detail::AllocationPurpose purpose(
+      ctx, "the " + method_name(options.method) + " build of " + std::to_string(mesh.triangle_count) + " triangles");
   Bvh2 bvh;
   if (mesh.triangle_count == 0) {
     bvh.nodes = Buffer<BvhNode>(ctx, 0);

@@ -31,6 +31,7 @@ Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Trac
     : s_(std::make_unique<State>()) {
   if (options.rays_per_item < 1 || options.rays_per_item > 8)
     throw Error("trace: rays_per_item must be in 1..8, got " + std::to_string(options.rays_per_item));
+  detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   if (options.local_size < 1 || options.local_size > 1024)
     throw Error("trace: local_size must be in 1..1024, got " + std::to_string(options.local_size));
   if (options.stack_size < 8 || options.stack_size > 1024)

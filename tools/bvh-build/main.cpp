@@ -33,7 +33,8 @@ int main(int argc, char** argv) {
   bool json = false, vs_embree = false, profile = false;
   unsigned repeat = 1;
   cli::Parser p("bvh-build SCENE [-m METHOD] [--leaf-size N] [--ct X --ci Y] [-o OUT.bvh] [--json] [--vs-embree]",
-                "Builds a binary BVH of SCENE (a .gltf/.glb path, or a name in the shared scene folder) on the OpenCL\n"
+                "Builds a binary BVH of SCENE (a .gltf/.glb path, a name in the shared scene folder, or grid:N for a\n"
+                "procedural N x N grid of 2 N^2 triangles) on the OpenCL\n"
                 "device and reports build time (mesh on the host to BVH on the device, compilation excluded), SAH\n"
                 "cost, and the tree's shape. Exit codes: 0 success, 1 failure (bad input, invalid tree), 2 usage.");
   p.positional("SCENE", scene_arg);
@@ -71,16 +72,17 @@ int main(int argc, char** argv) {
     options.method = parse_method(method_arg);
     options.ploc.adaptive = !fixed_radius;
     options.profile = profile;
-    std::string path = cli::resolve_scene(scene_arg);
-    cli::progress("loading " + path);
+    std::string path;
+    cli::progress("loading " + scene_arg);
     auto t_load = std::chrono::steady_clock::now();
-    Scene scene = load_scene(path, LoadOptions{false});
+    Scene scene = cli::load_scene_arg(scene_arg, path);
     double load_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_load).count();
 
     Context ctx;
     warm_up(ctx, options);
     double compile_ms = ctx.compile_ms();
     std::vector<double> times;
+    std::size_t peak_bytes = 0;  // device memory live during a build (the mesh on the device included)
     std::vector<std::pair<std::string, double>> phases;  // the fastest of the repeats: robust to noisy machines
     const embree::Quality qualities[] = {embree::Quality::Low, embree::Quality::Medium, embree::Quality::High};
     std::vector<double> commit[3];
@@ -96,7 +98,11 @@ int main(int argc, char** argv) {
       if (repeat > 1 || vs_embree) cli::progress("build " + std::to_string(r + 1) + " of " + std::to_string(repeat));
       BuildStats stats;
       settle();
+      bvh = Bvh2{};  // the previous result's buffers are not part of this build's memory
+      ctx.reset_peak_memory();
+      std::size_t before = ctx.memory_use().in_use;
       bvh = build(ctx, scene.mesh, options, &stats);
+      peak_bytes = std::max(peak_bytes, ctx.memory_use().peak - before);
       times.push_back(stats.build_ms);
       phases.resize(stats.phases.size(), {"", INFINITY});
       for (std::size_t k = 0; k < stats.phases.size(); ++k)
@@ -129,7 +135,7 @@ int main(int argc, char** argv) {
       j.field("method", method_name(options.method)).field("settings", method_settings(options)).field("scene", path).field("triangles", scene.mesh.triangle_count());
       j.field("references", host.refs.size()).field("build_ms", build_ms).field("first_build_ms", first_ms);
       j.field("fastest_build_ms", fastest_ms);
-      j.field("compile_ms", compile_ms);
+      j.field("compile_ms", compile_ms).field("peak_device_bytes", peak_bytes);
       j.field("load_ms", load_ms).field("repeat", repeat).field("sah_cost", cost);
       j.field("ct", double(options.cost.ct)).field("ci", double(options.cost.ci)).field("max_leaf_size", options.max_leaf_size);
       j.field("nodes", shape.nodes).field("leaves", shape.leaves).field("average_leaf_size", shape.average_leaf_size);
@@ -165,6 +171,7 @@ int main(int argc, char** argv) {
       std::printf("build time     %.2f ms (median of %u, first %.2f ms; compile %.0f ms excluded; load %.0f ms)\n",
                   build_ms, repeat, first_ms, compile_ms, load_ms);
       std::printf("SAH cost       %.3f\n", cost);
+      std::printf("peak memory    %.1f MB of device buffers during the build (mesh included)\n", peak_bytes / 1e6);
       std::printf("nodes          %zu (%zu leaves, %.2f references per leaf, depth %u)\n", shape.nodes, shape.leaves,
                   shape.average_leaf_size, shape.max_depth);
       std::printf("valid          %s\n", valid.ok ? "yes" : ("NO: " + valid.error).c_str());

@@ -5,6 +5,8 @@
 #include <functional>
 #include <stdexcept>
 #include <string>
+
+#include "bvhkit/scene.hpp"
 #include <vector>
 
 #include "bvhkit/version.hpp"
@@ -122,5 +124,9 @@ inline float to_float(const std::string& s) {
 /// Resolves a scene argument: an existing path as given, else a name in bvhkit::scene_dir()
 /// ("crytek_sponza" or "crytek_sponza.glb").
 std::string resolve_scene(const std::string& arg);
+
+/// A scene argument of the form "grid:N" is a procedural flat N x N grid of quads (2 N^2 triangles, for
+/// scale tests such as 10M triangles: grid:2237); anything else is loaded as a file (resolve_scene).
+Scene load_scene_arg(const std::string& arg, std::string& name);
 
 }  // namespace bvhkit::cli
