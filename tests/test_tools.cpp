@@ -94,3 +94,18 @@ TEST(Tools, TraceRayAndHitFiles) {
   std::filesystem::remove(rays_path);
   std::filesystem::remove(hits_path);
 }
+
+TEST(Tools, EveryMethodWithItsSettingsAndAProceduralScene) {
+  for (const char* m : {"hlbvh --top-bits 12", "atrbvh --treelet 7 --iterations 3", "ploc --radius 4 --fixed-radius",
+                        "hploc --hploc-radius 4 --max-clusters 8"}) {
+    Result b = run(bin + "/bvh-build grid:60 --json -m " + m);
+    ASSERT_EQ(b.code, 0) << m << ": " << b.out;
+    expect_keys(b.out, {"settings", "peak_device_bytes", "fastest_build_ms"});
+    EXPECT_NE(b.out.find("\"triangles\":7200"), std::string::npos) << b.out;
+    EXPECT_NE(b.out.find("\"valid\":true"), std::string::npos) << b.out;
+  }
+  Result settings = run(bin + "/bvh-build grid:20 -m atrbvh --treelet 7 --iterations 3");
+  EXPECT_NE(settings.out.find("treelet=7 iterations=3"), std::string::npos) << settings.out;
+  EXPECT_EQ(run(bin + "/bvh-build grid:20 -m ploc --radius 0").code, 1);
+  EXPECT_EQ(run(bin + "/bvh-build grid:0").code, 1);
+}
