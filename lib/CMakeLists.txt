@@ -11,7 +11,7 @@ add_custom_command(
 add_library(bvhkit STATIC
   context.cpp scene.cpp mesh_buffer.cpp bvh.cpp bvh_stats.cpp cost.cpp validate.cpp io.cpp
   primitives/scan.cpp primitives/radix_sort.cpp
-  build/build.cpp build/lbvh.cpp build/hlbvh.cpp build/atrbvh.cpp build/ploc.cpp build/hploc.cpp build/collapse_leaves.cpp
+  build/build.cpp build/lbvh.cpp build/hlbvh.cpp build/atrbvh.cpp build/ploc.cpp build/hploc.cpp build/sah.cpp build/collapse_leaves.cpp
   trace/tracer.cpp rays.cpp
   ${BVHKIT_EMBEDDED})
 configure_file(${CMAKE_CURRENT_SOURCE_DIR}/version.hpp.in ${PROJECT_BINARY_DIR}/include/bvhkit/version.hpp @ONLY)

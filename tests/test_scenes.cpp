@@ -2,6 +2,8 @@
 // HIGH with triangle-clipping spatial splits), scored by bvhkit's own cost function.
 #include "common.hpp"
 #include "embree_reference.hpp"
+#include "../lib/build/raw_tree.hpp"
+#include "reference/reference.hpp"
 
 #include <map>
 
@@ -67,11 +69,28 @@ TEST_P(SceneAndMethod, ValidAndBelowLbvh) {
 }
 
 INSTANTIATE_TEST_SUITE_P(All, SceneAndMethod,
-                         ::testing::Combine(::testing::Range(0, scenes::shared_scene_count), ::testing::Values(Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc)),
+                         ::testing::Combine(::testing::Range(0, scenes::shared_scene_count), ::testing::Values(Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc, Method::Sah)),
                          [](const ::testing::TestParamInfo<std::tuple<int, Method>>& info) {
                            return test::scene_test_name({std::get<0>(info.param), info.index}) + "_" +
                                   method_name(std::get<1>(info.param));
                          });
+
+// The device's full-sweep SAH against the recursive host reference on real geometry: the same raw tree.
+TEST_P(SharedScene, SahEqualsHostReference) {
+  const auto& info = scenes::shared_scenes[GetParam()];
+  const Mesh& mesh = test::shared_mesh(info.file);
+  if (mesh.triangle_count() > 1500000) GTEST_SKIP() << "the host reference on 2.4M triangles is left out for time";
+  Context& ctx = test::context();
+  DeviceMesh dmesh(ctx, mesh);
+  detail::PhaseTimer timer(ctx, nullptr, false);
+  detail::RawTree t = detail::sah(ctx, dmesh, BuildOptions{}, timer);
+  reference::SahTree expected = reference::full_sweep_sah(reference::triangle_boxes(mesh));
+  auto nodes = t.nodes.download();
+  std::size_t differing = 0;
+  for (std::size_t p = 0; p + 1 < mesh.triangle_count(); ++p)
+    differing += nodes[p].left != expected.children[p].first || nodes[p].right != expected.children[p].second;
+  EXPECT_EQ(differing, 0u) << info.file;
+}
 
 TEST_P(SharedScene, EmbreeMediumAndHighTreesAreValidAndBetter) {
   const auto& info = scenes::shared_scenes[GetParam()];

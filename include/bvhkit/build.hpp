@@ -15,6 +15,7 @@ enum class Method {
   Atrbvh, ///< Domingues & Pedrini 2015: the LBVH optimised by agglomerative treelet restructuring
   Ploc,   ///< Meister & Bittner 2018 in the PLOC++ form: agglomerative clustering over the Morton order
   Hploc,  ///< Benthin et al. 2024: PLOC on short cluster lists in one bottom-up pass over the LBVH
+  Sah,    ///< top-down full-sweep SAH (object splits; Stich et al.'s SBVH without spatial splits)
 };
 
 /// HLBVH's parameters (BuildOptions::hlbvh).

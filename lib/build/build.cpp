@@ -7,7 +7,7 @@
 
 namespace bvhkit {
 
-std::vector<Method> all_methods() { return {Method::Lbvh, Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc}; }
+std::vector<Method> all_methods() { return {Method::Lbvh, Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc, Method::Sah}; }
 
 Method parse_method(const std::string& name) {
   std::string valid;
@@ -25,13 +25,15 @@ std::string method_name(Method m) {
     case Method::Atrbvh: return "atrbvh";
     case Method::Ploc: return "ploc";
     case Method::Hploc: return "hploc";
+    case Method::Sah: return "sah";
   }
   return "unknown";
 }
 
 std::string method_settings(const BuildOptions& o) {
   switch (o.method) {
-    case Method::Lbvh: return "";
+    case Method::Lbvh:
+    case Method::Sah: return "";
     case Method::Hlbvh: return "top_bits=" + std::to_string(o.hlbvh.top_bits);
     case Method::Atrbvh:
       return "treelet=" + std::to_string(o.atrbvh.treelet) + " iterations=" + std::to_string(o.atrbvh.iterations);
@@ -69,6 +71,7 @@ static detail::RawTree raw_tree(Context& ctx, const DeviceMesh& mesh, const Buil
     case Method::Atrbvh: return detail::atrbvh(ctx, mesh, o, timer);
     case Method::Ploc: return detail::ploc(ctx, mesh, o, timer);
     case Method::Hploc: return detail::hploc(ctx, mesh, o, timer);
+    case Method::Sah: return detail::sah(ctx, mesh, o, timer);
   }
   throw Error("build: unknown method");
 }

@@ -109,6 +109,9 @@ RawTree atrbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options
 /// Its restructuring passes on a raw tree of n single-reference leaves (nodes n-1+i) with costs set.
 void atrbvh_passes(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
 
+/// Full-sweep SAH, breadth-first over all references at once: see kernels/build/sah.cl.
+RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+
 /// The SAH leaf collapse shared by all builders; see kernels/build/collapse_leaves.cl.
 Bvh2 collapse_leaves(Context& ctx, RawTree& tree, std::uint32_t triangle_count, const BuildOptions& options,
                      PhaseTimer& timer);

@@ -385,4 +385,63 @@ void atrbvh_pass(RawTree& t, std::uint32_t gamma, std::uint32_t treelet, float c
   visit(t.root);
 }
 
+SahTree full_sweep_sah(const std::vector<Box>& boxes) {
+  const std::uint32_t n = std::uint32_t(boxes.size());
+  SahTree out;
+  out.children.resize(n > 0 ? n - 1 : 0);
+  std::array<std::vector<std::uint32_t>, 3> order;
+  for (int a = 0; a < 3; ++a) {
+    order[a].resize(n);
+    for (std::uint32_t t = 0; t < n; ++t) order[a][t] = t;
+    auto centre = [&](std::uint32_t t) { return 0.5f * (boxes[t].lo[a] + boxes[t].hi[a]) + 0.0f; };
+    std::stable_sort(order[a].begin(), order[a].end(),
+                     [&](std::uint32_t x, std::uint32_t y) { return centre(x) < centre(y); });
+  }
+  // The kernel's key: cost bits, imbalance |2m - s - e|, m above the middle, axis.
+  auto key = [](float cost, std::uint32_t s, std::uint32_t e, std::uint32_t m, std::uint32_t axis) {
+    std::uint32_t bits, twice = 2 * m, mid = s + e;
+    std::memcpy(&bits, &cost, 4);
+    std::uint64_t imbalance = twice > mid ? twice - mid : mid - twice;
+    return std::uint64_t(bits) << 32 | imbalance << 3 | std::uint64_t(twice > mid) << 2 | axis;
+  };
+  std::vector<float> right(n + 1);
+  std::vector<char> left(n, 0);
+  std::function<std::uint32_t(std::uint32_t, std::uint32_t)> split = [&](std::uint32_t s, std::uint32_t e) {
+    if (e - s == 1) return n - 1 + s;
+    std::uint64_t best = ~std::uint64_t(0);
+    for (std::uint32_t a = 0; a < 3; ++a) {
+      Box acc{{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}};
+      auto add = [&](std::uint32_t t) {
+        for (int k = 0; k < 3; ++k) {
+          acc.lo[k] = std::min(acc.lo[k], boxes[t].lo[k]);
+          acc.hi[k] = std::max(acc.hi[k], boxes[t].hi[k]);
+        }
+      };
+      for (std::uint32_t i = e; i-- > s;) {
+        add(order[a][i]);
+        right[i] = box_area(acc.lo, acc.hi);  // the union of [i, e)
+      }
+      acc = {{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}};
+      for (std::uint32_t i = s; i + 1 < e; ++i) {
+        add(order[a][i]);
+        std::uint32_t m = i + 1;
+        float cost = box_area(acc.lo, acc.hi) * float(m - s) + right[m] * float(e - m);
+        best = std::min(best, key(cost, s, e, m, a));
+      }
+    }
+    std::uint32_t axis = std::uint32_t(best & 3), imbalance = std::uint32_t(best >> 3) & 0x1fffffffu;
+    std::uint32_t m = (s + e + ((best >> 2) & 1 ? imbalance : std::uint32_t(-std::int32_t(imbalance)))) / 2;
+    for (std::uint32_t i = s; i < m; ++i) left[order[axis][i]] = 1;
+    for (auto& o : order)
+      std::stable_partition(o.begin() + s, o.begin() + e, [&](std::uint32_t t) { return left[t] != 0; });
+    for (std::uint32_t i = s; i < m; ++i) left[order[0][i]] = 0;
+    std::uint32_t node = m - 1;
+    out.children[node] = {split(s, m), split(m, e)};
+    return node;
+  };
+  if (n > 0) split(0, n);
+  out.refs = order[0];
+  return out;
+}
+
 }  // namespace bvhkit::reference

@@ -59,6 +59,18 @@ TopTree hlbvh_top(const std::vector<std::uint64_t>& keys, std::uint32_t top_bits
                   const std::vector<std::uint32_t>& cluster_roots, const std::vector<Box>& cluster_boxes,
                   const std::vector<std::uint32_t>& cluster_sizes);
 
+/// Full-sweep SAH as plainly as possible, recursively: references ordered by centroid on each axis (ties
+/// by index); a range [s, e) takes, over all three axes and positions, the split with the least
+/// A(L)|L| + A(R)|R| in float as the kernel computes it (equal costs: the most balanced, then the kernel's
+/// key order), is partitioned stably in all three orders, down to single references. The node splitting
+/// [s, e) before m is node m-1, leaf p is node n-1+p. Returns each interior node's children and the final
+/// order of the references.
+struct SahTree {
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> children;
+  std::vector<std::uint32_t> refs;
+};
+SahTree full_sweep_sah(const std::vector<Box>& boxes);
+
 /// A raw binary tree with the leaf collapse's per-node values, as the builders keep it on the device.
 struct RawTree {
   std::vector<BvhNode> nodes;

@@ -38,7 +38,7 @@ int main(int argc, char** argv) {
                 "device and reports build time (mesh on the host to BVH on the device, compilation excluded), SAH\n"
                 "cost, and the tree's shape. Exit codes: 0 success, 1 failure (bad input, invalid tree), 2 usage.");
   p.positional("SCENE", scene_arg);
-  p.option("-m,--method", "METHOD", "build method: lbvh, hlbvh, atrbvh, ploc, hploc (default lbvh)", [&](const std::string& v) { method_arg = v; });
+  p.option("-m,--method", "METHOD", "build method: lbvh, hlbvh, atrbvh, ploc, hploc, sah (default lbvh)", [&](const std::string& v) { method_arg = v; });
   p.option("--leaf-size", "N", "maximum references per leaf, 1..64 (default 8)",
            [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
   p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = cli::to_float(v); });

@@ -1,0 +1,287 @@
+/* Full-sweep SAH (object splits, every position on all three axes, as in Stich et al.'s SBVH with spatial
+ * splits off), breadth-first: one level of nodes at a time over all references at once. The references
+ * are kept in three orders, by centroid on each axis, partitioned stably level by level, so every node is
+ * a segment [start, end) of positions, the same in all three orders; seg[i] holds position i's segment.
+ * Per level: segmented prefix and suffix unions of the boxes along each order give every split's cost
+ * A(L)|L| + A(R)|R| (the split after position i of [s, e)); each segment takes its cheapest split
+ * (equal costs: the most balanced, so identical triangles give a balanced tree); each order is
+ * partitioned by a segmented scan of the left flags. Segmented scans run as contiguous chunks per
+ * work-item, a serial pass over the chunks' carries, and a final pass (the fast form on PoCL).
+ * The node splitting [s, e) before position m is node m-1 (unique, as in Karras' numbering); leaf p is
+ * node n-1+p. */
+#include "bvhkit/types.h"
+#include "shared/aabb.h"
+
+inline bool is_start(__global const uint2* seg, uint i) { return seg[i].x == i; }
+inline bool is_end(__global const uint2* seg, uint i) { return seg[i].y == i + 1; }
+
+/* Centroid keys that sort as the floats do (-0 folded into +0, so the host's float order agrees). */
+__kernel void centroid_keys(__global const float4* prim_lo, __global const float4* prim_hi, uint n, int axis,
+                            __global ulong* keys, __global uint* values) {
+  uint t = get_global_id(0);
+  if (t >= n) return;
+  float4 c = 0.5f * (prim_lo[t] + prim_hi[t]) + 0.0f;
+  float v = axis == 0 ? c.x : axis == 1 ? c.y : c.z;
+  uint u = as_uint(v);
+  keys[t] = u ^ ((u >> 31) ? 0xffffffffu : 0x80000000u);
+  values[t] = t;
+}
+
+/* Pass 1 of the sweeps, per chunk and axis: the union of the chunk's boxes after its last segment start
+ * (fwd_tail) and before its first segment end (bwd_head), for the carries. */
+__kernel void sweep_chunks(__global const uint* order, uint n, uint chunk, __global const uint2* seg,
+                           __global const float4* prim_lo, __global const float4* prim_hi,
+                           __global float4* carry) {
+  uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
+  uint begin = c * chunk, end = min(n, begin + chunk);
+  if (begin >= end) return;
+  float4 flo = (float4)(INFINITY), fhi = (float4)(-INFINITY), blo = flo, bhi = fhi;
+  for (uint i = begin; i < end; ++i) {
+    uint t = order[a * n + i];
+    if (is_start(seg, i)) {
+      flo = (float4)(INFINITY);
+      fhi = (float4)(-INFINITY);
+    }
+    flo = fmin(flo, prim_lo[t]);
+    fhi = fmax(fhi, prim_hi[t]);
+  }
+  for (uint i = end; i-- > begin;) {
+    uint t = order[a * n + i];
+    if (is_end(seg, i)) {
+      blo = (float4)(INFINITY);
+      bhi = (float4)(-INFINITY);
+    }
+    blo = fmin(blo, prim_lo[t]);
+    bhi = fmax(bhi, prim_hi[t]);
+  }
+  __global float4* k = carry + 4 * (3 * c + a);
+  k[0] = flo;
+  k[1] = fhi;
+  k[2] = blo;
+  k[3] = bhi;
+}
+
+/* Pass 2, one work-item: each chunk's carry-in from the chunks before it (forward) and after it
+ * (backward), up to the segment boundary. */
+__kernel void sweep_carries(uint n, uint chunk, uint chunks, __global const uint2* seg, __global float4* carry,
+                            __global float4* carry_in) {
+  if (get_global_id(0) != 0) return;
+  for (uint a = 0; a < 3; ++a) {
+    float4 lo = (float4)(INFINITY), hi = (float4)(-INFINITY);
+    for (uint c = 0; c < chunks; ++c) {
+      uint begin = c * chunk;
+      if (begin >= n) break;
+      if (is_start(seg, begin)) {
+        lo = (float4)(INFINITY);
+        hi = (float4)(-INFINITY);
+      }
+      carry_in[4 * (3 * c + a)] = lo;
+      carry_in[4 * (3 * c + a) + 1] = hi;
+      /* the union up to this chunk's end: its tail alone if a segment starts inside it */
+      uint end = min(n, begin + chunk);
+      bool restarted = seg[end - 1].x > begin;
+      __global float4* k = carry + 4 * (3 * c + a);
+      lo = restarted ? k[0] : fmin(lo, k[0]);
+      hi = restarted ? k[1] : fmax(hi, k[1]);
+    }
+    lo = (float4)(INFINITY);
+    hi = (float4)(-INFINITY);
+    for (uint c = chunks; c-- > 0;) {
+      uint begin = c * chunk;
+      if (begin >= n) continue;
+      uint end = min(n, begin + chunk);
+      if (is_end(seg, end - 1)) {
+        lo = (float4)(INFINITY);
+        hi = (float4)(-INFINITY);
+      }
+      carry_in[4 * (3 * c + a) + 2] = lo;
+      carry_in[4 * (3 * c + a) + 3] = hi;
+      bool restarted = seg[begin].y < end;
+      __global float4* k = carry + 4 * (3 * c + a);
+      lo = restarted ? k[2] : fmin(lo, k[2]);
+      hi = restarted ? k[3] : fmax(hi, k[3]);
+    }
+  }
+}
+
+/* Cost of the split after position i of its segment [s, e) (s <= i < e-1) on one axis, as a key that
+ * orders by cost, then by balance (|2m - s - e| for m = i+1), and names the split: cost bits << 32 |
+ * imbalance << 3 | (m above the middle) << 2 | axis. */
+inline ulong split_key(float left_area, float right_area, uint s, uint e, uint i, uint axis) {
+  uint m = i + 1;
+  float cost = left_area * (float)(m - s) + right_area * (float)(e - m);
+  uint twice = 2 * m, mid = s + e;
+  uint imbalance = twice > mid ? twice - mid : mid - twice;
+  return (ulong)as_uint(cost) << 32 | (ulong)imbalance << 3 | (ulong)(twice > mid) << 2 | axis;
+}
+inline uint split_of(ulong key, uint s, uint e) {
+  uint imbalance = (uint)(key >> 3) & 0x1fffffffu, above = (uint)(key >> 2) & 1u;
+  return (s + e + (above ? imbalance : (uint)(-(int)imbalance))) / 2;
+}
+
+/* Pass 3, per chunk and axis: the prefix areas forward (left_area[i] = area of [s, i]) and suffix areas
+ * backward (right of the split after i: area of [i+1, e)), and each segment's cheapest split, taken with
+ * a 64-bit atomic min into best[s] once per segment part in the chunk. */
+__kernel void sweep_costs(__global const uint* order, uint n, uint chunk, __global const uint2* seg,
+                          __global const float4* prim_lo, __global const float4* prim_hi,
+                          __global const float4* carry_in, __global float* left_area, __global ulong* best) {
+  uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
+  uint begin = c * chunk, end = min(n, begin + chunk);
+  if (begin >= end) return;
+  __global const float4* k = carry_in + 4 * (3 * c + a);
+  __global float* area = left_area + a * n;
+  float4 lo = k[0], hi = k[1];
+  for (uint i = begin; i < end; ++i) {
+    uint t = order[a * n + i];
+    if (is_start(seg, i)) {
+      lo = (float4)(INFINITY);
+      hi = (float4)(-INFINITY);
+    }
+    lo = fmin(lo, prim_lo[t]);
+    hi = fmax(hi, prim_hi[t]);
+    area[i] = box_area(lo, hi);
+  }
+  lo = k[2];
+  hi = k[3];
+  ulong part_best = ULONG_MAX;  /* the cheapest split of the current segment's part in this chunk */
+  for (uint i = end; i-- > begin;) {
+    uint2 s = seg[i];
+    if (is_end(seg, i)) {
+      lo = (float4)(INFINITY);
+      hi = (float4)(-INFINITY);
+    } else {  /* lo, hi: the union of [i+1, e), the right side of the split after i */
+      part_best = min(part_best, split_key(area[i], box_area(lo, hi), s.x, s.y, i, a));
+    }
+    uint t = order[a * n + i];
+    lo = fmin(lo, prim_lo[t]);
+    hi = fmax(hi, prim_hi[t]);
+    if (i == begin || s.x == i) {
+      if (part_best != ULONG_MAX) atom_min(&best[s.x], part_best);
+      part_best = ULONG_MAX;
+    }
+  }
+}
+
+/* Each reference's side of its segment's chosen split (segments of two or more references). */
+__kernel void mark_sides(__global const uint* order, uint n, __global const uint2* seg,
+                         __global const ulong* best, __global uchar* left) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  uint2 s = seg[i];
+  if (s.y - s.x < 2) return;
+  ulong key = best[s.x];
+  uint a = (uint)key & 3u, m = split_of(key, s.x, s.y);
+  left[order[a * n + i]] = i < m;
+}
+
+/* Pass 1 of the partition, per chunk and axis: how many left references the chunk's last segment part has
+ * (for the carries of the segmented scan). */
+__kernel void partition_chunks(__global const uint* order, uint n, uint chunk, __global const uint2* seg,
+                               __global const uchar* left, __global uint* carry) {
+  uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
+  uint begin = c * chunk, end = min(n, begin + chunk);
+  if (begin >= end) return;
+  uint count = 0;
+  for (uint i = begin; i < end; ++i) {
+    if (is_start(seg, i)) count = 0;
+    if (seg[i].y - seg[i].x >= 2) count += left[order[a * n + i]];
+  }
+  carry[3 * c + a] = count;
+}
+
+/* Pass 2, one work-item: left references before each chunk within its segment. */
+__kernel void partition_carries(uint n, uint chunk, uint chunks, __global const uint2* seg,
+                                __global const uint* carry, __global uint* carry_in) {
+  if (get_global_id(0) != 0) return;
+  for (uint a = 0; a < 3; ++a) {
+    uint count = 0;
+    for (uint c = 0; c < chunks && c * chunk < n; ++c) {
+      uint begin = c * chunk, end = min(n, begin + chunk);
+      if (is_start(seg, begin)) count = 0;
+      carry_in[3 * c + a] = count;
+      count = seg[end - 1].x > begin ? carry[3 * c + a] : count + carry[3 * c + a];
+    }
+  }
+}
+
+/* Pass 3, per chunk and axis: stable partition of each segment [s, e) at its split m: left references to
+ * s.., right ones to m.., in order; finished segments (one reference) stay. */
+__kernel void partition_scatter(__global const uint* order, uint n, uint chunk, __global const uint2* seg,
+                                __global const ulong* best, __global const uchar* left,
+                                __global const uint* carry_in, __global uint* out_order) {
+  uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
+  uint begin = c * chunk, end = min(n, begin + chunk);
+  if (begin >= end) return;
+  uint before = carry_in[3 * c + a];
+  for (uint i = begin; i < end; ++i) {
+    uint2 s = seg[i];
+    uint t = order[a * n + i];
+    if (is_start(seg, i)) before = 0;
+    if (s.y - s.x < 2) {
+      out_order[a * n + i] = t;
+      continue;
+    }
+    uint m = split_of(best[s.x], s.x, s.y);
+    uint l = left[t];
+    out_order[a * n + (l ? s.x + before : m + (i - s.x - before))] = t;
+    before += l;
+  }
+}
+
+/* Makes the nodes of this level: the segment [s, e) split at m is node m-1, hung below the node recorded
+ * for s (or the root); a child of one reference is leaf n-1+s, a larger one records its parent for the
+ * next level (count: how many there are). Every position moves into its child segment. */
+__kernel void split_nodes(uint n, __global uint2* seg, __global const ulong* best, __global uint2* parent_at,
+                          __global BvhNode* nodes, __global uint* parents, __global uint* root,
+                          __global uint* count) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  uint2 s = seg[i];
+  if (s.y - s.x < 2) return;
+  uint m = split_of(best[s.x], s.x, s.y);
+  seg[i] = i < m ? (uint2)(s.x, m) : (uint2)(m, s.y);
+  if (i != s.x) return;
+  uint p = m - 1;
+  uint2 up = parent_at[s.x];
+  parents[p] = up.x;
+  if (up.x == BVHKIT_INVALID)
+    root[0] = p;
+  else if (up.y == 0)
+    nodes[up.x].left = p;
+  else
+    nodes[up.x].right = p;
+  uint2 child[2] = {(uint2)(s.x, m), (uint2)(m, s.y)};
+  for (uint side = 0; side < 2; ++side) {
+    uint b = child[side].x, e = child[side].y, node = n - 1 + b;
+    if (e - b == 1) {
+      parents[node] = p;
+      if (side == 0) nodes[p].left = node; else nodes[p].right = node;
+    } else {
+      parent_at[b] = (uint2)(p, side);
+      atomic_inc(count);
+    }
+  }
+}
+
+/* Leaf p references position p of the final order; best[] reset for the next level's segment starts. */
+__kernel void finish_leaves(uint n, __global BvhNode* nodes, __global uint* leaves) {
+  uint p = get_global_id(0);
+  if (p >= n) return;
+  nodes[n - 1 + p].left = p;
+  nodes[n - 1 + p].right = BVHKIT_LEAF_BIT | 1u;
+  leaves[p] = n - 1 + p;
+}
+
+/* The sorted triangle ids of one axis into its third of the orders. */
+__kernel void store_order(__global const uint* sorted, uint n, uint axis, __global uint* order) {
+  uint i = get_global_id(0);
+  if (i < n) order[axis * n + i] = sorted[i];
+}
+
+/* Level 0: one segment of all n references, below no node. */
+__kernel void init_segments(uint n, __global uint2* seg, __global uint2* parent_at) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  seg[i] = (uint2)(0, n);
+  if (i == 0) parent_at[0] = (uint2)(BVHKIT_INVALID, 0);
+}

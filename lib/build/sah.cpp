@@ -1,0 +1,73 @@
+// Full-sweep SAH (kernels/build/sah.cl): three centroid orders, then one level of nodes per round of
+// launches until every segment holds one reference; the shared leaf collapse does the rest.
+#include <string>
+
+#include "../cl.hpp"
+#include "../primitives/primitives.hpp"
+#include "raw_tree.hpp"
+
+namespace bvhkit::detail {
+
+RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
+  (void)options;
+  RawTree t;
+  const std::uint32_t n = mesh.triangle_count;
+  if (n >= (1u << 28)) throw Error("sah: at most 2^28 triangles are supported, got " + std::to_string(n));
+  Buffer<cl_float4> bounds;
+  triangle_boxes(ctx, mesh, t.prim_lo, t.prim_hi, bounds, t.input_errors);
+  timer.mark("triangle boxes and bounds");
+  const char* src = "build/sah.cl";
+  auto& impl = ctx.impl();
+
+  Buffer<std::uint32_t> order[2] = {{ctx, 3 * std::size_t(n)}, {ctx, 3 * std::size_t(n)}};
+  {
+    Buffer<std::uint64_t> keys(ctx, n);
+    Buffer<std::uint32_t> values(ctx, n);
+    for (cl_int axis = 0; axis < 3; ++axis) {
+      launch(ctx, impl.kernel(src, "centroid_keys"), n, 64, t.prim_lo, t.prim_hi, n, axis, keys, values);
+      radix_sort(ctx, keys, values, n, 32);
+      launch(ctx, impl.kernel(src, "store_order"), n, 64, values, n, std::uint32_t(axis), order[0]);
+    }
+  }
+  timer.mark("sah: centroid orders (3 sorts)");
+
+  t.allocate_binary(ctx, n);
+  t.leaves = Buffer<std::uint32_t>(ctx, n);
+  const std::uint32_t chunks = chunk_count(n), chunk = (n + chunks - 1) / chunks;
+  Buffer<cl_uint2> seg(ctx, n), parent_at(ctx, n);
+  Buffer<std::uint64_t> best(ctx, n);
+  Buffer<cl_float4> carry(ctx, 12 * chunks), carry_in(ctx, 12 * chunks);
+  Buffer<std::uint32_t> count_carry(ctx, 3 * chunks), count_in(ctx, 3 * chunks), active(ctx, 1);
+  Buffer<float> left_area(ctx, 3 * std::size_t(n));
+  Buffer<std::uint8_t> left(ctx, n);
+  launch(ctx, impl.kernel(src, "init_segments"), n, 64, n, seg, parent_at);
+  if (n == 1) {  // the only leaf is the root
+    t.root.upload(std::vector<std::uint32_t>{0});
+    t.parents.upload(std::vector<std::uint32_t>{BVHKIT_INVALID});
+  }
+  int cur = 0;
+  for (std::uint32_t segments = n > 1 ? 1 : 0; segments > 0;) {
+    const int out = 1 - cur;
+    best.fill_words(0xffffffffu);
+    active.fill_zero();
+    launch(ctx, impl.kernel(src, "sweep_chunks"), 3 * chunks, 1, order[cur], n, chunk, seg, t.prim_lo, t.prim_hi,
+           carry);
+    launch(ctx, impl.kernel(src, "sweep_carries"), 1, 1, n, chunk, chunks, seg, carry, carry_in);
+    launch(ctx, impl.kernel(src, "sweep_costs"), 3 * chunks, 1, order[cur], n, chunk, seg, t.prim_lo, t.prim_hi,
+           carry_in, left_area, best);
+    launch(ctx, impl.kernel(src, "mark_sides"), n, 64, order[cur], n, seg, best, left);
+    launch(ctx, impl.kernel(src, "partition_chunks"), 3 * chunks, 1, order[cur], n, chunk, seg, left, count_carry);
+    launch(ctx, impl.kernel(src, "partition_carries"), 1, 1, n, chunk, chunks, seg, count_carry, count_in);
+    launch(ctx, impl.kernel(src, "partition_scatter"), 3 * chunks, 1, order[cur], n, chunk, seg, best, left, count_in,
+           order[out]);
+    launch(ctx, impl.kernel(src, "split_nodes"), n, 64, n, seg, best, parent_at, t.nodes, t.parents, t.root, active);
+    cur = out;
+    segments = active.download_one(0);  // one short round trip per level
+  }
+  launch(ctx, impl.kernel(src, "finish_leaves"), n, 64, n, t.nodes, t.leaves);
+  t.refs = std::move(order[cur]);  // its first n entries: every order is the same once segments are single
+  timer.mark("sah: levels of full sweeps and partitions");
+  return t;
+}
+
+}  // namespace bvhkit::detail

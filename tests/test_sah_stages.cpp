@@ -1,0 +1,40 @@
+// The full-sweep SAH builder on the device against the plain recursive host reference
+// (reference::full_sweep_sah): the same tree, node for node, and the same reference order.
+#include "../lib/build/raw_tree.hpp"
+#include "common.hpp"
+#include "reference/reference.hpp"
+
+using namespace bvhkit;
+
+TEST(SahStages, LevelsMatchRecursiveHostReference) {
+  Context& ctx = test::context();
+  for (std::uint32_t size : {1u, 2u, 3u, 100u, 20000u}) {
+    SCOPED_TRACE("triangles " + std::to_string(size));
+    Mesh mesh = size == 1 ? scenes::identical_triangles(1) : scenes::random_triangles(size, 0.03f, 5);
+    if (size > 3) {
+      scenes::append(mesh, scenes::identical_triangles(size / 10));  // equal costs: the balanced split wins
+      scenes::append(mesh, scenes::grid(20, 0.5f, 0.5f));            // flat boxes
+    }
+    DeviceMesh dmesh(ctx, mesh);
+    const std::uint32_t n = dmesh.triangle_count;
+    detail::PhaseTimer timer(ctx, nullptr, false);
+    detail::RawTree t = detail::sah(ctx, dmesh, BuildOptions{}, timer);
+    reference::SahTree expected = reference::full_sweep_sah(reference::triangle_boxes(mesh));
+    auto nodes = t.nodes.download();
+    auto parents = t.parents.download();
+    auto refs = t.refs.download();
+    refs.resize(n);
+    EXPECT_EQ(refs, expected.refs);
+    for (std::uint32_t p = 0; p + 1 < n; ++p) {
+      ASSERT_EQ(nodes[p].left, expected.children[p].first) << "node " << p;
+      ASSERT_EQ(nodes[p].right, expected.children[p].second) << "node " << p;
+      ASSERT_EQ(parents[nodes[p].left], p);
+      ASSERT_EQ(parents[nodes[p].right], p);
+    }
+    for (std::uint32_t k = 0; k < n; ++k) {
+      ASSERT_TRUE(is_leaf(nodes[n - 1 + k]));
+      ASSERT_EQ(nodes[n - 1 + k].left, k);
+    }
+    EXPECT_EQ(parents[t.root.download_one(0)], BVHKIT_INVALID);
+  }
+}
