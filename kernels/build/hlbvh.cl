@@ -8,6 +8,7 @@
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "build/leaf_cost.h"
+#include "build/attach.h"
 
 #define TOP_SHIFT (60 - TOP_BITS)
 #define BINS 32 /* cells per axis, at most 2^5 for 15 bits */
@@ -48,18 +49,6 @@ __kernel void cluster_info(__global const ulong* keys, uint n, __global const ul
 }
 
 inline uint cell_on(uint packed, int axis) { return (packed >> (10 * axis)) & 1023u; }
-
-/* Links node `child` below `parent` (or makes it the root). */
-inline void attach(__global BvhNode* nodes, __global uint* parents, __global uint* root, uint parent, uint side,
-                   uint child) {
-  parents[child] = parent;
-  if (parent == BVHKIT_INVALID)
-    root[0] = child;
-  else if (side == 0)
-    nodes[parent].left = child;
-  else
-    nodes[parent].right = child;
-}
 
 /* One work-item per task (uint4: first, end of its cluster range in `order`, parent node, side) of this
  * level: bins the range's clusters by cell on each axis, takes the split between cells with the least

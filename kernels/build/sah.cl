@@ -11,8 +11,15 @@
  * node n-1+p. */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
+#include "build/attach.h"
+
+#ifndef SMALL
+#define SMALL 32
+#endif
 
 inline bool is_start(__global const uint2* seg, uint i) { return seg[i].x == i; }
+/* Segments of at most SMALL references are left to finish_small, one work-item each. */
+inline bool is_large(uint2 s) { return s.y - s.x > SMALL; }
 inline bool is_end(__global const uint2* seg, uint i) { return seg[i].y == i + 1; }
 
 /* Centroid keys that sort as the floats do (-0 folded into +0, so the host's float order agrees). */
@@ -37,20 +44,22 @@ __kernel void sweep_chunks(__global const uint* order, uint n, uint chunk, __glo
   if (begin >= end) return;
   float4 flo = (float4)(INFINITY), fhi = (float4)(-INFINITY), blo = flo, bhi = fhi;
   for (uint i = begin; i < end; ++i) {
-    uint t = order[a * n + i];
     if (is_start(seg, i)) {
       flo = (float4)(INFINITY);
       fhi = (float4)(-INFINITY);
     }
+    if (!is_large(seg[i])) continue;
+    uint t = order[a * n + i];
     flo = fmin(flo, prim_lo[t]);
     fhi = fmax(fhi, prim_hi[t]);
   }
   for (uint i = end; i-- > begin;) {
-    uint t = order[a * n + i];
     if (is_end(seg, i)) {
       blo = (float4)(INFINITY);
       bhi = (float4)(-INFINITY);
     }
+    if (!is_large(seg[i])) continue;
+    uint t = order[a * n + i];
     blo = fmin(blo, prim_lo[t]);
     bhi = fmax(bhi, prim_hi[t]);
   }
@@ -132,11 +141,12 @@ __kernel void sweep_costs(__global const uint* order, uint n, uint chunk, __glob
   __global float* area = left_area + a * n;
   float4 lo = k[0], hi = k[1];
   for (uint i = begin; i < end; ++i) {
-    uint t = order[a * n + i];
     if (is_start(seg, i)) {
       lo = (float4)(INFINITY);
       hi = (float4)(-INFINITY);
     }
+    if (!is_large(seg[i])) continue;
+    uint t = order[a * n + i];
     lo = fmin(lo, prim_lo[t]);
     hi = fmax(hi, prim_hi[t]);
     area[i] = box_area(lo, hi);
@@ -146,6 +156,7 @@ __kernel void sweep_costs(__global const uint* order, uint n, uint chunk, __glob
   ulong part_best = ULONG_MAX;  /* the cheapest split of the current segment's part in this chunk */
   for (uint i = end; i-- > begin;) {
     uint2 s = seg[i];
+    if (!is_large(s)) continue;
     if (is_end(seg, i)) {
       lo = (float4)(INFINITY);
       hi = (float4)(-INFINITY);
@@ -168,7 +179,7 @@ __kernel void mark_sides(__global const uint* order, uint n, __global const uint
   uint i = get_global_id(0);
   if (i >= n) return;
   uint2 s = seg[i];
-  if (s.y - s.x < 2) return;
+  if (!is_large(s)) return;
   ulong key = best[s.x];
   uint a = (uint)key & 3u, m = split_of(key, s.x, s.y);
   left[order[a * n + i]] = i < m;
@@ -184,7 +195,7 @@ __kernel void partition_chunks(__global const uint* order, uint n, uint chunk, _
   uint count = 0;
   for (uint i = begin; i < end; ++i) {
     if (is_start(seg, i)) count = 0;
-    if (seg[i].y - seg[i].x >= 2) count += left[order[a * n + i]];
+    if (is_large(seg[i])) count += left[order[a * n + i]];
   }
   carry[3 * c + a] = count;
 }
@@ -217,7 +228,7 @@ __kernel void partition_scatter(__global const uint* order, uint n, uint chunk, 
     uint2 s = seg[i];
     uint t = order[a * n + i];
     if (is_start(seg, i)) before = 0;
-    if (s.y - s.x < 2) {
+    if (!is_large(s)) {
       out_order[a * n + i] = t;
       continue;
     }
@@ -228,37 +239,31 @@ __kernel void partition_scatter(__global const uint* order, uint n, uint chunk, 
   }
 }
 
-/* Makes the nodes of this level: the segment [s, e) split at m is node m-1, hung below the node recorded
- * for s (or the root); a child of one reference is leaf n-1+s, a larger one records its parent for the
- * next level (count: how many there are). Every position moves into its child segment. */
+/* Makes the nodes of this level: the large segment [s, e) split at m is node m-1, hung below the node
+ * recorded for s (or the root); a child of one reference is leaf n-1+s, a larger one records its parent
+ * for the next level or for finish_small (count: how many large ones there are). Every position moves
+ * into its child segment. */
 __kernel void split_nodes(uint n, __global uint2* seg, __global const ulong* best, __global uint2* parent_at,
                           __global BvhNode* nodes, __global uint* parents, __global uint* root,
                           __global uint* count) {
   uint i = get_global_id(0);
   if (i >= n) return;
   uint2 s = seg[i];
-  if (s.y - s.x < 2) return;
+  if (!is_large(s)) return;
   uint m = split_of(best[s.x], s.x, s.y);
   seg[i] = i < m ? (uint2)(s.x, m) : (uint2)(m, s.y);
   if (i != s.x) return;
   uint p = m - 1;
   uint2 up = parent_at[s.x];
-  parents[p] = up.x;
-  if (up.x == BVHKIT_INVALID)
-    root[0] = p;
-  else if (up.y == 0)
-    nodes[up.x].left = p;
-  else
-    nodes[up.x].right = p;
+  attach(nodes, parents, root, up.x, up.y, p);
   uint2 child[2] = {(uint2)(s.x, m), (uint2)(m, s.y)};
   for (uint side = 0; side < 2; ++side) {
-    uint b = child[side].x, e = child[side].y, node = n - 1 + b;
+    uint b = child[side].x, e = child[side].y;
     if (e - b == 1) {
-      parents[node] = p;
-      if (side == 0) nodes[p].left = node; else nodes[p].right = node;
+      attach(nodes, parents, root, p, side, n - 1 + b);
     } else {
       parent_at[b] = (uint2)(p, side);
-      atomic_inc(count);
+      if (is_large(child[side])) atomic_inc(count);
     }
   }
 }
@@ -284,4 +289,75 @@ __kernel void init_segments(uint n, __global uint2* seg, __global uint2* parent_
   if (i >= n) return;
   seg[i] = (uint2)(0, n);
   if (i == 0) parent_at[0] = (uint2)(BVHKIT_INVALID, 0);
+}
+
+/* A segment of 2..SMALL references [s, e), to single references, in one work-item: the same full sweep
+ * (split_key) and stable partitions as the levels, on local copies, recursing with a small stack; then
+ * the final order back into the first axis's order. Slots index the segment's references. */
+__kernel void finish_small(uint n, __global const uint2* seg, __global const uint2* parent_at,
+                           __global const float4* prim_lo, __global const float4* prim_hi, __global uint* order,
+                           __global BvhNode* nodes, __global uint* parents, __global uint* root) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  uint2 s = seg[i];
+  uint k = s.y - s.x;
+  if (s.x != i || k < 2 || k > SMALL) return;
+  uint ref[SMALL];
+  float4 lo[SMALL], hi[SMALL];
+  uchar ord[3][SMALL], tmp[SMALL], left[SMALL];
+  for (uint j = 0; j < k; ++j) {
+    ref[j] = order[s.x + j];
+    lo[j] = prim_lo[ref[j]];
+    hi[j] = prim_hi[ref[j]];
+    ord[0][j] = (uchar)j;
+  }
+  for (uint a = 1; a < 3; ++a)
+    for (uint j = 0; j < k; ++j) {
+      uint t = order[a * n + s.x + j], q = 0;
+      while (ref[q] != t) ++q;
+      ord[a][j] = (uchar)q;
+    }
+  uint4 stack[SMALL];  /* (first, end, parent, side) in slots relative to s.x */
+  uint top = 0;
+  uint2 up = parent_at[s.x];
+  stack[top++] = (uint4)(0, k, up.x, up.y);
+  float right_area[SMALL];
+  while (top > 0) {
+    uint4 r = stack[--top];
+    uint b = r.x, e = r.y, first = s.x + b, last = s.x + e;
+    ulong best = ULONG_MAX;
+    for (uint a = 0; a < 3; ++a) {
+      float4 l = (float4)(INFINITY), h = (float4)(-INFINITY);
+      for (uint j = e; j-- > b;) {
+        right_area[j] = box_area(l, h);  /* [j+1, e): the right side of the split after j */
+        l = fmin(l, lo[ord[a][j]]);
+        h = fmax(h, hi[ord[a][j]]);
+      }
+      l = (float4)(INFINITY);
+      h = (float4)(-INFINITY);
+      for (uint j = b; j + 1 < e; ++j) {
+        l = fmin(l, lo[ord[a][j]]);
+        h = fmax(h, hi[ord[a][j]]);
+        best = min(best, split_key(box_area(l, h), right_area[j], first, last, s.x + j, a));
+      }
+    }
+    uint axis = (uint)best & 3u, m = split_of(best, first, last) - s.x;
+    for (uint j = b; j < e; ++j) left[ord[axis][j]] = j < m;
+    for (uint a = 0; a < 3; ++a) {
+      uint w = b;
+      for (uint j = b; j < e; ++j) if (left[ord[a][j]]) tmp[w++] = ord[a][j];
+      for (uint j = b; j < e; ++j) if (!left[ord[a][j]]) tmp[w++] = ord[a][j];
+      for (uint j = b; j < e; ++j) ord[a][j] = tmp[j];
+    }
+    uint p = s.x + m - 1;
+    attach(nodes, parents, root, r.z, r.w, p);
+    uint2 child[2] = {(uint2)(b, m), (uint2)(m, e)};
+    for (uint side = 0; side < 2; ++side) {
+      if (child[side].y - child[side].x == 1)
+        attach(nodes, parents, root, p, side, n - 1 + s.x + child[side].x);
+      else
+        stack[top++] = (uint4)(child[side].x, child[side].y, p, side);
+    }
+  }
+  for (uint j = 0; j < k; ++j) order[s.x + j] = ref[ord[0][j]];
 }

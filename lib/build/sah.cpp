@@ -17,6 +17,8 @@ RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, P
   triangle_boxes(ctx, mesh, t.prim_lo, t.prim_hi, bounds, t.input_errors);
   timer.mark("triangle boxes and bounds");
   const char* src = "build/sah.cl";
+  constexpr std::uint32_t small = 32;  // segments this small finish in one work-item (see sah.cl)
+  const std::string defines = "-DSMALL=" + std::to_string(small);
   auto& impl = ctx.impl();
 
   Buffer<std::uint32_t> order[2] = {{ctx, 3 * std::size_t(n)}, {ctx, 3 * std::size_t(n)}};
@@ -24,9 +26,9 @@ RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, P
     Buffer<std::uint64_t> keys(ctx, n);
     Buffer<std::uint32_t> values(ctx, n);
     for (cl_int axis = 0; axis < 3; ++axis) {
-      launch(ctx, impl.kernel(src, "centroid_keys"), n, 64, t.prim_lo, t.prim_hi, n, axis, keys, values);
+      launch(ctx, impl.kernel(src, "centroid_keys", defines), n, 64, t.prim_lo, t.prim_hi, n, axis, keys, values);
       radix_sort(ctx, keys, values, n, 32);
-      launch(ctx, impl.kernel(src, "store_order"), n, 64, values, n, std::uint32_t(axis), order[0]);
+      launch(ctx, impl.kernel(src, "store_order", defines), n, 64, values, n, std::uint32_t(axis), order[0]);
     }
   }
   timer.mark("sah: centroid orders (3 sorts)");
@@ -40,33 +42,36 @@ RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, P
   Buffer<std::uint32_t> count_carry(ctx, 3 * chunks), count_in(ctx, 3 * chunks), active(ctx, 1);
   Buffer<float> left_area(ctx, 3 * std::size_t(n));
   Buffer<std::uint8_t> left(ctx, n);
-  launch(ctx, impl.kernel(src, "init_segments"), n, 64, n, seg, parent_at);
+  launch(ctx, impl.kernel(src, "init_segments", defines), n, 64, n, seg, parent_at);
   if (n == 1) {  // the only leaf is the root
     t.root.upload(std::vector<std::uint32_t>{0});
     t.parents.upload(std::vector<std::uint32_t>{BVHKIT_INVALID});
   }
   int cur = 0;
-  for (std::uint32_t segments = n > 1 ? 1 : 0; segments > 0;) {
+  for (std::uint32_t segments = n > small ? 1 : 0; segments > 0;) {
     const int out = 1 - cur;
     best.fill_words(0xffffffffu);
     active.fill_zero();
-    launch(ctx, impl.kernel(src, "sweep_chunks"), 3 * chunks, 1, order[cur], n, chunk, seg, t.prim_lo, t.prim_hi,
+    launch(ctx, impl.kernel(src, "sweep_chunks", defines), 3 * chunks, 1, order[cur], n, chunk, seg, t.prim_lo, t.prim_hi,
            carry);
-    launch(ctx, impl.kernel(src, "sweep_carries"), 1, 1, n, chunk, chunks, seg, carry, carry_in);
-    launch(ctx, impl.kernel(src, "sweep_costs"), 3 * chunks, 1, order[cur], n, chunk, seg, t.prim_lo, t.prim_hi,
+    launch(ctx, impl.kernel(src, "sweep_carries", defines), 1, 1, n, chunk, chunks, seg, carry, carry_in);
+    launch(ctx, impl.kernel(src, "sweep_costs", defines), 3 * chunks, 1, order[cur], n, chunk, seg, t.prim_lo, t.prim_hi,
            carry_in, left_area, best);
-    launch(ctx, impl.kernel(src, "mark_sides"), n, 64, order[cur], n, seg, best, left);
-    launch(ctx, impl.kernel(src, "partition_chunks"), 3 * chunks, 1, order[cur], n, chunk, seg, left, count_carry);
-    launch(ctx, impl.kernel(src, "partition_carries"), 1, 1, n, chunk, chunks, seg, count_carry, count_in);
-    launch(ctx, impl.kernel(src, "partition_scatter"), 3 * chunks, 1, order[cur], n, chunk, seg, best, left, count_in,
+    launch(ctx, impl.kernel(src, "mark_sides", defines), n, 64, order[cur], n, seg, best, left);
+    launch(ctx, impl.kernel(src, "partition_chunks", defines), 3 * chunks, 1, order[cur], n, chunk, seg, left, count_carry);
+    launch(ctx, impl.kernel(src, "partition_carries", defines), 1, 1, n, chunk, chunks, seg, count_carry, count_in);
+    launch(ctx, impl.kernel(src, "partition_scatter", defines), 3 * chunks, 1, order[cur], n, chunk, seg, best, left, count_in,
            order[out]);
-    launch(ctx, impl.kernel(src, "split_nodes"), n, 64, n, seg, best, parent_at, t.nodes, t.parents, t.root, active);
+    launch(ctx, impl.kernel(src, "split_nodes", defines), n, 64, n, seg, best, parent_at, t.nodes, t.parents, t.root, active);
     cur = out;
     segments = active.download_one(0);  // one short round trip per level
   }
-  launch(ctx, impl.kernel(src, "finish_leaves"), n, 64, n, t.nodes, t.leaves);
-  t.refs = std::move(order[cur]);  // its first n entries: every order is the same once segments are single
   timer.mark("sah: levels of full sweeps and partitions");
+  launch(ctx, impl.kernel(src, "finish_small", defines), n, 64, n, seg, parent_at, t.prim_lo, t.prim_hi, order[cur],
+         t.nodes, t.parents, t.root);
+  launch(ctx, impl.kernel(src, "finish_leaves", defines), n, 64, n, t.nodes, t.leaves);
+  t.refs = std::move(order[cur]);  // its first n entries: every order is the same once segments are single
+  timer.mark("sah: segments of at most 32 references, one work-item each");
   return t;
 }
 
