@@ -3,9 +3,6 @@
 #ifndef BVHKIT_CLUSTERS_H
 #define BVHKIT_CLUSTERS_H
 
-/* Boxes here are finite, so plain comparisons replace the NaN-handling fmin/fmax. */
-inline float4 min4(float4 a, float4 b) { return select(b, a, isless(a, b)); }
-inline float4 max4(float4 a, float4 b) { return select(b, a, isgreater(a, b)); }
 inline float16 min16(float16 a, float16 b) { return select(b, a, isless(a, b)); }
 inline float16 max16(float16 a, float16 b) { return select(b, a, isgreater(a, b)); }
 

@@ -36,9 +36,8 @@ __kernel void centroid_keys(__global const float4* prim_lo, __global const float
 
 /* Pass 1 of the sweeps, per chunk and axis: the union of the chunk's boxes after its last segment start
  * (fwd_tail) and before its first segment end (bwd_head), for the carries. */
-__kernel void sweep_chunks(__global const uint* order, uint n, uint chunk, __global const uint2* seg,
-                           __global const float4* prim_lo, __global const float4* prim_hi,
-                           __global float4* carry) {
+__kernel void sweep_chunks(uint n, uint chunk, __global const uint2* seg, __global const float4* olo,
+                           __global const float4* ohi, __global float4* carry) {
   uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
   uint begin = c * chunk, end = min(n, begin + chunk);
   if (begin >= end) return;
@@ -49,9 +48,8 @@ __kernel void sweep_chunks(__global const uint* order, uint n, uint chunk, __glo
       fhi = (float4)(-INFINITY);
     }
     if (!is_large(seg[i])) continue;
-    uint t = order[a * n + i];
-    flo = fmin(flo, prim_lo[t]);
-    fhi = fmax(fhi, prim_hi[t]);
+    flo = min4(flo, olo[a * n + i]);
+    fhi = max4(fhi, ohi[a * n + i]);
   }
   for (uint i = end; i-- > begin;) {
     if (is_end(seg, i)) {
@@ -59,9 +57,8 @@ __kernel void sweep_chunks(__global const uint* order, uint n, uint chunk, __glo
       bhi = (float4)(-INFINITY);
     }
     if (!is_large(seg[i])) continue;
-    uint t = order[a * n + i];
-    blo = fmin(blo, prim_lo[t]);
-    bhi = fmax(bhi, prim_hi[t]);
+    blo = min4(blo, olo[a * n + i]);
+    bhi = max4(bhi, ohi[a * n + i]);
   }
   __global float4* k = carry + 4 * (3 * c + a);
   k[0] = flo;
@@ -90,8 +87,8 @@ __kernel void sweep_carries(uint n, uint chunk, uint chunks, __global const uint
       uint end = min(n, begin + chunk);
       bool restarted = seg[end - 1].x > begin;
       __global float4* k = carry + 4 * (3 * c + a);
-      lo = restarted ? k[0] : fmin(lo, k[0]);
-      hi = restarted ? k[1] : fmax(hi, k[1]);
+      lo = restarted ? k[0] : min4(lo, k[0]);
+      hi = restarted ? k[1] : max4(hi, k[1]);
     }
     lo = (float4)(INFINITY);
     hi = (float4)(-INFINITY);
@@ -107,8 +104,8 @@ __kernel void sweep_carries(uint n, uint chunk, uint chunks, __global const uint
       carry_in[4 * (3 * c + a) + 3] = hi;
       bool restarted = seg[begin].y < end;
       __global float4* k = carry + 4 * (3 * c + a);
-      lo = restarted ? k[2] : fmin(lo, k[2]);
-      hi = restarted ? k[3] : fmax(hi, k[3]);
+      lo = restarted ? k[2] : min4(lo, k[2]);
+      hi = restarted ? k[3] : max4(hi, k[3]);
     }
   }
 }
@@ -131,9 +128,9 @@ inline uint split_of(ulong key, uint s, uint e) {
 /* Pass 3, per chunk and axis: the prefix areas forward (left_area[i] = area of [s, i]) and suffix areas
  * backward (right of the split after i: area of [i+1, e)), and each segment's cheapest split, taken with
  * a 64-bit atomic min into best[s] once per segment part in the chunk. */
-__kernel void sweep_costs(__global const uint* order, uint n, uint chunk, __global const uint2* seg,
-                          __global const float4* prim_lo, __global const float4* prim_hi,
-                          __global const float4* carry_in, __global float* left_area, __global ulong* best) {
+__kernel void sweep_costs(uint n, uint chunk, __global const uint2* seg, __global const float4* olo,
+                          __global const float4* ohi, __global const float4* carry_in, __global float* left_area,
+                          __global ulong* best) {
   uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
   uint begin = c * chunk, end = min(n, begin + chunk);
   if (begin >= end) return;
@@ -146,9 +143,8 @@ __kernel void sweep_costs(__global const uint* order, uint n, uint chunk, __glob
       hi = (float4)(-INFINITY);
     }
     if (!is_large(seg[i])) continue;
-    uint t = order[a * n + i];
-    lo = fmin(lo, prim_lo[t]);
-    hi = fmax(hi, prim_hi[t]);
+    lo = min4(lo, olo[a * n + i]);
+    hi = max4(hi, ohi[a * n + i]);
     area[i] = box_area(lo, hi);
   }
   lo = k[2];
@@ -163,9 +159,8 @@ __kernel void sweep_costs(__global const uint* order, uint n, uint chunk, __glob
     } else {  /* lo, hi: the union of [i+1, e), the right side of the split after i */
       part_best = min(part_best, split_key(area[i], box_area(lo, hi), s.x, s.y, i, a));
     }
-    uint t = order[a * n + i];
-    lo = fmin(lo, prim_lo[t]);
-    hi = fmax(hi, prim_hi[t]);
+    lo = min4(lo, olo[a * n + i]);
+    hi = max4(hi, ohi[a * n + i]);
     if (i == begin || s.x == i) {
       if (part_best != ULONG_MAX) atom_min(&best[s.x], part_best);
       part_best = ULONG_MAX;
@@ -217,9 +212,10 @@ __kernel void partition_carries(uint n, uint chunk, uint chunks, __global const 
 
 /* Pass 3, per chunk and axis: stable partition of each segment [s, e) at its split m: left references to
  * s.., right ones to m.., in order; finished segments (one reference) stay. */
-__kernel void partition_scatter(__global const uint* order, uint n, uint chunk, __global const uint2* seg,
-                                __global const ulong* best, __global const uchar* left,
-                                __global const uint* carry_in, __global uint* out_order) {
+__kernel void partition_scatter(__global const uint* order, __global const float4* olo, __global const float4* ohi,
+                                uint n, uint chunk, __global const uint2* seg, __global const ulong* best,
+                                __global const uchar* left, __global const uint* carry_in, __global uint* out_order,
+                                __global float4* out_lo, __global float4* out_hi) {
   uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
   uint begin = c * chunk, end = min(n, begin + chunk);
   if (begin >= end) return;
@@ -228,13 +224,15 @@ __kernel void partition_scatter(__global const uint* order, uint n, uint chunk, 
     uint2 s = seg[i];
     uint t = order[a * n + i];
     if (is_start(seg, i)) before = 0;
-    if (!is_large(s)) {
-      out_order[a * n + i] = t;
-      continue;
+    uint at = i, l = 0;
+    if (is_large(s)) {
+      uint m = split_of(best[s.x], s.x, s.y);
+      l = left[t];
+      at = l ? s.x + before : m + (i - s.x - before);
     }
-    uint m = split_of(best[s.x], s.x, s.y);
-    uint l = left[t];
-    out_order[a * n + (l ? s.x + before : m + (i - s.x - before))] = t;
+    out_order[a * n + at] = t;  /* each reference moves with its box, so the sweeps read them in order */
+    out_lo[a * n + at] = olo[a * n + i];
+    out_hi[a * n + at] = ohi[a * n + i];
     before += l;
   }
 }
@@ -277,10 +275,16 @@ __kernel void finish_leaves(uint n, __global BvhNode* nodes, __global uint* leav
   leaves[p] = n - 1 + p;
 }
 
-/* The sorted triangle ids of one axis into its third of the orders. */
-__kernel void store_order(__global const uint* sorted, uint n, uint axis, __global uint* order) {
+/* The sorted triangle ids of one axis, and their boxes, into its third of the orders. */
+__kernel void store_order(__global const uint* sorted, uint n, uint axis, __global const float4* prim_lo,
+                          __global const float4* prim_hi, __global uint* order, __global float4* olo,
+                          __global float4* ohi) {
   uint i = get_global_id(0);
-  if (i < n) order[axis * n + i] = sorted[i];
+  if (i >= n) return;
+  uint t = sorted[i];
+  order[axis * n + i] = t;
+  olo[axis * n + i] = prim_lo[t];
+  ohi[axis * n + i] = prim_hi[t];
 }
 
 /* Level 0: one segment of all n references, below no node. */
@@ -330,14 +334,14 @@ __kernel void finish_small(uint n, __global const uint2* seg, __global const uin
       float4 l = (float4)(INFINITY), h = (float4)(-INFINITY);
       for (uint j = e; j-- > b;) {
         right_area[j] = box_area(l, h);  /* [j+1, e): the right side of the split after j */
-        l = fmin(l, lo[ord[a][j]]);
-        h = fmax(h, hi[ord[a][j]]);
+        l = min4(l, lo[ord[a][j]]);
+        h = max4(h, hi[ord[a][j]]);
       }
       l = (float4)(INFINITY);
       h = (float4)(-INFINITY);
       for (uint j = b; j + 1 < e; ++j) {
-        l = fmin(l, lo[ord[a][j]]);
-        h = fmax(h, hi[ord[a][j]]);
+        l = min4(l, lo[ord[a][j]]);
+        h = max4(h, hi[ord[a][j]]);
         best = min(best, split_key(box_area(l, h), right_area[j], first, last, s.x + j, a));
       }
     }

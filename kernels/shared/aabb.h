@@ -8,6 +8,12 @@ inline float box_area(float4 lo, float4 hi) {
   return 2.0f * (d.x * d.y + d.y * d.z + d.z * d.x);
 }
 
+/* Minimum and maximum for the finite boxes of a build's hot loops: plain comparisons instead of the
+ * NaN-handling fmin/fmax (a dependent chain of those was the cost of the SAH sweeps). Non-finite input
+ * gives some box, and the build reports it. */
+inline float4 min4(float4 a, float4 b) { return select(b, a, isless(a, b)); }
+inline float4 max4(float4 a, float4 b) { return select(b, a, isgreater(a, b)); }
+
 inline float4 node_lo(__global const BvhNode* n) { return (float4)(n->lo[0], n->lo[1], n->lo[2], 0.0f); }
 inline float4 node_hi(__global const BvhNode* n) { return (float4)(n->hi[0], n->hi[1], n->hi[2], 0.0f); }
 

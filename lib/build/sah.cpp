@@ -21,14 +21,18 @@ RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, P
   const std::string defines = "-DSMALL=" + std::to_string(small);
   auto& impl = ctx.impl();
 
+  // The references in the three orders, each with its box (so the sweeps read them in order), twice.
   Buffer<std::uint32_t> order[2] = {{ctx, 3 * std::size_t(n)}, {ctx, 3 * std::size_t(n)}};
+  Buffer<cl_float4> olo[2] = {{ctx, 3 * std::size_t(n)}, {ctx, 3 * std::size_t(n)}};
+  Buffer<cl_float4> ohi[2] = {{ctx, 3 * std::size_t(n)}, {ctx, 3 * std::size_t(n)}};
   {
     Buffer<std::uint64_t> keys(ctx, n);
     Buffer<std::uint32_t> values(ctx, n);
     for (cl_int axis = 0; axis < 3; ++axis) {
       launch(ctx, impl.kernel(src, "centroid_keys", defines), n, 64, t.prim_lo, t.prim_hi, n, axis, keys, values);
       radix_sort(ctx, keys, values, n, 32);
-      launch(ctx, impl.kernel(src, "store_order", defines), n, 64, values, n, std::uint32_t(axis), order[0]);
+      launch(ctx, impl.kernel(src, "store_order", defines), n, 64, values, n, std::uint32_t(axis), t.prim_lo,
+             t.prim_hi, order[0], olo[0], ohi[0]);
     }
   }
   timer.mark("sah: centroid orders (3 sorts)");
@@ -52,16 +56,15 @@ RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, P
     const int out = 1 - cur;
     best.fill_words(0xffffffffu);
     active.fill_zero();
-    launch(ctx, impl.kernel(src, "sweep_chunks", defines), 3 * chunks, 1, order[cur], n, chunk, seg, t.prim_lo, t.prim_hi,
-           carry);
+    launch(ctx, impl.kernel(src, "sweep_chunks", defines), 3 * chunks, 1, n, chunk, seg, olo[cur], ohi[cur], carry);
     launch(ctx, impl.kernel(src, "sweep_carries", defines), 1, 1, n, chunk, chunks, seg, carry, carry_in);
-    launch(ctx, impl.kernel(src, "sweep_costs", defines), 3 * chunks, 1, order[cur], n, chunk, seg, t.prim_lo, t.prim_hi,
-           carry_in, left_area, best);
+    launch(ctx, impl.kernel(src, "sweep_costs", defines), 3 * chunks, 1, n, chunk, seg, olo[cur], ohi[cur], carry_in,
+           left_area, best);
     launch(ctx, impl.kernel(src, "mark_sides", defines), n, 64, order[cur], n, seg, best, left);
     launch(ctx, impl.kernel(src, "partition_chunks", defines), 3 * chunks, 1, order[cur], n, chunk, seg, left, count_carry);
     launch(ctx, impl.kernel(src, "partition_carries", defines), 1, 1, n, chunk, chunks, seg, count_carry, count_in);
-    launch(ctx, impl.kernel(src, "partition_scatter", defines), 3 * chunks, 1, order[cur], n, chunk, seg, best, left, count_in,
-           order[out]);
+    launch(ctx, impl.kernel(src, "partition_scatter", defines), 3 * chunks, 1, order[cur], olo[cur], ohi[cur], n, chunk,
+           seg, best, left, count_in, order[out], olo[out], ohi[out]);
     launch(ctx, impl.kernel(src, "split_nodes", defines), n, 64, n, seg, best, parent_at, t.nodes, t.parents, t.root, active);
     cur = out;
     segments = active.download_one(0);  // one short round trip per level
