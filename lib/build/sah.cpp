@@ -17,7 +17,7 @@ RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, P
   triangle_boxes(ctx, mesh, t.prim_lo, t.prim_hi, bounds, t.input_errors);
   timer.mark("triangle boxes and bounds");
   const char* src = "build/sah.cl";
-  constexpr std::uint32_t small = 32;  // segments this small finish in one work-item (see sah.cl)
+  constexpr std::uint32_t small = 64;  // segments this small finish in one work-item (see sah.cl)
   const std::string defines = "-DSMALL=" + std::to_string(small);
   auto& impl = ctx.impl();
 
@@ -74,7 +74,7 @@ RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, P
          t.nodes, t.parents, t.root);
   launch(ctx, impl.kernel(src, "finish_leaves", defines), n, 64, n, t.nodes, t.leaves);
   t.refs = std::move(order[cur]);  // its first n entries: every order is the same once segments are single
-  timer.mark("sah: segments of at most 32 references, one work-item each");
+  timer.mark("sah: segments of at most 64 references, one work-item each");
   return t;
 }
 
