@@ -14,26 +14,32 @@ inline bool is_raw_leaf(__global const BvhNode* nodes, uint i) { return (nodes[i
 inline float node_area(__global const BvhNode* nodes, uint i) { return box_area(node_lo(nodes + i), node_hi(nodes + i)); }
 
 /* Restructures the treelet under node `root` (finished: box, size and cost current). */
-inline void restructure(__global BvhNode* nodes, __global uint* parents, uint root, LeafCost c) {
+inline void restructure(__global BvhNode* nodes, __global uint* parents, uint root, LeafCost c,
+                        __global uint* changed) {
   /* the treelet: its leaves and the interior nodes above them (the root first) */
   uint leaf[TREELET], interior[TREELET - 1];
+  float area[TREELET];  /* a leaf's area, or -1 when it is a raw leaf and cannot expand */
   int leaves = 2, interiors = 1;
   interior[0] = root;
   leaf[0] = nodes[root].left;
   leaf[1] = nodes[root].right;
+  for (int k = 0; k < 2; ++k) area[k] = is_raw_leaf(nodes, leaf[k]) ? -1.0f : node_area(nodes, leaf[k]);
   while (leaves < TREELET) {
     int widest = -1;
     float widest_area = -1.0f;
     for (int k = 0; k < leaves; ++k)
-      if (!is_raw_leaf(nodes, leaf[k]) && node_area(nodes, leaf[k]) > widest_area) {
-        widest_area = node_area(nodes, leaf[k]);
+      if (area[k] > widest_area) {
+        widest_area = area[k];
         widest = k;
       }
     if (widest < 0) break;
     uint x = leaf[widest];
     interior[interiors++] = x;
     leaf[widest] = nodes[x].left;
-    leaf[leaves++] = nodes[x].right;
+    leaf[leaves] = nodes[x].right;
+    area[widest] = is_raw_leaf(nodes, leaf[widest]) ? -1.0f : node_area(nodes, leaf[widest]);
+    area[leaves] = is_raw_leaf(nodes, leaf[leaves]) ? -1.0f : node_area(nodes, leaf[leaves]);
+    ++leaves;
   }
   if (leaves < 3) return;  /* two leaves have one topology */
 
@@ -95,6 +101,7 @@ inline void restructure(__global BvhNode* nodes, __global uint* parents, uint ro
       }
   }
   if (!(new_cost[0] < c.costs[root])) return;
+  atomic_inc(changed);
   for (int slot = 0; slot < leaves - 1; ++slot) {
     uint p = interior[slot];
     nodes[p].left = new_left[slot];
@@ -108,19 +115,39 @@ inline void restructure(__global BvhNode* nodes, __global uint* parents, uint ro
   }
 }
 
-/* One pass: one work-item per raw leaf (node n-1+i), climbing while it is the second child to arrive
- * (counters zeroed), refreshing each node's box and cost and restructuring it when it has at least gamma
- * references. */
-__kernel void atrbvh_pass(__global BvhNode* nodes, __global uint* parents, uint n, __global uint* counters,
-                          __global uint* sizes, __global float* costs, __global uint* flags, float ct, float ci,
-                          uint max_leaf, uint gamma) {
-  uint i = get_global_id(0);
-  if (i >= n) return;
+/* Where pass `gamma` starts: nodes of at least gamma references that have a child below gamma (smaller
+ * subtrees did not change since the last pass, so their costs are current). starts[p] = 1 when both
+ * children are small, 2 when one is (the other's climb arrives too), else 0. A snapshot before the pass,
+ * so that restructuring cannot change which nodes start. */
+__kernel void atrbvh_starts(__global const BvhNode* nodes, uint node_count, __global const uint* sizes, uint gamma,
+                            __global uchar* starts) {
+  uint p = get_global_id(0);
+  if (p >= node_count) return;
+  uchar start = 0;
+  if (!is_raw_leaf(nodes, p) && sizes[p] >= gamma) {
+    uint small = (sizes[nodes[p].left] < gamma) + (sizes[nodes[p].right] < gamma);
+    start = small == 2 ? 1 : small == 1 ? 2 : 0;
+  }
+  starts[p] = start;
+}
+
+/* One pass: one work-item per start node, climbing while it is the second child to arrive (counters
+ * zeroed; a start with one small child counts that child's arrival itself), refreshing each node's box
+ * and cost and restructuring it (every node it reaches has at least gamma references). */
+__kernel void atrbvh_pass(__global BvhNode* nodes, __global uint* parents, uint node_count,
+                          __global const uchar* starts, __global uint* counters, __global uint* sizes,
+                          __global float* costs, __global uint* flags, float ct, float ci, uint max_leaf,
+                          __global uint* changed) {
+  uint p = get_global_id(0);
+  if (p >= node_count || starts[p] == 0) return;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
-  for (uint p = parents[n - 1 + i]; p != BVHKIT_INVALID; p = parents[p]) {
+  if (starts[p] == 2 && atomic_inc(&counters[p]) == 0) return;
+  for (;;) {
+    finish_interior(nodes, p, c);
+    restructure(nodes, parents, p, c, changed);
+    p = parents[p];
+    if (p == BVHKIT_INVALID) return;
     mem_fence(CLK_GLOBAL_MEM_FENCE);  /* our subtree is complete before the sibling sees the count */
     if (atomic_inc(&counters[p]) == 0) return;
-    finish_interior(nodes, p, c);
-    if (sizes[p] >= gamma) restructure(nodes, parents, p, c);
   }
 }
