@@ -11,3 +11,9 @@ target_link_libraries(bvh-build PRIVATE bvhkit_cli bvhkit_embree)
 
 add_executable(bvh-trace bvh-trace/main.cpp)
 target_link_libraries(bvh-trace PRIVATE bvhkit_cli bvhkit_embree OpenEXR::OpenEXR)
+
+# The comparison as one command; its arithmetic in a library of its own so the tests can check it.
+add_library(bvhkit_report STATIC bvh-report/report.cpp)
+target_include_directories(bvhkit_report PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/bvh-report)
+add_executable(bvh-report bvh-report/main.cpp)
+target_link_libraries(bvh-report PRIVATE bvhkit_cli bvhkit_embree bvhkit_report)

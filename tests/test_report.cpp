@@ -1,0 +1,70 @@
+// bvh-report: its arithmetic on hand-made numbers, and a --quick run as CI runs it.
+#include <filesystem>
+#include <fstream>
+
+#include "common.hpp"
+#include "report.hpp"
+
+using namespace bvhkit;
+
+TEST(Report, NormalisesByTheBaselineOfEachScene) {
+  std::vector<report::Cell> cells = {
+      {"a", "lbvh", 10, 100, {{"shadow", 2}}, 0, 0}, {"a", "ploc", 20, 80, {{"shadow", 3}}, 0, 0},
+      {"b", "lbvh", 5, 50, {{"shadow", 4}}, 0, 0},   {"b", "ploc", 5, 45, {{"shadow", 2}}, 0, 0},
+      {"c", "ploc", 1, 1, {}, 0, 0},  // no baseline on c: left out of the averages
+  };
+  auto cost = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.cost; });
+  EXPECT_DOUBLE_EQ(cost["lbvh"], 1.0);
+  EXPECT_DOUBLE_EQ(cost["ploc"], (0.8 + 0.9) / 2);
+  auto time = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.build_ms; });
+  EXPECT_DOUBLE_EQ(time["ploc"], (2.0 + 1.0) / 2);
+  auto shadow = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.mrays.at("shadow"); });
+  EXPECT_DOUBLE_EQ(shadow["ploc"], (1.5 + 0.5) / 2);
+}
+
+TEST(Report, ParetoFrontAndTimeToImage) {
+  std::vector<report::Cell> cells = {{"s", "fast", 1, 10, {}, 0, 0},
+                                     {"s", "good", 10, 5, {}, 0, 0},
+                                     {"s", "worse", 10, 6, {}, 0, 0},  // dominated by good
+                                     {"s", "tie", 1, 10, {}, 0, 0}};   // equal to fast: both stay
+  auto front = report::pareto_front(cells);
+  EXPECT_EQ(front, (std::vector<std::string>{"fast", "good", "tie"}));
+  report::Cell c{"s", "m", 100, 1, {}, 2e6, 500};  // 2M rays in 500 ms
+  EXPECT_DOUBLE_EQ(report::time_to_image_ms(c, 1e8), 100 + 1e8 * 500 / 2e6);
+}
+
+TEST(Report, QuickRunHasARowForEveryCell) {
+  namespace fs = std::filesystem;
+  const std::string tool = std::string(BVHKIT_BIN_DIR) + "/bvh-report";
+  EXPECT_EQ(std::system((tool + " --help > /dev/null 2>&1").c_str()), 0);
+  EXPECT_NE(std::system((tool + " --no-such-option > /dev/null 2>&1").c_str()), 0);
+  EXPECT_NE(std::system((tool + " --quick --methods nope --out /tmp/bvhkit_report_bad > /dev/null 2>&1").c_str()), 0);
+  fs::path out = fs::temp_directory_path() / ("bvhkit_report_" + std::to_string(::getpid()));
+  std::string cmd = std::string(BVHKIT_BIN_DIR) + "/bvh-report --quick --out " + out.string() + " > /dev/null 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  for (const char* f : {"index.md", "builds.csv", "traces.csv", "embree.csv", "machine.txt",
+                        "cost_vs_build_time_stanford_bunny.svg", "cost_vs_build_time_sibenik.svg"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  auto lines = [&](const char* f) {
+    std::ifstream in(out / f);
+    std::vector<std::string> v;
+    for (std::string l; std::getline(in, l);) v.push_back(l);
+    return v;
+  };
+  auto builds = lines("builds.csv"), traces = lines("traces.csv");
+  const std::size_t methods = all_methods().size();
+  EXPECT_EQ(builds.size(), 1 + 2 * methods);
+  EXPECT_EQ(traces.size(), 1 + 2 * methods * 3);  // both quick scenes have a light: three ray types
+  for (Method m : all_methods())
+    for (const char* scene : {"stanford_bunny", "sibenik"}) {
+      std::string key = std::string(scene) + "," + method_name(m) + ",";
+      EXPECT_EQ(std::count_if(builds.begin(), builds.end(), [&](const std::string& l) { return l.rfind(key, 0) == 0; }), 1)
+          << key;
+      for (const char* type : {"primary", "shadow", "diffuse"})
+        EXPECT_EQ(std::count_if(traces.begin(), traces.end(),
+                                [&](const std::string& l) { return l.rfind(key + type + ",", 0) == 0; }),
+                  1)
+            << key << type;
+    }
+  fs::remove_all(out);
+}

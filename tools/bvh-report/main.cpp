@@ -1,0 +1,365 @@
+// bvh-report: the comparison on this machine: every builder on every scene (build time, SAH cost, trace
+// speed per ray type, hit agreement with Embree), Embree's builds and traversal as reference rows on the
+// same rays in the same process, written as index.md with tables and SVG plots plus CSV files.
+#include <sys/utsname.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "../common/cli.hpp"
+#include "../embree/embree_reference.hpp"
+#include "../embree/embree_trace.hpp"
+#include "bvhkit/bvhkit.hpp"
+#include "procedural.hpp"
+#include "report.hpp"
+
+using namespace bvhkit;
+namespace fs = std::filesystem;
+
+namespace {
+
+double now_ms() {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, ',');)
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+std::string cpu_name() {
+  std::ifstream in("/proc/cpuinfo");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  return "unknown";
+}
+std::string fmt(const char* f, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+struct RaySet {
+  std::string type;
+  std::vector<Ray> rays;
+  bool any_hit;
+  std::vector<Hit> reference;  // Embree robust, occluders named
+  double embree_mrays = 0, embree_robust_mrays = 0;
+};
+
+struct TraceResult {
+  std::string scene, method, type;
+  std::size_t rays = 0;
+  double ms = 0, mrays = 0;
+  embree::Agreement agreement;
+};
+
+struct EmbreeBuild {
+  std::string scene, quality;
+  double commit_ms, cost;
+};
+
+// A scatter of SAH cost against build time (log scale), one labelled point per method.
+void write_svg(const fs::path& file, const std::string& title, const std::vector<report::Cell>& cells,
+               const std::vector<EmbreeBuild>& embree) {
+  struct Point {
+    std::string label;
+    double x, y;
+    bool reference;
+  };
+  std::vector<Point> pts;
+  for (const auto& c : cells) pts.push_back({c.method, c.build_ms, c.cost, false});
+  for (const auto& e : embree) pts.push_back({"embree " + e.quality, e.commit_ms, e.cost, true});
+  double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
+  for (const auto& p : pts) {
+    x0 = std::min(x0, std::log10(p.x));
+    x1 = std::max(x1, std::log10(p.x));
+    y0 = std::min(y0, p.y);
+    y1 = std::max(y1, p.y);
+  }
+  x1 = std::max(x1, x0 + 1e-3);
+  y1 = std::max(y1, y0 + 1e-3);
+  const double w = 560, h = 360, m = 60;
+  std::ofstream out(file);
+  out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << w + 2 * m << "' height='" << h + 2 * m
+      << "' font-family='sans-serif' font-size='11'>\n<rect width='100%' height='100%' fill='white'/>\n"
+      << "<text x='" << m << "' y='20' font-size='13'>" << title << "</text>\n"
+      << "<line x1='" << m << "' y1='" << m + h << "' x2='" << m + w << "' y2='" << m + h << "' stroke='black'/>\n"
+      << "<line x1='" << m << "' y1='" << m << "' x2='" << m << "' y2='" << m + h << "' stroke='black'/>\n"
+      << "<text x='" << m + w / 2 << "' y='" << h + 2 * m - 15 << "'>build time (ms, log scale)</text>\n"
+      << "<text x='10' y='" << m - 10 << "'>SAH cost</text>\n";
+  for (double e = std::floor(x0); e <= std::ceil(x1); e += 1) {
+    double x = m + (e - x0) / (x1 - x0) * w;
+    if (x >= m && x <= m + w)
+      out << "<text x='" << x << "' y='" << m + h + 15 << "'>" << fmt("%g", std::pow(10, e)) << "</text>\n";
+  }
+  out << "<text x='5' y='" << m + h << "'>" << fmt("%.1f", y0) << "</text><text x='5' y='" << m + 10 << "'>"
+      << fmt("%.1f", y1) << "</text>\n";
+  for (const auto& p : pts) {
+    double x = m + (std::log10(p.x) - x0) / (x1 - x0) * w, y = m + h - (p.y - y0) / (y1 - y0) * h;
+    out << "<circle cx='" << x << "' cy='" << y << "' r='4' fill='" << (p.reference ? "gray" : "steelblue")
+        << "'/><text x='" << x + 6 << "' y='" << y - 4 << "'>" << p.label << "</text>\n";
+  }
+  out << "</svg>\n";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string scenes_arg, methods_arg, out_dir = "bvh-report", size_arg = "512x384";
+  bool quick = false;
+  unsigned repeat = 3;
+  double image_rays = 1e8;
+  cli::Parser p("bvh-report [--quick] [--scenes a,b,...] [--methods m,...] [--size WxH] [--repeat N] [--out DIR]",
+                "Runs every builder on every scene (default: all shared scenes and all methods) and writes DIR/index.md\n"
+                "(tables and SVG plots), builds.csv, traces.csv, embree.csv and machine.txt. Build time: the mesh on\n"
+                "the host to the BVH on the device, median of --repeat, kernel compilation excluded (a warm-up build\n"
+                "per method runs first); trace time: rays and hits on the device, the fastest of --repeat; Embree\n"
+                "(rtcCommitScene LOW/MEDIUM/HIGH, rtcIntersect1/rtcOccluded1 default and robust) on the same meshes\n"
+                "and rays in the same process. Exit codes: 0 success, 1 failure (bad input, an invalid tree, or a hit\n"
+                "that exact arithmetic shows wrong), 2 usage.");
+  p.option("--scenes", "LIST", "comma-separated scene names or paths (default: every shared scene)",
+           [&](const std::string& v) { scenes_arg = v; });
+  p.option("--methods", "LIST", "comma-separated build methods (default: all)", [&](const std::string& v) { methods_arg = v; });
+  p.option("--size", "WxH", "image size per camera for the ray workload (default 512x384)",
+           [&](const std::string& v) { size_arg = v; });
+  p.option("--repeat", "N", "builds and traces per measurement (default 3)",
+           [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
+  p.option("--image-rays", "N", "rays of the 'time to image' column (default 1e8)",
+           [&](const std::string& v) { image_rays = cli::to_float(v); });
+  p.option("--out", "DIR", "output folder (default bvh-report)", [&](const std::string& v) { out_dir = v; });
+  p.flag("--quick", "two small scenes at 128x96, one repeat (for CI)", quick);
+  p.parse(argc, argv);
+
+  try {
+    unsigned width = 0, height = 0;
+    if (std::sscanf(size_arg.c_str(), "%ux%u", &width, &height) != 2 || !width || !height)
+      p.fail("bad --size '" + size_arg + "' (want WxH)");
+    std::vector<std::string> scene_names = split_list(scenes_arg);
+    if (quick) {
+      if (scene_names.empty()) scene_names = {"stanford_bunny", "sibenik"};
+      width = 128;
+      height = 96;
+      repeat = 1;
+    }
+    if (scene_names.empty())
+      for (int s = 0; s < scenes::shared_scene_count; ++s) scene_names.push_back(scenes::shared_scenes[s].file);
+    std::vector<Method> methods;
+    for (const std::string& m : split_list(methods_arg)) methods.push_back(parse_method(m));
+    if (methods.empty()) methods = all_methods();
+    if (std::find(methods.begin(), methods.end(), Method::Lbvh) == methods.end())
+      methods.insert(methods.begin(), Method::Lbvh);  // the baseline of every normalised figure
+    fs::create_directories(out_dir);
+
+    Context ctx;
+    embree::Device dev;
+    std::vector<report::Cell> cells;
+    std::vector<TraceResult> traces;
+    std::vector<EmbreeBuild> embree_builds;
+    std::vector<std::pair<std::string, RaySet>> embree_traces;
+    std::vector<std::string> scene_ids;
+    bool wrong = false, invalid = false;
+    for (const std::string& name : scene_names) {
+      std::string path;
+      Scene scene = cli::load_scene_arg(name, path);
+      const std::string scene_id = fs::path(path).stem().string();
+      scene_ids.push_back(scene_id);
+      if (scene.cameras.empty()) throw Error(path + ": the scene has no camera for the ray workload");
+      cli::progress(scene_id + ": Embree builds");
+      const embree::Quality qualities[] = {embree::Quality::Low, embree::Quality::Medium, embree::Quality::High};
+      for (auto q : qualities) {
+        std::vector<double> t;
+        for (unsigned r = 0; r < repeat; ++r) t.push_back(embree::commit_ms(dev, scene.mesh, q));
+        HostBvh tree = embree::build_bvh(dev, scene.mesh, q, 8, CostModel{});
+        embree_builds.push_back({scene_id, embree::quality_name(q), median(t), sah_cost(tree)});
+      }
+      // The ray workload, from LBVH's hits (every tree gives the same hits: the traversal is exact).
+      DeviceMesh dmesh(ctx, scene.mesh);
+      std::vector<RaySet> sets;
+      {
+        Bvh2 lbvh = build(ctx, dmesh);
+        Tracer tracer(ctx, lbvh, dmesh);
+        std::vector<Ray> primary;
+        for (const Camera& cam : scene.cameras) {
+          auto r = camera_rays(cam, width, height);
+          primary.insert(primary.end(), r.begin(), r.end());
+        }
+        std::vector<Hit> hits = tracer.trace(primary);
+        sets.push_back({"primary", primary, false, {}});
+        if (!scene.lights.empty())
+          sets.push_back({"shadow", shadow_rays(primary, hits, scene.lights[0].position).rays, true, {}});
+        sets.push_back({"diffuse", diffuse_rays(primary, hits, scene.mesh).rays, false, {}});
+      }
+      cli::progress(scene_id + ": Embree traversal");
+      embree::Scene plain(dev, scene.mesh), robust(dev, scene.mesh, RTC_SCENE_FLAG_ROBUST);
+      for (RaySet& s : sets) {
+        double best = INFINITY, best_robust = INFINITY;
+        for (unsigned r = 0; r < repeat; ++r) {
+          double t0 = now_ms();
+          plain.trace(s.rays, s.any_hit);
+          best = std::min(best, now_ms() - t0);
+          t0 = now_ms();
+          robust.trace(s.rays, s.any_hit);
+          best_robust = std::min(best_robust, now_ms() - t0);
+        }
+        s.reference = robust.trace(s.rays, s.any_hit, 0, s.any_hit);
+        s.embree_mrays = s.rays.size() / best / 1e3;
+        s.embree_robust_mrays = s.rays.size() / best_robust / 1e3;
+        embree_traces.push_back({scene_id, s});
+      }
+      for (Method m : methods) {
+        cli::progress(scene_id + ": " + method_name(m));
+        BuildOptions o;
+        o.method = m;
+        warm_up(ctx, o);
+        std::vector<double> t;
+        Bvh2 bvh;
+        for (unsigned r = 0; r < repeat; ++r) {
+          bvh = Bvh2{};
+          BuildStats stats;
+          bvh = build(ctx, dmesh, o, &stats);
+          t.push_back(stats.build_ms);
+        }
+        HostBvh host = bvh.to_host();
+        ValidateOptions vo;
+        vo.allow_duplicate_references = true;
+        invalid |= !validate(host, scene.mesh, vo).ok;
+        report::Cell cell{scene_id, method_name(m), median(t), sah_cost(host), {}, 0, 0};
+        Tracer tracer(ctx, bvh, dmesh);
+        for (RaySet& s : sets) {
+          Buffer<Ray> d_rays(ctx, s.rays);
+          Buffer<Hit> d_hits(ctx, s.rays.size());
+          Query q = s.any_hit ? Query::Any : Query::Closest;
+          tracer.trace(d_rays, d_hits, q);  // first launch: code generation
+          double best = INFINITY;
+          for (unsigned r = 0; r < repeat; ++r) {
+            double t0 = now_ms();
+            tracer.trace(d_rays, d_hits, q);
+            best = std::min(best, now_ms() - t0);
+          }
+          TraceResult tr{scene_id, cell.method, s.type, s.rays.size(), best, s.rays.size() / best / 1e3, {}};
+          tr.agreement = embree::agree(scene.mesh, s.rays, d_hits.download(), s.reference, s.any_hit);
+          wrong |= tr.agreement.ours_wrong > 0;
+          cell.mrays[s.type] = tr.mrays;
+          cell.rays += double(s.rays.size());
+          cell.trace_ms += best;
+          traces.push_back(tr);
+        }
+        cells.push_back(cell);
+      }
+    }
+
+    // CSV files: every raw measurement.
+    {
+      std::ofstream b(fs::path(out_dir) / "builds.csv");
+      b << "scene,method,build_ms,sah_cost,trace_ms_all_rays,rays\n";
+      for (const auto& c : cells)
+        b << c.scene << ',' << c.method << ',' << c.build_ms << ',' << c.cost << ',' << c.trace_ms << ',' << c.rays << '\n';
+      std::ofstream t(fs::path(out_dir) / "traces.csv");
+      t << "scene,method,ray_type,rays,trace_ms,mrays_s,mismatches,ours_wrong,embree_wrong,on_edge,max_rel_t_error\n";
+      for (const auto& r : traces)
+        t << r.scene << ',' << r.method << ',' << r.type << ',' << r.rays << ',' << r.ms << ',' << r.mrays << ','
+          << r.agreement.mismatches() << ',' << r.agreement.ours_wrong << ',' << r.agreement.reference_wrong << ','
+          << r.agreement.on_edge << ',' << r.agreement.max_rel_t << '\n';
+      std::ofstream e(fs::path(out_dir) / "embree.csv");
+      e << "scene,kind,name,value\n";
+      for (const auto& x : embree_builds)
+        e << x.scene << ",build," << x.quality << "_commit_ms," << x.commit_ms << '\n'
+          << x.scene << ",build," << x.quality << "_sah_cost," << x.cost << '\n';
+      for (const auto& [scene, s] : embree_traces)
+        e << scene << ",trace," << s.type << "_mrays_s," << s.embree_mrays << '\n'
+          << scene << ",trace," << s.type << "_robust_mrays_s," << s.embree_robust_mrays << '\n';
+      struct utsname u;
+      uname(&u);
+      std::ofstream m(fs::path(out_dir) / "machine.txt");
+      m << "cpu: " << cpu_name() << "\nkernel: " << u.sysname << ' ' << u.release << "\nopencl device: "
+        << ctx.device_name() << "\nopencl platform: " << ctx.platform_name() << "\nembree: " << RTC_VERSION_MAJOR << '.'
+        << RTC_VERSION_MINOR << '.' << RTC_VERSION_PATCH << "\nbvhkit: " << version_string << "\nrepeat: " << repeat
+        << "\nimage: " << width << 'x' << height << " per camera\n";
+    }
+
+    // index.md: the comparison's tables, per-scene tables and plots.
+    std::ofstream md(fs::path(out_dir) / "index.md");
+    md << "# bvh-report\n\nMachine and versions: see machine.txt. Build time: mesh on the host to BVH on the device,"
+          " median of " << repeat << ", kernel compilation excluded. Trace time: the fastest of " << repeat
+       << ", rays and hits on the device. Embree in the same process on the same meshes and rays.\n\n";
+    auto rel_cost = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.cost; });
+    auto rel_time = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.build_ms; });
+    auto rel_shadow = report::average_relative(cells, "lbvh", [](const report::Cell& c) {
+      auto it = c.mrays.find("shadow");
+      return it == c.mrays.end() ? 0.0 : it->second;
+    });
+    auto rel_diffuse = report::average_relative(cells, "lbvh", [](const report::Cell& c) {
+      auto it = c.mrays.find("diffuse");
+      return it == c.mrays.end() ? 0.0 : it->second;
+    });
+    md << "## Averages over the scenes (normalised by binary LBVH on each scene)\n\n"
+       << "| method | relative SAH cost | relative build time | relative shadow-ray speed | relative diffuse-ray speed |\n"
+       << "|---|---|---|---|---|\n";
+    for (Method m : methods) {
+      std::string n = method_name(m);
+      md << "| " << n << " | " << fmt("%.3f", rel_cost[n]) << " | " << fmt("%.2f", rel_time[n]) << " | "
+         << fmt("%.2f", rel_shadow[n]) << " | " << fmt("%.2f", rel_diffuse[n]) << " |\n";
+    }
+    for (const std::string& scene_id : scene_ids) {
+      std::vector<report::Cell> sc;
+      for (const auto& c : cells)
+        if (c.scene == scene_id) sc.push_back(c);
+      std::vector<EmbreeBuild> eb;
+      for (const auto& e : embree_builds)
+        if (e.scene == scene_id) eb.push_back(e);
+      double medium_ms = 0;
+      for (const auto& e : eb)
+        if (e.quality == "medium") medium_ms = e.commit_ms;
+      auto front = report::pareto_front(sc);
+      md << "\n## " << scene_id << "\n\n| method | build ms | / Embree MEDIUM | SAH cost | primary | shadow | diffuse "
+         << "(Mrays/s) | time to image, " << fmt("%g", image_rays) << " rays (s) | hits Embree disagrees with "
+         << "(ours wrong) | Pareto (time, cost) |\n|---|---|---|---|---|---|---|---|---|---|\n";
+      for (const auto& c : sc) {
+        std::size_t mism = 0, ours = 0;
+        for (const auto& r : traces)
+          if (r.scene == scene_id && r.method == c.method) {
+            mism += r.agreement.mismatches();
+            ours += r.agreement.ours_wrong;
+          }
+        auto rate = [&](const char* t) {
+          auto it = c.mrays.find(t);
+          return it == c.mrays.end() ? std::string("-") : fmt("%.2f", it->second);
+        };
+        md << "| " << c.method << " | " << fmt("%.1f", c.build_ms) << " | "
+           << (medium_ms > 0 ? fmt("%.2f", c.build_ms / medium_ms) : "-") << " | " << fmt("%.2f", c.cost) << " | "
+           << rate("primary") << " | " << rate("shadow") << " | " << rate("diffuse") << " | "
+           << fmt("%.2f", report::time_to_image_ms(c, image_rays) / 1e3) << " | " << mism << " (" << ours << ") | "
+           << (std::find(front.begin(), front.end(), c.method) != front.end() ? "yes" : "") << " |\n";
+      }
+      for (const auto& e : eb)
+        md << "| embree " << e.quality << " | " << fmt("%.1f", e.commit_ms) << " | "
+           << (medium_ms > 0 ? fmt("%.2f", e.commit_ms / medium_ms) : "-") << " | " << fmt("%.2f", e.cost)
+           << " | | | | | | |\n";
+      for (const auto& [s_id, s] : embree_traces)
+        if (s_id == scene_id)
+          md << "\nEmbree " << s.type << " rays: " << fmt("%.2f", s.embree_mrays) << " Mrays/s (robust "
+             << fmt("%.2f", s.embree_robust_mrays) << ").";
+      std::string svg = "cost_vs_build_time_" + scene_id + ".svg";
+      write_svg(fs::path(out_dir) / svg, scene_id + ": SAH cost against build time", sc, eb);
+      md << "\n\n![" << scene_id << "](" << svg << ")\n";
+    }
+    std::printf("report written to %s/index.md (%zu builds, %zu traces)\n", out_dir.c_str(), cells.size(), traces.size());
+    if (invalid) std::fprintf(stderr, "bvh-report: a tree failed validation\n");
+    if (wrong) std::fprintf(stderr, "bvh-report: exact arithmetic shows one of our hits wrong\n");
+    return invalid || wrong ? cli::failure : cli::ok;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bvh-report: %s\n", e.what());
+    return cli::failure;
+  }
+}

@@ -1,0 +1,38 @@
+#include "report.hpp"
+
+namespace bvhkit::report {
+
+std::map<std::string, double> average_relative(const std::vector<Cell>& cells, const std::string& baseline,
+                                               double (*value)(const Cell&)) {
+  std::map<std::string, double> base;
+  for (const Cell& c : cells)
+    if (c.method == baseline) base[c.scene] = value(c);
+  std::map<std::string, double> sum, count;
+  for (const Cell& c : cells) {
+    auto b = base.find(c.scene);
+    if (b == base.end() || !(b->second > 0)) continue;
+    sum[c.method] += value(c) / b->second;
+    count[c.method] += 1;
+  }
+  std::map<std::string, double> out;
+  for (auto& [method, s] : sum) out[method] = s / count[method];
+  return out;
+}
+
+std::vector<std::string> pareto_front(const std::vector<Cell>& cells) {
+  std::vector<std::string> front;
+  for (const Cell& a : cells) {
+    bool dominated = false;
+    for (const Cell& b : cells)
+      dominated |= &a != &b && b.build_ms <= a.build_ms && b.cost <= a.cost &&
+                   (b.build_ms < a.build_ms || b.cost < a.cost);
+    if (!dominated) front.push_back(a.method);
+  }
+  return front;
+}
+
+double time_to_image_ms(const Cell& cell, double rays) {
+  return cell.build_ms + (cell.rays > 0 ? rays * cell.trace_ms / cell.rays : 0);
+}
+
+}  // namespace bvhkit::report
