@@ -14,6 +14,15 @@ add_library(bvhkit STATIC
   build/build.cpp build/lbvh.cpp build/hlbvh.cpp build/atrbvh.cpp build/ploc.cpp build/hploc.cpp build/sah.cpp build/collapse_leaves.cpp
   trace/tracer.cpp rays.cpp
   ${BVHKIT_EMBEDDED})
+find_package(Git QUIET)
+set(BVHKIT_SOURCE_COMMIT unknown)
+if(GIT_FOUND)
+  execute_process(COMMAND ${GIT_EXECUTABLE} rev-parse --short HEAD WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+                  OUTPUT_VARIABLE BVHKIT_SOURCE_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE git_rc)
+  if(NOT git_rc EQUAL 0 OR BVHKIT_SOURCE_COMMIT STREQUAL "")
+    set(BVHKIT_SOURCE_COMMIT unknown)
+  endif()
+endif()
 configure_file(${CMAKE_CURRENT_SOURCE_DIR}/version.hpp.in ${PROJECT_BINARY_DIR}/include/bvhkit/version.hpp @ONLY)
 target_include_directories(bvhkit
   PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include> $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/include>
