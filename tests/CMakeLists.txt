@@ -3,6 +3,7 @@ find_package(GTest REQUIRED)
 add_library(bvhkit_reference STATIC reference/reference.cpp)
 target_link_libraries(bvhkit_reference PUBLIC bvhkit)
 target_include_directories(bvhkit_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_include_directories(bvhkit_reference PRIVATE ${PROJECT_SOURCE_DIR}/kernels)  # shared/clip.h
 
 # One executable per suite, each run as one ctest test (one process: programs compile once, scenes load once).
 function(bvhkit_test name)

@@ -1,5 +1,9 @@
 #include "reference.hpp"
 
+#include <cmath>
+
+#include "shared/clip.h"  // the kernels' own clipper
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -441,6 +445,212 @@ SahTree full_sweep_sah(const std::vector<Box>& boxes) {
   };
   if (n > 0) split(0, n);
   out.refs = order[0];
+  return out;
+}
+
+namespace {
+Box empty_box() { return {{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}}; }
+void grow(Box& b, const Box& x) {
+  for (int k = 0; k < 3; ++k) {
+    b.lo[k] = std::min(b.lo[k], x.lo[k]);
+    b.hi[k] = std::max(b.hi[k], x.hi[k]);
+  }
+}
+float area_of_box(const Box& b) { return box_area(b.lo, b.hi); }
+}  // namespace
+
+SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t max_depth) {
+  struct Ref {
+    std::uint32_t tri;
+    Box box;
+  };
+  const std::uint32_t n = std::uint32_t(mesh.triangle_count());
+  std::vector<Box> tri_boxes = triangle_boxes(mesh);
+  auto vertices = [&](std::uint32_t t, float v[9]) {
+    for (int i = 0; i < 3; ++i)
+      for (int k = 0; k < 3; ++k) v[3 * i + k] = mesh.positions[3 * mesh.indices[3 * t + i] + k];
+  };
+  SbvhTree out;
+  std::size_t references = n;
+  Box all = empty_box();
+  for (const Box& b : tri_boxes) grow(all, b);
+  const float root_area = area_of_box(all);
+
+  // Returns the node index of a subtree over refs.
+  // budget: how many references this subtree may add by spatial splits (its share of n, in proportion to
+  // its references, so the first subtrees built do not spend everything).
+  std::function<std::uint32_t(std::vector<Ref>, std::uint32_t, double)> build = [&](std::vector<Ref> refs,
+                                                                                    std::uint32_t depth, double budget) {
+    const std::uint32_t count = std::uint32_t(refs.size());
+    if (count == 1) {
+      std::uint32_t node = std::uint32_t(out.raw.nodes.size());
+      BvhNode leaf{};
+      std::memcpy(leaf.lo, refs[0].box.lo, sizeof leaf.lo);
+      std::memcpy(leaf.hi, refs[0].box.hi, sizeof leaf.hi);
+      leaf.left = std::uint32_t(out.raw.refs.size());
+      leaf.right = BVHKIT_LEAF_BIT | 1u;
+      out.raw.refs.push_back(refs[0].tri);
+      out.ref_boxes.push_back(refs[0].box);
+      out.raw.nodes.push_back(leaf);
+      return node;
+    }
+    Box node_box = empty_box();
+    for (const Ref& r : refs) grow(node_box, r.box);
+    // Object split: the full sweep, equal costs to the most balanced.
+    float object_cost = INFINITY;
+    std::uint32_t object_axis = 0, object_m = 1, best_imbalance = ~0u;
+    Box object_left, object_right;
+    std::array<std::vector<std::uint32_t>, 3> order;
+    for (std::uint32_t a = 0; a < 3; ++a) {
+      order[a].resize(count);
+      for (std::uint32_t i = 0; i < count; ++i) order[a][i] = i;
+      auto centre = [&](std::uint32_t i) { return 0.5f * (refs[i].box.lo[a] + refs[i].box.hi[a]) + 0.0f; };
+      std::stable_sort(order[a].begin(), order[a].end(), [&](std::uint32_t x, std::uint32_t y) { return centre(x) < centre(y); });
+      std::vector<Box> right(count + 1, empty_box());
+      for (std::uint32_t i = count; i-- > 0;) {
+        right[i] = right[i + 1];
+        grow(right[i], refs[order[a][i]].box);
+      }
+      Box left = empty_box();
+      for (std::uint32_t m = 1; m < count; ++m) {
+        grow(left, refs[order[a][m - 1]].box);
+        float cost = area_of_box(left) * float(m) + area_of_box(right[m]) * float(count - m);
+        std::uint32_t imbalance = std::uint32_t(std::abs(int(2 * m) - int(count)));
+        if (cost < object_cost || (cost == object_cost && imbalance < best_imbalance)) {
+          object_cost = cost;
+          best_imbalance = imbalance;
+          object_axis = a;
+          object_m = m;
+          object_left = left;
+          object_right = right[m];
+        }
+      }
+    }
+    // Spatial splits, where the object split's children overlap.
+    Box overlap;
+    for (int k = 0; k < 3; ++k) {
+      overlap.lo[k] = std::max(object_left.lo[k], object_right.lo[k]);
+      overlap.hi[k] = std::min(object_left.hi[k], object_right.hi[k]);
+    }
+    bool overlapping = overlap.lo[0] <= overlap.hi[0] && overlap.lo[1] <= overlap.hi[1] && overlap.lo[2] <= overlap.hi[2];
+    float spatial_cost = INFINITY, spatial_plane = 0;
+    std::uint32_t spatial_axis = 0;
+    Box spatial_left, spatial_right;
+    std::uint32_t spatial_nl = 0, spatial_nr = 0;
+    if (depth < max_depth && budget >= 1 && count > 8 && overlapping &&
+        area_of_box(overlap) > alpha * root_area) {
+      for (std::uint32_t a = 0; a < 3; ++a) {
+        float lo = node_box.lo[a], extent = node_box.hi[a] - lo;
+        if (!(extent > 0)) continue;
+        float width = extent / float(bins);
+        auto plane = [&](std::uint32_t b) { return b == bins ? node_box.hi[a] : lo + width * float(b); };
+        auto bin_of = [&](float x) { return std::min(bins - 1, std::uint32_t(std::max(0.0f, (x - lo) / width))); };
+        std::vector<Box> bin_box(bins, empty_box());
+        std::vector<std::uint32_t> entries(bins, 0), exits(bins, 0);
+        for (const Ref& r : refs) {
+          std::uint32_t b0 = bin_of(r.box.lo[a]), b1 = bin_of(r.box.hi[a]);
+          float v[9];
+          vertices(r.tri, v);
+          for (std::uint32_t b = b0; b <= b1; ++b) {
+            Box part;
+            if (clip_triangle(v, int(a), plane(b), plane(b + 1), r.box.lo, r.box.hi, part.lo, part.hi)) grow(bin_box[b], part);
+          }
+          ++entries[b0];
+          ++exits[b1];
+        }
+        std::vector<Box> right(bins + 1, empty_box());
+        std::vector<std::uint32_t> right_count(bins + 1, 0);
+        for (std::uint32_t b = bins; b-- > 0;) {
+          right[b] = right[b + 1];
+          grow(right[b], bin_box[b]);
+          right_count[b] = right_count[b + 1] + exits[b];
+        }
+        Box left = empty_box();
+        std::uint32_t left_count = 0;
+        for (std::uint32_t j = 1; j < bins; ++j) {
+          grow(left, bin_box[j - 1]);
+          left_count += entries[j - 1];
+          if (left_count == 0 || right_count[j] == 0) continue;
+          float cost = area_of_box(left) * float(left_count) + area_of_box(right[j]) * float(right_count[j]);
+          if (cost < spatial_cost) {
+            spatial_cost = cost;
+            spatial_axis = a;
+            spatial_plane = plane(j);
+            spatial_left = left;
+            spatial_right = right[j];
+            spatial_nl = left_count;
+            spatial_nr = right_count[j];
+          }
+        }
+      }
+    }
+    std::vector<Ref> left_refs, right_refs;
+    if (spatial_cost < object_cost) {
+      const std::uint32_t a = spatial_axis;
+      const float p = spatial_plane;
+      Box lbox = spatial_left, rbox = spatial_right;
+      std::uint32_t nl = spatial_nl, nr = spatial_nr;
+      for (const Ref& r : refs) {
+        if (r.box.hi[a] <= p) {
+          left_refs.push_back(r);
+        } else if (r.box.lo[a] >= p) {
+          right_refs.push_back(r);
+        } else {  // straddles: split, or put it on one side only when that is cheaper
+          Box l_all = lbox, r_all = rbox;
+          grow(l_all, r.box);
+          grow(r_all, r.box);
+          float split = area_of_box(lbox) * float(nl) + area_of_box(rbox) * float(nr);
+          float only_left = area_of_box(l_all) * float(nl) + area_of_box(rbox) * float(nr - 1);
+          float only_right = area_of_box(lbox) * float(nl - 1) + area_of_box(r_all) * float(nr);
+          float v[9];
+          vertices(r.tri, v);
+          Ref lpart{r.tri, {}}, rpart{r.tri, {}};
+          bool has_l = clip_triangle(v, int(a), -INFINITY, p, r.box.lo, r.box.hi, lpart.box.lo, lpart.box.hi);
+          bool has_r = clip_triangle(v, int(a), p, INFINITY, r.box.lo, r.box.hi, rpart.box.lo, rpart.box.hi);
+          if (!has_r || (has_l && only_left < split && only_left <= only_right)) {
+            left_refs.push_back(r);
+            lbox = l_all;
+            --nr;
+          } else if (!has_l || only_right < split) {
+            right_refs.push_back(r);
+            rbox = r_all;
+            --nl;
+          } else {
+            left_refs.push_back(lpart);
+            right_refs.push_back(rpart);
+          }
+        }
+      }
+    }
+    if (left_refs.empty() || right_refs.empty() || double(left_refs.size() + right_refs.size() - count) > budget) {
+      left_refs.clear();
+      right_refs.clear();
+      for (std::uint32_t i = 0; i < count; ++i) (i < object_m ? left_refs : right_refs).push_back(refs[order[object_axis][i]]);
+    } else {
+      ++out.spatial_splits;
+      references += left_refs.size() + right_refs.size() - count;
+    }
+    std::uint32_t node = std::uint32_t(out.raw.nodes.size());
+    out.raw.nodes.push_back(BvhNode{});
+    double left_budget = 0, right_budget = 0, remaining = budget - double(left_refs.size() + right_refs.size() - count);
+    if (remaining > 0) {
+      double total = double(left_refs.size() + right_refs.size());
+      left_budget = remaining * double(left_refs.size()) / total;
+      right_budget = remaining - left_budget;
+    }
+    std::uint32_t l = build(std::move(left_refs), depth + 1, left_budget);
+    std::uint32_t r = build(std::move(right_refs), depth + 1, right_budget);
+    BvhNode& nd = out.raw.nodes[node];
+    std::memcpy(nd.lo, node_box.lo, sizeof nd.lo);
+    std::memcpy(nd.hi, node_box.hi, sizeof nd.hi);
+    nd.left = l;
+    nd.right = r;
+    return node;
+  };
+  std::vector<Ref> refs;
+  for (std::uint32_t t = 0; t < n; ++t) refs.push_back({t, tri_boxes[t]});
+  if (n > 0) out.root = build(std::move(refs), 0, double(n));
+  out.raw.triangle_count = n;
   return out;
 }
 

@@ -71,6 +71,21 @@ struct SahTree {
 };
 SahTree full_sweep_sah(const std::vector<Box>& boxes);
 
+/// SBVH (Stich et al. 2009) as plainly as possible, recursively, down to single references: the full
+/// object sweep as full_sweep_sah; when the best object split's children overlap by more than
+/// alpha * A(root), spatial splits over `bins` bins per axis with each reference's triangle clipped to
+/// every bin it spans (kernels/shared/clip.h, the kernels' own code); the cheaper wins. A spatial split
+/// sends straddling references to both sides (clipped) unless putting one on one side only is cheaper
+/// ("unsplitting"); spatial splits stop below max_depth and once the references reach 2x the triangles
+/// (then object splits, which always shrink both sides, finish the tree). Leaf p holds reference p.
+struct SbvhTree {
+  HostBvh raw;                  ///< single-reference leaves; raw.refs[p] = the triangle of reference p
+  std::vector<Box> ref_boxes;   ///< reference p's (clipped) box
+  std::uint32_t root = 0;
+  std::size_t spatial_splits = 0;
+};
+SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins = 128, float alpha = 1e-5f, std::uint32_t max_depth = 64);
+
 /// A raw binary tree with the leaf collapse's per-node values, as the builders keep it on the device.
 struct RawTree {
   std::vector<BvhNode> nodes;
