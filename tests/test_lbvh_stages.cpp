@@ -244,3 +244,50 @@ TEST(HlbvhStages, TopLevelsMatchHostReference) {
     test::expect_consistent_raw_tree(nodes, t.sizes.download(), expected.root, n);
   }
 }
+
+// Spatial splits give a triangle references with boxes smaller than its own: with boxes_by_reference the
+// shared collapse takes each leaf's box from its references' boxes (by position), not its triangles'.
+TEST(LbvhStages, LeafCollapseWithBoxesPerReference) {
+  Context& ctx = test::context();
+  // Triangle 0 referenced twice (its two halves), triangle 1 once: root -> (leaf ref 0, interior -> (ref 1, ref 2)).
+  std::vector<BvhNode> nodes(5);
+  nodes[0].left = 1;
+  nodes[0].right = 2;
+  nodes[2].left = 3;
+  nodes[2].right = 4;
+  for (std::uint32_t leaf : {1u, 3u, 4u}) nodes[leaf].right = BVHKIT_LEAF_BIT | 1u;
+  nodes[1].left = 0;
+  nodes[3].left = 1;
+  nodes[4].left = 2;
+  std::vector<cl_float4> lo = {{{0, 0, 0, 0}}, {{0.5f, 0, 0, 0}}, {{2, 0, 0, 0}}};
+  std::vector<cl_float4> hi = {{{0.5f, 1, 1, 0}}, {{1, 1, 1, 0}}, {{3, 0.5f, 0.25f, 0}}};
+  detail::RawTree t;
+  t.node_count = 5;
+  t.leaf_count = 3;
+  t.nodes = Buffer<BvhNode>(ctx, nodes);
+  t.parents = Buffer<std::uint32_t>(ctx, std::vector<std::uint32_t>{BVHKIT_INVALID, 0, 0, 2, 2});
+  t.root = Buffer<std::uint32_t>(ctx, std::vector<std::uint32_t>{0});
+  t.leaves = Buffer<std::uint32_t>(ctx, std::vector<std::uint32_t>{1, 3, 4});
+  t.refs = Buffer<std::uint32_t>(ctx, std::vector<std::uint32_t>{0, 0, 1});  // triangle ids
+  t.prim_lo = Buffer<cl_float4>(ctx, lo);  // by reference position
+  t.prim_hi = Buffer<cl_float4>(ctx, hi);
+  t.boxes_by_reference = true;
+  BuildOptions o;
+  o.max_leaf_size = 1;  // keep every leaf, so each leaf's box is one reference's
+  detail::PhaseTimer timer(ctx, nullptr, false);
+  HostBvh bvh = detail::collapse_leaves(ctx, t, 2, o, timer).to_host();
+  ASSERT_EQ(bvh.nodes.size(), 5u);
+  std::map<std::uint32_t, int> seen;
+  for (const BvhNode& n : bvh.nodes) {
+    if (!is_leaf(n)) continue;
+    std::uint32_t p = n.left;  // a reference position: the collapse keeps the order of the raw leaves
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_EQ(n.lo[k], lo[p].s[k]) << "leaf of reference " << p;
+      EXPECT_EQ(n.hi[k], hi[p].s[k]) << "leaf of reference " << p;
+    }
+    ++seen[p];
+  }
+  EXPECT_EQ(seen.size(), 3u);
+  EXPECT_EQ(bvh.nodes[0].hi[0], 3.0f);
+  EXPECT_EQ(bvh.nodes[0].hi[1], 1.0f);
+}

@@ -9,7 +9,7 @@
 
 /* One work-item per raw leaf, climbing while it is the second child to arrive (the first one stops), so
  * each node is finished exactly once after both children. Builders that fuse this pass into their own
- * bottom-up pass (LBVH) skip it. */
+ * bottom-up pass (LBVH) skip it. BOXES_BY_REFERENCE: the boxes are per reference position. */
 __kernel void bottom_up(__global BvhNode* nodes, __global const uint* parents, __global const uint* leaves,
                         uint raw_leaf_count, __global const uint* refs, __global const float4* prim_lo,
                         __global const float4* prim_hi, __global uint* counters, __global uint* sizes,
@@ -21,7 +21,11 @@ __kernel void bottom_up(__global BvhNode* nodes, __global const uint* parents, _
   uint first = nodes[node].left, count = nodes[node].right & ~BVHKIT_LEAF_BIT;
   float4 lo = (float4)(INFINITY), hi = (float4)(-INFINITY);
   for (uint k = 0; k < count; ++k) {
+#ifdef BOXES_BY_REFERENCE  /* clipped references (spatial splits): one box per reference position */
+    uint t = first + k;
+#else
     uint t = refs[first + k];
+#endif
     lo = fmin(lo, prim_lo[t]);
     hi = fmax(hi, prim_hi[t]);
   }

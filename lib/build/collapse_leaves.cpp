@@ -17,7 +17,7 @@ Bvh2 collapse_leaves(Context& ctx, RawTree& t, std::uint32_t triangle_count, con
     t.costs = Buffer<float>(ctx, n);
     Buffer<std::uint32_t> counters(ctx, n);
     counters.fill_zero();
-    launch(ctx, impl.kernel(src, "bottom_up", defines), t.leaf_count, 64, t.nodes, t.parents, t.leaves,
+    launch(ctx, impl.kernel(src, "bottom_up", defines + (t.boxes_by_reference ? " -DBOXES_BY_REFERENCE" : "")), t.leaf_count, 64, t.nodes, t.parents, t.leaves,
            t.leaf_count, t.refs, t.prim_lo, t.prim_hi, counters, t.sizes, t.costs, t.flags, options.cost.ct,
            options.cost.ci, options.max_leaf_size);
     t.bottom_up_done = true;

@@ -19,12 +19,15 @@ struct RawTree {
   Buffer<std::uint32_t> root;
   Buffer<std::uint32_t> leaves;
   Buffer<std::uint32_t> refs;
-  Buffer<cl_float4> prim_lo, prim_hi;
+  Buffer<cl_float4> prim_lo, prim_hi;  ///< by triangle id, or by reference position (see below)
   Buffer<std::uint32_t> sizes, flags;
   Buffer<float> costs;
   Buffer<std::uint32_t> input_errors;  ///< from triangle_boxes: checked once the build is done
   std::uint32_t node_count = 0, leaf_count = 0;
   bool bottom_up_done = false;
+  /// prim_lo/hi hold one box per reference position instead of per triangle: the clipped parts of
+  /// spatial splits, where a triangle's references have boxes smaller than the triangle's.
+  bool boxes_by_reference = false;
 
   /// The node arrays of a binary tree of n single-reference leaves (2n-1 nodes) and its root.
   void allocate_binary(Context& ctx, std::uint32_t n) {
