@@ -29,6 +29,10 @@ TEST(Report, ParetoFrontAndTimeToImage) {
                                      {"s", "tie", 1, 10, {}, 0, 0}};   // equal to fast: both stay
   auto front = report::pareto_front(cells);
   EXPECT_EQ(front, (std::vector<std::string>{"fast", "good", "tie"}));
+  cells[2].trace_ms = 1;  // "worse" traces fastest: on the front of build time against trace time
+  for (int k : {0, 1, 3}) cells[k].trace_ms = 5;
+  auto by_trace = report::pareto_front(cells, [](const report::Cell& c) { return c.trace_ms; });
+  EXPECT_EQ(by_trace, (std::vector<std::string>{"fast", "worse", "tie"}));
   report::Cell c{"s", "m", 100, 1, {}, 2e6, 500};  // 2M rays in 500 ms
   EXPECT_DOUBLE_EQ(report::time_to_image_ms(c, 1e8), 100 + 1e8 * 500 / 2e6);
 }

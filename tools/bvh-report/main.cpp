@@ -322,9 +322,11 @@ int main(int argc, char** argv) {
       for (const auto& e : eb)
         if (e.quality == "medium") medium_ms = e.commit_ms;
       auto front = report::pareto_front(sc);
+      auto trace_front = report::pareto_front(sc, [](const report::Cell& c) { return c.trace_ms; });
       md << "\n## " << scene_id << "\n\n| method | build ms | / Embree MEDIUM | SAH cost | primary | shadow | diffuse "
          << "(Mrays/s) | time to image, " << fmt("%g", image_rays) << " rays (s) | hits Embree disagrees with "
-         << "(ours wrong) | Pareto (time, cost) |\n|---|---|---|---|---|---|---|---|---|---|\n";
+         << "(ours wrong) | Pareto (build time, cost) | Pareto (build time, trace time) |\n"
+         << "|---|---|---|---|---|---|---|---|---|---|---|\n";
       for (const auto& c : sc) {
         std::size_t mism = 0, ours = 0;
         for (const auto& r : traces)
@@ -340,12 +342,13 @@ int main(int argc, char** argv) {
            << (medium_ms > 0 ? fmt("%.2f", c.build_ms / medium_ms) : "-") << " | " << fmt("%.2f", c.cost) << " | "
            << rate("primary") << " | " << rate("shadow") << " | " << rate("diffuse") << " | "
            << fmt("%.2f", report::time_to_image_ms(c, image_rays) / 1e3) << " | " << mism << " (" << ours << ") | "
-           << (std::find(front.begin(), front.end(), c.method) != front.end() ? "yes" : "") << " |\n";
+           << (std::find(front.begin(), front.end(), c.method) != front.end() ? "yes" : "") << " | "
+           << (std::find(trace_front.begin(), trace_front.end(), c.method) != trace_front.end() ? "yes" : "") << " |\n";
       }
       for (const auto& e : eb)
         md << "| embree " << e.quality << " | " << fmt("%.1f", e.commit_ms) << " | "
            << (medium_ms > 0 ? fmt("%.2f", e.commit_ms / medium_ms) : "-") << " | " << fmt("%.2f", e.cost)
-           << " | | | | | | |\n";
+           << " | | | | | | | |\n";
       for (const auto& [s_id, s] : embree_traces)
         if (s_id == scene_id)
           md << "\nEmbree " << s.type << " rays: " << fmt("%.2f", s.embree_mrays) << " Mrays/s (robust "

@@ -19,13 +19,14 @@ std::map<std::string, double> average_relative(const std::vector<Cell>& cells, c
   return out;
 }
 
-std::vector<std::string> pareto_front(const std::vector<Cell>& cells) {
+std::vector<std::string> pareto_front(const std::vector<Cell>& cells, double (*y)(const Cell&)) {
+  auto value = [&](const Cell& c) { return y ? y(c) : c.cost; };
   std::vector<std::string> front;
   for (const Cell& a : cells) {
     bool dominated = false;
     for (const Cell& b : cells)
-      dominated |= &a != &b && b.build_ms <= a.build_ms && b.cost <= a.cost &&
-                   (b.build_ms < a.build_ms || b.cost < a.cost);
+      dominated |= &a != &b && b.build_ms <= a.build_ms && value(b) <= value(a) &&
+                   (b.build_ms < a.build_ms || value(b) < value(a));
     if (!dominated) front.push_back(a.method);
   }
   return front;

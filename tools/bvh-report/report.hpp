@@ -20,9 +20,9 @@ struct Cell {
 std::map<std::string, double> average_relative(const std::vector<Cell>& cells, const std::string& baseline,
                                                double (*value)(const Cell&));
 
-/// Methods of one scene on the Pareto front of (build time, cost): no other method is at least as good in
-/// both and better in one.
-std::vector<std::string> pareto_front(const std::vector<Cell>& scene_cells);
+/// Methods of one scene on the Pareto front of (build time, y(cell)): no other method is at least as good
+/// in both and better in one. y is the SAH cost unless given (e.g. the trace time of the workload).
+std::vector<std::string> pareto_front(const std::vector<Cell>& scene_cells, double (*y)(const Cell&) = nullptr);
 
 /// Build time plus the time to trace `rays` rays at the cell's measured rate (all ray types together), ms.
 double time_to_image_ms(const Cell& cell, double rays);
