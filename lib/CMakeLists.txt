@@ -8,21 +8,21 @@ add_custom_command(
   DEPENDS ${BVHKIT_KERNEL_FILES} ${PROJECT_SOURCE_DIR}/include/bvhkit/types.h ${CMAKE_CURRENT_SOURCE_DIR}/embed_kernels.cmake
   COMMENT "Embedding OpenCL kernel sources")
 
+# The commit the library is built from, checked at every build (the file changes only with the commit).
+set(BVHKIT_COMMIT_SOURCE ${CMAKE_CURRENT_BINARY_DIR}/source_commit.cpp)
+add_custom_target(bvhkit_source_commit
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUT=${BVHKIT_COMMIT_SOURCE}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/source_commit.cmake
+  BYPRODUCTS ${BVHKIT_COMMIT_SOURCE}
+  COMMENT "Recording the source commit")
+
 add_library(bvhkit STATIC
   context.cpp scene.cpp mesh_buffer.cpp bvh.cpp bvh_stats.cpp cost.cpp validate.cpp io.cpp
   primitives/scan.cpp primitives/radix_sort.cpp
   build/build.cpp build/lbvh.cpp build/hlbvh.cpp build/atrbvh.cpp build/ploc.cpp build/hploc.cpp build/sah.cpp build/collapse_leaves.cpp
   trace/tracer.cpp rays.cpp
-  ${BVHKIT_EMBEDDED})
-find_package(Git QUIET)
-set(BVHKIT_SOURCE_COMMIT unknown)
-if(GIT_FOUND)
-  execute_process(COMMAND ${GIT_EXECUTABLE} rev-parse --short HEAD WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
-                  OUTPUT_VARIABLE BVHKIT_SOURCE_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE git_rc)
-  if(NOT git_rc EQUAL 0 OR BVHKIT_SOURCE_COMMIT STREQUAL "")
-    set(BVHKIT_SOURCE_COMMIT unknown)
-  endif()
-endif()
+  ${BVHKIT_EMBEDDED} ${BVHKIT_COMMIT_SOURCE})
+add_dependencies(bvhkit bvhkit_source_commit)
 configure_file(${CMAKE_CURRENT_SOURCE_DIR}/version.hpp.in ${PROJECT_BINARY_DIR}/include/bvhkit/version.hpp @ONLY)
 target_include_directories(bvhkit
   PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include> $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/include>

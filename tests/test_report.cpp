@@ -55,7 +55,10 @@ TEST(Report, QuickRunHasARowForEveryCell) {
     for (std::string l; std::getline(in, l);) v.push_back(l);
     return v;
   };
-  auto builds = lines("builds.csv"), traces = lines("traces.csv");
+  auto builds = lines("builds.csv"), traces = lines("traces.csv"), machine = lines("machine.txt");
+  EXPECT_TRUE(std::any_of(machine.begin(), machine.end(), [](const std::string& l) {
+    return l.rfind("bvhkit: " + std::string(version_string) + " (commit ", 0) == 0;
+  }));
   const std::size_t methods = all_methods().size();
   EXPECT_EQ(builds.size(), 1 + 2 * methods);
   EXPECT_EQ(traces.size(), 1 + 2 * methods * 3);  // both quick scenes have a light: three ray types

@@ -284,7 +284,7 @@ int main(int argc, char** argv) {
       std::ofstream m(fs::path(out_dir) / "machine.txt");
       m << "cpu: " << cpu_name() << "\nkernel: " << u.sysname << ' ' << u.release << "\nopencl device: "
         << ctx.device_name() << "\nopencl platform: " << ctx.platform_name() << "\nembree: " << RTC_VERSION_MAJOR << '.'
-        << RTC_VERSION_MINOR << '.' << RTC_VERSION_PATCH << "\nbvhkit: " << version_string << " (commit " << source_commit << " at configure time)\nrepeat: " << repeat
+        << RTC_VERSION_MINOR << '.' << RTC_VERSION_PATCH << "\nbvhkit: " << version_string << " (commit " << source_commit() << ")\nrepeat: " << repeat
         << "\nimage: " << width << 'x' << height << " per camera\n";
     }
 
