@@ -243,7 +243,17 @@ void throw_buffer_size_error(const char* what, std::size_t count, std::size_t ca
               std::to_string(capacity));
 }
 
-// Released buffers kept for reuse, at most this many bytes (the oldest go first).
+// The device's memory facts, asked once: the pool keeps up to a quarter of its memory (enough that
+// repeated builds of a 2.4M-triangle scene reuse all their buffers: a fresh page costs more than the
+// kernels that fill it), and larger buffers than it allows are refused before the driver is asked.
+void Context::Impl::learn_memory_limits() {
+  if (pool_limit != 0) return;
+  cl_ulong global = 0, largest = 0;
+  clGetDeviceInfo(device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof global, &global, nullptr);
+  clGetDeviceInfo(device, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof largest, &largest, nullptr);
+  pool_limit = std::max<std::size_t>(std::size_t(global / 4), std::size_t(256) << 20);
+  max_alloc = std::size_t(largest);
+}
 
 cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
   std::size_t best = pool.size();
@@ -259,8 +269,7 @@ cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
     pool.erase(pool.begin() + std::ptrdiff_t(best));
   } else {
     capacity = std::max<std::size_t>(bytes, 64);  // a zero-sized OpenCL buffer is invalid
-    cl_ulong max_alloc = 0;
-    clGetDeviceInfo(device, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof max_alloc, &max_alloc, nullptr);
+    learn_memory_limits();
     cl_int rc = CL_INVALID_BUFFER_SIZE;
     if (max_alloc == 0 || capacity <= max_alloc) m = clCreateBuffer(context, CL_MEM_READ_WRITE, capacity, nullptr, &rc);
     if (rc != CL_SUCCESS)
@@ -274,15 +283,9 @@ cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
   return m;
 }
 
-// The pool keeps up to a quarter of the device's memory: enough that repeated builds of a 2.4M-triangle
-// scene reuse all their buffers (a fresh page costs more than the kernels that fill it).
 void Context::Impl::release(cl_mem mem, std::size_t capacity) {
   in_use -= capacity;
-  if (pool_limit == 0) {
-    cl_ulong global = 0;
-    clGetDeviceInfo(device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof global, &global, nullptr);
-    pool_limit = std::max<std::size_t>(std::size_t(global / 4), std::size_t(256) << 20);
-  }
+  learn_memory_limits();
   pool.push_back({mem, capacity});
   pool_bytes += capacity;
   while (pool_bytes > pool_limit) {
