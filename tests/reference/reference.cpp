@@ -39,11 +39,26 @@ std::uint64_t morton_code(const float centre[3], const float lo[3], const float 
   return code;
 }
 
-static float area(const Box& b) {
+namespace {
+// Box arithmetic as the kernels do it (shared/aabb.h): the area of an empty or inverted box is 0.
+float box_area(const float lo[3], const float hi[3]) {
   float d[3];
-  for (int k = 0; k < 3; ++k) d[k] = std::max(b.hi[k] - b.lo[k], 0.0f);
+  for (int k = 0; k < 3; ++k) d[k] = std::max(hi[k] - lo[k], 0.0f);
   return 2.0f * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
 }
+float area(const Box& b) { return box_area(b.lo, b.hi); }
+Box empty_box() { return {{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}}; }
+void grow(Box& b, const Box& x) {
+  for (int k = 0; k < 3; ++k) {
+    b.lo[k] = std::min(b.lo[k], x.lo[k]);
+    b.hi[k] = std::max(b.hi[k], x.hi[k]);
+  }
+}
+Box merged(Box a, const Box& b) {
+  grow(a, b);
+  return a;
+}
+}  // namespace
 
 Collapsed collapse_leaves(const HostBvh& raw, std::uint32_t root, const std::vector<Box>& prim_boxes, float ct, float ci,
                           std::uint32_t max_leaf) {
@@ -58,17 +73,11 @@ Collapsed collapse_leaves(const HostBvh& raw, std::uint32_t root, const std::vec
     const BvhNode& n = raw.nodes[i];
     Result r;
     if (is_leaf(n)) {
-      for (int k = 0; k < 3; ++k) {
-        r.box.lo[k] = INFINITY;
-        r.box.hi[k] = -INFINITY;
-      }
+      r.box = empty_box();
       for (std::uint32_t j = n.left; j < n.left + leaf_count(n); ++j) {
         std::uint32_t t = raw.refs[j];
         r.refs.push_back(t);
-        for (int k = 0; k < 3; ++k) {
-          r.box.lo[k] = std::min(r.box.lo[k], prim_boxes[t].lo[k]);
-          r.box.hi[k] = std::max(r.box.hi[k], prim_boxes[t].hi[k]);
-        }
+        grow(r.box, prim_boxes[t]);
       }
       r.cost = ci * float(r.refs.size()) * area(r.box);
       r.may_be_leaf = r.refs.size() <= max_leaf;
@@ -76,10 +85,7 @@ Collapsed collapse_leaves(const HostBvh& raw, std::uint32_t root, const std::vec
       return r;
     }
     Result a = visit(n.left), b = visit(n.right);
-    for (int k = 0; k < 3; ++k) {
-      r.box.lo[k] = std::min(a.box.lo[k], b.box.lo[k]);
-      r.box.hi[k] = std::max(a.box.hi[k], b.box.hi[k]);
-    }
+    r.box = merged(a.box, b.box);
     r.refs = a.refs;
     r.refs.insert(r.refs.end(), b.refs.begin(), b.refs.end());
     float as_interior = ct * area(r.box) + a.cost + b.cost;
@@ -155,12 +161,7 @@ void ploc_iteration(std::vector<Cluster>& clusters, std::uint32_t r, Children& c
     // The new node is numbered by the higher cluster's rep (each leaf position but 0 is that once).
     std::uint32_t p = clusters[j].rep - 1;
     children[p] = {clusters[i].node, clusters[j].node};
-    Cluster c{{}, p, clusters[i].rep};
-    for (int k = 0; k < 3; ++k) {
-      c.box.lo[k] = std::min(clusters[i].box.lo[k], clusters[j].box.lo[k]);
-      c.box.hi[k] = std::max(clusters[i].box.hi[k], clusters[j].box.hi[k]);
-    }
-    next.push_back(c);
+    next.push_back({merged(clusters[i].box, clusters[j].box), p, clusters[i].rep});
   }
   clusters = std::move(next);
 }
@@ -220,11 +221,6 @@ TopTree hlbvh_top(const std::vector<std::uint64_t>& keys, std::uint32_t top_bits
       cells.push_back(c);
     }
   }
-  auto area = [](const float lo[3], const float hi[3]) {
-    float d[3];
-    for (int k = 0; k < 3; ++k) d[k] = std::max(hi[k] - lo[k], 0.0f);
-    return 2.0f * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
-  };
   TopTree out;
   std::vector<std::uint32_t> order(cells.size());
   for (std::uint32_t c = 0; c < order.size(); ++c) order[c] = c;
@@ -235,22 +231,16 @@ TopTree hlbvh_top(const std::vector<std::uint64_t>& keys, std::uint32_t top_bits
     std::uint32_t best_axis = 0, best_cell = 0;
     for (std::uint32_t axis = 0; axis < 3; ++axis)
       for (std::uint32_t cell = 0; cell + 1 < 32; ++cell) {
-        float llo[3] = {INFINITY, INFINITY, INFINITY}, lhi[3] = {-INFINITY, -INFINITY, -INFINITY};
-        float rlo[3] = {INFINITY, INFINITY, INFINITY}, rhi[3] = {-INFINITY, -INFINITY, -INFINITY};
+        Box lbox = empty_box(), rbox = empty_box();
         std::uint32_t lc = 0, rc = 0;
         for (std::uint32_t i = first; i < end; ++i) {
           std::uint32_t c = order[i];
           bool left = cells[c][axis] <= cell;
           (left ? lc : rc) += cluster_sizes[c];
-          for (int k = 0; k < 3; ++k) {
-            float& lo = left ? llo[k] : rlo[k];
-            float& hi = left ? lhi[k] : rhi[k];
-            lo = std::min(lo, cluster_boxes[c].lo[k]);
-            hi = std::max(hi, cluster_boxes[c].hi[k]);
-          }
+          grow(left ? lbox : rbox, cluster_boxes[c]);
         }
         if (lc == 0 || rc == 0) continue;
-        float cost = area(llo, lhi) * float(lc) + area(rlo, rhi) * float(rc);
+        float cost = area(lbox) * float(lc) + area(rbox) * float(rc);
         if (cost < best_cost) {
           best_cost = cost;
           best_axis = axis;
@@ -271,11 +261,6 @@ TopTree hlbvh_top(const std::vector<std::uint64_t>& keys, std::uint32_t top_bits
 }
 
 namespace {
-float box_area(const float lo[3], const float hi[3]) {
-  float d[3];
-  for (int k = 0; k < 3; ++k) d[k] = std::max(hi[k] - lo[k], 0.0f);
-  return 2.0f * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
-}
 struct Cost {
   float cost;
   std::uint32_t may_be_leaf;
@@ -319,14 +304,6 @@ void atrbvh_pass(RawTree& t, std::uint32_t gamma, std::uint32_t treelet, float c
       std::memcpy(c.box.hi, nodes[l].hi, sizeof c.box.hi);
       clusters.push_back(c);
     }
-    auto merged = [](const Box& a, const Box& b) {
-      Box m;
-      for (int k = 0; k < 3; ++k) {
-        m.lo[k] = std::min(a.lo[k], b.lo[k]);
-        m.hi[k] = std::max(a.hi[k], b.hi[k]);
-      }
-      return m;
-    };
     struct Made {
       std::uint32_t left, right, size, flag;
       Box box;
@@ -414,22 +391,16 @@ SahTree full_sweep_sah(const std::vector<Box>& boxes) {
     if (e - s == 1) return n - 1 + s;
     std::uint64_t best = ~std::uint64_t(0);
     for (std::uint32_t a = 0; a < 3; ++a) {
-      Box acc{{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}};
-      auto add = [&](std::uint32_t t) {
-        for (int k = 0; k < 3; ++k) {
-          acc.lo[k] = std::min(acc.lo[k], boxes[t].lo[k]);
-          acc.hi[k] = std::max(acc.hi[k], boxes[t].hi[k]);
-        }
-      };
+      Box acc = empty_box();
       for (std::uint32_t i = e; i-- > s;) {
-        add(order[a][i]);
-        right[i] = box_area(acc.lo, acc.hi);  // the union of [i, e)
+        grow(acc, boxes[order[a][i]]);
+        right[i] = area(acc);  // the union of [i, e)
       }
-      acc = {{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}};
+      acc = empty_box();
       for (std::uint32_t i = s; i + 1 < e; ++i) {
-        add(order[a][i]);
+        grow(acc, boxes[order[a][i]]);
         std::uint32_t m = i + 1;
-        float cost = box_area(acc.lo, acc.hi) * float(m - s) + right[m] * float(e - m);
+        float cost = area(acc) * float(m - s) + right[m] * float(e - m);
         best = std::min(best, key(cost, s, e, m, a));
       }
     }
@@ -448,17 +419,6 @@ SahTree full_sweep_sah(const std::vector<Box>& boxes) {
   return out;
 }
 
-namespace {
-Box empty_box() { return {{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}}; }
-void grow(Box& b, const Box& x) {
-  for (int k = 0; k < 3; ++k) {
-    b.lo[k] = std::min(b.lo[k], x.lo[k]);
-    b.hi[k] = std::max(b.hi[k], x.hi[k]);
-  }
-}
-float area_of_box(const Box& b) { return box_area(b.lo, b.hi); }
-}  // namespace
-
 SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t max_depth) {
   struct Ref {
     std::uint32_t tri;
@@ -474,7 +434,7 @@ SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t m
   std::size_t references = n;
   Box all = empty_box();
   for (const Box& b : tri_boxes) grow(all, b);
-  const float root_area = area_of_box(all);
+  const float root_area = area(all);
 
   // Returns the node index of a subtree over refs.
   // budget: how many references this subtree may add by spatial splits (its share of n, in proportion to
@@ -514,7 +474,7 @@ SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t m
       Box left = empty_box();
       for (std::uint32_t m = 1; m < count; ++m) {
         grow(left, refs[order[a][m - 1]].box);
-        float cost = area_of_box(left) * float(m) + area_of_box(right[m]) * float(count - m);
+        float cost = area(left) * float(m) + area(right[m]) * float(count - m);
         std::uint32_t imbalance = std::uint32_t(std::abs(int(2 * m) - int(count)));
         if (cost < object_cost || (cost == object_cost && imbalance < best_imbalance)) {
           object_cost = cost;
@@ -538,7 +498,7 @@ SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t m
     Box spatial_left, spatial_right;
     std::uint32_t spatial_nl = 0, spatial_nr = 0;
     if (depth < max_depth && budget >= 1 && count > 8 && overlapping &&
-        area_of_box(overlap) > alpha * root_area) {
+        area(overlap) > alpha * root_area) {
       for (std::uint32_t a = 0; a < 3; ++a) {
         float lo = node_box.lo[a], extent = node_box.hi[a] - lo;
         if (!(extent > 0)) continue;
@@ -571,7 +531,7 @@ SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t m
           grow(left, bin_box[j - 1]);
           left_count += entries[j - 1];
           if (left_count == 0 || right_count[j] == 0) continue;
-          float cost = area_of_box(left) * float(left_count) + area_of_box(right[j]) * float(right_count[j]);
+          float cost = area(left) * float(left_count) + area(right[j]) * float(right_count[j]);
           if (cost < spatial_cost) {
             spatial_cost = cost;
             spatial_axis = a;
@@ -599,9 +559,9 @@ SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t m
           Box l_all = lbox, r_all = rbox;
           grow(l_all, r.box);
           grow(r_all, r.box);
-          float split = area_of_box(lbox) * float(nl) + area_of_box(rbox) * float(nr);
-          float only_left = area_of_box(l_all) * float(nl) + area_of_box(rbox) * float(nr - 1);
-          float only_right = area_of_box(lbox) * float(nl - 1) + area_of_box(r_all) * float(nr);
+          float split = area(lbox) * float(nl) + area(rbox) * float(nr);
+          float only_left = area(l_all) * float(nl) + area(rbox) * float(nr - 1);
+          float only_right = area(lbox) * float(nl - 1) + area(r_all) * float(nr);
           float v[9];
           vertices(r.tri, v);
           Ref lpart{r.tri, {}}, rpart{r.tri, {}};
