@@ -1,4 +1,4 @@
-add_library(bvhkit_cli STATIC common/cli.cpp)
+add_library(bvhkit_cli STATIC common/cli.cpp common/timing.cpp)
 target_link_libraries(bvhkit_cli PUBLIC bvhkit bvhkit_scenes)
 
 # Embree as the reference the tools and tests compare against (not a dependency of the library).

@@ -8,6 +8,7 @@
 
 #include "../common/cli.hpp"
 #include "../common/json.hpp"
+#include "../common/timing.hpp"
 #include "../embree/embree_reference.hpp"
 #include "bvhkit/bvhkit.hpp"
 
@@ -19,11 +20,6 @@ struct EmbreeRow {
   std::string quality;
   double commit_ms, fastest_commit_ms, sah_cost;
 };
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
 
 }  // namespace
 
@@ -74,9 +70,9 @@ int main(int argc, char** argv) {
     options.profile = profile;
     std::string path;
     cli::progress("loading " + scene_arg);
-    auto t_load = std::chrono::steady_clock::now();
+    const double t_load = cli::now_ms();
     Scene scene = cli::load_scene_arg(scene_arg, path);
-    double load_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_load).count();
+    const double load_ms = cli::now_ms() - t_load;
 
     Context ctx;
     warm_up(ctx, options);
@@ -114,7 +110,7 @@ int main(int argc, char** argv) {
       }
     }
     double first_ms = times.front();
-    double build_ms = median(times);
+    double build_ms = cli::median(times);
     double fastest_ms = *std::min_element(times.begin(), times.end());
     HostBvh host = bvh.to_host();
     Validation valid = validate(host, scene.mesh);
@@ -125,7 +121,7 @@ int main(int argc, char** argv) {
     std::vector<EmbreeRow> embree_rows;
     for (int q = 0; vs_embree && q < 3; ++q) {
       HostBvh tree = embree::build_bvh(*embree_device, scene.mesh, qualities[q], options.max_leaf_size, options.cost);
-      embree_rows.push_back({embree::quality_name(qualities[q]), median(commit[q]),
+      embree_rows.push_back({embree::quality_name(qualities[q]), cli::median(commit[q]),
                              *std::min_element(commit[q].begin(), commit[q].end()), sah_cost(tree, options.cost)});
     }
 

@@ -4,7 +4,6 @@
 #include <sys/utsname.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -12,6 +11,7 @@
 #include <sstream>
 
 #include "../common/cli.hpp"
+#include "../common/timing.hpp"
 #include "../embree/embree_reference.hpp"
 #include "../embree/embree_trace.hpp"
 #include "bvhkit/bvhkit.hpp"
@@ -23,13 +23,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-double now_ms() {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
-}
 std::vector<std::string> split_list(const std::string& s) {
   std::vector<std::string> out;
   std::stringstream ss(s);
@@ -181,7 +174,7 @@ int main(int argc, char** argv) {
         std::vector<double> t;
         for (unsigned r = 0; r < repeat; ++r) t.push_back(embree::commit_ms(dev, scene.mesh, q));
         HostBvh tree = embree::build_bvh(dev, scene.mesh, q, 8, CostModel{});
-        embree_builds.push_back({scene_id, embree::quality_name(q), median(t), sah_cost(tree)});
+        embree_builds.push_back({scene_id, embree::quality_name(q), cli::median(t), sah_cost(tree)});
       }
       // The ray workload, from LBVH's hits (every tree gives the same hits: the traversal is exact).
       DeviceMesh dmesh(ctx, scene.mesh);
@@ -203,18 +196,10 @@ int main(int argc, char** argv) {
       cli::progress(scene_id + ": Embree traversal");
       embree::Scene plain(dev, scene.mesh), robust(dev, scene.mesh, RTC_SCENE_FLAG_ROBUST);
       for (RaySet& s : sets) {
-        double best = INFINITY, best_robust = INFINITY;
-        for (unsigned r = 0; r < repeat; ++r) {
-          double t0 = now_ms();
-          plain.trace(s.rays, s.any_hit);
-          best = std::min(best, now_ms() - t0);
-          t0 = now_ms();
-          robust.trace(s.rays, s.any_hit);
-          best_robust = std::min(best_robust, now_ms() - t0);
-        }
-        s.reference = robust.trace(s.rays, s.any_hit, 0, s.any_hit);
-        s.embree_mrays = s.rays.size() / best / 1e3;
-        s.embree_robust_mrays = s.rays.size() / best_robust / 1e3;
+        embree::Timing e = embree::time_and_reference(plain, robust, s.rays, s.any_hit, repeat);
+        s.reference = std::move(e.reference);
+        s.embree_mrays = s.rays.size() / e.ms / 1e3;
+        s.embree_robust_mrays = s.rays.size() / e.robust_ms / 1e3;
         embree_traces.push_back({scene_id, s});
       }
       for (Method m : methods) {
@@ -234,21 +219,15 @@ int main(int argc, char** argv) {
         ValidateOptions vo;
         vo.allow_duplicate_references = true;
         invalid |= !validate(host, scene.mesh, vo).ok;
-        report::Cell cell{scene_id, method_name(m), median(t), sah_cost(host), {}, 0, 0};
+        report::Cell cell{scene_id, method_name(m), cli::median(t), sah_cost(host), {}, 0, 0};
         Tracer tracer(ctx, bvh, dmesh);
         for (RaySet& s : sets) {
-          Buffer<Ray> d_rays(ctx, s.rays);
-          Buffer<Hit> d_hits(ctx, s.rays.size());
           Query q = s.any_hit ? Query::Any : Query::Closest;
-          tracer.trace(d_rays, d_hits, q);  // first launch: code generation
-          double best = INFINITY;
-          for (unsigned r = 0; r < repeat; ++r) {
-            double t0 = now_ms();
-            tracer.trace(d_rays, d_hits, q);
-            best = std::min(best, now_ms() - t0);
-          }
+          tracer.trace(s.rays, q);  // first launch: code generation
+          cli::TimedTrace timed = cli::fastest_trace(ctx, tracer, s.rays, q, repeat);
+          const double best = timed.ms;
           TraceResult tr{scene_id, cell.method, s.type, s.rays.size(), best, s.rays.size() / best / 1e3, {}};
-          tr.agreement = embree::agree(scene.mesh, s.rays, d_hits.download(), s.reference, s.any_hit);
+          tr.agreement = embree::agree(scene.mesh, s.rays, timed.hits, s.reference, s.any_hit);
           wrong |= tr.agreement.ours_wrong > 0;
           cell.mrays[s.type] = tr.mrays;
           cell.rays += double(s.rays.size());

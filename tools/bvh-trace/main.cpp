@@ -3,7 +3,6 @@
 #include <ImfRgbaFile.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -11,16 +10,13 @@
 
 #include "../common/cli.hpp"
 #include "../common/json.hpp"
+#include "../common/timing.hpp"
 #include "bvhkit/bvhkit.hpp"
 #include "embree_trace.hpp"
 
 using namespace bvhkit;
 
 namespace {
-
-double now_ms() {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
 
 struct RaySet {
   std::string name;
@@ -168,16 +164,9 @@ int main(int argc, char** argv) {
 
     // Traces each set `repeat` times on the device; the fastest run counts (the machine is noisy).
     auto time_device = [&](Tracer& t, RaySet& s) {
-      Buffer<Ray> d_rays(ctx, s.rays);
-      Buffer<Hit> d_hits(ctx, s.rays.size());
-      double best = INFINITY;
-      for (unsigned r = 0; r < repeat; ++r) {
-        double t0 = now_ms();
-        t.trace(d_rays, d_hits, s.any_hit ? Query::Any : Query::Closest);
-        best = std::min(best, now_ms() - t0);
-      }
-      s.hits = d_hits.download();
-      return best;
+      cli::TimedTrace timed = cli::fastest_trace(ctx, t, s.rays, s.any_hit ? Query::Any : Query::Closest, repeat);
+      s.hits = std::move(timed.hits);
+      return timed.ms;
     };
     for (auto& s : sets) {
       cli::progress("tracing " + std::to_string(s.rays.size()) + " " + s.name + " rays");
@@ -191,20 +180,10 @@ int main(int argc, char** argv) {
       embree::Scene plain(dev, scene.mesh), robust(dev, scene.mesh, RTC_SCENE_FLAG_ROBUST);
       for (auto& s : sets) {
         cli::progress("Embree: " + s.name);
-        double best = INFINITY, best_robust = INFINITY;
-        std::vector<Hit> reference;
-        for (unsigned r = 0; r < repeat; ++r) {
-          double t0 = now_ms();
-          plain.trace(s.rays, s.any_hit);
-          best = std::min(best, now_ms() - t0);
-          t0 = now_ms();
-          reference = robust.trace(s.rays, s.any_hit);
-          best_robust = std::min(best_robust, now_ms() - t0);
-        }
-        s.embree_ms = best;
-        s.embree_robust_ms = best_robust;
-        if (s.any_hit) reference = robust.trace(s.rays, true, 0, true);  // name the occluders for judging
-        s.vs_embree = embree::agree(scene.mesh, s.rays, s.hits, reference, s.any_hit);
+        embree::Timing e = embree::time_and_reference(plain, robust, s.rays, s.any_hit, repeat);
+        s.embree_ms = e.ms;
+        s.embree_robust_ms = e.robust_ms;
+        s.vs_embree = embree::agree(scene.mesh, s.rays, s.hits, e.reference, s.any_hit);
         disagree |= s.vs_embree.ours_wrong > 0;
       }
     }

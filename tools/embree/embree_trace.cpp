@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <thread>
 
@@ -183,6 +184,23 @@ std::vector<Hit> Scene::trace(const std::vector<Ray>& rays, bool any_hit, unsign
   work();
   for (auto& t : pool) t.join();
   return hits;
+}
+
+Timing time_and_reference(const Scene& plain, const Scene& robust, const std::vector<Ray>& rays, bool any_hit,
+                          unsigned repeat) {
+  auto now = [] { return std::chrono::steady_clock::now(); };
+  auto ms = [](auto a, auto b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
+  Timing t{INFINITY, INFINITY, {}};
+  for (unsigned r = 0; r < std::max(repeat, 1u); ++r) {
+    auto t0 = now();
+    plain.trace(rays, any_hit);
+    auto t1 = now();
+    t.reference = robust.trace(rays, any_hit);
+    t.ms = std::min(t.ms, ms(t0, t1));
+    t.robust_ms = std::min(t.robust_ms, ms(t1, now()));
+  }
+  if (any_hit) t.reference = robust.trace(rays, true, 0, true);  // name the occluders for judging
+  return t;
 }
 
 }  // namespace bvhkit::embree

@@ -62,6 +62,15 @@ struct Agreement {
   std::size_t on_edge = 0;          ///< disagreements decided by a hit within float noise of an edge
   std::size_t mismatches() const { return hit_miss + far_t; }
 };
+/// Embree on a ray set: the fastest of `repeat` runs of the default and the robust scene (interleaved),
+/// and the robust scene's hits as the reference, their occluders named for occlusion (for judging).
+struct Timing {
+  double ms = 0, robust_ms = 0;
+  std::vector<Hit> reference;
+};
+Timing time_and_reference(const Scene& plain, const Scene& robust, const std::vector<Ray>& rays, bool any_hit,
+                          unsigned repeat);
+
 /// Compares hits (for occlusion, only hit vs miss; an occlusion only the reference reports counts as
 /// ours_wrong unless the reference names its occluder, see Scene::trace).
 Agreement agree(const Mesh& mesh, const std::vector<Ray>& rays, const std::vector<Hit>& ours,
