@@ -20,6 +20,17 @@
 inline bool is_start(__global const uint2* seg, uint i) { return seg[i].x == i; }
 /* Segments of at most SMALL references are left to finish_small, one work-item each. */
 inline bool is_large(uint2 s) { return s.y - s.x > SMALL; }
+
+/* The running box unions of the sweeps: restarted at segment boundaries, grown by position `at` of an
+ * order's boxes. */
+inline void restart_union(float4* lo, float4* hi) {
+  *lo = (float4)(INFINITY);
+  *hi = (float4)(-INFINITY);
+}
+inline void grow_union(float4* lo, float4* hi, __global const float4* olo, __global const float4* ohi, uint at) {
+  *lo = min4(*lo, olo[at]);
+  *hi = max4(*hi, ohi[at]);
+}
 inline bool is_end(__global const uint2* seg, uint i) { return seg[i].y == i + 1; }
 
 /* Centroid keys that sort as the floats do (-0 folded into +0, so the host's float order agrees). */
@@ -41,24 +52,16 @@ __kernel void sweep_chunks(uint n, uint chunk, __global const uint2* seg, __glob
   uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
   uint begin = c * chunk, end = min(n, begin + chunk);
   if (begin >= end) return;
-  float4 flo = (float4)(INFINITY), fhi = (float4)(-INFINITY), blo = flo, bhi = fhi;
+  float4 flo, fhi, blo, bhi;
+  restart_union(&flo, &fhi);
+  restart_union(&blo, &bhi);
   for (uint i = begin; i < end; ++i) {
-    if (is_start(seg, i)) {
-      flo = (float4)(INFINITY);
-      fhi = (float4)(-INFINITY);
-    }
-    if (!is_large(seg[i])) continue;
-    flo = min4(flo, olo[a * n + i]);
-    fhi = max4(fhi, ohi[a * n + i]);
+    if (is_start(seg, i)) restart_union(&flo, &fhi);
+    if (is_large(seg[i])) grow_union(&flo, &fhi, olo, ohi, a * n + i);
   }
   for (uint i = end; i-- > begin;) {
-    if (is_end(seg, i)) {
-      blo = (float4)(INFINITY);
-      bhi = (float4)(-INFINITY);
-    }
-    if (!is_large(seg[i])) continue;
-    blo = min4(blo, olo[a * n + i]);
-    bhi = max4(bhi, ohi[a * n + i]);
+    if (is_end(seg, i)) restart_union(&blo, &bhi);
+    if (is_large(seg[i])) grow_union(&blo, &bhi, olo, ohi, a * n + i);
   }
   __global float4* k = carry + 4 * (3 * c + a);
   k[0] = flo;
@@ -73,14 +76,12 @@ __kernel void sweep_carries(uint n, uint chunk, uint chunks, __global const uint
                             __global float4* carry_in) {
   if (get_global_id(0) != 0) return;
   for (uint a = 0; a < 3; ++a) {
-    float4 lo = (float4)(INFINITY), hi = (float4)(-INFINITY);
+    float4 lo, hi;
+    restart_union(&lo, &hi);
     for (uint c = 0; c < chunks; ++c) {
       uint begin = c * chunk;
       if (begin >= n) break;
-      if (is_start(seg, begin)) {
-        lo = (float4)(INFINITY);
-        hi = (float4)(-INFINITY);
-      }
+      if (is_start(seg, begin)) restart_union(&lo, &hi);
       carry_in[4 * (3 * c + a)] = lo;
       carry_in[4 * (3 * c + a) + 1] = hi;
       /* the union up to this chunk's end: its tail alone if a segment starts inside it */
@@ -90,16 +91,12 @@ __kernel void sweep_carries(uint n, uint chunk, uint chunks, __global const uint
       lo = restarted ? k[0] : min4(lo, k[0]);
       hi = restarted ? k[1] : max4(hi, k[1]);
     }
-    lo = (float4)(INFINITY);
-    hi = (float4)(-INFINITY);
+    restart_union(&lo, &hi);
     for (uint c = chunks; c-- > 0;) {
       uint begin = c * chunk;
       if (begin >= n) continue;
       uint end = min(n, begin + chunk);
-      if (is_end(seg, end - 1)) {
-        lo = (float4)(INFINITY);
-        hi = (float4)(-INFINITY);
-      }
+      if (is_end(seg, end - 1)) restart_union(&lo, &hi);
       carry_in[4 * (3 * c + a) + 2] = lo;
       carry_in[4 * (3 * c + a) + 3] = hi;
       bool restarted = seg[begin].y < end;
@@ -138,13 +135,9 @@ __kernel void sweep_costs(uint n, uint chunk, __global const uint2* seg, __globa
   __global float* area = left_area + a * n;
   float4 lo = k[0], hi = k[1];
   for (uint i = begin; i < end; ++i) {
-    if (is_start(seg, i)) {
-      lo = (float4)(INFINITY);
-      hi = (float4)(-INFINITY);
-    }
+    if (is_start(seg, i)) restart_union(&lo, &hi);
     if (!is_large(seg[i])) continue;
-    lo = min4(lo, olo[a * n + i]);
-    hi = max4(hi, ohi[a * n + i]);
+    grow_union(&lo, &hi, olo, ohi, a * n + i);
     area[i] = box_area(lo, hi);
   }
   lo = k[2];
@@ -153,14 +146,11 @@ __kernel void sweep_costs(uint n, uint chunk, __global const uint2* seg, __globa
   for (uint i = end; i-- > begin;) {
     uint2 s = seg[i];
     if (!is_large(s)) continue;
-    if (is_end(seg, i)) {
-      lo = (float4)(INFINITY);
-      hi = (float4)(-INFINITY);
-    } else {  /* lo, hi: the union of [i+1, e), the right side of the split after i */
+    if (is_end(seg, i))
+      restart_union(&lo, &hi);
+    else  /* lo, hi: the union of [i+1, e), the right side of the split after i */
       part_best = min(part_best, split_key(area[i], box_area(lo, hi), s.x, s.y, i, a));
-    }
-    lo = min4(lo, olo[a * n + i]);
-    hi = max4(hi, ohi[a * n + i]);
+    grow_union(&lo, &hi, olo, ohi, a * n + i);
     if (i == begin || s.x == i) {
       if (part_best != ULONG_MAX) atom_min(&best[s.x], part_best);
       part_best = ULONG_MAX;
