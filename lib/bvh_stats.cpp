@@ -23,8 +23,8 @@ BvhStats statistics(const HostBvh& bvh) {
       if (depth > s.max_depth) s.max_depth = depth;
     } else {
       ++s.interior;
-      stack.push_back({n.left, depth + 1});
-      stack.push_back({n.right, depth + 1});
+      for (std::uint32_t k = 0; k < child_count(bvh.width, n) && k <= bvh.width; ++k)
+        stack.push_back({child_index(bvh.width, n, k), depth + 1});
     }
   }
   s.average_leaf_size = s.leaves ? double(leaf_refs) / double(s.leaves) : 0;

@@ -1,6 +1,7 @@
 // The .bvh file format, version 1, little-endian:
 //   char magic[8] = "BVHKIT\0\1"; u32 version; u32 writer (bvhkit version, major<<16 | minor<<8 | patch);
-//   u32 branching (2); u32 layout (0 = BvhNode, 32 bytes);
+//   u32 branching (2, 4 or 8); u32 layout (0 = binary BvhNodes, 1 = wide BvhNodes, children contiguous,
+//   2 = the same, meant for the compressed traversal layout; 32-byte nodes in every case);
 //   u32 node_size; u64 node_count; u64 ref_count; u32 triangle_count; u64 geometry_hash;
 //   u32 max_leaf_size; f32 ct; f32 ci; u32 method_length; char method[method_length];
 //   BvhNode nodes[node_count]; u32 refs[ref_count]; u64 checksum (FNV-1a of every byte before it).
@@ -17,7 +18,7 @@ namespace bvhkit {
 
 namespace {
 constexpr char magic[8] = {'B', 'V', 'H', 'K', 'I', 'T', '\0', '\1'};
-constexpr std::uint32_t layout_binary = 0;
+constexpr std::uint32_t layout_binary = 0, layout_wide = 1, layout_compressed = 2;
 
 std::uint64_t fnv1a(const unsigned char* p, std::size_t n) {
   std::uint64_t h = 1469598103934665603ull;
@@ -72,8 +73,8 @@ void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh) {
   w.put_bytes(magic, sizeof magic);
   w.put(bvh_file_version);
   w.put(std::uint32_t(version_major << 16 | version_minor << 8 | version_patch));
-  w.put(std::uint32_t(2));
-  w.put(layout_binary);
+  w.put(bvh.width);
+  w.put(bvh.width == 2 ? layout_binary : bvh.compressed ? layout_compressed : layout_wide);
   w.put(std::uint32_t(sizeof(BvhNode)));
   w.put(std::uint64_t(bvh.nodes.size()));
   w.put(std::uint64_t(bvh.refs.size()));
@@ -126,11 +127,16 @@ HostBvh parse_bvh(const std::string& bytes, const std::string& path, const Mesh*
   auto branching = r.get<std::uint32_t>("the header");
   auto layout = r.get<std::uint32_t>("the header");
   auto node_size = r.get<std::uint32_t>("the header");
-  if (branching != 2 || layout != layout_binary || node_size != sizeof(BvhNode))
+  bool known = (branching == 2 && layout == layout_binary) ||
+               ((branching == 4 || branching == 8) && layout == layout_wide) ||
+               (branching == 8 && layout == layout_compressed);
+  if (!known || node_size != sizeof(BvhNode))
     r.fail("unsupported layout (branching " + std::to_string(branching) + ", layout " + std::to_string(layout) + ")");
   auto node_count = r.get<std::uint64_t>("the header");
   auto ref_count = r.get<std::uint64_t>("the header");
   HostBvh bvh;
+  bvh.width = branching;
+  bvh.compressed = layout == layout_compressed;
   bvh.triangle_count = r.get<std::uint32_t>("the header");
   auto hash = r.get<std::uint64_t>("the header");
   bvh.params.max_leaf_size = r.get<std::uint32_t>("the header");
@@ -166,8 +172,9 @@ HostBvh parse_bvh(const std::string& bytes, const std::string& path, const Mesh*
   std::memcpy(bvh.refs.data(), bytes.data() + r.at, ref_count * 4);
   for (std::size_t i = 0; i < bvh.nodes.size(); ++i) {
     const BvhNode& n = bvh.nodes[i];
-    bool ok = is_leaf(n) ? std::uint64_t(n.left) + leaf_count(n) <= ref_count
-                         : n.left < node_count && n.right < node_count;
+    bool ok = is_leaf(n)          ? std::uint64_t(n.left) + leaf_count(n) <= ref_count
+              : bvh.width == 2 ? n.left < node_count && n.right < node_count
+                               : n.right >= 2 && n.right <= bvh.width && std::uint64_t(n.left) + n.right <= node_count;
     if (!ok) r.fail("node " + std::to_string(i) + " points outside the file's node or reference array");
   }
   for (std::uint32_t t : bvh.refs)

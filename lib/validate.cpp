@@ -19,6 +19,9 @@ bool contains(const BvhNode& outer, const BvhNode& inner) {
 }  // namespace
 
 Validation validate(const HostBvh& bvh, const Mesh& mesh, const ValidateOptions& options) {
+  if (bvh.width != 2 && bvh.width != 4 && bvh.width != 8)
+    return fail("width " + std::to_string(bvh.width) + " (2, 4 or 8 expected)");
+  if (bvh.compressed && bvh.width != 8) return fail("the compressed layout needs width 8, not " + std::to_string(bvh.width));
   const std::size_t nt = mesh.triangle_count();
   if (bvh.triangle_count != nt)
     return fail("triangle count: the BVH was built for " + std::to_string(bvh.triangle_count) +
@@ -43,7 +46,12 @@ Validation validate(const HostBvh& bvh, const Mesh& mesh, const ValidateOptions&
       if (!std::isfinite(n.lo[k]) || !std::isfinite(n.hi[k]) || n.lo[k] > n.hi[k])
         return fail(node_name(i) + " has a non-finite or inverted box");
     if (!is_leaf(n)) {
-      for (std::uint32_t c : {n.left, n.right}) {
+      std::uint32_t children = child_count(bvh.width, n);
+      if (children < 2 || children > bvh.width)
+        return fail(node_name(i) + " has " + std::to_string(children) + " children (2.." + std::to_string(bvh.width) +
+                    " allowed)");
+      for (std::uint32_t k = 0; k < children; ++k) {
+        std::uint32_t c = child_index(bvh.width, n, k);
         if (c >= bvh.nodes.size()) return fail(node_name(i) + " has child index " + std::to_string(c) + " out of range");
         if (c == 0) return fail(node_name(i) + " points back at the root");
         if (!contains(n, bvh.nodes[c])) return fail("child box of " + node_name(c) + " is not inside its parent " + node_name(i));

@@ -80,4 +80,27 @@ inline void expect_consistent_raw_tree(const std::vector<BvhNode>& nodes, const 
   EXPECT_EQ(check(root), n);
 }
 
+/// A traversal layout with the tree width it needs: every one the tracer has.
+struct Traversal {
+  const char* name;
+  std::uint32_t width;
+  TraceOptions::Layout layout;
+};
+inline std::vector<Traversal> every_traversal() {
+  return {{"pairs", 2, TraceOptions::Layout::Pairs},
+          {"nodes", 2, TraceOptions::Layout::Nodes},
+          {"wide4", 4, TraceOptions::Layout::Wide},
+          {"wide8", 8, TraceOptions::Layout::Wide},
+          {"compressed8", 8, TraceOptions::Layout::Compressed}};
+}
+/// A tracer of the binary BVH in the given traversal, collapsed first (defaults) when it is wide.
+inline Tracer make_tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Traversal& t,
+                          TraceOptions options = {}) {
+  options.layout = t.layout;
+  if (t.width == 2) return Tracer(ctx, bvh, mesh, options);
+  CollapseOptions c;
+  c.width = t.width;
+  return Tracer(ctx, collapse(ctx, bvh, c), mesh, options);
+}
+
 }  // namespace bvhkit::test

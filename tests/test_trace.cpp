@@ -69,17 +69,36 @@ TEST_P(TraceScene, HitsAgreeWithEmbreeRobust) {
   EXPECT_LE(c.max_rel_t, 1e-5) << info.file;
   RecordProperty("id_ties", std::to_string(c.ties));  // equal t, other triangle: coplanar or shared-edge hits
   EXPECT_EQ(s.hit_miss, 0u) << info.file << ": occlusion disagreements of " << s.rays << verdict;
+
+  // Every other traversal: the binary BVH's closest hits at exactly the same distances (the id may differ
+  // only where two triangles are hit at the same t), the same occlusion, hence the same agreement.
+  std::vector<Hit> closest = d_hits.download(), shadow = tracer.trace(work.shadow, Query::Any);
+  for (const auto& t : test::every_traversal()) {
+    if (t.layout == TraceOptions::Layout::Pairs) continue;
+    Tracer other = test::make_tracer(ctx, bvh, mesh, t);
+    auto got = other.trace(work.closest), got_shadow = other.trace(work.shadow, Query::Any);
+    std::size_t other_t = 0, other_id = 0, other_occlusion = 0;
+    for (std::size_t i = 0; i < got.size(); ++i) {
+      other_t += !(got[i].t == closest[i].t);
+      other_id += got[i].id != closest[i].id;
+    }
+    for (std::size_t i = 0; i < got_shadow.size(); ++i)
+      other_occlusion += (got_shadow[i].id == BVHKIT_INVALID) != (shadow[i].id == BVHKIT_INVALID);
+    EXPECT_EQ(other_t, 0u) << info.file << " " << t.name << ": closest hits at other distances";
+    EXPECT_EQ(other_occlusion, 0u) << info.file << " " << t.name << ": occlusion differs";
+    RecordProperty(std::string(t.name) + "_id_ties", std::to_string(other_id));
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(All, TraceScene, ::testing::Range(0, scenes::shared_scene_count), test::scene_test_name);
 
 namespace {
 std::vector<Hit> trace_mesh(const Mesh& m, const std::vector<Ray>& rays, Query q = Query::Closest,
-                            const TraceOptions& o = {}) {
+                            const TraceOptions& o = {}, const test::Traversal& t = test::every_traversal()[0]) {
   Context& ctx = test::context();
   DeviceMesh mesh(ctx, m);
   Bvh2 bvh = build(ctx, mesh);
-  Tracer tracer(ctx, bvh, mesh, o);
+  Tracer tracer = test::make_tracer(ctx, bvh, mesh, t, o);
   return tracer.trace(rays, q);
 }
 
@@ -98,8 +117,11 @@ void expect_watertight_sphere(float cx, float cy, float cz) {
   std::vector<Ray> rays(1000000);
   for (Ray& r : rays) r = Ray{{cx + u(rng), cy + u(rng), cz + u(rng)}, 0, {g(rng), g(rng), g(rng)}, INFINITY};
   for (std::size_t i = 0; i < 3; ++i) rays[i] = Ray{{cx, cy, cz}, 0, {float(i == 0), float(i == 1), float(i == 2)}, INFINITY};
-  EXPECT_EQ(misses(trace_mesh(sphere, rays)), 0u) << "rays escaped the closed sphere at " << cx << "," << cy << "," << cz;
-  EXPECT_EQ(misses(trace_mesh(sphere, rays, Query::Any)), 0u);
+  for (const auto& t : test::every_traversal()) {
+    EXPECT_EQ(misses(trace_mesh(sphere, rays, Query::Closest, {}, t)), 0u)
+        << t.name << ": rays escaped the closed sphere at " << cx << "," << cy << "," << cz;
+    EXPECT_EQ(misses(trace_mesh(sphere, rays, Query::Any, {}, t)), 0u) << t.name;
+  }
 }
 }  // namespace
 
@@ -107,119 +129,140 @@ TEST(Watertight, ClosedSphereAtOrigin) { expect_watertight_sphere(0, 0, 0); }
 TEST(Watertight, ClosedSphereFarFromOrigin) { expect_watertight_sphere(148376.0f, 1234.0f, -223423.0f); }
 
 TEST(Watertight, RaysThroughSharedVerticesAndEdges) {
-  Mesh grid = scenes::grid(64);  // integer vertices in y = 0, quads split along their diagonal
-  std::vector<Ray> rays;
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<float> u(-3, 3);
-  for (int z = 1; z < 64; ++z)
-    for (int x = 1; x < 64; ++x)
-      for (auto [tx, tz] : {std::pair<float, float>{0, 0}, {0.5f, 0}, {0, 0.5f}, {0.5f, 0.5f}}) {
-        float target[3] = {x + tx, 0, z + tz};  // a vertex, an edge midpoint, or the diagonal's midpoint
-        float o[3] = {target[0] + u(rng), 1.0f + std::fabs(u(rng)), target[2] + u(rng)};
-        rays.push_back(Ray{{o[0], o[1], o[2]}, 0, {target[0] - o[0], target[1] - o[1], target[2] - o[2]}, INFINITY});
-      }
-  auto hits = trace_mesh(grid, rays);
-  EXPECT_EQ(misses(hits), 0u);
-  for (std::size_t i = 0; i < rays.size(); ++i) ASSERT_NEAR(hits[i].t, 1.0f, 1e-6f) << "ray " << i;
+  for (const auto& t : test::every_traversal()) {
+    SCOPED_TRACE(t.name);
+    Mesh grid = scenes::grid(64);  // integer vertices in y = 0, quads split along their diagonal
+    std::vector<Ray> rays;
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(-3, 3);
+    for (int z = 1; z < 64; ++z)
+      for (int x = 1; x < 64; ++x)
+        for (auto [tx, tz] : {std::pair<float, float>{0, 0}, {0.5f, 0}, {0, 0.5f}, {0.5f, 0.5f}}) {
+          float target[3] = {x + tx, 0, z + tz};  // a vertex, an edge midpoint, or the diagonal's midpoint
+          float o[3] = {target[0] + u(rng), 1.0f + std::fabs(u(rng)), target[2] + u(rng)};
+          rays.push_back(Ray{{o[0], o[1], o[2]}, 0, {target[0] - o[0], target[1] - o[1], target[2] - o[2]}, INFINITY});
+        }
+    auto hits = trace_mesh(grid, rays, Query::Closest, {}, t);
+    EXPECT_EQ(misses(hits), 0u);
+    for (std::size_t i = 0; i < rays.size(); ++i) ASSERT_NEAR(hits[i].t, 1.0f, 1e-6f) << "ray " << i;
+  }
 }
 
 TEST(Numerics, AxisParallelRaysAndSignedZeros) {
-  Mesh grid = scenes::grid(16);
-  std::vector<Ray> rays;
-  for (float dx : {0.0f, -0.0f})
-    for (float dz : {0.0f, -0.0f})
-      for (float x : {0.25f, 3.0f, 7.5f, 15.75f}) rays.push_back(Ray{{x, 2.0f, 5.3f}, 0, {dx, -1.0f, dz}, INFINITY});
-  auto hits = trace_mesh(grid, rays);
-  for (std::size_t i = 0; i < rays.size(); ++i) {
-    EXPECT_NE(hits[i].id, BVHKIT_INVALID) << "ray " << i;
-    EXPECT_EQ(hits[i].t, 2.0f) << "ray " << i;
-    EXPECT_TRUE(std::isfinite(hits[i].u) && std::isfinite(hits[i].v));
+  for (const auto& t : test::every_traversal()) {
+    SCOPED_TRACE(t.name);
+    Mesh grid = scenes::grid(16);
+    std::vector<Ray> rays;
+    for (float dx : {0.0f, -0.0f})
+      for (float dz : {0.0f, -0.0f})
+        for (float x : {0.25f, 3.0f, 7.5f, 15.75f}) rays.push_back(Ray{{x, 2.0f, 5.3f}, 0, {dx, -1.0f, dz}, INFINITY});
+    auto hits = trace_mesh(grid, rays, Query::Closest, {}, t);
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      EXPECT_NE(hits[i].id, BVHKIT_INVALID) << "ray " << i;
+      EXPECT_EQ(hits[i].t, 2.0f) << "ray " << i;
+      EXPECT_TRUE(std::isfinite(hits[i].u) && std::isfinite(hits[i].v));
+    }
+    // Rays parallel to the grid, above it and in its plane: a ray in the plane has a zero determinant
+    // (no hit, as in Embree); the slab test must neither produce NaN nor cull anything wrongly.
+    std::vector<Ray> parallel = {Ray{{-1, 0.5f, 3.5f}, 0, {1, 0, 0}, INFINITY}, Ray{{-1, 0, 3.5f}, 0, {1, 0, -0.0f}, INFINITY},
+                                 Ray{{3.5f, 0, -1}, 0, {0.0f, 0.0f, 1}, INFINITY}};
+    auto ph = trace_mesh(grid, parallel, Query::Closest, {}, t);
+    auto ref = embree::Scene(test::embree_device(), grid, RTC_SCENE_FLAG_ROBUST).trace(parallel);
+    for (std::size_t i = 0; i < parallel.size(); ++i)
+      EXPECT_EQ(ph[i].id == BVHKIT_INVALID, ref[i].id == BVHKIT_INVALID) << "parallel ray " << i;
+    EXPECT_EQ(ph[0].id, BVHKIT_INVALID);
   }
-  // Rays parallel to the grid, above it and in its plane: a ray in the plane has a zero determinant
-  // (no hit, as in Embree); the slab test must neither produce NaN nor cull anything wrongly.
-  std::vector<Ray> parallel = {Ray{{-1, 0.5f, 3.5f}, 0, {1, 0, 0}, INFINITY}, Ray{{-1, 0, 3.5f}, 0, {1, 0, -0.0f}, INFINITY},
-                               Ray{{3.5f, 0, -1}, 0, {0.0f, 0.0f, 1}, INFINITY}};
-  auto ph = trace_mesh(grid, parallel);
-  auto ref = embree::Scene(test::embree_device(), grid, RTC_SCENE_FLAG_ROBUST).trace(parallel);
-  for (std::size_t i = 0; i < parallel.size(); ++i)
-    EXPECT_EQ(ph[i].id == BVHKIT_INVALID, ref[i].id == BVHKIT_INVALID) << "parallel ray " << i;
-  EXPECT_EQ(ph[0].id, BVHKIT_INVALID);
 }
 
 TEST(Numerics, RaysStartingOnATriangle) {
-  Mesh grid = scenes::grid(8);
-  std::vector<Ray> rays = {Ray{{2.3f, 0, 4.1f}, 0, {0.1f, 1, 0.2f}, INFINITY},       // leaves the surface, tmin 0
-                           Ray{{2.3f, 0, 4.1f}, 1e-4f, {0.1f, 1, 0.2f}, INFINITY},   // tmin > 0: the start is skipped
-                           Ray{{2.3f, 0, 4.1f}, 0, {0.1f, -1, 0.2f}, INFINITY},      // into the surface, tmin 0
-                           Ray{{2.3f, 0, 4.1f}, 1e-4f, {0.1f, -1, 0.2f}, INFINITY}};
-  auto hits = trace_mesh(grid, rays);
-  EXPECT_EQ(hits[0].t, 0.0f);  // the start point lies on the surface, and 0 is in [tmin, tmax]
-  EXPECT_EQ(hits[1].id, BVHKIT_INVALID);
-  EXPECT_EQ(hits[2].t, 0.0f);
-  EXPECT_EQ(hits[3].id, BVHKIT_INVALID);
-  auto ref = embree::Scene(test::embree_device(), grid, RTC_SCENE_FLAG_ROBUST).trace(rays);
-  for (std::size_t i = 0; i < rays.size(); ++i) EXPECT_EQ(hits[i].id == BVHKIT_INVALID, ref[i].id == BVHKIT_INVALID) << "ray " << i;
+  for (const auto& t : test::every_traversal()) {
+    SCOPED_TRACE(t.name);
+    Mesh grid = scenes::grid(8);
+    std::vector<Ray> rays = {Ray{{2.3f, 0, 4.1f}, 0, {0.1f, 1, 0.2f}, INFINITY},       // leaves the surface, tmin 0
+                             Ray{{2.3f, 0, 4.1f}, 1e-4f, {0.1f, 1, 0.2f}, INFINITY},   // tmin > 0: the start is skipped
+                             Ray{{2.3f, 0, 4.1f}, 0, {0.1f, -1, 0.2f}, INFINITY},      // into the surface, tmin 0
+                             Ray{{2.3f, 0, 4.1f}, 1e-4f, {0.1f, -1, 0.2f}, INFINITY}};
+    auto hits = trace_mesh(grid, rays, Query::Closest, {}, t);
+    EXPECT_EQ(hits[0].t, 0.0f);  // the start point lies on the surface, and 0 is in [tmin, tmax]
+    EXPECT_EQ(hits[1].id, BVHKIT_INVALID);
+    EXPECT_EQ(hits[2].t, 0.0f);
+    EXPECT_EQ(hits[3].id, BVHKIT_INVALID);
+    auto ref = embree::Scene(test::embree_device(), grid, RTC_SCENE_FLAG_ROBUST).trace(rays);
+    for (std::size_t i = 0; i < rays.size(); ++i) EXPECT_EQ(hits[i].id == BVHKIT_INVALID, ref[i].id == BVHKIT_INVALID) << "ray " << i;
+  }
 }
 
 TEST(Numerics, LongAndShortRaysAndFarGeometry) {
-  Mesh m = scenes::random_triangles(20000, 0.02f);
-  scenes::transform(m, 1000.0f, 1e7f, -1e7f, 5e6f);
-  std::mt19937 rng(9);
-  std::uniform_real_distribution<float> u(0, 1000), d(-1, 1);
-  std::vector<Ray> rays;
-  for (int i = 0; i < 50000; ++i) {
-    float tmax = i % 3 == 0 ? INFINITY : i % 3 == 1 ? 1e-3f : 1e30f;
-    rays.push_back(Ray{{1e7f + u(rng), -1e7f + u(rng), 5e6f + u(rng)}, 0, {d(rng), d(rng), d(rng)}, tmax});
+  for (const auto& t : test::every_traversal()) {
+    SCOPED_TRACE(t.name);
+    Mesh m = scenes::random_triangles(20000, 0.02f);
+    scenes::transform(m, 1000.0f, 1e7f, -1e7f, 5e6f);
+    std::mt19937 rng(9);
+    std::uniform_real_distribution<float> u(0, 1000), d(-1, 1);
+    std::vector<Ray> rays;
+    for (int i = 0; i < 50000; ++i) {
+      float tmax = i % 3 == 0 ? INFINITY : i % 3 == 1 ? 1e-3f : 1e30f;
+      rays.push_back(Ray{{1e7f + u(rng), -1e7f + u(rng), 5e6f + u(rng)}, 0, {d(rng), d(rng), d(rng)}, tmax});
+    }
+    auto ours = trace_mesh(m, rays, Query::Closest, {}, t);
+    auto ref = embree::Scene(test::embree_device(), m, RTC_SCENE_FLAG_ROBUST).trace(rays);
+    Agreement a = agree(m, rays, ours, ref, false);
+    EXPECT_EQ(a.hit_miss, 0u);
+    EXPECT_EQ(a.far_t, 0u) << a.max_rel_t;
   }
-  auto ours = trace_mesh(m, rays);
-  auto ref = embree::Scene(test::embree_device(), m, RTC_SCENE_FLAG_ROBUST).trace(rays);
-  Agreement a = agree(m, rays, ours, ref, false);
-  EXPECT_EQ(a.hit_miss, 0u);
-  EXPECT_EQ(a.far_t, 0u) << a.max_rel_t;
 }
 
 TEST(Rays, InvalidRaysMiss) {
-  Mesh grid = scenes::grid(4);
-  std::vector<Ray> rays = {Ray{{1, 1, 1}, 0, {0, 0, 0}, INFINITY},             // zero direction
-                           Ray{{NAN, 1, 1}, 0, {0, -1, 0}, INFINITY},          // non-finite origin
-                           Ray{{1, 1, 1}, 0, {0, -INFINITY, 0}, INFINITY},     // non-finite direction
-                           Ray{{1, 1, 1}, 5, {0, -1, 0}, 2},                   // tmin > tmax
-                           Ray{{1, 1, 1}, -1, {0, -1, 0}, INFINITY},           // tmin < 0
-                           Ray{{1, 1, 1}, 0, {0, -1, 0}, NAN},                 // NaN tmax
-                           Ray{{1, 1, 1}, 0, {0, -1, 0}, INFINITY}};           // valid: hits at t = 1
-  for (Query q : {Query::Closest, Query::Any}) {
-    auto hits = trace_mesh(grid, rays, q);
-    for (std::size_t i = 0; i + 1 < rays.size(); ++i) {
-      EXPECT_EQ(hits[i].id, BVHKIT_INVALID) << "ray " << i;
-      EXPECT_EQ(hits[i].t, INFINITY) << "ray " << i;
+  for (const auto& t : test::every_traversal()) {
+    SCOPED_TRACE(t.name);
+    Mesh grid = scenes::grid(4);
+    std::vector<Ray> rays = {Ray{{1, 1, 1}, 0, {0, 0, 0}, INFINITY},             // zero direction
+                             Ray{{NAN, 1, 1}, 0, {0, -1, 0}, INFINITY},          // non-finite origin
+                             Ray{{1, 1, 1}, 0, {0, -INFINITY, 0}, INFINITY},     // non-finite direction
+                             Ray{{1, 1, 1}, 5, {0, -1, 0}, 2},                   // tmin > tmax
+                             Ray{{1, 1, 1}, -1, {0, -1, 0}, INFINITY},           // tmin < 0
+                             Ray{{1, 1, 1}, 0, {0, -1, 0}, NAN},                 // NaN tmax
+                             Ray{{1, 1, 1}, 0, {0, -1, 0}, INFINITY}};           // valid: hits at t = 1
+    for (Query q : {Query::Closest, Query::Any}) {
+      auto hits = trace_mesh(grid, rays, q, {}, t);
+      for (std::size_t i = 0; i + 1 < rays.size(); ++i) {
+        EXPECT_EQ(hits[i].id, BVHKIT_INVALID) << "ray " << i;
+        EXPECT_EQ(hits[i].t, INFINITY) << "ray " << i;
+      }
+      EXPECT_NE(hits.back().id, BVHKIT_INVALID);
     }
-    EXPECT_NE(hits.back().id, BVHKIT_INVALID);
   }
 }
 
 TEST(Rays, EmptySceneAndSingleLeafTree) {
-  std::vector<Ray> rays = {Ray{{0.2f, 0.2f, 1}, 0, {0, 0, -1}, INFINITY}, Ray{{5, 5, 1}, 0, {0, 0, -1}, INFINITY}};
-  auto empty = trace_mesh(Mesh{}, rays);
-  EXPECT_EQ(misses(empty), 2u);
-  Mesh one = scenes::identical_triangles(3);  // a tree that is a single leaf
-  auto hits = trace_mesh(one, rays);
-  EXPECT_NE(hits[0].id, BVHKIT_INVALID);
-  EXPECT_FLOAT_EQ(hits[0].t, 1.0f);
-  EXPECT_FLOAT_EQ(hits[0].u, 0.2f);  // hit point = (1-u-v) v0 + u v1 + v v2 with v1 = (1,0,0), v2 = (0,1,0)
-  EXPECT_FLOAT_EQ(hits[0].v, 0.2f);
-  EXPECT_EQ(hits[1].id, BVHKIT_INVALID);
+  for (const auto& t : test::every_traversal()) {
+    SCOPED_TRACE(t.name);
+    std::vector<Ray> rays = {Ray{{0.2f, 0.2f, 1}, 0, {0, 0, -1}, INFINITY}, Ray{{5, 5, 1}, 0, {0, 0, -1}, INFINITY}};
+    auto empty = trace_mesh(Mesh{}, rays, Query::Closest, {}, t);
+    EXPECT_EQ(misses(empty), 2u);
+    Mesh one = scenes::identical_triangles(3);  // a tree that is a single leaf
+    auto hits = trace_mesh(one, rays, Query::Closest, {}, t);
+    EXPECT_NE(hits[0].id, BVHKIT_INVALID);
+    EXPECT_FLOAT_EQ(hits[0].t, 1.0f);
+    EXPECT_FLOAT_EQ(hits[0].u, 0.2f);  // hit point = (1-u-v) v0 + u v1 + v v2 with v1 = (1,0,0), v2 = (0,1,0)
+    EXPECT_FLOAT_EQ(hits[0].v, 0.2f);
+    EXPECT_EQ(hits[1].id, BVHKIT_INVALID);
+  }
 }
 
 TEST(Rays, AnyHitAgreesWithClosestHit) {
-  Mesh m = scenes::random_triangles(30000, 0.02f);
-  std::mt19937 rng(2);
-  std::uniform_real_distribution<float> u(0, 1), d(-1, 1);
-  std::vector<Ray> rays;
-  for (int i = 0; i < 100000; ++i) rays.push_back(Ray{{u(rng), u(rng), u(rng)}, 0, {d(rng), d(rng), d(rng)}, 0.05f + u(rng) * 0.1f});
-  auto closest = trace_mesh(m, rays);
-  auto any = trace_mesh(m, rays, Query::Any);
-  for (std::size_t i = 0; i < rays.size(); ++i)
-    ASSERT_EQ(closest[i].id == BVHKIT_INVALID, any[i].id == BVHKIT_INVALID) << "ray " << i;
+  for (const auto& t : test::every_traversal()) {
+    SCOPED_TRACE(t.name);
+    Mesh m = scenes::random_triangles(30000, 0.02f);
+    std::mt19937 rng(2);
+    std::uniform_real_distribution<float> u(0, 1), d(-1, 1);
+    std::vector<Ray> rays;
+    for (int i = 0; i < 100000; ++i) rays.push_back(Ray{{u(rng), u(rng), u(rng)}, 0, {d(rng), d(rng), d(rng)}, 0.05f + u(rng) * 0.1f});
+    auto closest = trace_mesh(m, rays, Query::Closest, {}, t);
+    auto any = trace_mesh(m, rays, Query::Any, {}, t);
+    for (std::size_t i = 0; i < rays.size(); ++i)
+      ASSERT_EQ(closest[i].id == BVHKIT_INVALID, any[i].id == BVHKIT_INVALID) << "ray " << i;
+  }
 }
 
 TEST(Exact, ArbiterJudgesDisagreements) {
@@ -247,21 +290,22 @@ TEST(Variants, EveryVariantGivesTheDefaultsHits) {
   for (int i = 0; i < 40000; ++i) rays.push_back(Ray{{0.05f * g(rng), 0.1f + 0.05f * g(rng), 0.05f * g(rng)}, 0, {g(rng), g(rng), g(rng)}, INFINITY});
   auto expect = trace_mesh(mesh, rays);
   auto expect_any = trace_mesh(mesh, rays, Query::Any);
-  for (auto layout : {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes})
+  for (const auto& t : test::every_traversal())
     for (bool ordered : {true, false})
       for (unsigned rpi : {1u, 3u, 8u})
         for (bool persistent : {true, false}) {
+          // wide layouts share the binary layouts' ray loop: fewer combinations (each is a compilation)
+          if (t.width > 2 && (rpi == 1 || persistent != (rpi == 8))) continue;
           TraceOptions o;
-          o.layout = layout;
           o.nearest_first = ordered;
           o.rays_per_item = rpi;
           o.persistent = persistent;
           o.local_size = rpi == 3 ? 7 : 32;
-          auto got = trace_mesh(mesh, rays, Query::Closest, o);
-          auto got_any = trace_mesh(mesh, rays, Query::Any, o);
+          auto got = trace_mesh(mesh, rays, Query::Closest, o, t);
+          auto got_any = trace_mesh(mesh, rays, Query::Any, o, t);
           for (std::size_t i = 0; i < rays.size(); ++i) {
-            ASSERT_EQ(got[i].t, expect[i].t) << describe(o) << " ray " << i;
-            ASSERT_EQ(got_any[i].id == BVHKIT_INVALID, expect_any[i].id == BVHKIT_INVALID) << describe(o);
+            ASSERT_EQ(got[i].t, expect[i].t) << t.name << " " << describe(o) << " ray " << i;
+            ASSERT_EQ(got_any[i].id == BVHKIT_INVALID, expect_any[i].id == BVHKIT_INVALID) << t.name << " " << describe(o);
           }
         }
 }

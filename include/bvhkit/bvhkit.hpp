@@ -1,6 +1,7 @@
 #pragma once
 // The umbrella header: everything a program using bvhkit needs.
 #include "bvhkit/build.hpp"
+#include "bvhkit/collapse.hpp"
 #include "bvhkit/bvh.hpp"
 #include "bvhkit/context.hpp"
 #include "bvhkit/cost.hpp"

@@ -12,7 +12,7 @@ namespace bvhkit {
 /// Version 2 adds the method's settings after its name; version 1 files (no settings) still load.
 constexpr std::uint32_t bvh_file_version = 2;
 
-/// Writes a binary BVH with its build parameters and the identity of the mesh (triangle count and
+/// Writes a BVH (binary or wide) with its build parameters and the identity of the mesh (triangle count and
 /// Mesh::geometry_hash). Throws Error when the file cannot be written.
 void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh);
 

@@ -16,25 +16,33 @@ enum class Query {
 };
 
 /// How traversal runs; the defaults are the fastest measured on PoCL with `bvh-trace --sweep` (see README).
-/// Each combination is one compile-time variant of kernels/trace/trace_bvh2.cl.
+/// Each combination is one compile-time variant of kernels/trace/trace.cl.
 struct TraceOptions {
   enum class Layout {
-    Pairs,  ///< TraversalNode: both child boxes in the parent (Aila & Laine 2009)
-    Nodes,  ///< the builders' BvhNode array as it is (each child's box read from the child)
+    Auto,        ///< binary BVH: Pairs; wide BVH: Compressed when it is marked compressed, else Wide
+    Pairs,       ///< binary: TraversalNode, both child boxes in the parent (Aila & Laine 2009)
+    Nodes,       ///< binary: the builders' BvhNode array as it is (each child's box read from the child)
+    Wide,        ///< wide (4 or 8): WideNode4/WideNode8, full-precision child boxes side by side
+    Compressed,  ///< wide (8): CompressedNode, 80 bytes, quantised boxes, children in octant order
   };
-  Layout layout = Layout::Pairs;
-  bool nearest_first = true;        ///< visit the nearer child first (else left first)
+  Layout layout = Layout::Auto;
+  /// Visit the nearer child first (binary: else left first; wide: sort the hit children by entry
+  /// distance, else take them in slot order, which for 8-wide trees is the ray's octant order).
+  bool nearest_first = true;
   std::uint32_t rays_per_item = 2;  ///< rays one work-item traces in lockstep (1..8)
   bool persistent = false;          ///< finished rays' slots fetch new rays from a global counter
   std::uint32_t local_size = 32;    ///< work-group size
   std::uint32_t stack_size = 96;    ///< traversal stack entries per ray; deeper trees are an Error
 };
 
-/// A binary BVH prepared for traversal: its traversal layout and its triangles in leaf order, on the
-/// device. Keeps its own copies: the Bvh2 and DeviceMesh may go away afterwards.
+/// A BVH prepared for traversal: its traversal layout and its triangles in leaf order, on the device.
+/// Keeps its own copies: the BVH and DeviceMesh may go away afterwards. Throws Error for a layout that
+/// does not fit the tree (Pairs or Nodes for a wide tree, Wide or Compressed for a binary one, Compressed
+/// for a 4-wide one).
 class Tracer {
  public:
   Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const TraceOptions& options = {});
+  Tracer(Context& ctx, const WideBvh& bvh, const DeviceMesh& mesh, const TraceOptions& options = {});
   ~Tracer();
   Tracer(Tracer&&) noexcept;
   Tracer& operator=(Tracer&&) noexcept;
@@ -46,14 +54,19 @@ class Tracer {
   /// The same for host arrays (uploads, traces, downloads).
   std::vector<Hit> trace(const std::vector<Ray>& rays, Query query = Query::Closest);
 
+  /// The options, with Layout::Auto resolved to the layout in use.
   const TraceOptions& options() const;
+  std::uint32_t width() const;  ///< 2, 4 or 8
 
  private:
   struct State;
   std::unique_ptr<State> s_;
 };
 
-/// The variant's kernel build options (for reports).
-std::string describe(const TraceOptions& options);
+/// The variant's kernel build options (for reports); width 2 for binary layouts.
+std::string describe(const TraceOptions& options, std::uint32_t width = 2);
+/// Layout names: "auto", "pairs", "nodes", "wide", "compressed"; parse_layout throws Error for others.
+const char* layout_name(TraceOptions::Layout layout);
+TraceOptions::Layout parse_layout(const std::string& name);
 
 }  // namespace bvhkit

@@ -54,8 +54,43 @@ typedef struct TraversalNode {
   uint count[2];
 } TraversalNode;
 
+/* A wide traversal node of W children (W = 4 or 8), full-precision boxes side by side per axis and plane:
+ * lo[axis][c], hi[axis][c]. count[c] = 0: child[c] is a wide traversal node index (or BVHKIT_INVALID for
+ * an empty slot, whose box is empty: lo = +inf, hi = -inf); count[c] > 0: a leaf of count[c] triangles from
+ * index child[c] of the triangle array. */
+#define BVHKIT_WIDE_NODE(W) \
+  struct {                  \
+    float lo[3][W];         \
+    float hi[3][W];         \
+    uint child[W];          \
+    uint count[W];          \
+  }
+typedef BVHKIT_WIDE_NODE(4) WideNode4;
+typedef BVHKIT_WIDE_NODE(8) WideNode8;
+
+/* The compressed 8-wide node (Ylitie, Karras & Laine 2017), 80 bytes. Child boxes are 8-bit offsets from a
+ * common origin in power-of-two steps: plane = origin[axis] + 2^e[axis] * q, rounded outward when built so
+ * that the decoded box (computed exactly so in traversal) always encloses the child. Children sit in slots
+ * by octant (slot bit k set: the child lies toward +axis k), so a ray visits slot i ^ octant(ray) for
+ * i = 0..7 roughly front to back without a sort. Byte fields (little-endian within their uints):
+ *   meta: bytes 0..2 the biased exponents e + 127 per axis, byte 3 the mask of interior slots;
+ *   counts: byte s the leaf in slot s's triangle count (0: interior or empty slot);
+ *   q: six arrays of 8 bytes, lo x, lo y, lo z, hi x, hi y, hi z, byte s for slot s.
+ * Interior children are contiguous from child_base in slot order; the triangles of the leaf children are
+ * contiguous from triangle_base in slot order. */
+typedef struct CompressedNode {
+  float origin[3];
+  uint meta;
+  uint child_base;
+  uint triangle_base;
+  uint counts[2];
+  uint q[12];
+} CompressedNode;
+
 #ifndef __OPENCL_VERSION__
 static_assert(sizeof(Ray) == 32 && sizeof(Hit) == 16 && sizeof(TraversalNode) == 64, "host and device layouts differ");
+static_assert(sizeof(WideNode4) == 128 && sizeof(WideNode8) == 256 && sizeof(CompressedNode) == 80,
+              "wide node layouts differ");
 static_assert(sizeof(BvhNode) == 32, "BvhNode must be 32 bytes on the host as on the device");
 inline bool is_leaf(const BvhNode& n) { return (n.right & BVHKIT_LEAF_BIT) != 0; }
 inline uint leaf_count(const BvhNode& n) { return n.right & ~BVHKIT_LEAF_BIT; }

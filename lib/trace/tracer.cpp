@@ -10,56 +10,111 @@ namespace bvhkit {
 struct Tracer::State {
   Context* ctx;
   TraceOptions options;
-  Buffer<TraversalNode> pairs;  // Layout::Pairs
-  Buffer<BvhNode> nodes;        // Layout::Nodes
-  Buffer<cl_float4> triangles;  // 3 per reference, in reference order
+  std::uint32_t width = 2;
+  Buffer<TraversalNode> pairs;          // Layout::Pairs
+  Buffer<BvhNode> nodes;                // Layout::Nodes
+  Buffer<WideNode4> wide4;              // Layout::Wide, 4 wide
+  Buffer<WideNode8> wide8;              // Layout::Wide, 8 wide
+  Buffer<CompressedNode> compressed;    // Layout::Compressed
+  Buffer<cl_float4> triangles;  // 3 per reference, in the layout's triangle order
   std::uint32_t root_leaf_count = 0;
   bool empty = false;
   Buffer<std::uint32_t> next_ray, overflow;  // the persistent mode's ray counter; the stack overflow flag
+
+  const RawBuffer& traversal_nodes() const {
+    if (root_leaf_count) return nodes.raw();  // not read: the root leaf is traced without nodes
+    switch (options.layout) {
+      case TraceOptions::Layout::Pairs: return pairs.raw();
+      case TraceOptions::Layout::Nodes: return nodes.raw();
+      case TraceOptions::Layout::Wide: return width == 4 ? wide4.raw() : wide8.raw();
+      default: return compressed.raw();
+    }
+  }
 };
 
-static std::string defines(const TraceOptions& o, Query q) {
-  return "-DLAYOUT_BVH2=" + std::to_string(o.layout == TraceOptions::Layout::Nodes) +
+static int layout_number(TraceOptions::Layout l) {
+  switch (l) {
+    case TraceOptions::Layout::Nodes: return 1;
+    case TraceOptions::Layout::Wide: return 2;
+    case TraceOptions::Layout::Compressed: return 3;
+    default: return 0;
+  }
+}
+
+static std::string defines(const TraceOptions& o, std::uint32_t width, Query q) {
+  return "-DLAYOUT=" + std::to_string(layout_number(o.layout)) + " -DWIDTH=" + std::to_string(width) +
          " -DANY_HIT=" + std::to_string(q == Query::Any) + " -DORDERED=" + std::to_string(o.nearest_first) +
          " -DRAYS_PER_ITEM=" + std::to_string(o.rays_per_item) + " -DPERSISTENT=" + std::to_string(o.persistent) +
          " -DSTACK_SIZE=" + std::to_string(o.stack_size);
 }
 
-std::string describe(const TraceOptions& o) { return defines(o, Query::Closest); }
+std::string describe(const TraceOptions& o, std::uint32_t width) { return defines(o, width, Query::Closest); }
 
-Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const TraceOptions& options)
-    : s_(std::make_unique<State>()) {
+const char* layout_name(TraceOptions::Layout l) {
+  switch (l) {
+    case TraceOptions::Layout::Pairs: return "pairs";
+    case TraceOptions::Layout::Nodes: return "nodes";
+    case TraceOptions::Layout::Wide: return "wide";
+    case TraceOptions::Layout::Compressed: return "compressed";
+    default: return "auto";
+  }
+}
+
+TraceOptions::Layout parse_layout(const std::string& name) {
+  for (auto l : {TraceOptions::Layout::Auto, TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes,
+                 TraceOptions::Layout::Wide, TraceOptions::Layout::Compressed})
+    if (name == layout_name(l)) return l;
+  throw Error("unknown traversal layout '" + name + "' (auto, pairs, nodes, wide or compressed)");
+}
+
+namespace {
+void check_options(const TraceOptions& options, std::uint32_t tree_triangles, const DeviceMesh& mesh) {
   if (options.rays_per_item < 1 || options.rays_per_item > 8)
     throw Error("trace: rays_per_item must be in 1..8, got " + std::to_string(options.rays_per_item));
-  detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   if (options.local_size < 1 || options.local_size > 1024)
     throw Error("trace: local_size must be in 1..1024, got " + std::to_string(options.local_size));
   if (options.stack_size < 8 || options.stack_size > 1024)
     throw Error("trace: stack_size must be in 8..1024, got " + std::to_string(options.stack_size));
-  if (bvh.triangle_count != mesh.triangle_count)
-    throw Error("trace: the BVH was built for " + std::to_string(bvh.triangle_count) + " triangles, the mesh has " +
+  if (tree_triangles != mesh.triangle_count)
+    throw Error("trace: the BVH was built for " + std::to_string(tree_triangles) + " triangles, the mesh has " +
                 std::to_string(mesh.triangle_count));
+}
+
+void gather(Context& ctx, const Buffer<std::uint32_t>& refs, const DeviceMesh& mesh, Buffer<cl_float4>& triangles) {
+  std::uint32_t n = std::uint32_t(refs.size());
+  triangles = Buffer<cl_float4>(ctx, 3 * std::size_t(n));
+  detail::launch(ctx, ctx.impl().kernel("trace/traversal_layout.cl", "gather_triangles"), n, 64, refs, n,
+                 mesh.positions, mesh.indices, triangles);
+}
+}  // namespace
+
+Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const TraceOptions& options)
+    : s_(std::make_unique<State>()) {
+  check_options(options, bvh.triangle_count, mesh);
+  TraceOptions::Layout layout = options.layout == TraceOptions::Layout::Auto ? TraceOptions::Layout::Pairs : options.layout;
+  if (layout != TraceOptions::Layout::Pairs && layout != TraceOptions::Layout::Nodes)
+    throw Error(std::string("trace: the ") + layout_name(layout) + " layout needs a wide BVH (see collapse.hpp)");
+  detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
   s.ctx = &ctx;
   s.options = options;
+  s.options.layout = layout;
   s.next_ray = Buffer<std::uint32_t>(ctx, 1);
   s.overflow = Buffer<std::uint32_t>(ctx, 1);
-  std::uint32_t n = std::uint32_t(bvh.nodes.size()), refs = std::uint32_t(bvh.refs.size());
+  std::uint32_t n = std::uint32_t(bvh.nodes.size());
   if (n == 0) {
     s.empty = true;
     return;
   }
   auto& impl = ctx.impl();
   const char* src = "trace/traversal_layout.cl";
-  s.triangles = Buffer<cl_float4>(ctx, 3 * std::size_t(refs));
-  detail::launch(ctx, impl.kernel(src, "gather_triangles"), refs, 64, bvh.refs, refs, mesh.positions, mesh.indices,
-                 s.triangles);
+  gather(ctx, bvh.refs, mesh, s.triangles);
   BvhNode root = bvh.nodes.download_one(0);
   if (is_leaf(root)) {
     s.root_leaf_count = leaf_count(root);
     return;
   }
-  if (options.layout == TraceOptions::Layout::Nodes) {
+  if (layout == TraceOptions::Layout::Nodes) {
     s.nodes = Buffer<BvhNode>(ctx, n);
     s.nodes.copy_from(bvh.nodes);
     return;
@@ -71,10 +126,74 @@ Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Trac
   detail::launch(ctx, impl.kernel(src, "traversal_nodes"), n, 64, bvh.nodes, n, new_index, s.pairs);
 }
 
+Tracer::Tracer(Context& ctx, const WideBvh& bvh, const DeviceMesh& mesh, const TraceOptions& options)
+    : s_(std::make_unique<State>()) {
+  check_options(options, bvh.triangle_count, mesh);
+  if (bvh.width != 4 && bvh.width != 8) throw Error("trace: a wide BVH of width " + std::to_string(bvh.width));
+  TraceOptions::Layout layout = options.layout;
+  if (layout == TraceOptions::Layout::Auto)
+    layout = bvh.compressed ? TraceOptions::Layout::Compressed : TraceOptions::Layout::Wide;
+  if (layout != TraceOptions::Layout::Wide && layout != TraceOptions::Layout::Compressed)
+    throw Error(std::string("trace: the ") + layout_name(layout) + " layout is for binary BVHs, this one is " +
+                std::to_string(bvh.width) + " wide");
+  if (layout == TraceOptions::Layout::Compressed && bvh.width != 8)
+    throw Error("trace: the compressed layout is 8 wide, this BVH is " + std::to_string(bvh.width) + " wide");
+  detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
+  State& s = *s_;
+  s.ctx = &ctx;
+  s.options = options;
+  s.options.layout = layout;
+  s.width = bvh.width;
+  s.next_ray = Buffer<std::uint32_t>(ctx, 1);
+  s.overflow = Buffer<std::uint32_t>(ctx, 1);
+  std::uint32_t n = std::uint32_t(bvh.nodes.size());
+  if (n == 0) {
+    s.empty = true;
+    return;
+  }
+  auto& impl = ctx.impl();
+  const char* src = "trace/traversal_layout.cl";
+  std::string width = "-DWIDTH=" + std::to_string(bvh.width);
+  BvhNode root = bvh.nodes.download_one(0);
+  if (is_leaf(root)) {
+    gather(ctx, bvh.refs, mesh, s.triangles);
+    s.root_leaf_count = leaf_count(root);
+    return;
+  }
+  Buffer<std::uint32_t> flags(ctx, n), interior_index(ctx, n), slot_of(ctx, n), leaf_refs(ctx, n);
+  detail::launch(ctx, impl.kernel(src, "interior_flags"), n, 64, bvh.nodes, n, flags);
+  std::uint32_t interior = detail::exclusive_scan(ctx, flags, n, interior_index);
+  detail::launch(ctx, impl.kernel(src, "wide_slots", width), n, 64, bvh.nodes, n, slot_of, leaf_refs);
+  if (layout == TraceOptions::Layout::Wide) {
+    gather(ctx, bvh.refs, mesh, s.triangles);
+    auto& k = impl.kernel(src, "wide_nodes", width);
+    if (bvh.width == 4) {
+      s.wide4 = Buffer<WideNode4>(ctx, interior);
+      detail::launch(ctx, k, n, 64, bvh.nodes, n, interior_index, slot_of, s.wide4);
+    } else {
+      s.wide8 = Buffer<WideNode8>(ctx, interior);
+      detail::launch(ctx, k, n, 64, bvh.nodes, n, interior_index, slot_of, s.wide8);
+    }
+    return;
+  }
+  // Compressed: interior children renumbered in slot order, leaf triangles re-laid out in slot order.
+  std::uint32_t refs = std::uint32_t(bvh.refs.size());
+  Buffer<std::uint32_t> new_index(ctx, n), triangle_base(ctx, n), triangle_of(ctx, refs), ordered_refs(ctx, refs);
+  detail::launch(ctx, impl.kernel(src, "compressed_index", width), n, 64, bvh.nodes, n, interior_index, slot_of,
+                 new_index);
+  detail::exclusive_scan(ctx, leaf_refs, n, triangle_base);
+  s.compressed = Buffer<CompressedNode>(ctx, interior);
+  detail::launch(ctx, impl.kernel(src, "compressed_nodes", width), n, 64, bvh.nodes, n, new_index, interior_index,
+                 slot_of, triangle_base, s.compressed, triangle_of);
+  detail::launch(ctx, impl.kernel(src, "reorder_refs", width), refs, 64, bvh.refs, triangle_of, refs, ordered_refs);
+  gather(ctx, ordered_refs, mesh, s.triangles);
+}
+
 Tracer::~Tracer() = default;
 Tracer::Tracer(Tracer&&) noexcept = default;
 Tracer& Tracer::operator=(Tracer&&) noexcept = default;
 const TraceOptions& Tracer::options() const { return s_->options; }
+std::uint32_t Tracer::width() const { return s_->width; }
 
 void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std::uint32_t count) {
   State& s = *s_;
@@ -93,14 +212,9 @@ void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std:
   std::uint32_t start = padded * o.rays_per_item;
   s.next_ray.upload(&start, 1);
   s.overflow.fill_zero();
-  auto& k = s.ctx->impl().kernel("trace/trace_bvh2.cl", "trace", defines(o, query));
-  bool pairs = o.layout == TraceOptions::Layout::Pairs && s.root_leaf_count == 0;
-  if (pairs)
-    detail::launch(*s.ctx, k, items, o.local_size, s.pairs, s.triangles, s.root_leaf_count, rays, count, hits,
-                   s.next_ray, s.overflow);
-  else
-    detail::launch(*s.ctx, k, items, o.local_size, s.nodes, s.triangles, s.root_leaf_count, rays, count, hits,
-                   s.next_ray, s.overflow);
+  auto& k = s.ctx->impl().kernel("trace/trace.cl", "trace", defines(o, s.width, query));
+  detail::launch(*s.ctx, k, items, o.local_size, s.traversal_nodes(), s.triangles, s.root_leaf_count, rays, count,
+                 hits, s.next_ray, s.overflow);
   if (s.overflow.download_one(0))
     throw Error("trace: the BVH is deeper than the traversal stack (" + std::to_string(o.stack_size) +
                 " entries): raise TraceOptions::stack_size");

@@ -614,4 +614,134 @@ SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t m
   return out;
 }
 
+namespace {
+float node_area(const BvhNode& n) { return box_area(n.lo, n.hi); }
+
+struct CollapseDp {
+  const HostBvh& bvh;
+  std::uint32_t width, max_leaf;
+  bool round;
+  float inv_root = 1;
+  bool flat = false;
+  std::vector<std::vector<float>> cost;  // cost[node][j - 1]
+  std::vector<std::uint32_t> size;
+
+  float area(std::uint32_t i) const { return flat ? 1.0f : node_area(bvh.nodes[i]) * inv_root; }
+  float leaf(std::uint32_t i) const {
+    if (size[i] > max_leaf) return INFINITY;
+    std::uint32_t counted = round ? (size[i] + width - 1) / width * width : size[i];
+    return bvh.params.cost.ci * area(i) * float(counted);
+  }
+  float split(std::uint32_t l, std::uint32_t r, std::uint32_t j) const {
+    float best = INFINITY;
+    for (std::uint32_t i = 1; i < j; ++i) best = std::min(best, cost[l][i - 1] + cost[r][j - i - 1]);
+    return best;
+  }
+  void solve(std::uint32_t i) {
+    const BvhNode& n = bvh.nodes[i];
+    cost[i].assign(width, 0);
+    if (is_leaf(n)) {
+      size[i] = leaf_count(n);
+      cost[i].assign(width, leaf(i));
+      return;
+    }
+    solve(n.left);
+    solve(n.right);
+    size[i] = size[n.left] + size[n.right];
+    float interior = bvh.params.cost.ct * area(i) + split(n.left, n.right, width);
+    float row = std::min(leaf(i), interior);
+    cost[i][0] = row;
+    for (std::uint32_t j = 2; j <= width; ++j) cost[i][j - 1] = row = std::min(row, split(n.left, n.right, j));
+  }
+};
+}  // namespace
+
+float collapse_dp_cost(const HostBvh& binary, std::uint32_t width, std::uint32_t max_leaf, bool round_leaf_cost) {
+  CollapseDp dp{binary, width, max_leaf, round_leaf_cost};
+  float a = node_area(binary.nodes[0]);
+  dp.flat = !(a > 0.0f) || !std::isfinite(a);
+  dp.inv_root = dp.flat ? 1.0f : 1.0f / a;
+  dp.cost.resize(binary.nodes.size());
+  dp.size.resize(binary.nodes.size());
+  dp.solve(0);
+  const BvhNode& root = binary.nodes[0];
+  if (is_leaf(root) || dp.leaf(0) <= dp.cost[0][0]) return dp.leaf(0);
+  return binary.params.cost.ct * dp.area(0) + dp.split(root.left, root.right, width);
+}
+
+double exhaustive_collapse_cost(const HostBvh& binary, std::uint32_t width, std::uint32_t max_leaf) {
+  const auto& nodes = binary.nodes;
+  double root_area = node_area(nodes[0]);
+  auto area = [&](std::uint32_t i) { return root_area > 0 ? double(node_area(nodes[i])) / root_area : 1.0; };
+  std::vector<std::uint32_t> size(nodes.size());
+  std::function<std::uint32_t(std::uint32_t)> count = [&](std::uint32_t i) {
+    return size[i] = is_leaf(nodes[i]) ? leaf_count(nodes[i]) : count(nodes[i].left) + count(nodes[i].right);
+  };
+  count(0);
+  // cuts(i): every set of at most `width` nodes of i's subtree (i included) that separates i from its leaves
+  std::vector<std::vector<std::vector<std::uint32_t>>> cut_memo(nodes.size());
+  std::vector<double> best_memo(nodes.size(), -1.0);
+  std::function<std::vector<std::vector<std::uint32_t>>(std::uint32_t)> cuts = [&](std::uint32_t i) {
+    if (!cut_memo[i].empty()) return cut_memo[i];
+    std::vector<std::vector<std::uint32_t>> out{{i}};
+    if (is_leaf(nodes[i])) return cut_memo[i] = out;
+    for (auto& a : cuts(nodes[i].left))
+      for (auto& b : cuts(nodes[i].right))
+        if (a.size() + b.size() <= width) {
+          out.push_back(a);
+          out.back().insert(out.back().end(), b.begin(), b.end());
+        }
+    return cut_memo[i] = out;
+  };
+  std::function<double(std::uint32_t)> best = [&](std::uint32_t i) {  // i as one wide child
+    if (best_memo[i] >= 0) return best_memo[i];
+    double leaf = size[i] <= max_leaf ? double(binary.params.cost.ci) * area(i) * size[i] : INFINITY;
+    if (is_leaf(nodes[i])) return best_memo[i] = leaf;
+    double interior = INFINITY;
+    for (auto& a : cuts(nodes[i].left))
+      for (auto& b : cuts(nodes[i].right)) {
+        if (a.size() + b.size() > width) continue;
+        double c = double(binary.params.cost.ct) * area(i);
+        for (auto x : a) c += best(x);
+        for (auto x : b) c += best(x);
+        interior = std::min(interior, c);
+      }
+    return best_memo[i] = std::min(leaf, interior);
+  };
+  return best(0);
+}
+
+HostBvh greedy_collapse(const HostBvh& binary, std::uint32_t width) {
+  HostBvh out;
+  out.width = width;
+  out.refs = binary.refs;
+  out.triangle_count = binary.triangle_count;
+  out.params = binary.params;
+  out.nodes.push_back(binary.nodes[0]);
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> queue{{0, 0}};  // (binary node, wide node)
+  for (std::size_t q = 0; q < queue.size(); ++q) {
+    auto [b, w] = queue[q];
+    if (is_leaf(binary.nodes[b])) continue;
+    std::vector<std::uint32_t> children{binary.nodes[b].left, binary.nodes[b].right};
+    while (children.size() < width) {
+      int open = -1;
+      for (std::size_t c = 0; c < children.size(); ++c)
+        if (!is_leaf(binary.nodes[children[c]]) &&
+            (open < 0 || node_area(binary.nodes[children[c]]) > node_area(binary.nodes[children[open]])))
+          open = int(c);
+      if (open < 0) break;
+      std::uint32_t opened = children[open];
+      children[open] = binary.nodes[opened].left;
+      children.push_back(binary.nodes[opened].right);
+    }
+    out.nodes[w].left = std::uint32_t(out.nodes.size());
+    out.nodes[w].right = std::uint32_t(children.size());
+    for (auto c : children) {
+      queue.push_back({c, std::uint32_t(out.nodes.size())});
+      out.nodes.push_back(binary.nodes[c]);
+    }
+  }
+  return out;
+}
+
 }  // namespace bvhkit::reference

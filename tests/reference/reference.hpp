@@ -100,6 +100,18 @@ struct RawTree {
 /// arithmetic as the kernel.
 void atrbvh_pass(RawTree& tree, std::uint32_t gamma, std::uint32_t treelet, float ct, float ci, std::uint32_t max_leaf);
 
+/// The optimal collapse's DP (Ylitie et al. 2017) recursively on the host, in the same float arithmetic as
+/// kernels/collapse/collapse.cl: the cost of the binary tree's root as the wide root (a leaf or interior).
+float collapse_dp_cost(const HostBvh& binary, std::uint32_t width, std::uint32_t max_leaf, bool round_leaf_cost);
+/// The optimal collapse's cost by exhaustive search, independent of the DP: every wide node takes every set
+/// of at most `width` descendants that cuts its subtree, every child is a leaf (when small enough) or a wide
+/// node, in double precision. Exponential: for trees of a few dozen nodes.
+double exhaustive_collapse_cost(const HostBvh& binary, std::uint32_t width, std::uint32_t max_leaf);
+/// The usual greedy collapse: a wide node starts with its binary node's two children and repeatedly opens
+/// its interior child of largest area until it has `width` children or none left to open; binary leaves
+/// stay leaves. Returns the wide tree (children contiguous).
+HostBvh greedy_collapse(const HostBvh& binary, std::uint32_t width);
+
 /// Leaf reference sets of a tree, each sorted, the list sorted.
 std::vector<std::vector<std::uint32_t>> leaf_sets(const HostBvh& bvh);
 

@@ -1,8 +1,12 @@
-/* Traversal of a binary BVH for a batch of rays: closest hit or any hit. One source, compile-time options:
- *   LAYOUT_BVH2     0: TraversalNode (both child boxes in the parent, one 64-byte fetch per visit);
- *                   1: the builders' BvhNode array (each child's box fetched from the child)
+/* Traversal of a BVH for a batch of rays: closest hit or any hit. One source, compile-time options:
+ *   LAYOUT          0: TraversalNode (binary, both child boxes in the parent, one 64-byte fetch per visit);
+ *                   1: the builders' BvhNode array (binary, each child's box fetched from the child);
+ *                   2: WideNode4/WideNode8 (WIDTH children, full-precision boxes);
+ *                   3: CompressedNode (8 children, quantised boxes decoded exactly as they were rounded)
+ *   WIDTH           children per node of layouts 2 and 3 (4 or 8)
  *   ANY_HIT         0: closest hit; 1: stop at the first hit in [tmin, tmax]
- *   ORDERED         1: visit the nearer child first; 0: left first
+ *   ORDERED         1: visit the nearer child first (wide: sort the hit children by entry distance);
+ *                   0: binary: left first; wide: slot order, which 8 wide is the ray's octant order
  *   RAYS_PER_ITEM   rays traced in lockstep by one work-item: independent fetches overlap in the memory
  *                   system (PoCL runs each work-item as scalar code)
  *   PERSISTENT      1: a finished ray's slot takes the next ray from a global counter; 0: fixed batches
@@ -11,8 +15,11 @@
 #include "bvhkit/types.h"
 #include "shared/intersect.h"
 
-#ifndef LAYOUT_BVH2
-#define LAYOUT_BVH2 0
+#ifndef LAYOUT
+#define LAYOUT 0
+#endif
+#ifndef WIDTH
+#define WIDTH 2
 #endif
 #ifndef ANY_HIT
 #define ANY_HIT 0
@@ -30,15 +37,21 @@
 #define STACK_SIZE 96
 #endif
 
-#if LAYOUT_BVH2
-typedef BvhNode Node;
-#else
+#if LAYOUT == 0
 typedef TraversalNode Node;
+#elif LAYOUT == 1
+typedef BvhNode Node;
+#elif LAYOUT == 2 && WIDTH == 4
+typedef WideNode4 Node;
+#elif LAYOUT == 2
+typedef WideNode8 Node;
+#else
+typedef CompressedNode Node;
 #endif
 
 /* The data one visit of an interior node needs: both children's boxes, indices and leaf counts. Loading it
  * for every slot first, then testing, lets the slots' fetches overlap in the memory system. */
-#if LAYOUT_BVH2
+#if LAYOUT == 1
 typedef struct Visit {
   BvhNode child[2];
 } Visit;
@@ -60,7 +73,7 @@ BVHKIT_INLINE void child_of(const Visit* v, int c, uint* index, uint* count) {
 BVHKIT_INLINE float2 child_entries(const Visit* v, const PreparedRay* r, float tmax) {
   return (float2)(box_entry(&v->child[0], r, tmax), box_entry(&v->child[1], r, tmax));
 }
-#else
+#elif LAYOUT == 0
 typedef TraversalNode Visit;
 BVHKIT_INLINE Visit load_visit(__global const TraversalNode* nodes, uint node) { return nodes[node]; }
 BVHKIT_INLINE void child_of(const Visit* v, int c, uint* index, uint* count) {
@@ -68,6 +81,9 @@ BVHKIT_INLINE void child_of(const Visit* v, int c, uint* index, uint* count) {
   *count = v->count[c];
 }
 BVHKIT_INLINE float2 child_entries(const Visit* v, const PreparedRay* r, float tmax) { return pair_entry(v, r, tmax); }
+#else
+typedef Node Visit;
+BVHKIT_INLINE Visit load_visit(__global const Node* nodes, uint node) { return nodes[node]; }
 #endif
 
 /* The state of one ray in flight. Slots live in arrays indexed by a compile-time slot number (the slot
@@ -107,6 +123,7 @@ BVHKIT_INLINE void start_ray(Slot* s, __global const Ray* rays, uint index) {
   s->t = r.tmax;
 }
 
+#if LAYOUT < 2
 /* One visit of the node loaded into `visit`; false when the ray is finished. */
 BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const float4* tris, __global uint* overflow) {
   if (s->sp == BVHKIT_INVALID) return false;
@@ -140,6 +157,88 @@ BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const
   }
   return true;
 }
+
+#else
+/* Child c of a wide visit: its box, and what it is: count > 0 a leaf of count triangles from index, count
+ * 0 an interior node at index; false for an empty slot. */
+#if LAYOUT == 2
+BVHKIT_INLINE bool wide_child(const Visit* v, int c, BvhNode* box, uint* index, uint* count) {
+  for (int k = 0; k < 3; ++k) {
+    box->lo[k] = v->lo[k][c];
+    box->hi[k] = v->hi[k][c];
+  }
+  *index = v->child[c];
+  *count = v->count[c];
+  return *count != 0 || *index != BVHKIT_INVALID;
+}
+#else
+BVHKIT_INLINE bool wide_child(const Visit* v, int c, BvhNode* box, uint* index, uint* count) {
+  const uchar* q = (const uchar*)v->q;
+  uint interior = v->meta >> 24;
+  ulong counts = (ulong)v->counts[0] | (ulong)v->counts[1] << 32;
+  *count = (uint)(counts >> (8 * c)) & 0xffu;
+  bool is_interior = (interior >> c) & 1u;
+  if (is_interior) {
+    *index = v->child_base + popcount(interior & ((1u << c) - 1u));
+  } else {
+    /* the triangles of the leaves in earlier slots come first: sum their count bytes */
+    ulong below = c ? counts & (0xffffffffffffffffUL >> (64 - 8 * c)) : 0UL;
+    *index = v->triangle_base + (uint)((below * 0x0101010101010101UL) >> 56);
+  }
+  for (int k = 0; k < 3; ++k) {
+    float scale = as_float(((v->meta >> (8 * k)) & 0xffu) << 23);
+    box->lo[k] = v->origin[k] + scale * (float)q[8 * k + c];
+    box->hi[k] = v->origin[k] + scale * (float)q[8 * (3 + k) + c];
+  }
+  return is_interior || *count != 0;
+}
+#endif
+
+/* One visit of a wide node: leaf children hit are intersected at once (in visiting order), interior
+ * children hit are pushed so that the nearest (ORDERED) or the first in slot order is popped first. */
+BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const float4* tris, __global uint* overflow) {
+  if (s->sp == BVHKIT_INVALID) return false;
+  uint octant = WIDTH == 8 ? (uint)(s->ray.neg[0] | s->ray.neg[1] << 1 | s->ray.neg[2] << 2) : 0u;
+  float entry[WIDTH];
+  uint index[WIDTH], count[WIDTH];
+#pragma unroll
+  for (int i = 0; i < WIDTH; ++i) {
+    int c = i ^ octant; /* visiting order */
+    BvhNode box;
+    entry[i] = wide_child(visit, c, &box, &index[i], &count[i]) ? box_entry(&box, &s->ray, s->t) : INFINITY;
+  }
+  for (int i = 0; i < WIDTH; ++i)
+    if (count[i] && entry[i] < INFINITY && entry[i] <= s->t) {
+      if (intersect_leaf(s, tris, index[i], count[i])) return false;
+    }
+  uint hits = 0, hit_index[WIDTH];
+  float hit_entry[WIDTH];
+  for (int i = 0; i < WIDTH; ++i) {
+    if (count[i] || !(entry[i] < INFINITY && entry[i] <= s->t)) continue;
+    uint j = hits++;
+#if ORDERED
+    for (; j > 0 && hit_entry[j - 1] > entry[i]; --j) { /* insertion sort, nearest first */
+      hit_entry[j] = hit_entry[j - 1];
+      hit_index[j] = hit_index[j - 1];
+    }
+#endif
+    hit_entry[j] = entry[i];
+    hit_index[j] = index[i];
+  }
+  if (s->sp + hits > STACK_SIZE) {
+    atomic_or(overflow, 1u);
+    return false;
+  }
+  for (uint j = hits; j > 1; --j) stack[s->sp++] = hit_index[j - 1];
+  if (hits) {
+    s->node = hit_index[0];
+  } else {
+    if (s->sp == 0) return false;
+    s->node = stack[--s->sp];
+  }
+  return true;
+}
+#endif
 
 BVHKIT_INLINE void finish_ray(const Slot* s, __global Hit* hits) {
   Hit h;

@@ -1,0 +1,206 @@
+/* The SAH-optimal collapse of a binary BVH into a WIDTH-wide one (Ylitie, Karras & Laine 2017).
+ * cost(n, j), j = 1..WIDTH: the cheapest way to represent the subtree of binary node n by at most j roots.
+ *   cost(n, 1) = min(leaf(n), ct*A(n) + split(n, WIDTH))      n as one wide child: a leaf or a wide node
+ *   cost(n, j) = min(cost(n, j-1), split(n, j))               j > 1: n may hand slots down to its children
+ *   split(n, j) = min over 0 < i < j of cost(left, i) + cost(right, j-i)
+ * with leaf(n) = ci*A(n)*|n| when |n| <= MAX_LEAF, else +inf; a binary leaf costs leaf(n) for every j.
+ * Areas are relative to the root's (1 everywhere for a flat root), as sah_cost reports.
+ * Passes: parents, dp (bottom-up), then per level of wide nodes count_children, a scan, emit_children.
+ * Options: WIDTH (4 or 8), MAX_LEAF, ROUND_LEAF (count leaf triangles rounded up to a multiple of WIDTH). */
+#include "bvhkit/types.h"
+#include "shared/aabb.h"
+
+#ifndef WIDTH
+#define WIDTH 8
+#endif
+#ifndef MAX_LEAF
+#define MAX_LEAF 8
+#endif
+#ifndef ROUND_LEAF
+#define ROUND_LEAF 0
+#endif
+
+inline bool is_leaf_node(BvhNode n) { return (n.right & BVHKIT_LEAF_BIT) != 0; }
+
+inline float relative_area(BvhNode n, float inv_root_area, uint flat) {
+  return flat ? 1.0f
+              : box_area((float4)(n.lo[0], n.lo[1], n.lo[2], 0.0f), (float4)(n.hi[0], n.hi[1], n.hi[2], 0.0f)) *
+                    inv_root_area;
+}
+
+inline float leaf_cost(float area, uint size, float ci) {
+  if (size > MAX_LEAF) return INFINITY;
+  uint counted = ROUND_LEAF ? (size + WIDTH - 1) / WIDTH * WIDTH : size;
+  return ci * area * (float)counted;
+}
+
+/* split(n, j) and its best i (the first one on ties), from the children's cost rows. */
+inline float best_split(__global const float* cost, uint left, uint right, uint j, uint* best_i) {
+  float best = INFINITY;
+  *best_i = 1;
+  for (uint i = 1; i < j; ++i) {
+    float c = cost[left * WIDTH + i - 1] + cost[right * WIDTH + j - i - 1];
+    if (c < best) {
+      best = c;
+      *best_i = i;
+    }
+  }
+  return best;
+}
+
+__kernel void parents(__global const BvhNode* nodes, uint n, __global uint* parent) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  if (i == 0) parent[0] = BVHKIT_INVALID;
+  BvhNode node = nodes[i];
+  if (!is_leaf_node(node)) {
+    parent[node.left] = i;
+    parent[node.right] = i;
+  }
+}
+
+/* One work-item per binary leaf, climbing while it is the second child to arrive, so each interior node is
+ * evaluated once, after both children. sizes: references per subtree; cost: WIDTH floats per node. */
+__kernel void dp(__global const BvhNode* nodes, uint n, __global const uint* parent, __global uint* arrivals,
+                 __global uint* sizes, __global float* cost, float ct, float ci, float inv_root_area, uint flat) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  BvhNode leaf = nodes[i];
+  if (!is_leaf_node(leaf)) return;
+  uint size = leaf.right & ~BVHKIT_LEAF_BIT;
+  sizes[i] = size;
+  float c = leaf_cost(relative_area(leaf, inv_root_area, flat), size, ci);
+  for (uint j = 0; j < WIDTH; ++j) cost[i * WIDTH + j] = c;
+  for (uint p = parent[i]; p != BVHKIT_INVALID; p = parent[p]) {
+    mem_fence(CLK_GLOBAL_MEM_FENCE); /* our row is visible before the sibling sees the count */
+    if (atomic_inc(&arrivals[p]) == 0) return;
+    BvhNode node = nodes[p];
+    uint total = sizes[node.left] + sizes[node.right];
+    sizes[p] = total;
+    float area = relative_area(node, inv_root_area, flat), splits[WIDTH + 1];
+    uint unused;
+    for (uint j = 2; j <= WIDTH; ++j) splits[j] = best_split(cost, node.left, node.right, j, &unused);
+    float leaf_c = leaf_cost(area, total, ci), interior_c = ct * area + splits[WIDTH];
+    float row = leaf_c <= interior_c ? leaf_c : interior_c;
+    cost[p * WIDTH] = row;
+    for (uint j = 2; j <= WIDTH; ++j) {
+      row = row <= splits[j] ? row : splits[j];
+      cost[p * WIDTH + j - 1] = row;
+    }
+  }
+}
+
+/* Does binary node b become a wide leaf when it is one wide child? (Ties go to the leaf.) */
+inline bool becomes_leaf(__global const BvhNode* nodes, __global const uint* sizes, __global const float* cost,
+                         uint b, float ci, float inv_root_area, uint flat) {
+  BvhNode node = nodes[b];
+  return is_leaf_node(node) || leaf_cost(relative_area(node, inv_root_area, flat), sizes[b], ci) <= cost[b * WIDTH];
+}
+
+/* The wide children of wide node `b` (a binary node that became a wide interior node), in left-to-right
+ * order: the root's WIDTH slots are distributed over its two children by the recorded costs, recursively.
+ * The argmins are recomputed from the cost rows with the same operations as in dp, so they match it. */
+inline uint expand(__global const BvhNode* nodes, __global const float* cost, uint b, uint* children) {
+  uint stack_node[WIDTH], stack_slots[WIDTH], sp = 0, count = 0;
+  BvhNode root = nodes[b];
+  uint i;
+  best_split(cost, root.left, root.right, WIDTH, &i);
+  stack_node[sp] = root.right;
+  stack_slots[sp++] = WIDTH - i;
+  stack_node[sp] = root.left;
+  stack_slots[sp++] = i;
+  while (sp) {
+    uint node = stack_node[--sp], j = stack_slots[sp];
+    BvhNode n = nodes[node];
+    while (j > 1 && !is_leaf_node(n) && cost[node * WIDTH + j - 1] == cost[node * WIDTH + j - 2]) --j;
+    if (j == 1 || is_leaf_node(n)) {
+      children[count++] = node;
+      continue;
+    }
+    best_split(cost, n.left, n.right, j, &i);
+    stack_node[sp] = n.right;
+    stack_slots[sp++] = j - i;
+    stack_node[sp] = n.left;
+    stack_slots[sp++] = i;
+  }
+  return count;
+}
+
+/* Wide nodes [first, first + count) of this level: source[w] is the binary node behind wide node w; a wide
+ * leaf (already complete) has no children. */
+__kernel void count_children(__global const BvhNode* nodes, __global const float* cost,
+                             __global const BvhNode* wide, __global const uint* source, uint first, uint count,
+                             __global uint* child_counts) {
+  uint k = get_global_id(0);
+  if (k >= count) return;
+  uint w = first + k, children[WIDTH];
+  child_counts[k] = is_leaf_node(wide[w]) ? 0u : expand(nodes, cost, source[w], children);
+}
+
+/* Writes binary node b as wide node `at` with its references from `base` on: a leaf gathers its binary
+ * subtree's references depth first (the subtree has at most MAX_LEAF binary leaves, so a stack of MAX_LEAF
+ * suffices); an interior node gets its children on the next level. Returns true for a leaf. */
+inline bool place(__global const BvhNode* nodes, __global const uint* refs, __global const uint* sizes,
+                  __global const float* cost, float ci, float inv_root_area, uint flat, uint b, uint base, uint at,
+                  __global BvhNode* wide, __global uint* source, __global uint* ref_base, __global uint* wide_refs) {
+  BvhNode out = nodes[b];
+  bool leaf = becomes_leaf(nodes, sizes, cost, b, ci, inv_root_area, flat);
+  if (leaf) {
+    uint stack[MAX_LEAF], sp = 0, put = base;
+    stack[sp++] = b;
+    while (sp) {
+      BvhNode s = nodes[stack[--sp]];
+      if (is_leaf_node(s)) {
+        for (uint r = 0; r < (s.right & ~BVHKIT_LEAF_BIT); ++r) wide_refs[put++] = refs[s.left + r];
+      } else {
+        stack[sp++] = s.right;
+        stack[sp++] = s.left;
+      }
+    }
+    out.left = base;
+    out.right = BVHKIT_LEAF_BIT | sizes[b];
+  } else {
+    out.right = 0;
+  }
+  wide[at] = out;
+  source[at] = b;
+  ref_base[at] = base;
+  return leaf;
+}
+
+/* The wide root (one work-item), and the DP's cost of the tree: the root's leaf or interior cost. */
+__kernel void emit_root(__global const BvhNode* nodes, __global const uint* refs, __global const uint* sizes,
+                        __global const float* cost, float ct, float ci, float inv_root_area, uint flat,
+                        __global BvhNode* wide, __global uint* source, __global uint* ref_base,
+                        __global uint* wide_refs, __global float* root_cost) {
+  if (get_global_id(0) != 0) return;
+  BvhNode root = nodes[0];
+  float area = relative_area(root, inv_root_area, flat);
+  if (place(nodes, refs, sizes, cost, ci, inv_root_area, flat, 0, 0, 0, wide, source, ref_base, wide_refs)) {
+    root_cost[0] = leaf_cost(area, sizes[0], ci);
+  } else {
+    uint unused;
+    root_cost[0] = ct * area + best_split(cost, root.left, root.right, WIDTH, &unused);
+  }
+}
+
+/* Writes the children of this level's wide nodes from index next on (offsets: the scanned child counts). */
+__kernel void emit_children(__global const BvhNode* nodes, __global const uint* refs, __global const uint* sizes,
+                            __global const float* cost, float ci, float inv_root_area, uint flat,
+                            __global BvhNode* wide, __global uint* source, __global uint* ref_base,
+                            __global uint* wide_refs, uint first, uint count, __global const uint* offsets,
+                            uint next) {
+  uint k = get_global_id(0);
+  if (k >= count) return;
+  uint w = first + k;
+  if (is_leaf_node(wide[w])) return;
+  uint children[WIDTH];
+  uint n = expand(nodes, cost, source[w], children), at = next + offsets[k], base = ref_base[w];
+  wide[w].left = at;
+  wide[w].right = n;
+  for (uint c = 0; c < n; ++c) {
+    place(nodes, refs, sizes, cost, ci, inv_root_area, flat, children[c], base, at + c, wide, source, ref_base,
+          wide_refs);
+    base += sizes[children[c]];
+  }
+}
