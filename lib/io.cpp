@@ -65,10 +65,8 @@ void write_file(const std::string& path, const void* data, std::size_t bytes) {
 }
 }  // namespace
 
-void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh) {
-  if (bvh.triangle_count != mesh.triangle_count())
-    throw Error(path + ": the BVH was built for " + std::to_string(bvh.triangle_count) + " triangles, not this mesh's " +
-                std::to_string(mesh.triangle_count()));
+namespace {
+void write_bvh(const std::string& path, const HostBvh& bvh, std::uint64_t hash) {
   Writer w;
   w.put_bytes(magic, sizeof magic);
   w.put(bvh_file_version);
@@ -79,7 +77,7 @@ void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh) {
   w.put(std::uint64_t(bvh.nodes.size()));
   w.put(std::uint64_t(bvh.refs.size()));
   w.put(bvh.triangle_count);
-  w.put(mesh.geometry_hash());
+  w.put(hash);
   w.put(bvh.params.max_leaf_size);
   w.put(bvh.params.cost.ct);
   w.put(bvh.params.cost.ci);
@@ -92,6 +90,21 @@ void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh) {
   w.put(fnv1a(reinterpret_cast<const unsigned char*>(w.bytes.data()), w.bytes.size()));
   write_file(path, w.bytes.data(), w.bytes.size());
 }
+}  // namespace
+
+void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh) {
+  if (bvh.triangle_count != mesh.triangle_count())
+    throw Error(path + ": the BVH was built for " + std::to_string(bvh.triangle_count) + " triangles, not this mesh's " +
+                std::to_string(mesh.triangle_count()));
+  write_bvh(path, bvh, mesh.geometry_hash());
+}
+
+void save_bvh(const std::string& path, const HostBvh& bvh) {
+  if (bvh.geometry_hash == 0)
+    throw Error(path + ": the BVH does not say which geometry it was built for (save it with its mesh)");
+  write_bvh(path, bvh, bvh.geometry_hash);
+}
+
 
 
 HostBvh load_bvh(const std::string& path, const Mesh* mesh) { return parse_bvh(read_file(path), path, mesh); }
@@ -185,6 +198,7 @@ HostBvh parse_bvh(const std::string& bytes, const std::string& path, const Mesh*
              std::to_string(mesh->triangle_count()));
     if (mesh->geometry_hash() != hash) r.fail("built for different geometry (positions hash mismatch)");
   }
+  bvh.geometry_hash = hash;
   return bvh;
 }
 

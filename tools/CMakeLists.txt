@@ -17,3 +17,6 @@ add_library(bvhkit_report STATIC bvh-report/report.cpp)
 target_include_directories(bvhkit_report PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/bvh-report)
 add_executable(bvh-report bvh-report/main.cpp)
 target_link_libraries(bvh-report PRIVATE bvhkit_cli bvhkit_embree bvhkit_report)
+
+add_executable(bvh-collapse bvh-collapse/main.cpp)
+target_link_libraries(bvh-collapse PRIVATE bvhkit_cli)

@@ -27,6 +27,7 @@ struct HostBvh {
   std::vector<BvhNode> nodes;
   std::vector<std::uint32_t> refs;
   std::uint32_t triangle_count = 0;  ///< triangles of the mesh it was built for
+  std::uint64_t geometry_hash = 0;   ///< that mesh's Mesh::geometry_hash when known (load_bvh sets it), else 0
   BuildParams params;
 };
 

@@ -15,6 +15,9 @@ constexpr std::uint32_t bvh_file_version = 2;
 /// Writes a BVH (binary or wide) with its build parameters and the identity of the mesh (triangle count and
 /// Mesh::geometry_hash). Throws Error when the file cannot be written.
 void save_bvh(const std::string& path, const HostBvh& bvh, const Mesh& mesh);
+/// The same without the mesh, from bvh.geometry_hash (a tree loaded from a file and transformed, e.g. by
+/// bvh-collapse). Throws Error when the hash is unknown (0).
+void save_bvh(const std::string& path, const HostBvh& bvh);
 
 /// Reads a .bvh file, checking magic, version, layout, sizes, checksum and node/reference ranges; when
 /// `mesh` is given, also that the file was built for that geometry. Throws Error naming the problem.

@@ -82,8 +82,8 @@ BVHKIT_INLINE void child_of(const Visit* v, int c, uint* index, uint* count) {
 }
 BVHKIT_INLINE float2 child_entries(const Visit* v, const PreparedRay* r, float tmax) { return pair_entry(v, r, tmax); }
 #else
-typedef Node Visit;
-BVHKIT_INLINE Visit load_visit(__global const Node* nodes, uint node) { return nodes[node]; }
+typedef __global const Node* Visit; /* wide nodes are read in place: copying 80-256 bytes per visit costs more */
+BVHKIT_INLINE Visit load_visit(__global const Node* nodes, uint node) { return nodes + node; }
 #endif
 
 /* The state of one ray in flight. Slots live in arrays indexed by a compile-time slot number (the slot
@@ -159,79 +159,127 @@ BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const
 }
 
 #else
-/* Child c of a wide visit: its box, and what it is: count > 0 a leaf of count triangles from index, count
- * 0 an interior node at index; false for an empty slot. */
-#if LAYOUT == 2
-BVHKIT_INLINE bool wide_child(const Visit* v, int c, BvhNode* box, uint* index, uint* count) {
-  for (int k = 0; k < 3; ++k) {
-    box->lo[k] = v->lo[k][c];
-    box->hi[k] = v->hi[k][c];
-  }
-  *index = v->child[c];
-  *count = v->count[c];
-  return *count != 0 || *index != BVHKIT_INVALID;
-}
+/* Wide layouts: all children's slab tests at once as WIDTH-lane vectors, read straight from the node. */
+#if WIDTH == 4
+typedef float4 floatW;
+typedef int4 intW;
+#define vloadW vload4
+#define vstoreW vstore4
 #else
-BVHKIT_INLINE bool wide_child(const Visit* v, int c, BvhNode* box, uint* index, uint* count) {
-  const uchar* q = (const uchar*)v->q;
-  uint interior = v->meta >> 24;
-  ulong counts = (ulong)v->counts[0] | (ulong)v->counts[1] << 32;
-  *count = (uint)(counts >> (8 * c)) & 0xffu;
-  bool is_interior = (interior >> c) & 1u;
-  if (is_interior) {
-    *index = v->child_base + popcount(interior & ((1u << c) - 1u));
-  } else {
-    /* the triangles of the leaves in earlier slots come first: sum their count bytes */
-    ulong below = c ? counts & (0xffffffffffffffffUL >> (64 - 8 * c)) : 0UL;
-    *index = v->triangle_base + (uint)((below * 0x0101010101010101UL) >> 56);
-  }
-  for (int k = 0; k < 3; ++k) {
-    float scale = as_float(((v->meta >> (8 * k)) & 0xffu) << 23);
-    box->lo[k] = v->origin[k] + scale * (float)q[8 * k + c];
-    box->hi[k] = v->origin[k] + scale * (float)q[8 * (3 + k) + c];
-  }
-  return is_interior || *count != 0;
+typedef float8 floatW;
+typedef int8 intW;
+#define vloadW vload8
+#define vstoreW vstore8
+#endif
+
+/* The near and far planes of every child on axis k for a ray whose direction on k is negative (neg) or not. */
+#if LAYOUT == 2
+BVHKIT_INLINE void child_planes(__global const Node* n, int k, int neg, floatW* near, floatW* far) {
+  floatW lo = vloadW(0, n->lo[k]), hi = vloadW(0, n->hi[k]);
+  *near = neg ? hi : lo;
+  *far = neg ? lo : hi;
+}
+/* Bit c set: slot c holds a leaf; slot c holds an interior node. */
+BVHKIT_INLINE uint leaf_slots(__global const Node* n) {
+  uint bits = 0;
+  for (int c = 0; c < WIDTH; ++c) bits |= (n->count[c] != 0u ? 1u : 0u) << c;
+  return bits;
+}
+BVHKIT_INLINE uint interior_slots(__global const Node* n) {
+  uint bits = 0;
+  for (int c = 0; c < WIDTH; ++c) bits |= (n->count[c] == 0u && n->child[c] != BVHKIT_INVALID ? 1u : 0u) << c;
+  return bits;
+}
+BVHKIT_INLINE uint child_index(__global const Node* n, int c) { return n->child[c]; }
+BVHKIT_INLINE uint child_count(__global const Node* n, int c) { return n->count[c]; }
+#else
+/* plane = origin + 2^e * q, exactly as compressed_nodes rounded it outward (no fused multiply-add). */
+BVHKIT_INLINE void child_planes(__global const Node* n, int k, int neg, floatW* near, floatW* far) {
+  __global const uchar* q = (__global const uchar*)n->q;
+  float scale = as_float(((n->meta >> (8 * k)) & 0xffu) << 23);
+  floatW lo = (floatW)(n->origin[k]) + (floatW)(scale) * convert_float8(vload8(0, q + 8 * k));
+  floatW hi = (floatW)(n->origin[k]) + (floatW)(scale) * convert_float8(vload8(0, q + 8 * (3 + k)));
+  *near = neg ? hi : lo;
+  *far = neg ? lo : hi;
+}
+BVHKIT_INLINE ulong count_bytes(__global const Node* n) { return (ulong)n->counts[0] | (ulong)n->counts[1] << 32; }
+BVHKIT_INLINE uint leaf_slots(__global const Node* n) {
+  ulong counts = count_bytes(n);
+  uint bits = 0;
+  for (int c = 0; c < 8; ++c) bits |= (((counts >> (8 * c)) & 0xffUL) != 0UL ? 1u : 0u) << c;
+  return bits;
+}
+BVHKIT_INLINE uint interior_slots(__global const Node* n) { return n->meta >> 24; }
+BVHKIT_INLINE uint child_count(__global const Node* n, int c) { return (uint)(count_bytes(n) >> (8 * c)) & 0xffu; }
+/* Interior children are contiguous in slot order, so are the leaves' triangles: count what comes before. */
+BVHKIT_INLINE uint child_index(__global const Node* n, int c) {
+  uint interior = n->meta >> 24;
+  if ((interior >> c) & 1u) return n->child_base + popcount(interior & ((1u << c) - 1u));
+  ulong below = c ? count_bytes(n) & (0xffffffffffffffffUL >> (64 - 8 * c)) : 0UL;
+  return n->triangle_base + (uint)((below * 0x0101010101010101UL) >> 56);
 }
 #endif
 
-/* One visit of a wide node: leaf children hit are intersected at once (in visiting order), interior
- * children hit are pushed so that the nearest (ORDERED) or the first in slot order is popped first. */
+BVHKIT_INLINE uint lowest_bit(uint bits) { return 31u - clz(bits & (0u - bits)); }
+
+/* One visit of a wide node: leaf children hit are intersected at once, interior children hit are pushed so
+ * that the nearest (ORDERED) or the first in the ray's octant order is popped first. */
 BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const float4* tris, __global uint* overflow) {
   if (s->sp == BVHKIT_INVALID) return false;
-  uint octant = WIDTH == 8 ? (uint)(s->ray.neg[0] | s->ray.neg[1] << 1 | s->ray.neg[2] << 2) : 0u;
-  float entry[WIDTH];
-  uint index[WIDTH], count[WIDTH];
+  __global const Node* n = *visit;
+  floatW entry = (floatW)(s->ray.tmin), exit = (floatW)(INFINITY);
 #pragma unroll
-  for (int i = 0; i < WIDTH; ++i) {
-    int c = i ^ octant; /* visiting order */
-    BvhNode box;
-    entry[i] = wide_child(visit, c, &box, &index[i], &count[i]) ? box_entry(&box, &s->ray, s->t) : INFINITY;
+  for (int k = 0; k < 3; ++k) {
+    floatW near, far;
+    child_planes(n, k, s->ray.neg[k], &near, &far);
+    floatW tn = (near - s->ray.org[k]) * s->ray.inv[k], tf = (far - s->ray.org[k]) * s->ray.inv[k];
+    entry = select(entry, tn, isgreater(tn, entry)); /* a NaN lane never wins, as in box_entry */
+    exit = select(exit, tf, isless(tf, exit));
   }
-  for (int i = 0; i < WIDTH; ++i)
-    if (count[i] && entry[i] < INFINITY && entry[i] <= s->t) {
-      if (intersect_leaf(s, tris, index[i], count[i])) return false;
-    }
-  uint hits = 0, hit_index[WIDTH];
-  float hit_entry[WIDTH];
-  for (int i = 0; i < WIDTH; ++i) {
-    if (count[i] || !(entry[i] < INFINITY && entry[i] <= s->t)) continue;
-    uint j = hits++;
+  exit *= BVHKIT_BOX_EXIT_SCALE;
+  exit = select(exit, (floatW)(s->t), isless((floatW)(s->t), exit));
+  int hit_lane[WIDTH];
+  float entries[WIDTH];
+  vstoreW(islessequal(entry, exit), 0, hit_lane);
+  vstoreW(entry, 0, entries);
+  uint hits = 0;
+#pragma unroll
+  for (int c = 0; c < WIDTH; ++c) hits |= (hit_lane[c] ? 1u : 0u) << c;
+  uint leaves = hits & leaf_slots(n), interior = hits & interior_slots(n);
+  while (leaves) {
+    uint c = lowest_bit(leaves);
+    leaves &= leaves - 1u;
+    if (entries[c] <= s->t && intersect_leaf(s, tris, child_index(n, c), child_count(n, c))) return false;
+  }
+  uint count = 0, order[WIDTH];
+  float order_entry[WIDTH];
 #if ORDERED
-    for (; j > 0 && hit_entry[j - 1] > entry[i]; --j) { /* insertion sort, nearest first */
-      hit_entry[j] = hit_entry[j - 1];
-      hit_index[j] = hit_index[j - 1];
+  while (interior) {
+    uint c = lowest_bit(interior);
+    interior &= interior - 1u;
+    if (!(entries[c] <= s->t)) continue;
+    uint j = count++;
+    for (; j > 0 && order_entry[j - 1] > entries[c]; --j) { /* insertion sort, nearest first */
+      order_entry[j] = order_entry[j - 1];
+      order[j] = order[j - 1];
     }
-#endif
-    hit_entry[j] = entry[i];
-    hit_index[j] = index[i];
+    order_entry[j] = entries[c];
+    order[j] = c;
   }
-  if (s->sp + hits > STACK_SIZE) {
+#else
+  uint octant = WIDTH == 8 ? (uint)(s->ray.neg[0] | s->ray.neg[1] << 1 | s->ray.neg[2] << 2) : 0u;
+  for (uint i = 0; i < WIDTH; ++i) {
+    uint c = i ^ octant;
+    if ((interior >> c) & 1u && entries[c] <= s->t) order[count++] = c;
+  }
+#endif
+  if (s->sp + count > STACK_SIZE) {
     atomic_or(overflow, 1u);
     return false;
   }
-  for (uint j = hits; j > 1; --j) stack[s->sp++] = hit_index[j - 1];
-  if (hits) {
-    s->node = hit_index[0];
+  for (uint j = count; j > 1; --j) stack[s->sp++] = child_index(n, order[j - 1]);
+  if (count) {
+    s->node = child_index(n, order[0]);
   } else {
     if (s->sp == 0) return false;
     s->node = stack[--s->sp];

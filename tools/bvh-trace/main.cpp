@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <memory>
 #include <sstream>
 
@@ -65,14 +66,17 @@ void write_exr(const std::string& path, const std::vector<Ray>& rays, const std:
 
 int main(int argc, char** argv) {
   std::string scene_arg, bvh_path, method_arg = "lbvh", camera_arg = "all", size_arg = "1024x768";
-  std::string types_arg = "primary,shadow,diffuse", exr_path, rays_in, hits_out, layout_arg = "pairs";
+  std::string types_arg = "primary,shadow,diffuse", exr_path, rays_in, hits_out, layout_arg = "auto";
+  std::uint32_t tree_width = 2;
   bool vs_embree = false, json = false, any_hit = false, sweep = false, unordered = false, persistent = false;
   unsigned repeat = 3;
   TraceOptions topt;
   cli::Parser p(
-      "bvh-trace SCENE [--bvh FILE.bvh | -m METHOD] [--camera all|0|1|2] [--size WxH] [--rays primary,shadow,diffuse]\n"
-      "                 [--vs-embree] [--json] [-o OUT.exr] [--rays-in FILE [--any-hit] [--hits-out FILE]]",
-      "Traces rays through a binary BVH of SCENE on the OpenCL device: the scene cameras' primary rays, shadow rays\n"
+      "bvh-trace SCENE [--bvh FILE.bvh | -m METHOD [-b 2|4|8]] [--layout L] [--camera all|0|1|2] [--size WxH]\n"
+      "                 [--rays primary,shadow,diffuse] [--vs-embree] [--json] [-o OUT.exr]\n"
+      "                 [--rays-in FILE [--any-hit] [--hits-out FILE]] [--sweep]",
+      "Traces rays through a BVH of SCENE on the OpenCL device (binary, or collapsed to 4 or 8 wide, in any traversal\n"
+      "layout): the scene cameras' primary rays, shadow rays\n"
       "from their hits to the scene's first light, and cosine-distributed diffuse rays from their hits; or the\n"
       "rays of a file (little-endian float32 records ox oy oz tmin dx dy dz tmax). Reports per ray type the\n"
       "count, the trace time (rays and hits on the device; the fastest of --repeat runs) and Mrays/s.\n"
@@ -89,16 +93,22 @@ int main(int argc, char** argv) {
   p.option("-o,--output", "OUT.exr", "write the shaded primary hits of the first camera as OpenEXR", [&](const std::string& v) { exr_path = v; });
   p.flag("--vs-embree", "trace the same rays with Embree (default flags, and RTC_SCENE_FLAG_ROBUST), compare", vs_embree);
   p.option("--repeat", "N", "trace each set N times, report the fastest (default 3)", [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
-  p.option("--layout", "pairs|nodes", "traversal node layout (default pairs)", [&](const std::string& v) { layout_arg = v; });
+  p.option("-b,--width", "2|4|8", "collapse the built BVH to this width first (optimal collapse; default 2)", [&](const std::string& v) { tree_width = std::uint32_t(cli::to_uint(v)); });
+  p.option("--layout", "L", "traversal layout: auto (pairs for binary trees; wide, or compressed when the .bvh file\n"
+           "says so, for wide ones), pairs, nodes, wide, compressed (8 wide)", [&](const std::string& v) { layout_arg = v; });
   p.option("--rays-per-item", "N", "rays per work-item traced in lockstep, 1..8 (default 2)", [&](const std::string& v) { topt.rays_per_item = unsigned(cli::to_uint(v)); });
   p.option("--local-size", "N", "work-group size (default 32)", [&](const std::string& v) { topt.local_size = unsigned(cli::to_uint(v)); });
   p.flag("--unordered", "visit the left child first instead of the nearer one", unordered);
   p.flag("--persistent", "finished rays' slots fetch the next ray from a global counter", persistent);
-  p.flag("--sweep", "trace every traversal variant on the same rays and compare their speed", sweep);
+  p.flag("--sweep", "trace every traversal variant (widths 2, 4, 8 and every layout) on the same rays, compare speeds", sweep);
   p.flag("--json", "print one JSON object instead of text", json);
   p.parse(argc, argv);
-  if (layout_arg != "pairs" && layout_arg != "nodes") p.fail("--layout must be pairs or nodes");
-  topt.layout = layout_arg == "nodes" ? TraceOptions::Layout::Nodes : TraceOptions::Layout::Pairs;
+  try {
+    topt.layout = parse_layout(layout_arg);
+  } catch (const Error& e) {
+    p.fail(e.what());
+  }
+  if (tree_width != 2 && tree_width != 4 && tree_width != 8) p.fail("--width must be 2, 4 or 8");
   topt.nearest_first = !unordered;
   topt.persistent = persistent;
   std::uint32_t width = 0, height = 0;
@@ -111,17 +121,37 @@ int main(int argc, char** argv) {
     Scene scene = load_scene(path, LoadOptions{!exr_path.empty()});
     Context ctx;
     DeviceMesh dmesh(ctx, scene.mesh);
-    Bvh2 bvh;
+    Bvh2 bvh;                           // the binary tree, unless a wide .bvh file was given
+    std::map<std::uint32_t, WideBvh> wide;  // by width
     std::string method;
     if (!bvh_path.empty()) {
       HostBvh host = load_bvh(bvh_path, &scene.mesh);
-      method = host.params.method + " (" + bvh_path + ")";
-      bvh = Bvh2::from_host(ctx, host);
+      method = host.params.method + " (" + bvh_path + (host.width > 2 ? ", " + std::to_string(host.width) + " wide" : "") + ")";
+      tree_width = host.width;
+      if (host.width == 2)
+        bvh = Bvh2::from_host(ctx, host);
+      else
+        wide[host.width] = WideBvh::from_host(ctx, host);
     } else {
       BuildOptions bo;
       bo.method = parse_method(method_arg);
       method = method_name(bo.method);
       bvh = build(ctx, dmesh, bo);
+    }
+    bool binary_given = bvh_path.empty() || tree_width == 2;
+    auto wide_tree = [&](std::uint32_t w) -> const WideBvh& {  // collapsed on first use
+      if (!wide.count(w)) {
+        CollapseOptions co;
+        co.width = w;
+        wide[w] = collapse(ctx, bvh, co);
+      }
+      return wide.at(w);
+    };
+    auto make_tracer = [&](std::uint32_t w, const TraceOptions& o) {
+      return w == 2 ? Tracer(ctx, bvh, dmesh, o) : Tracer(ctx, wide_tree(w), dmesh, o);
+    };
+    if (tree_width > 2) {
+      method += binary_given ? ", collapsed to " + std::to_string(tree_width) + " wide" : "";
     }
 
     // The ray sets.
@@ -136,7 +166,8 @@ int main(int argc, char** argv) {
       }
     }
     auto wants = [&](const char* t) { return std::find(types.begin(), types.end(), t) != types.end(); };
-    Tracer tracer(ctx, bvh, dmesh, topt);
+    Tracer tracer = make_tracer(tree_width, topt);
+    topt = tracer.options();  // the layout Auto resolved
     if (!rays_in.empty()) {
       sets.push_back({"file", read_rays(rays_in), any_hit});
     } else {
@@ -190,32 +221,45 @@ int main(int argc, char** argv) {
 
     struct Variant {
       std::string name;
+      std::uint32_t width;
       TraceOptions options;
       std::vector<double> ms;
     };
     std::vector<Variant> variants;
     if (sweep) {
-      for (auto layout : {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes})
+      struct Shape {
+        std::uint32_t width;
+        TraceOptions::Layout layout;
+      };
+      std::vector<Shape> shapes;
+      for (Shape s : {Shape{2, TraceOptions::Layout::Pairs}, Shape{2, TraceOptions::Layout::Nodes},
+                      Shape{4, TraceOptions::Layout::Wide}, Shape{8, TraceOptions::Layout::Wide},
+                      Shape{8, TraceOptions::Layout::Compressed}})
+        if (binary_given || s.width == tree_width) shapes.push_back(s);
+      for (Shape shape : shapes)
         for (bool ordered : {true, false})
           for (unsigned rpi : {1u, 2u, 4u, 8u})
             for (bool persistent : {true, false})
               for (unsigned ls : {8u, 32u, 128u}) {
-                if ((!ordered || layout == TraceOptions::Layout::Nodes) && (rpi != 4 || !persistent || ls != 32)) continue;
+                bool main_layout = shape.layout != TraceOptions::Layout::Nodes;
+                if ((!ordered || !main_layout) && (rpi != 4 || !persistent || ls != 32)) continue;
                 if (!persistent && ls != 32) continue;
+                if (shape.width > 2 && ls != 32) continue;
                 TraceOptions o = topt;
-                o.layout = layout;
+                o.layout = shape.layout;
                 o.nearest_first = ordered;
                 o.rays_per_item = rpi;
                 o.persistent = persistent;
                 o.local_size = ls;
-                std::string name = std::string(layout == TraceOptions::Layout::Pairs ? "pairs" : "nodes") +
-                                   (ordered ? " nearest-first" : " left-first") + " rays/item " + std::to_string(rpi) +
-                                   (persistent ? " persistent" : " fixed") + " local " + std::to_string(ls);
-                variants.push_back({name, o, {}});
+                std::string name = std::to_string(shape.width) + "-wide " + layout_name(shape.layout) +
+                                   (ordered ? " nearest-first" : shape.width > 2 ? " slot-order" : " left-first") +
+                                   " rays/item " + std::to_string(rpi) + (persistent ? " persistent" : " fixed") +
+                                   " local " + std::to_string(ls);
+                variants.push_back({name, shape.width, o, {}});
               }
       for (auto& v : variants) {
         cli::progress("sweep: " + v.name);
-        Tracer t(ctx, bvh, dmesh, v.options);
+        Tracer t = make_tracer(v.width, v.options);
         for (auto& s : sets) {
           RaySet copy{s.name, s.rays, s.any_hit};
           if (!s.rays.empty()) t.trace(std::vector<Ray>(s.rays.begin(), s.rays.begin() + 1), s.any_hit ? Query::Any : Query::Closest);
@@ -238,7 +282,8 @@ int main(int argc, char** argv) {
       cli::Json j;
       j.begin_object();
       j.field("scene", path).field("method", method).field("triangles", scene.mesh.triangle_count());
-      j.field("device", ctx.device_name()).field("variant", describe(topt)).field("repeat", repeat);
+      j.field("width", tree_width).field("layout", layout_name(topt.layout));
+      j.field("device", ctx.device_name()).field("variant", describe(topt, tree_width)).field("repeat", repeat);
       for (auto& s : sets) {
         j.key(s.name).begin_object();
         j.field("rays", s.rays.size()).field("any_hit", s.any_hit).field("trace_ms", s.trace_ms);
@@ -266,8 +311,9 @@ int main(int argc, char** argv) {
       j.end_object();
       std::printf("%s\n", j.str().c_str());
     } else {
-      std::printf("scene     %s (%zu triangles)\nBVH       %s\ndevice    %s\nvariant   %s\n", path.c_str(),
-                  scene.mesh.triangle_count(), method.c_str(), ctx.device_name().c_str(), describe(topt).c_str());
+      std::printf("scene     %s (%zu triangles)\nBVH       %s\nlayout    %s, %u wide\ndevice    %s\nvariant   %s\n",
+                  path.c_str(), scene.mesh.triangle_count(), method.c_str(), layout_name(topt.layout), tree_width,
+                  ctx.device_name().c_str(), describe(topt, tree_width).c_str());
       std::printf("\n%-8s %10s %10s %9s", "rays", "count", "trace ms", "Mrays/s");
       if (vs_embree)
         std::printf(" %9s %9s %8s %8s %10s %17s %6s %10s", "Embree", "robust", "ratio", "ratio-r", "mismatch",
