@@ -5,7 +5,9 @@
  *   split(n, j) = min over 0 < i < j of cost(left, i) + cost(right, j-i)
  * with leaf(n) = ci*A(n)*|n| when |n| <= MAX_LEAF, else +inf; a binary leaf costs leaf(n) for every j.
  * Areas are relative to the root's (1 everywhere for a flat root), as sah_cost reports.
- * Passes: parents, dp (bottom-up), then per level of wide nodes count_children, a scan, emit_children.
+ * The DP records its choices per node in one uint (see decision bits below), so the top-down passes never
+ * revisit costs. Passes: parents, dp (bottom-up), emit_root, then per level of wide nodes count_children,
+ * a scan, emit_children.
  * Options: WIDTH (4 or 8), MAX_LEAF, ROUND_LEAF (count leaf triangles rounded up to a multiple of WIDTH). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
@@ -48,6 +50,13 @@ inline float best_split(__global const float* cost, uint left, uint right, uint 
   return best;
 }
 
+/* A node's choices: bit 0, it becomes a leaf when it is one wide child; bits 1-3, the slots its left child
+ * gets when it is a wide node (split(n, WIDTH)); bits 4 + 3(j-2) .. for j = 2..WIDTH: 0 when cost(n, j) is
+ * reached with j-1 slots, else the left child's share of split(n, j). */
+#define DECISION_LEAF 1u
+inline uint interior_split(uint d) { return (d >> 1) & 7u; }
+inline uint slots_split(uint d, uint j) { return (d >> (4 + 3 * (j - 2))) & 7u; }
+
 __kernel void parents(__global const BvhNode* nodes, uint n, __global uint* parent) {
   uint i = get_global_id(0);
   if (i >= n) return;
@@ -62,7 +71,8 @@ __kernel void parents(__global const BvhNode* nodes, uint n, __global uint* pare
 /* One work-item per binary leaf, climbing while it is the second child to arrive, so each interior node is
  * evaluated once, after both children. sizes: references per subtree; cost: WIDTH floats per node. */
 __kernel void dp(__global const BvhNode* nodes, uint n, __global const uint* parent, __global uint* arrivals,
-                 __global uint* sizes, __global float* cost, float ct, float ci, float inv_root_area, uint flat) {
+                 __global uint* sizes, __global float* cost, __global uint* decisions, float ct, float ci,
+                 float inv_root_area, uint flat) {
   uint i = get_global_id(0);
   if (i >= n) return;
   BvhNode leaf = nodes[i];
@@ -71,6 +81,7 @@ __kernel void dp(__global const BvhNode* nodes, uint n, __global const uint* par
   sizes[i] = size;
   float c = leaf_cost(relative_area(leaf, inv_root_area, flat), size, ci);
   for (uint j = 0; j < WIDTH; ++j) cost[i * WIDTH + j] = c;
+  decisions[i] = DECISION_LEAF;
   for (uint p = parent[i]; p != BVHKIT_INVALID; p = parent[p]) {
     mem_fence(CLK_GLOBAL_MEM_FENCE); /* our row is visible before the sibling sees the count */
     if (atomic_inc(&arrivals[p]) == 0) return;
@@ -78,46 +89,43 @@ __kernel void dp(__global const BvhNode* nodes, uint n, __global const uint* par
     uint total = sizes[node.left] + sizes[node.right];
     sizes[p] = total;
     float area = relative_area(node, inv_root_area, flat), splits[WIDTH + 1];
-    uint unused;
-    for (uint j = 2; j <= WIDTH; ++j) splits[j] = best_split(cost, node.left, node.right, j, &unused);
+    uint shares[WIDTH + 1];
+    for (uint j = 2; j <= WIDTH; ++j) splits[j] = best_split(cost, node.left, node.right, j, &shares[j]);
     float leaf_c = leaf_cost(area, total, ci), interior_c = ct * area + splits[WIDTH];
     float row = leaf_c <= interior_c ? leaf_c : interior_c;
+    uint decision = (leaf_c <= interior_c ? DECISION_LEAF : 0u) | shares[WIDTH] << 1;
     cost[p * WIDTH] = row;
     for (uint j = 2; j <= WIDTH; ++j) {
-      row = row <= splits[j] ? row : splits[j];
+      if (splits[j] < row) { /* ties keep fewer slots */
+        row = splits[j];
+        decision |= shares[j] << (4 + 3 * (j - 2));
+      }
       cost[p * WIDTH + j - 1] = row;
     }
+    decisions[p] = decision;
   }
 }
 
-/* Does binary node b become a wide leaf when it is one wide child? (Ties go to the leaf.) */
-inline bool becomes_leaf(__global const BvhNode* nodes, __global const uint* sizes, __global const float* cost,
-                         uint b, float ci, float inv_root_area, uint flat) {
-  BvhNode node = nodes[b];
-  return is_leaf_node(node) || leaf_cost(relative_area(node, inv_root_area, flat), sizes[b], ci) <= cost[b * WIDTH];
-}
-
 /* The wide children of wide node `b` (a binary node that became a wide interior node), in left-to-right
- * order: the root's WIDTH slots are distributed over its two children by the recorded costs, recursively.
- * The argmins are recomputed from the cost rows with the same operations as in dp, so they match it. */
-inline uint expand(__global const BvhNode* nodes, __global const float* cost, uint b, uint* children) {
+ * order: its WIDTH slots are distributed over its two children as the DP decided, recursively. */
+inline uint expand(__global const BvhNode* nodes, __global const uint* decisions, uint b, uint* children) {
   uint stack_node[WIDTH], stack_slots[WIDTH], sp = 0, count = 0;
   BvhNode root = nodes[b];
-  uint i;
-  best_split(cost, root.left, root.right, WIDTH, &i);
+  uint i = interior_split(decisions[b]);
   stack_node[sp] = root.right;
   stack_slots[sp++] = WIDTH - i;
   stack_node[sp] = root.left;
   stack_slots[sp++] = i;
   while (sp) {
     uint node = stack_node[--sp], j = stack_slots[sp];
-    BvhNode n = nodes[node];
-    while (j > 1 && !is_leaf_node(n) && cost[node * WIDTH + j - 1] == cost[node * WIDTH + j - 2]) --j;
-    if (j == 1 || is_leaf_node(n)) {
+    uint d = decisions[node];
+    while (j > 1 && slots_split(d, j) == 0) --j; /* a binary leaf records no shares: it ends at j = 1 */
+    if (j == 1) {
       children[count++] = node;
       continue;
     }
-    best_split(cost, n.left, n.right, j, &i);
+    BvhNode n = nodes[node];
+    i = slots_split(d, j);
     stack_node[sp] = n.right;
     stack_slots[sp++] = j - i;
     stack_node[sp] = n.left;
@@ -128,23 +136,23 @@ inline uint expand(__global const BvhNode* nodes, __global const float* cost, ui
 
 /* Wide nodes [first, first + count) of this level: source[w] is the binary node behind wide node w; a wide
  * leaf (already complete) has no children. */
-__kernel void count_children(__global const BvhNode* nodes, __global const float* cost,
+__kernel void count_children(__global const BvhNode* nodes, __global const uint* decisions,
                              __global const BvhNode* wide, __global const uint* source, uint first, uint count,
                              __global uint* child_counts) {
   uint k = get_global_id(0);
   if (k >= count) return;
   uint w = first + k, children[WIDTH];
-  child_counts[k] = is_leaf_node(wide[w]) ? 0u : expand(nodes, cost, source[w], children);
+  child_counts[k] = is_leaf_node(wide[w]) ? 0u : expand(nodes, decisions, source[w], children);
 }
 
 /* Writes binary node b as wide node `at` with its references from `base` on: a leaf gathers its binary
  * subtree's references depth first (the subtree has at most MAX_LEAF binary leaves, so a stack of MAX_LEAF
  * suffices); an interior node gets its children on the next level. Returns true for a leaf. */
 inline bool place(__global const BvhNode* nodes, __global const uint* refs, __global const uint* sizes,
-                  __global const float* cost, float ci, float inv_root_area, uint flat, uint b, uint base, uint at,
-                  __global BvhNode* wide, __global uint* source, __global uint* ref_base, __global uint* wide_refs) {
+                  __global const uint* decisions, uint b, uint base, uint at, __global BvhNode* wide,
+                  __global uint* source, __global uint* ref_base, __global uint* wide_refs) {
   BvhNode out = nodes[b];
-  bool leaf = becomes_leaf(nodes, sizes, cost, b, ci, inv_root_area, flat);
+  bool leaf = (decisions[b] & DECISION_LEAF) != 0;
   if (leaf) {
     uint stack[MAX_LEAF], sp = 0, put = base;
     stack[sp++] = b;
@@ -170,13 +178,14 @@ inline bool place(__global const BvhNode* nodes, __global const uint* refs, __gl
 
 /* The wide root (one work-item), and the DP's cost of the tree: the root's leaf or interior cost. */
 __kernel void emit_root(__global const BvhNode* nodes, __global const uint* refs, __global const uint* sizes,
-                        __global const float* cost, float ct, float ci, float inv_root_area, uint flat,
+                        __global const float* cost, __global const uint* decisions, float ct, float ci,
+                        float inv_root_area, uint flat,
                         __global BvhNode* wide, __global uint* source, __global uint* ref_base,
                         __global uint* wide_refs, __global float* root_cost) {
   if (get_global_id(0) != 0) return;
   BvhNode root = nodes[0];
   float area = relative_area(root, inv_root_area, flat);
-  if (place(nodes, refs, sizes, cost, ci, inv_root_area, flat, 0, 0, 0, wide, source, ref_base, wide_refs)) {
+  if (place(nodes, refs, sizes, decisions, 0, 0, 0, wide, source, ref_base, wide_refs)) {
     root_cost[0] = leaf_cost(area, sizes[0], ci);
   } else {
     uint unused;
@@ -186,8 +195,7 @@ __kernel void emit_root(__global const BvhNode* nodes, __global const uint* refs
 
 /* Writes the children of this level's wide nodes from index next on (offsets: the scanned child counts). */
 __kernel void emit_children(__global const BvhNode* nodes, __global const uint* refs, __global const uint* sizes,
-                            __global const float* cost, float ci, float inv_root_area, uint flat,
-                            __global BvhNode* wide, __global uint* source, __global uint* ref_base,
+                            __global const uint* decisions, __global BvhNode* wide, __global uint* source, __global uint* ref_base,
                             __global uint* wide_refs, uint first, uint count, __global const uint* offsets,
                             uint next) {
   uint k = get_global_id(0);
@@ -195,12 +203,11 @@ __kernel void emit_children(__global const BvhNode* nodes, __global const uint* 
   uint w = first + k;
   if (is_leaf_node(wide[w])) return;
   uint children[WIDTH];
-  uint n = expand(nodes, cost, source[w], children), at = next + offsets[k], base = ref_base[w];
+  uint n = expand(nodes, decisions, source[w], children), at = next + offsets[k], base = ref_base[w];
   wide[w].left = at;
   wide[w].right = n;
   for (uint c = 0; c < n; ++c) {
-    place(nodes, refs, sizes, cost, ci, inv_root_area, flat, children[c], base, at + c, wide, source, ref_base,
-          wide_refs);
+    place(nodes, refs, sizes, decisions, children[c], base, at + c, wide, source, ref_base, wide_refs);
     base += sizes[children[c]];
   }
 }

@@ -56,18 +56,19 @@ WideBvh collapse(Context& ctx, const Bvh2& bvh, const CollapseOptions& options, 
 
   Buffer<std::uint32_t> parent(ctx, n), arrivals(ctx, n), sizes(ctx, n);
   Buffer<float> cost(ctx, std::size_t(n) * w);
+  Buffer<std::uint32_t> decisions(ctx, n);
   arrivals.fill_zero();
   detail::launch(ctx, impl.kernel(src, "parents", defines), n, 64, bvh.nodes, n, parent);
-  detail::launch(ctx, impl.kernel(src, "dp", defines), n, 64, bvh.nodes, n, parent, arrivals, sizes, cost, ct, ci,
-                 inv_root_area, flat);
+  detail::launch(ctx, impl.kernel(src, "dp", defines), n, 64, bvh.nodes, n, parent, arrivals, sizes, cost, decisions,
+                 ct, ci, inv_root_area, flat);
 
   // A wide tree has at most one node per binary node (each wide node stands for a distinct binary one).
   Buffer<BvhNode> wide(ctx, n);
   Buffer<std::uint32_t> source(ctx, n), ref_base(ctx, n), child_counts(ctx, n), offsets(ctx, n);
   out.refs = Buffer<std::uint32_t>(ctx, refs);
   Buffer<float> root_cost(ctx, 1);
-  detail::launch(ctx, impl.kernel(src, "emit_root", defines), 1, 1, bvh.nodes, bvh.refs, sizes, cost, ct, ci,
-                 inv_root_area, flat, wide, source, ref_base, out.refs, root_cost);
+  detail::launch(ctx, impl.kernel(src, "emit_root", defines), 1, 1, bvh.nodes, bvh.refs, sizes, cost, decisions,
+                 ct, ci, inv_root_area, flat, wide, source, ref_base, out.refs, root_cost);
   st.dp_cost = root_cost.download_one(0);
   if (!std::isfinite(st.dp_cost))
     throw Error("collapse: the binary tree has a leaf of more than " + std::to_string(max_leaf) +
@@ -79,12 +80,12 @@ WideBvh collapse(Context& ctx, const Bvh2& bvh, const CollapseOptions& options, 
   auto& count_kernel = impl.kernel(src, "count_children", defines);
   auto& emit_kernel = impl.kernel(src, "emit_children", defines);
   while (count) {
-    detail::launch(ctx, count_kernel, count, 64, bvh.nodes, cost, wide, source, first, count, child_counts);
+    detail::launch(ctx, count_kernel, count, 64, bvh.nodes, decisions, wide, source, first, count, child_counts);
     std::uint32_t children = detail::exclusive_scan(ctx, child_counts, count, offsets);
     std::uint32_t next = first + count;
     if (std::uint64_t(next) + children > n) throw Error("collapse: internal error (more wide nodes than binary ones)");
-    detail::launch(ctx, emit_kernel, count, 64, bvh.nodes, bvh.refs, sizes, cost, ci, inv_root_area, flat, wide,
-                   source, ref_base, out.refs, first, count, offsets, next);
+    detail::launch(ctx, emit_kernel, count, 64, bvh.nodes, bvh.refs, sizes, decisions, wide, source, ref_base,
+                   out.refs, first, count, offsets, next);
     first = next;
     count = children;
     total_nodes = next + children;
