@@ -20,7 +20,7 @@ bvhkit_test(tool_tests test_tools.cpp test_report.cpp)
 target_link_libraries(tool_tests PRIVATE bvhkit_report)
 bvhkit_test(stress_tests test_stress.cpp)
 target_compile_definitions(tool_tests PRIVATE BVHKIT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-add_dependencies(tool_tests bvh-build bvh-trace bvh-report)
+add_dependencies(tool_tests bvh-build bvh-collapse bvh-trace bvh-report)
 
 # The README's API example: compiled, run, and checked to be the README's text.
 add_executable(readme_example readme_example.cpp)

@@ -66,6 +66,53 @@ TEST_F(BvhFile, KeepsTheMethodsSettings) {
   EXPECT_EQ(back.refs, ploc.refs);
 }
 
+TEST_F(BvhFile, WideTreesRoundTripWithTheirLayout) {
+  for (std::uint32_t width : {4u, 8u})
+    for (bool compressed : {false, true}) {
+      if (compressed && width != 8) continue;
+      CollapseOptions o;
+      o.width = width;
+      o.compressed = compressed;
+      HostBvh wide = collapse(test::context(), Bvh2::from_host(test::context(), bvh), o).to_host();
+      save_bvh(path, wide, mesh);
+      HostBvh back = load_bvh(path, &mesh);
+      EXPECT_EQ(back.width, width);
+      EXPECT_EQ(back.compressed, compressed);
+      ASSERT_EQ(back.nodes.size(), wide.nodes.size());
+      EXPECT_EQ(0, std::memcmp(back.nodes.data(), wide.nodes.data(), wide.nodes.size() * sizeof(BvhNode)));
+      EXPECT_EQ(back.refs, wide.refs);
+      EXPECT_TRUE(validate(back, mesh)) << validate(back, mesh).error;
+      // written again without the mesh, from the geometry hash the file carried
+      save_bvh(path, back);
+      EXPECT_TRUE(validate(load_bvh(path, &mesh), mesh));
+    }
+  HostBvh unknown = bvh;  // built in this process: no hash known
+  EXPECT_NE(test::error_of([&] { save_bvh(path, unknown); }).find("does not say which geometry"), std::string::npos);
+}
+
+TEST_F(BvhFile, RejectsBadWideNodes) {
+  CollapseOptions o;
+  HostBvh wide = collapse(test::context(), Bvh2::from_host(test::context(), bvh), o).to_host();
+  save_bvh(path, wide, mesh);
+  std::string bytes = read_all(path);
+  // branching 8 with the binary layout tag, and 3 wide: unknown layouts
+  for (std::uint32_t branching : {3u, 16u}) {
+    std::string bad = bytes;
+    std::memcpy(&bad[16], &branching, 4);
+    write_all(path, bad);
+    EXPECT_NE(load_error(path).find("unsupported layout"), std::string::npos) << branching;
+  }
+  // an interior node with 9 children in an 8-wide tree (the checksum recomputed so only that is wrong)
+  HostBvh broken = wide;
+  for (BvhNode& n : broken.nodes)
+    if (!is_leaf(n)) {
+      n.right = 9;
+      break;
+    }
+  save_bvh(path, broken, mesh);
+  EXPECT_NE(load_error(path).find("points outside"), std::string::npos);
+}
+
 TEST_F(BvhFile, RejectsTruncatedFiles) {
   std::string bytes = read_all(path);
   for (std::size_t cut : {std::size_t(0), std::size_t(5), std::size_t(30), bytes.size() / 2, bytes.size() - 1}) {

@@ -3,6 +3,8 @@
 // every hit must equal Embree's robust hit (disagreements judged by exact arithmetic).
 #include <random>
 
+#include <map>
+
 #include "common.hpp"
 #include "embree_trace.hpp"
 
@@ -59,20 +61,30 @@ void stress(const Mesh& m, const char* what_scene, std::size_t ray_count = 20000
     ASSERT_TRUE(v.ok) << v.error;
     double cost = sah_cost(host);
     EXPECT_TRUE(std::isfinite(cost)) << cost;
-    for (auto layout : {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes}) {
+    std::map<std::uint32_t, WideBvh> wide;  // collapsed once per width, validated, traced in each layout
+    for (std::uint32_t width : {4u, 8u}) {
+      CollapseOptions co;
+      co.width = width;
+      wide[width] = collapse(ctx, bvh, co);
+      HostBvh host_wide = wide[width].to_host();
+      Validation wv = validate(host_wide, m);
+      ASSERT_TRUE(wv.ok) << width << " wide: " << wv.error;
+      EXPECT_LE(sah_cost(host_wide), cost) << width << " wide";
+    }
+    for (const auto& traversal : test::every_traversal()) {
       TraceOptions o;
-      o.layout = layout;
-      Tracer tracer(ctx, bvh, mesh, o);
+      o.layout = traversal.layout;
+      Tracer tracer = traversal.width == 2 ? Tracer(ctx, bvh, mesh, o) : Tracer(ctx, wide[traversal.width], mesh, o);
       auto c = embree::agree(m, rays, tracer.trace(rays), reference.trace(rays), false);
       auto a = embree::agree(m, rays, tracer.trace(rays, Query::Any), reference.trace(rays, true, 0, true), true);
-      ::testing::Test::RecordProperty(what + (layout == TraceOptions::Layout::Pairs ? " pairs" : " nodes"),
+      ::testing::Test::RecordProperty(what + " " + traversal.name,
                                       std::to_string(c.mismatches()) + " closest / " + std::to_string(a.mismatches()) +
                                           " occlusion disagreements, " +
                                           std::to_string(c.reference_wrong + a.reference_wrong) + " Embree wrong, " +
                                           std::to_string(c.on_edge + a.on_edge) + " on an edge");
-      EXPECT_EQ(c.ours_wrong, 0u) << "closest: " << c.mismatches() << " disagreements, " << c.reference_wrong
+      EXPECT_EQ(c.ours_wrong, 0u) << traversal.name << " closest: " << c.mismatches() << " disagreements, " << c.reference_wrong
                                   << " Embree wrong, " << c.on_edge << " on an edge";
-      EXPECT_EQ(a.ours_wrong, 0u) << "occlusion: " << a.mismatches() << " disagreements, " << a.reference_wrong
+      EXPECT_EQ(a.ours_wrong, 0u) << traversal.name << " occlusion: " << a.mismatches() << " disagreements, " << a.reference_wrong
                                   << " Embree wrong, " << a.on_edge << " on an edge";
       for (const Hit& h : tracer.trace(rays))
         if (h.id != BVHKIT_INVALID) ASSERT_TRUE(std::isfinite(h.t) && std::isfinite(h.u) && std::isfinite(h.v));

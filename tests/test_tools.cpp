@@ -52,6 +52,40 @@ TEST(Tools, HelpVersionAndUsageErrors) {
   EXPECT_EQ(run(bin + "/bvh-build " + scene + " --leaf-size 0").code, 1);
   EXPECT_EQ(run(bin + "/bvh-build " + scene + " --leaf-size x").code, 2);
   EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m nope").code, 1);
+  EXPECT_EQ(run(bin + "/bvh-collapse --help").code, 0);
+  EXPECT_EQ(run(bin + "/bvh-collapse").code, 2);
+  EXPECT_EQ(run(bin + "/bvh-collapse x.bvh -b 3").code, 2);
+  EXPECT_EQ(run(bin + "/bvh-collapse x.bvh -b 4 --layout compressed").code, 2);
+  EXPECT_EQ(run(bin + "/bvh-trace " + scene + " -b 5").code, 2);
+  EXPECT_EQ(run(bin + "/bvh-trace " + scene + " --layout diagonal").code, 2);
+  Result missing = run(bin + "/bvh-collapse /nonexistent/in.bvh -b 8");
+  EXPECT_EQ(missing.code, 1);
+  EXPECT_NE(missing.out.find("/nonexistent/in.bvh: cannot open"), std::string::npos) << missing.out;
+}
+
+TEST(Tools, CollapseAndTraceEveryWidthAndLayout) {
+  namespace fs = std::filesystem;
+  std::string stem = (fs::temp_directory_path() / ("bvhkit_collapse_" + std::to_string(::getpid()))).string();
+  ASSERT_EQ(run(bin + "/bvh-build " + scene + " -m ploc -o " + stem + ".bvh").code, 0);
+  for (std::string args : {"-b 4", "-b 8", "-b 8 --layout compressed"}) {
+    Result c = run(bin + "/bvh-collapse " + stem + ".bvh " + args + " --scene " + scene + " --json -o " + stem + "w.bvh");
+    ASSERT_EQ(c.code, 0) << args << ": " << c.out;
+    expect_keys(c.out, {"width", "layout", "collapse_ms", "sah_cost_binary", "sah_cost", "dp_cost", "nodes", "levels"});
+    EXPECT_NE(c.out.find("\"valid\":\"valid\""), std::string::npos) << c.out;
+    Result t = run(bin + "/bvh-trace " + scene + " --bvh " + stem + "w.bvh --size 64x48 --json --vs-embree --repeat 1");
+    ASSERT_EQ(t.code, 0) << args << ": " << t.out;
+    EXPECT_NE(t.out.find(args.find("compressed") != std::string::npos ? "\"layout\":\"compressed\"" : "\"layout\":\"wide\""),
+              std::string::npos) << t.out;
+    EXPECT_NE(t.out.find("\"mismatches\":0"), std::string::npos) << t.out;
+    Result again = run(bin + "/bvh-collapse " + stem + "w.bvh -b 8");
+    EXPECT_EQ(again.code, 1);
+    EXPECT_NE(again.out.find("already"), std::string::npos) << again.out;
+  }
+  Result text = run(bin + "/bvh-trace " + scene + " -m lbvh -b 8 --layout compressed --size 64x48 --repeat 1");
+  EXPECT_EQ(text.code, 0) << text.out;
+  EXPECT_NE(text.out.find("compressed, 8 wide"), std::string::npos) << text.out;
+  fs::remove(stem + ".bvh");
+  fs::remove(stem + "w.bvh");
 }
 
 TEST(Tools, BuildJsonFileAndTraceFromIt) {
