@@ -22,6 +22,22 @@ TEST(Report, NormalisesByTheBaselineOfEachScene) {
   EXPECT_DOUBLE_EQ(shadow["ploc"], (1.5 + 0.5) / 2);
 }
 
+TEST(Report, WideLayoutsNormaliseCostsBySameWidthAndSpeedsByBinary) {
+  std::vector<report::Cell> cells = {
+      {"a", "lbvh", 10, 100, {{"shadow", 2}}, 0, 0},          {"a", "ploc", 20, 80, {{"shadow", 3}}, 0, 0},
+      {"a", "lbvh", 12, 50, {{"shadow", 4}}, 0, 0, "bvh8", 2}, {"a", "ploc", 22, 45, {{"shadow", 5}}, 0, 0, "bvh8", 2},
+  };
+  auto cost = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.cost; }, true);
+  EXPECT_DOUBLE_EQ(cost["ploc"], 0.8);
+  EXPECT_DOUBLE_EQ(cost["lbvh bvh8"], 1.0);   // LBVH of the same width
+  EXPECT_DOUBLE_EQ(cost["ploc bvh8"], 0.9);
+  auto shadow = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.mrays.at("shadow"); });
+  EXPECT_DOUBLE_EQ(shadow["lbvh bvh8"], 2.0);  // against binary LBVH
+  EXPECT_DOUBLE_EQ(shadow["ploc bvh8"], 2.5);
+  EXPECT_EQ(report::label(cells[3]), "ploc bvh8");
+  EXPECT_EQ(report::label(cells[1]), "ploc");
+}
+
 TEST(Report, ParetoFrontAndTimeToImage) {
   std::vector<report::Cell> cells = {{"s", "fast", 1, 10, {}, 0, 0},
                                      {"s", "good", 10, 5, {}, 0, 0},
@@ -59,19 +75,21 @@ TEST(Report, QuickRunHasARowForEveryCell) {
   EXPECT_TRUE(std::any_of(machine.begin(), machine.end(), [](const std::string& l) {
     return l.rfind("bvhkit: " + std::string(version_string) + " (commit ", 0) == 0;
   }));
-  const std::size_t methods = all_methods().size();
-  EXPECT_EQ(builds.size(), 1 + 2 * methods);
-  EXPECT_EQ(traces.size(), 1 + 2 * methods * 3);  // both quick scenes have a light: three ray types
+  const std::size_t methods = all_methods().size(), layouts = 4;
+  EXPECT_EQ(builds.size(), 1 + 2 * methods * layouts);
+  EXPECT_EQ(traces.size(), 1 + 2 * methods * layouts * 3);  // both quick scenes have a light: three ray types
   for (Method m : all_methods())
-    for (const char* scene : {"stanford_bunny", "sibenik"}) {
-      std::string key = std::string(scene) + "," + method_name(m) + ",";
-      EXPECT_EQ(std::count_if(builds.begin(), builds.end(), [&](const std::string& l) { return l.rfind(key, 0) == 0; }), 1)
-          << key;
-      for (const char* type : {"primary", "shadow", "diffuse"})
-        EXPECT_EQ(std::count_if(traces.begin(), traces.end(),
-                                [&](const std::string& l) { return l.rfind(key + type + ",", 0) == 0; }),
+    for (const char* scene : {"stanford_bunny", "sibenik"})
+      for (const char* layout : {"bvh2", "bvh4", "bvh8", "cbvh8"}) {
+        std::string key = std::string(scene) + "," + method_name(m) + "," + layout + ",";
+        EXPECT_EQ(std::count_if(builds.begin(), builds.end(), [&](const std::string& l) { return l.rfind(key, 0) == 0; }),
                   1)
-            << key << type;
-    }
+            << key;
+        for (const char* type : {"primary", "shadow", "diffuse"})
+          EXPECT_EQ(std::count_if(traces.begin(), traces.end(),
+                                  [&](const std::string& l) { return l.rfind(key + type + ",", 0) == 0; }),
+                    1)
+              << key << type;
+      }
   fs::remove_all(out);
 }

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <sstream>
 
 #include "../common/cli.hpp"
@@ -51,7 +52,7 @@ struct RaySet {
 };
 
 struct TraceResult {
-  std::string scene, method, type;
+  std::string scene, method, layout, type;
   std::size_t rays = 0;
   double ms = 0, mrays = 0;
   embree::Agreement agreement;
@@ -71,7 +72,8 @@ void write_svg(const fs::path& file, const std::string& title, const std::vector
     bool reference;
   };
   std::vector<Point> pts;
-  for (const auto& c : cells) pts.push_back({c.method, c.build_ms, c.cost, false});
+  for (const auto& c : cells)
+    if (c.layout == "bvh2") pts.push_back({c.method, c.build_ms, c.cost, false});  // builders, binary trees
   for (const auto& e : embree) pts.push_back({"embree " + e.quality, e.commit_ms, e.cost, true});
   double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
   for (const auto& p : pts) {
@@ -109,11 +111,12 @@ void write_svg(const fs::path& file, const std::string& title, const std::vector
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string scenes_arg, methods_arg, out_dir = "bvh-report", size_arg = "512x384";
+  std::string scenes_arg, methods_arg, layouts_arg, out_dir = "bvh-report", size_arg = "512x384";
   bool quick = false;
   unsigned repeat = 3;
   double image_rays = 1e8;
-  cli::Parser p("bvh-report [--quick] [--scenes a,b,...] [--methods m,...] [--size WxH] [--repeat N] [--out DIR]",
+  cli::Parser p("bvh-report [--quick] [--scenes a,b,...] [--methods m,...] [--layouts l,...] [--size WxH] [--repeat N]\n"
+                "                  [--out DIR]",
                 "Runs every builder on every scene (default: all shared scenes and all methods) and writes DIR/index.md\n"
                 "(tables and SVG plots), builds.csv, traces.csv, embree.csv and machine.txt. Build time: the mesh on\n"
                 "the host to the BVH on the device, median of --repeat, kernel compilation excluded (a warm-up build\n"
@@ -130,6 +133,9 @@ int main(int argc, char** argv) {
            [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
   p.option("--image-rays", "N", "rays of the 'time to image' column (default 1e8)",
            [&](const std::string& v) { image_rays = cli::to_float(v); });
+  p.option("--layouts", "LIST", "traversal layouts, comma-separated: bvh2, bvh4, bvh8 (wide, full precision), cbvh8\n"
+           "(compressed 8-wide); wide ones are collapsed from each builder's tree (default: all four)",
+           [&](const std::string& v) { layouts_arg = v; });
   p.option("--out", "DIR", "output folder (default bvh-report)", [&](const std::string& v) { out_dir = v; });
   p.flag("--quick", "two small scenes at 128x96, one repeat (for CI)", quick);
   p.parse(argc, argv);
@@ -147,6 +153,13 @@ int main(int argc, char** argv) {
     }
     if (scene_names.empty())
       for (int s = 0; s < scenes::shared_scene_count; ++s) scene_names.push_back(scenes::shared_scenes[s].file);
+    std::vector<std::string> layouts = split_list(layouts_arg);
+    if (layouts.empty()) layouts = {"bvh2", "bvh4", "bvh8", "cbvh8"};
+    for (const std::string& l : layouts)
+      if (l != "bvh2" && l != "bvh4" && l != "bvh8" && l != "cbvh8")
+        p.fail("unknown layout '" + l + "' (bvh2, bvh4, bvh8 or cbvh8)");
+    if (std::find(layouts.begin(), layouts.end(), "bvh2") == layouts.end())
+      layouts.insert(layouts.begin(), "bvh2");  // the baseline of the speed figures
     std::vector<Method> methods;
     for (const std::string& m : split_list(methods_arg)) methods.push_back(parse_method(m));
     if (methods.empty()) methods = all_methods();
@@ -219,35 +232,61 @@ int main(int argc, char** argv) {
         ValidateOptions vo;
         vo.allow_duplicate_references = true;
         invalid |= !validate(host, scene.mesh, vo).ok;
-        report::Cell cell{scene_id, method_name(m), cli::median(t), sah_cost(host), {}, 0, 0};
-        Tracer tracer(ctx, bvh, dmesh);
-        for (RaySet& s : sets) {
-          Query q = s.any_hit ? Query::Any : Query::Closest;
-          tracer.trace(s.rays, q);  // first launch: code generation
-          cli::TimedTrace timed = cli::fastest_trace(ctx, tracer, s.rays, q, repeat);
-          const double best = timed.ms;
-          TraceResult tr{scene_id, cell.method, s.type, s.rays.size(), best, s.rays.size() / best / 1e3, {}};
-          tr.agreement = embree::agree(scene.mesh, s.rays, timed.hits, s.reference, s.any_hit);
-          wrong |= tr.agreement.ours_wrong > 0;
-          cell.mrays[s.type] = tr.mrays;
-          cell.rays += double(s.rays.size());
-          cell.trace_ms += best;
-          traces.push_back(tr);
+        const double build_ms = cli::median(t);
+        for (const std::string& layout : layouts) {
+          report::Cell cell{scene_id, method_name(m), build_ms, sah_cost(host), {}, 0, 0, layout, 0};
+          std::unique_ptr<Tracer> tracer;
+          if (layout == "bvh2") {
+            tracer = std::make_unique<Tracer>(ctx, bvh, dmesh);
+          } else {
+            CollapseOptions co;
+            co.width = layout == "bvh4" ? 4 : 8;
+            co.compressed = layout == "cbvh8";
+            collapse(ctx, bvh, co);  // compiles on first use: not timed
+            std::vector<double> ct;
+            WideBvh wide;
+            for (unsigned r = 0; r < repeat; ++r) {
+              CollapseStats cs;
+              wide = collapse(ctx, bvh, co, &cs);
+              ct.push_back(cs.ms);
+            }
+            HostBvh host_wide = wide.to_host();
+            invalid |= !validate(host_wide, scene.mesh, vo).ok;
+            cell.cost = sah_cost(host_wide);
+            cell.collapse_ms = cli::median(ct);
+            cell.build_ms += cell.collapse_ms;
+            tracer = std::make_unique<Tracer>(ctx, wide, dmesh);
+          }
+          for (RaySet& s : sets) {
+            Query q = s.any_hit ? Query::Any : Query::Closest;
+            tracer->trace(s.rays, q);  // first launch: code generation
+            cli::TimedTrace timed = cli::fastest_trace(ctx, *tracer, s.rays, q, repeat);
+            const double best = timed.ms;
+            TraceResult tr{scene_id, cell.method, layout, s.type, s.rays.size(), best, s.rays.size() / best / 1e3, {}};
+            tr.agreement = embree::agree(scene.mesh, s.rays, timed.hits, s.reference, s.any_hit);
+            wrong |= tr.agreement.ours_wrong > 0;
+            cell.mrays[s.type] = tr.mrays;
+            cell.rays += double(s.rays.size());
+            cell.trace_ms += best;
+            traces.push_back(tr);
+          }
+          cells.push_back(cell);
         }
-        cells.push_back(cell);
       }
     }
 
     // CSV files: every raw measurement.
     {
       std::ofstream b(fs::path(out_dir) / "builds.csv");
-      b << "scene,method,build_ms,sah_cost,trace_ms_all_rays,rays\n";
+      b << "scene,method,layout,build_ms,collapse_ms,sah_cost,trace_ms_all_rays,rays\n";
       for (const auto& c : cells)
-        b << c.scene << ',' << c.method << ',' << c.build_ms << ',' << c.cost << ',' << c.trace_ms << ',' << c.rays << '\n';
+        b << c.scene << ',' << c.method << ',' << c.layout << ',' << c.build_ms << ',' << c.collapse_ms << ','
+          << c.cost << ',' << c.trace_ms << ',' << c.rays << '\n';
       std::ofstream t(fs::path(out_dir) / "traces.csv");
-      t << "scene,method,ray_type,rays,trace_ms,mrays_s,mismatches,ours_wrong,embree_wrong,on_edge,max_rel_t_error\n";
+      t << "scene,method,layout,ray_type,rays,trace_ms,mrays_s,mismatches,ours_wrong,embree_wrong,on_edge,"
+           "max_rel_t_error\n";
       for (const auto& r : traces)
-        t << r.scene << ',' << r.method << ',' << r.type << ',' << r.rays << ',' << r.ms << ',' << r.mrays << ','
+        t << r.scene << ',' << r.method << ',' << r.layout << ',' << r.type << ',' << r.rays << ',' << r.ms << ',' << r.mrays << ','
           << r.agreement.mismatches() << ',' << r.agreement.ours_wrong << ',' << r.agreement.reference_wrong << ','
           << r.agreement.on_edge << ',' << r.agreement.max_rel_t << '\n';
       std::ofstream e(fs::path(out_dir) / "embree.csv");
@@ -272,7 +311,7 @@ int main(int argc, char** argv) {
     md << "# bvh-report\n\nMachine and versions: see machine.txt. Build time: mesh on the host to BVH on the device,"
           " median of " << repeat << ", kernel compilation excluded. Trace time: the fastest of " << repeat
        << ", rays and hits on the device. Embree in the same process on the same meshes and rays.\n\n";
-    auto rel_cost = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.cost; });
+    auto rel_cost = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.cost; }, true);
     auto rel_time = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.build_ms; });
     auto rel_shadow = report::average_relative(cells, "lbvh", [](const report::Cell& c) {
       auto it = c.mrays.find("shadow");
@@ -282,14 +321,17 @@ int main(int argc, char** argv) {
       auto it = c.mrays.find("diffuse");
       return it == c.mrays.end() ? 0.0 : it->second;
     });
-    md << "## Averages over the scenes (normalised by binary LBVH on each scene)\n\n"
-       << "| method | relative SAH cost | relative build time | relative shadow-ray speed | relative diffuse-ray speed |\n"
-       << "|---|---|---|---|---|\n";
-    for (Method m : methods) {
-      std::string n = method_name(m);
-      md << "| " << n << " | " << fmt("%.3f", rel_cost[n]) << " | " << fmt("%.2f", rel_time[n]) << " | "
-         << fmt("%.2f", rel_shadow[n]) << " | " << fmt("%.2f", rel_diffuse[n]) << " |\n";
-    }
+    md << "## Averages over the scenes\n\nSAH cost normalised by LBVH of the same layout (branching factor), build"
+          " time (the collapse included for wide layouts) and ray speeds by binary LBVH, on each scene.\n\n"
+       << "| method | layout | relative SAH cost | relative build time | relative shadow-ray speed | relative "
+          "diffuse-ray speed |\n|---|---|---|---|---|---|\n";
+    for (const std::string& layout : layouts)
+      for (Method m : methods) {
+        std::string n = report::label(report::Cell{"", method_name(m), 0, 0, {}, 0, 0, layout, 0});
+        md << "| " << method_name(m) << " | " << layout << " | " << fmt("%.3f", rel_cost[n]) << " | "
+           << fmt("%.2f", rel_time[n]) << " | " << fmt("%.2f", rel_shadow[n]) << " | " << fmt("%.2f", rel_diffuse[n])
+           << " |\n";
+      }
     for (const std::string& scene_id : scene_ids) {
       std::vector<report::Cell> sc;
       for (const auto& c : cells)
@@ -300,7 +342,13 @@ int main(int argc, char** argv) {
       double medium_ms = 0;
       for (const auto& e : eb)
         if (e.quality == "medium") medium_ms = e.commit_ms;
-      auto front = report::pareto_front(sc);
+      std::vector<std::string> front;  // build time against cost: within each layout (costs of different
+      for (const std::string& layout : layouts) {  // branching factors are not comparable)
+        std::vector<report::Cell> same;
+        for (const auto& c : sc)
+          if (c.layout == layout) same.push_back(c);
+        for (const std::string& f : report::pareto_front(same)) front.push_back(f);
+      }
       auto trace_front = report::pareto_front(sc, [](const report::Cell& c) { return c.trace_ms; });
       md << "\n## " << scene_id << "\n\n| method | build ms | / Embree MEDIUM | SAH cost | primary | shadow | diffuse "
          << "(Mrays/s) | time to image, " << fmt("%g", image_rays) << " rays (s) | hits Embree disagrees with "
@@ -309,7 +357,7 @@ int main(int argc, char** argv) {
       for (const auto& c : sc) {
         std::size_t mism = 0, ours = 0;
         for (const auto& r : traces)
-          if (r.scene == scene_id && r.method == c.method) {
+          if (r.scene == scene_id && r.method == c.method && r.layout == c.layout) {
             mism += r.agreement.mismatches();
             ours += r.agreement.ours_wrong;
           }
@@ -317,12 +365,13 @@ int main(int argc, char** argv) {
           auto it = c.mrays.find(t);
           return it == c.mrays.end() ? std::string("-") : fmt("%.2f", it->second);
         };
-        md << "| " << c.method << " | " << fmt("%.1f", c.build_ms) << " | "
+        md << "| " << report::label(c) << " | " << fmt("%.1f", c.build_ms) << " | "
            << (medium_ms > 0 ? fmt("%.2f", c.build_ms / medium_ms) : "-") << " | " << fmt("%.2f", c.cost) << " | "
            << rate("primary") << " | " << rate("shadow") << " | " << rate("diffuse") << " | "
            << fmt("%.2f", report::time_to_image_ms(c, image_rays) / 1e3) << " | " << mism << " (" << ours << ") | "
-           << (std::find(front.begin(), front.end(), c.method) != front.end() ? "yes" : "") << " | "
-           << (std::find(trace_front.begin(), trace_front.end(), c.method) != trace_front.end() ? "yes" : "") << " |\n";
+           << (std::find(front.begin(), front.end(), report::label(c)) != front.end() ? "yes" : "") << " | "
+           << (std::find(trace_front.begin(), trace_front.end(), report::label(c)) != trace_front.end() ? "yes" : "")
+           << " |\n";
       }
       for (const auto& e : eb)
         md << "| embree " << e.quality << " | " << fmt("%.1f", e.commit_ms) << " | "

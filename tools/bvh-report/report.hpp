@@ -7,21 +7,28 @@
 
 namespace bvhkit::report {
 
-/// One method's result on one scene.
+/// One method's result on one scene in one layout.
 struct Cell {
   std::string scene, method;
-  double build_ms = 0, cost = 0;
+  double build_ms = 0, cost = 0;        ///< build_ms includes the collapse of wide layouts
   std::map<std::string, double> mrays;  ///< per ray type
   double rays = 0, trace_ms = 0;        ///< all ray types together
+  std::string layout = "bvh2";          ///< bvh2, bvh4, bvh8 (full-precision wide) or cbvh8 (compressed)
+  double collapse_ms = 0;               ///< the part of build_ms spent collapsing
 };
 
-/// value(cell) / value(the baseline method's cell of the same scene), averaged over the scenes where both
-/// exist and the baseline's value is positive; per method. The comparison's "average relative" figures.
-std::map<std::string, double> average_relative(const std::vector<Cell>& cells, const std::string& baseline,
-                                               double (*value)(const Cell&));
+/// "method" for binary cells, "method layout" for the others.
+std::string label(const Cell& cell);
 
-/// Methods of one scene on the Pareto front of (build time, y(cell)): no other method is at least as good
-/// in both and better in one. y is the SAH cost unless given (e.g. the trace time of the workload).
+/// value(cell) / value(the baseline method's cell of the same scene and, with same_layout, the same layout,
+/// else the binary one), averaged over the scenes where both exist and the baseline's value is positive;
+/// per label. The comparison's "average relative" figures: costs against LBVH of the same branching
+/// factor, speeds against binary LBVH.
+std::map<std::string, double> average_relative(const std::vector<Cell>& cells, const std::string& baseline,
+                                               double (*value)(const Cell&), bool same_layout = false);
+
+/// Labels of one scene's cells on the Pareto front of (build time, y(cell)): no other cell is at least as
+/// good in both and better in one. y is the SAH cost unless given (e.g. the trace time of the workload).
 std::vector<std::string> pareto_front(const std::vector<Cell>& scene_cells, double (*y)(const Cell&) = nullptr);
 
 /// Build time plus the time to trace `rays` rays at the cell's measured rate (all ray types together), ms.
