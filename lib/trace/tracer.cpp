@@ -21,6 +21,18 @@ struct Tracer::State {
   bool empty = false;
   Buffer<std::uint32_t> next_ray, overflow;  // the persistent mode's ray counter; the stack overflow flag
 
+  /// The set-up every tree shares; false for a tree without nodes (every ray misses).
+  bool start(Context& c, const TraceOptions& o, TraceOptions::Layout l, std::uint32_t w, std::size_t node_count) {
+    ctx = &c;
+    options = o;
+    options.layout = l;
+    width = w;
+    next_ray = Buffer<std::uint32_t>(c, 1);
+    overflow = Buffer<std::uint32_t>(c, 1);
+    empty = node_count == 0;
+    return !empty;
+  }
+
   const RawBuffer& traversal_nodes() const {
     if (root_leaf_count) return nodes.raw();  // not read: the root leaf is traced without nodes
     switch (options.layout) {
@@ -96,16 +108,8 @@ Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Trac
     throw Error(std::string("trace: the ") + layout_name(layout) + " layout needs a wide BVH (see collapse.hpp)");
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
-  s.ctx = &ctx;
-  s.options = options;
-  s.options.layout = layout;
-  s.next_ray = Buffer<std::uint32_t>(ctx, 1);
-  s.overflow = Buffer<std::uint32_t>(ctx, 1);
+  if (!s.start(ctx, options, layout, 2, bvh.nodes.size())) return;
   std::uint32_t n = std::uint32_t(bvh.nodes.size());
-  if (n == 0) {
-    s.empty = true;
-    return;
-  }
   auto& impl = ctx.impl();
   const char* src = "trace/traversal_layout.cl";
   gather(ctx, bvh.refs, mesh, s.triangles);
@@ -140,17 +144,8 @@ Tracer::Tracer(Context& ctx, const WideBvh& bvh, const DeviceMesh& mesh, const T
     throw Error("trace: the compressed layout is 8 wide, this BVH is " + std::to_string(bvh.width) + " wide");
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
-  s.ctx = &ctx;
-  s.options = options;
-  s.options.layout = layout;
-  s.width = bvh.width;
-  s.next_ray = Buffer<std::uint32_t>(ctx, 1);
-  s.overflow = Buffer<std::uint32_t>(ctx, 1);
+  if (!s.start(ctx, options, layout, bvh.width, bvh.nodes.size())) return;
   std::uint32_t n = std::uint32_t(bvh.nodes.size());
-  if (n == 0) {
-    s.empty = true;
-    return;
-  }
   auto& impl = ctx.impl();
   const char* src = "trace/traversal_layout.cl";
   std::string width = "-DWIDTH=" + std::to_string(bvh.width);
