@@ -16,6 +16,7 @@ enum class Method {
   Ploc,   ///< Meister & Bittner 2018 in the PLOC++ form: agglomerative clustering over the Morton order
   Hploc,  ///< Benthin et al. 2024: PLOC on short cluster lists in one bottom-up pass over the LBVH
   Sah,    ///< top-down full-sweep SAH (object splits; Stich et al.'s SBVH without spatial splits)
+  Prbvh,  ///< Meister & Bittner 2018: another builder's tree optimised by parallel reinsertion
 };
 
 /// HLBVH's parameters (BuildOptions::hlbvh).
@@ -56,6 +57,19 @@ struct HplocOptions {
   std::uint32_t max_clusters = 16;
 };
 
+/// PRBVH's parameters (BuildOptions::prbvh).
+struct PrbvhOptions {
+  Method base = Method::Lbvh;  ///< the builder whose tree is optimised (any but Prbvh; default LBVH)
+  /// Iterations at most (default 200). Each moves the candidates' best reinsertions that do not touch
+  /// each other's nodes, then refits.
+  std::uint32_t iterations = 200;
+  /// Every stride-th node is a candidate, rotating, at first (1..64; default 8); the stride halves each
+  /// time an iteration lowers the cost by less than `threshold`, and the search stops when that happens
+  /// at stride 1.
+  std::uint32_t stride = 8;
+  float threshold = 1e-3f;  ///< relative cost improvement below which gains count as faded (default 1e-3)
+};
+
 /// "lbvh" → Method::Lbvh; throws Error naming the valid methods for anything else.
 Method parse_method(const std::string& name);
 std::string method_name(Method m);
@@ -72,6 +86,7 @@ struct BuildOptions {
   AtrbvhOptions atrbvh;
   PlocOptions ploc;
   HplocOptions hploc;
+  PrbvhOptions prbvh;
   /// Wait after each phase and record its time in BuildStats::phases (slightly slower builds).
   bool profile = false;
 };
@@ -85,6 +100,9 @@ struct BuildStats {
   /// Context::compile_ms); from a host Mesh it includes the upload.
   double build_ms = 0;
   std::vector<std::pair<std::string, double>> phases;  ///< only with BuildOptions::profile
+  /// PRBVH: iterations run, and the raw tree's SAH cost (before the leaf collapse) before and after.
+  std::uint32_t optimizer_iterations = 0;
+  double cost_before_optimizer = 0, cost_after_optimizer = 0;
 };
 
 /// Builds a binary BVH of the mesh. Throws Error for invalid options or geometry (non-finite positions,

@@ -1,13 +1,16 @@
 // Entry point of every builder: checks options, runs the method's raw-tree builder and the leaf collapse.
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 
 #include "../cl.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit {
 
-std::vector<Method> all_methods() { return {Method::Lbvh, Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc, Method::Sah}; }
+std::vector<Method> all_methods() {
+  return {Method::Lbvh, Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc, Method::Sah, Method::Prbvh};
+}
 
 Method parse_method(const std::string& name) {
   std::string valid;
@@ -26,6 +29,7 @@ std::string method_name(Method m) {
     case Method::Ploc: return "ploc";
     case Method::Hploc: return "hploc";
     case Method::Sah: return "sah";
+    case Method::Prbvh: return "prbvh";
   }
   return "unknown";
 }
@@ -42,6 +46,16 @@ std::string method_settings(const BuildOptions& o) {
              " tail=" + std::to_string(o.ploc.tail);
     case Method::Hploc:
       return "radius=" + std::to_string(o.hploc.radius) + " max_clusters=" + std::to_string(o.hploc.max_clusters);
+    case Method::Prbvh: {
+      BuildOptions base = o;
+      base.method = o.prbvh.base;
+      std::string inner = method_settings(base);
+      char threshold[32];
+      std::snprintf(threshold, sizeof threshold, "%g", double(o.prbvh.threshold));
+      return "base=" + method_name(o.prbvh.base) + (inner.empty() ? "" : " (" + inner + ")") +
+             " iterations=" + std::to_string(o.prbvh.iterations) + " stride=" + std::to_string(o.prbvh.stride) +
+             " threshold=" + threshold;
+    }
   }
   return "";
 }
@@ -59,12 +73,18 @@ static void check_options(const BuildOptions& o) {
     throw Error("build: ploc.radius must be in 1..256, got " + std::to_string(o.ploc.radius));
   if (o.hploc.radius < 1 || o.hploc.radius > 32)
     throw Error("build: hploc.radius must be in 1..32, got " + std::to_string(o.hploc.radius));
+  if (o.prbvh.base == Method::Prbvh) throw Error("build: prbvh.base must be another method than prbvh");
+  if (o.prbvh.stride < 1 || o.prbvh.stride > 64)
+    throw Error("build: prbvh.stride must be in 1..64, got " + std::to_string(o.prbvh.stride));
+  if (!(o.prbvh.threshold >= 0) || !std::isfinite(o.prbvh.threshold))
+    throw Error("build: prbvh.threshold must be finite and not negative");
   if (o.hploc.max_clusters < 2 || o.hploc.max_clusters > 32)
     throw Error("build: hploc.max_clusters must be in 2..32, got " + std::to_string(o.hploc.max_clusters));
 }
 
 // The method's binary tree before the shared leaf collapse.
-static detail::RawTree raw_tree(Context& ctx, const DeviceMesh& mesh, const BuildOptions& o, detail::PhaseTimer& timer) {
+static detail::RawTree raw_tree(Context& ctx, const DeviceMesh& mesh, const BuildOptions& o, detail::PhaseTimer& timer,
+                                BuildStats* stats) {
   switch (o.method) {
     case Method::Lbvh: return detail::lbvh(ctx, mesh, o, timer);
     case Method::Hlbvh: return detail::hlbvh(ctx, mesh, o, timer);
@@ -72,6 +92,13 @@ static detail::RawTree raw_tree(Context& ctx, const DeviceMesh& mesh, const Buil
     case Method::Ploc: return detail::ploc(ctx, mesh, o, timer);
     case Method::Hploc: return detail::hploc(ctx, mesh, o, timer);
     case Method::Sah: return detail::sah(ctx, mesh, o, timer);
+    case Method::Prbvh: {
+      BuildOptions base = o;
+      base.method = o.prbvh.base;
+      detail::RawTree t = raw_tree(ctx, mesh, base, timer, stats);
+      detail::prbvh(ctx, o, t, timer, stats);
+      return t;
+    }
   }
   throw Error("build: unknown method");
 }
@@ -87,7 +114,7 @@ Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, Bu
     bvh.nodes = Buffer<BvhNode>(ctx, 0);
     bvh.refs = Buffer<std::uint32_t>(ctx, 0);
   } else {
-    detail::RawTree raw = raw_tree(ctx, mesh, options, timer);
+    detail::RawTree raw = raw_tree(ctx, mesh, options, timer, stats);
     bvh = detail::collapse_leaves(ctx, raw, mesh.triangle_count, options, timer);
     detail::throw_input_errors(raw.input_errors);
   }

@@ -4,25 +4,31 @@
 
 namespace bvhkit::detail {
 
+void bottom_up(Context& ctx, RawTree& t, const BuildOptions& options, PhaseTimer& timer) {
+  if (t.bottom_up_done) return;
+  auto& impl = ctx.impl();
+  std::string defines = "-DMAX_LEAF=" + std::to_string(options.max_leaf_size);
+  const char* src = "build/collapse_leaves.cl";
+  std::uint32_t n = t.node_count;
+  t.sizes = Buffer<std::uint32_t>(ctx, n);
+  t.flags = Buffer<std::uint32_t>(ctx, n);
+  t.costs = Buffer<float>(ctx, n);
+  Buffer<std::uint32_t> counters(ctx, n);
+  counters.fill_zero();
+  launch(ctx, impl.kernel(src, "bottom_up", defines + (t.boxes_by_reference ? " -DBOXES_BY_REFERENCE" : "")),
+         t.leaf_count, 64, t.nodes, t.parents, t.leaves, t.leaf_count, t.refs, t.prim_lo, t.prim_hi, counters, t.sizes,
+         t.costs, t.flags, options.cost.ct, options.cost.ci, options.max_leaf_size);
+  t.bottom_up_done = true;
+  timer.mark("boxes and leaf costs (bottom-up)");
+}
+
 Bvh2 collapse_leaves(Context& ctx, RawTree& t, std::uint32_t triangle_count, const BuildOptions& options,
                      PhaseTimer& timer) {
   auto& impl = ctx.impl();
   std::string defines = "-DMAX_LEAF=" + std::to_string(options.max_leaf_size);
   const char* src = "build/collapse_leaves.cl";
   std::uint32_t n = t.node_count;
-
-  if (!t.bottom_up_done) {
-    t.sizes = Buffer<std::uint32_t>(ctx, n);
-    t.flags = Buffer<std::uint32_t>(ctx, n);
-    t.costs = Buffer<float>(ctx, n);
-    Buffer<std::uint32_t> counters(ctx, n);
-    counters.fill_zero();
-    launch(ctx, impl.kernel(src, "bottom_up", defines + (t.boxes_by_reference ? " -DBOXES_BY_REFERENCE" : "")), t.leaf_count, 64, t.nodes, t.parents, t.leaves,
-           t.leaf_count, t.refs, t.prim_lo, t.prim_hi, counters, t.sizes, t.costs, t.flags, options.cost.ct,
-           options.cost.ci, options.max_leaf_size);
-    t.bottom_up_done = true;
-    timer.mark("boxes and leaf costs (bottom-up)");
-  }
+  bottom_up(ctx, t, options, timer);
 
   Buffer<std::uint64_t> marks(ctx, n), scanned(ctx, n);
   launch(ctx, impl.kernel(src, "mark", defines), n, 64, t.nodes, t.parents, t.sizes, t.flags, n,

@@ -115,6 +115,13 @@ void atrbvh_passes(Context& ctx, std::uint32_t n, const BuildOptions& options, R
 /// Full-sweep SAH, breadth-first over all references at once: see kernels/build/sah.cl.
 RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
 
+/// PRBVH: parallel reinsertion on the raw tree of any builder (boxes computed first if need be), until the
+/// gains fade; the tree keeps its leaves and root, and its bottom-up pass is redone by the leaf collapse.
+void prbvh(Context& ctx, const BuildOptions& options, RawTree& tree, PhaseTimer& timer, BuildStats* stats);
+
+/// The leaf collapse's bottom-up pass alone (boxes, sizes, costs, decisions), unless already done.
+void bottom_up(Context& ctx, RawTree& tree, const BuildOptions& options, PhaseTimer& timer);
+
 /// The SAH leaf collapse shared by all builders; see kernels/build/collapse_leaves.cl.
 Bvh2 collapse_leaves(Context& ctx, RawTree& tree, std::uint32_t triangle_count, const BuildOptions& options,
                      PhaseTimer& timer);

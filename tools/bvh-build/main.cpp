@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
                 "device and reports build time (mesh on the host to BVH on the device, compilation excluded), SAH\n"
                 "cost, and the tree's shape. Exit codes: 0 success, 1 failure (bad input, invalid tree), 2 usage.");
   p.positional("SCENE", scene_arg);
-  p.option("-m,--method", "METHOD", "build method: lbvh, hlbvh, atrbvh, ploc, hploc, sah (default lbvh)", [&](const std::string& v) { method_arg = v; });
+  p.option("-m,--method", "METHOD", "build method: lbvh, hlbvh, atrbvh, ploc, hploc, sah, prbvh (default lbvh)", [&](const std::string& v) { method_arg = v; });
   p.option("--leaf-size", "N", "maximum references per leaf, 1..64 (default 8)",
            [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
   p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = cli::to_float(v); });
@@ -56,6 +56,15 @@ int main(int argc, char** argv) {
            [&](const std::string& v) { options.hploc.radius = unsigned(cli::to_uint(v)); });
   p.option("--max-clusters", "N", "hploc: clusters a subtree hands up, 2..32 (default 16)",
            [&](const std::string& v) { options.hploc.max_clusters = unsigned(cli::to_uint(v)); });
+  std::string base_arg = "lbvh";
+  p.option("--base", "METHOD", "prbvh: the builder whose tree is optimised (default lbvh)",
+           [&](const std::string& v) { base_arg = v; });
+  p.option("--prbvh-iterations", "N", "prbvh: iterations at most (default 200)",
+           [&](const std::string& v) { options.prbvh.iterations = unsigned(cli::to_uint(v)); });
+  p.option("--stride", "M", "prbvh: first candidate stride, halved as gains fade, 1..64 (default 8)",
+           [&](const std::string& v) { options.prbvh.stride = unsigned(cli::to_uint(v)); });
+  p.option("--threshold", "X", "prbvh: relative improvement under which gains count as faded (default 1e-3)",
+           [&](const std::string& v) { options.prbvh.threshold = cli::to_float(v); });
   p.option("-o,--output", "OUT.bvh", "write the BVH to a file", [&](const std::string& v) { out_path = v; });
   p.option("--repeat", "N", "build N times and report the median time (default 1)",
            [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
@@ -66,6 +75,7 @@ int main(int argc, char** argv) {
 
   try {
     options.method = parse_method(method_arg);
+    options.prbvh.base = parse_method(base_arg);
     options.ploc.adaptive = !fixed_radius;
     options.profile = profile;
     std::string path;
@@ -85,6 +95,7 @@ int main(int argc, char** argv) {
     std::unique_ptr<embree::Device> embree_device;
     if (vs_embree) embree_device = std::make_unique<embree::Device>();
     Bvh2 bvh;
+    BuildStats optimizer;  // the last build's optimizer figures
     // With Embree in the same process, its worker threads spin for a while after each commit and would
     // slow whatever runs next on the 2 cores: every timed build, ours and Embree's, starts after a pause.
     auto settle = [&] {
@@ -100,6 +111,7 @@ int main(int argc, char** argv) {
       bvh = build(ctx, scene.mesh, options, &stats);
       peak_bytes = std::max(peak_bytes, ctx.memory_use().peak - before);
       times.push_back(stats.build_ms);
+      optimizer = stats;
       phases.resize(stats.phases.size(), {"", INFINITY});
       for (std::size_t k = 0; k < stats.phases.size(); ++k)
         phases[k] = {stats.phases[k].first, std::min(phases[k].second, stats.phases[k].second)};
@@ -131,6 +143,10 @@ int main(int argc, char** argv) {
       j.field("method", method_name(options.method)).field("settings", method_settings(options)).field("scene", path).field("triangles", scene.mesh.triangle_count());
       j.field("references", host.refs.size()).field("build_ms", build_ms).field("first_build_ms", first_ms);
       j.field("fastest_build_ms", fastest_ms);
+      if (options.method == Method::Prbvh)
+        j.field("optimizer_iterations", optimizer.optimizer_iterations)
+            .field("raw_cost_before_optimizer", optimizer.cost_before_optimizer)
+            .field("raw_cost_after_optimizer", optimizer.cost_after_optimizer);
       j.field("compile_ms", compile_ms).field("peak_device_bytes", peak_bytes);
       j.field("load_ms", load_ms).field("repeat", repeat).field("sah_cost", cost);
       j.field("ct", double(options.cost.ct)).field("ci", double(options.cost.ci)).field("max_leaf_size", options.max_leaf_size);
@@ -166,6 +182,9 @@ int main(int argc, char** argv) {
       std::printf("triangles      %zu\n", scene.mesh.triangle_count());
       std::printf("build time     %.2f ms (median of %u, first %.2f ms; compile %.0f ms excluded; load %.0f ms)\n",
                   build_ms, repeat, first_ms, compile_ms, load_ms);
+      if (options.method == Method::Prbvh)
+        std::printf("optimizer      %u iterations, raw-tree cost %.3f -> %.3f (before the leaf collapse)\n",
+                    optimizer.optimizer_iterations, optimizer.cost_before_optimizer, optimizer.cost_after_optimizer);
       std::printf("SAH cost       %.3f\n", cost);
       std::printf("peak memory    %.1f MB of device buffers during the build (mesh included)\n", peak_bytes / 1e6);
       std::printf("nodes          %zu (%zu leaves, %.2f references per leaf, depth %u)\n", shape.nodes, shape.leaves,

@@ -1,0 +1,93 @@
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "../cl.hpp"
+#include "../primitives/primitives.hpp"
+#include "raw_tree.hpp"
+
+namespace bvhkit::detail {
+
+void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& timer, BuildStats* stats) {
+  const PrbvhOptions& o = options.prbvh;
+  bottom_up(ctx, t, options, timer);  // the boxes the search needs
+  auto& impl = ctx.impl();
+  const char* src = "build/prbvh.cl";
+  const std::uint32_t n = t.node_count;
+  if (t.leaves.size() < t.leaf_count) {  // binary raw trees number their leaves n-1 .. 2n-2
+    t.leaves = Buffer<std::uint32_t>(ctx, t.leaf_count);
+    launch(ctx, impl.kernel(src, "leaf_list"), t.leaf_count, 64, n - t.leaf_count, t.leaf_count, t.leaves);
+  }
+  const std::uint32_t chunks = chunk_count(n), chunk = (n + chunks - 1) / chunks;
+  Buffer<float> gains(ctx, n), sums(ctx, 2 * std::size_t(chunks));
+  Buffer<std::uint32_t> targets(ctx, n), tops(ctx, n), applied(ctx, 1), arrivals(ctx, n);
+  Buffer<std::uint64_t> locks(ctx, n);
+  Buffer<BvhNode> best_nodes(ctx, n);
+  Buffer<std::uint32_t> best_parents(ctx, n);
+
+  BvhNode root = t.nodes.download_one(t.root.download_one(0));
+  double root_area = 0;
+  {
+    double d[3];
+    for (int k = 0; k < 3; ++k) d[k] = std::max(0.0, double(root.hi[k]) - double(root.lo[k]));
+    root_area = 2 * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
+  }
+  if (!(root_area > 0) || !std::isfinite(root_area)) return;  // flat or degenerate: no area to lower
+  auto cost = [&] {  // the raw tree's SAH cost, relative to the root's area
+    launch(ctx, impl.kernel(src, "area_sums"), chunks, 64, t.nodes, n, chunk, chunks, sums);
+    std::vector<float> s = sums.download();
+    double interior = 0, leaves = 0;
+    for (std::uint32_t c = 0; c < chunks; ++c) interior += s[2 * c], leaves += s[2 * c + 1];
+    return (options.cost.ct * interior + options.cost.ci * leaves) / root_area;
+  };
+  const double start = cost();
+  best_nodes.copy_from(t.nodes);
+  best_parents.copy_from(t.parents);
+  double best = start, previous = start;
+  const float min_gain = float(root_area * 1e-7);
+  std::uint32_t stride = std::max(1u, o.stride), iterations = 0;
+  auto& find = impl.kernel(src, "find_moves");
+  auto& lock = impl.kernel(src, "lock_moves");
+  auto& apply = impl.kernel(src, "apply_moves");
+  auto& refit = impl.kernel(src, "refit");
+  for (; iterations < o.iterations; ++iterations) {
+    std::uint32_t first = iterations % stride, candidates = (n - first + stride - 1) / stride;
+    launch(ctx, find, candidates, 64, t.nodes, t.parents, t.root, n, first, stride, candidates, min_gain, gains,
+           targets, tops);
+    locks.fill_zero();
+    applied.fill_zero();
+    launch(ctx, lock, candidates, 64, t.nodes, t.parents, first, stride, candidates, gains, targets, tops, locks);
+    launch(ctx, apply, candidates, 64, t.nodes, t.parents, first, stride, candidates, gains, targets, tops, locks,
+           applied);
+    arrivals.fill_zero();
+    launch(ctx, refit, t.leaf_count, 64, t.nodes, t.parents, t.leaves, t.leaf_count, arrivals);
+    const double now = cost();
+    if (now < best) {
+      best = now;
+      best_nodes.copy_from(t.nodes);
+      best_parents.copy_from(t.parents);
+    }
+    const bool faded = applied.download_one(0) == 0 || (previous - now) < o.threshold * previous;
+    previous = now;
+    if (faded) {
+      if (stride == 1) {
+        ++iterations;
+        break;
+      }
+      stride /= 2;  // gains fade: look at more candidates per iteration
+    }
+  }
+  if (previous > best) {  // the last iteration was not the best: take the best tree back
+    t.nodes.copy_from(best_nodes);
+    t.parents.copy_from(best_parents);
+  }
+  t.bottom_up_done = false;  // sizes and leaf-collapse costs follow the new structure
+  timer.mark("prbvh reinsertion");
+  if (stats) {
+    stats->optimizer_iterations = iterations;
+    stats->cost_before_optimizer = start;
+    stats->cost_after_optimizer = best;
+  }
+}
+
+}  // namespace bvhkit::detail
