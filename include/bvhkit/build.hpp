@@ -103,6 +103,7 @@ struct BuildStats {
   /// PRBVH: iterations run, and the raw tree's SAH cost (before the leaf collapse) before and after.
   std::uint32_t optimizer_iterations = 0;
   double cost_before_optimizer = 0, cost_after_optimizer = 0;
+  std::vector<double> optimizer_costs;  ///< PRBVH: the raw tree's cost after each iteration
 };
 
 /// Builds a binary BVH of the mesh. Throws Error for invalid options or geometry (non-finite positions,

@@ -8,6 +8,13 @@
 
 namespace bvhkit::detail {
 
+void prbvh_find_moves(Context& ctx, RawTree& t, std::uint32_t first, std::uint32_t stride, std::uint32_t candidates,
+                      float min_gain, Buffer<float>& gains, Buffer<std::uint32_t>& targets,
+                      Buffer<std::uint32_t>& tops) {
+  launch(ctx, ctx.impl().kernel("build/prbvh.cl", "find_moves"), candidates, 64, t.nodes, t.parents, t.root,
+         t.node_count, first, stride, candidates, min_gain, gains, targets, tops);
+}
+
 void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& timer, BuildStats* stats) {
   const PrbvhOptions& o = options.prbvh;
   bottom_up(ctx, t, options, timer);  // the boxes the search needs
@@ -41,19 +48,18 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
     return (options.cost.ct * interior + options.cost.ci * leaves) / root_area;
   };
   const double start = cost();
+  if (stats) stats->optimizer_costs.clear();
   best_nodes.copy_from(t.nodes);
   best_parents.copy_from(t.parents);
   double best = start, previous = start;
   const float min_gain = float(root_area * 1e-7);
   std::uint32_t stride = std::max(1u, o.stride), iterations = 0;
-  auto& find = impl.kernel(src, "find_moves");
   auto& lock = impl.kernel(src, "lock_moves");
   auto& apply = impl.kernel(src, "apply_moves");
   auto& refit = impl.kernel(src, "refit");
   for (; iterations < o.iterations; ++iterations) {
     std::uint32_t first = iterations % stride, candidates = (n - first + stride - 1) / stride;
-    launch(ctx, find, candidates, 64, t.nodes, t.parents, t.root, n, first, stride, candidates, min_gain, gains,
-           targets, tops);
+    prbvh_find_moves(ctx, t, first, stride, candidates, min_gain, gains, targets, tops);
     locks.fill_zero();
     applied.fill_zero();
     launch(ctx, lock, candidates, 64, t.nodes, t.parents, first, stride, candidates, gains, targets, tops, locks);
@@ -62,6 +68,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
     arrivals.fill_zero();
     launch(ctx, refit, t.leaf_count, 64, t.nodes, t.parents, t.leaves, t.leaf_count, arrivals);
     const double now = cost();
+    if (stats) stats->optimizer_costs.push_back(now);
     if (now < best) {
       best = now;
       best_nodes.copy_from(t.nodes);

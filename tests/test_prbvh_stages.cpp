@@ -1,0 +1,168 @@
+// PRBVH's stages against plain host computations: every candidate's best reinsertion against a brute-force
+// search that applies each possible move to a copy and measures the tree, and the optimisation loop's
+// promises (never above the start, the best tree seen returned, the same tree every run).
+#include <functional>
+
+#include "../lib/build/raw_tree.hpp"
+#include "common.hpp"
+
+using namespace bvhkit;
+
+namespace {
+
+struct HostRaw {
+  std::vector<BvhNode> nodes;
+  std::vector<std::uint32_t> parents;
+  std::uint32_t root;
+};
+
+double area(const BvhNode& n) {
+  double d[3];
+  for (int k = 0; k < 3; ++k) d[k] = std::max(0.0, double(n.hi[k]) - double(n.lo[k]));
+  return 2 * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
+}
+
+// Interior boxes recomputed from the leaves; returns the interior nodes' total area.
+double refit_and_measure(HostRaw& t) {
+  double total = 0;
+  std::function<void(std::uint32_t)> fit = [&](std::uint32_t i) {
+    BvhNode& n = t.nodes[i];
+    if (is_leaf(n)) return;
+    fit(n.left);
+    fit(n.right);
+    for (int k = 0; k < 3; ++k) {
+      n.lo[k] = std::min(t.nodes[n.left].lo[k], t.nodes[n.right].lo[k]);
+      n.hi[k] = std::max(t.nodes[n.left].hi[k], t.nodes[n.right].hi[k]);
+    }
+    total += area(n);
+  };
+  fit(t.root);
+  return total;
+}
+
+bool inside(const HostRaw& t, std::uint32_t x, std::uint32_t subtree) {
+  for (std::uint32_t a = x; a != BVHKIT_INVALID; a = t.parents[a])
+    if (a == subtree) return true;
+  return false;
+}
+
+// Moving n above x, as apply_moves does it.
+HostRaw moved(HostRaw t, std::uint32_t n, std::uint32_t x) {
+  std::uint32_t p = t.parents[n], s = t.nodes[p].left == n ? t.nodes[p].right : t.nodes[p].left, g = t.parents[p];
+  (t.nodes[g].left == p ? t.nodes[g].left : t.nodes[g].right) = s;
+  t.parents[s] = g;
+  std::uint32_t q = t.parents[x];
+  (t.nodes[q].left == x ? t.nodes[q].left : t.nodes[q].right) = p;
+  t.parents[p] = q;
+  t.nodes[p].left = x;
+  t.nodes[p].right = n;
+  t.parents[x] = p;
+  return t;
+}
+
+detail::RawTree lbvh_raw(Context& ctx, const DeviceMesh& mesh, const BuildOptions& o) {
+  detail::PhaseTimer timer(ctx, nullptr, false);
+  return detail::lbvh(ctx, mesh, o, timer);
+}
+
+}  // namespace
+
+TEST(PrbvhStages, BestMovesMatchBruteForce) {
+  Context& ctx = test::context();
+  for (std::uint32_t seed : {1u, 2u, 3u, 4u}) {
+    Mesh mesh = scenes::random_triangles(24 + 8 * seed, 0.15f, seed);
+    DeviceMesh dmesh(ctx, mesh);
+    detail::RawTree t = lbvh_raw(ctx, dmesh, {});
+    HostRaw host{t.nodes.download(), t.parents.download(), t.root.download_one(0)};
+    const double before = refit_and_measure(host), root_area = area(host.nodes[host.root]);
+    const std::uint32_t n = t.node_count;
+    Buffer<float> gains(ctx, n);
+    Buffer<std::uint32_t> targets(ctx, n), tops(ctx, n);
+    const float min_gain = float(root_area * 1e-7);
+    detail::prbvh_find_moves(ctx, t, 0, 1, n, min_gain, gains, targets, tops);
+    auto g = gains.download();
+    auto x = targets.download();
+    std::size_t improvable = 0;
+    for (std::uint32_t c = 0; c < n; ++c) {
+      SCOPED_TRACE("seed " + std::to_string(seed) + " node " + std::to_string(c));
+      double best = 0;
+      std::uint32_t p = host.parents[c];
+      if (c != host.root && p != host.root)
+        for (std::uint32_t target = 0; target < n; ++target) {
+          if (target == host.root || target == p || inside(host, target, c)) continue;
+          HostRaw m = moved(host, c, target);
+          best = std::max(best, before - refit_and_measure(m));
+        }
+      if (best <= min_gain) {
+        EXPECT_EQ(g[c], 0.0f) << "a move where none gains";
+        continue;
+      }
+      ++improvable;
+      EXPECT_NEAR(g[c], best, 1e-4 * root_area) << "the search missed the best move";
+      ASSERT_NE(x[c], BVHKIT_INVALID);
+      HostRaw m = moved(host, c, x[c]);
+      EXPECT_NEAR(before - refit_and_measure(m), g[c], 1e-4 * root_area) << "the gain is not the move's";
+    }
+    EXPECT_GT(improvable, 0u) << "an LBVH of random triangles with no improving move: the test would be empty";
+  }
+}
+
+TEST(PrbvhStages, NeverAboveTheStartReturnsTheBestTreeAndRepeats) {
+  Context& ctx = test::context();
+  Mesh mesh = scenes::random_triangles(5000, 0.03f, 9);
+  scenes::append(mesh, scenes::grid(20, 0.2f, 0.3f));
+  DeviceMesh dmesh(ctx, mesh);
+  BuildOptions o;
+  o.method = Method::Prbvh;
+  std::vector<BvhNode> first_run;
+  for (int run = 0; run < 2; ++run) {
+    detail::RawTree t = lbvh_raw(ctx, dmesh, o);
+    BuildStats stats;
+    detail::PhaseTimer timer(ctx, nullptr, false);
+    detail::prbvh(ctx, o, t, timer, &stats);
+    ASSERT_FALSE(stats.optimizer_costs.empty());
+    EXPECT_LT(stats.cost_after_optimizer, stats.cost_before_optimizer);
+    double lowest = stats.cost_before_optimizer;
+    for (double c : stats.optimizer_costs) lowest = std::min(lowest, c);
+    EXPECT_EQ(stats.cost_after_optimizer, lowest) << "not the best tree seen";
+    // the returned tree really has that cost: (ct * interior areas + ci * leaf areas * counts) / root area
+    HostRaw host{t.nodes.download(), t.parents.download(), t.root.download_one(0)};
+    double interior = refit_and_measure(host), leaves = 0;
+    for (const BvhNode& nd : host.nodes)
+      if (is_leaf(nd)) leaves += area(nd) * leaf_count(nd);
+    double cost = (o.cost.ct * interior + o.cost.ci * leaves) / area(host.nodes[host.root]);
+    EXPECT_NEAR(cost, stats.cost_after_optimizer, 1e-4 * cost);
+    if (run == 0) first_run = t.nodes.download();
+    else
+      EXPECT_EQ(0, std::memcmp(first_run.data(), t.nodes.download().data(), first_run.size() * sizeof(BvhNode)))
+          << "the same input gave another tree";
+  }
+  // The whole build: valid, and lower than the LBVH it starts from.
+  BuildStats stats;
+  HostBvh optimised = build(ctx, mesh, o, &stats).to_host();
+  EXPECT_TRUE(validate(optimised, mesh)) << validate(optimised, mesh).error;
+  EXPECT_LT(sah_cost(optimised), sah_cost(test::build_host(mesh)));
+  EXPECT_GT(stats.optimizer_iterations, 0u);
+}
+
+TEST(PrbvhStages, AnyBaseAndBadOptions) {
+  Mesh mesh = scenes::random_triangles(3000, 0.05f, 4);
+  for (Method base : {Method::Ploc, Method::Sah, Method::Atrbvh}) {
+    BuildOptions o;
+    o.method = Method::Prbvh;
+    o.prbvh.base = base;
+    BuildOptions plain;
+    plain.method = base;
+    HostBvh optimised = test::build_host(mesh, o);
+    EXPECT_TRUE(validate(optimised, mesh)) << method_name(base) << ": " << validate(optimised, mesh).error;
+    EXPECT_LE(sah_cost(optimised), sah_cost(test::build_host(mesh, plain)) * 1.001) << method_name(base);
+    EXPECT_NE(optimised.params.settings.find("base=" + method_name(base)), std::string::npos);
+  }
+  BuildOptions bad;
+  bad.method = Method::Prbvh;
+  bad.prbvh.base = Method::Prbvh;
+  EXPECT_NE(test::error_of([&] { test::build_host(mesh, bad); }).find("prbvh.base"), std::string::npos);
+  bad.prbvh.base = Method::Lbvh;
+  bad.prbvh.stride = 0;
+  EXPECT_NE(test::error_of([&] { test::build_host(mesh, bad); }).find("prbvh.stride"), std::string::npos);
+}
