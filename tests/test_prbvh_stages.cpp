@@ -79,7 +79,7 @@ TEST(PrbvhStages, BestMovesMatchBruteForce) {
     Buffer<float> gains(ctx, n);
     Buffer<std::uint32_t> targets(ctx, n), tops(ctx, n);
     const float min_gain = float(root_area * 1e-7);
-    detail::prbvh_find_moves(ctx, t, 0, 1, n, min_gain, gains, targets, tops);
+    detail::prbvh_find_moves(ctx, t, 0, 1, n, min_gain, 0.0f, 1, 0, gains, targets, tops);
     auto g = gains.download();
     auto x = targets.download();
     std::size_t improvable = 0;
@@ -94,7 +94,7 @@ TEST(PrbvhStages, BestMovesMatchBruteForce) {
           best = std::max(best, before - refit_and_measure(m));
         }
       if (best <= min_gain) {
-        EXPECT_EQ(g[c], 0.0f) << "a move where none gains";
+        EXPECT_EQ(x[c], BVHKIT_INVALID) << "a move where none gains";
         continue;
       }
       ++improvable;

@@ -69,7 +69,7 @@ TEST_P(SceneAndMethod, ValidAndBelowLbvh) {
 }
 
 INSTANTIATE_TEST_SUITE_P(All, SceneAndMethod,
-                         ::testing::Combine(::testing::Range(0, scenes::shared_scene_count), ::testing::Values(Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc, Method::Sah)),
+                         ::testing::Combine(::testing::Range(0, scenes::shared_scene_count), ::testing::Values(Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc, Method::Sah, Method::Prbvh)),
                          [](const ::testing::TestParamInfo<std::tuple<int, Method>>& info) {
                            return test::scene_test_name({std::get<0>(info.param), info.index}) + "_" +
                                   method_name(std::get<1>(info.param));

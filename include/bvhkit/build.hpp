@@ -1,5 +1,6 @@
 #pragma once
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -63,11 +64,20 @@ struct PrbvhOptions {
   /// Iterations at most (default 200). Each moves the candidates' best reinsertions that do not touch
   /// each other's nodes, then refits.
   std::uint32_t iterations = 200;
-  /// Every stride-th node is a candidate, rotating, at first (1..64; default 8); the stride halves each
+  /// Every stride-th node is a candidate, rotating, at first (1..64; default 16); the stride halves each
   /// time an iteration lowers the cost by less than `threshold`, and the search stops when that happens
   /// at stride 1.
-  std::uint32_t stride = 8;
+  std::uint32_t stride = 16;
   float threshold = 1e-3f;  ///< relative cost improvement below which gains count as faded (default 1e-3)
+  /// Simulated annealing (PRBVH^A): a move that raises the interior area by d is accepted with probability
+  /// min(e^(-d/T), 1), T(i) = max(0, -sin(2 pi i / frequency)) * tmax * A(root) * (iterations - i) /
+  /// iterations; it runs all `iterations` and returns the best tree seen.
+  bool anneal = false;
+  float tmax = 1e-3f;            ///< relative to the root's area (default 1e-3)
+  std::uint32_t frequency = 50;  ///< iterations per period of the temperature (default 50)
+  std::uint32_t seed = 1;        ///< the same seed gives the same tree
+  /// Called after each iteration with its number and the raw tree's cost (e.g. for a progress line).
+  std::function<void(std::uint32_t iteration, double cost)> on_iteration;
 };
 
 /// "lbvh" → Method::Lbvh; throws Error naming the valid methods for anything else.

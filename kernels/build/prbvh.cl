@@ -4,7 +4,10 @@
  * nodes' total area, which is what a move's gain measures (areas absolute, as floats).
  * Per iteration: find_moves (each candidate's best target, by branch and bound), lock_moves and apply_moves
  * (a move applies only if it holds every node it changes: no two moves touch the same node, so no cycle),
- * refit (boxes bottom-up), area_sums (the cost). */
+ * refit (boxes bottom-up), area_sums (the cost). Simulated annealing (temperature > 0): a candidate draws
+ * tau = T ln u (u uniform in (0, 1], seeded per iteration and candidate) and takes its best move if the gain
+ * beats tau, so a move that raises the area by d is accepted with probability min(e^(-d/T), 1); the search
+ * prunes against tau, which is the stochastic pruning. */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 
@@ -57,15 +60,29 @@ inline uint sibling_of(__global const BvhNode* nodes, uint parent, uint child) {
   return nodes[parent].left == child ? nodes[parent].right : nodes[parent].left;
 }
 
-/* Candidates first, first + stride, ...: each finds its best move (gain > 0), else gain 0. Nodes whose
- * parent is the root stay (moving them would change the root), and nothing is inserted above the root. */
+/* A uniform number in (0, 1] from (seed, iteration, candidate): a hash, so runs repeat. */
+inline float uniform(uint seed, uint iteration, uint candidate) {
+  uint h = seed * 0x9E3779B9u ^ iteration * 0x85EBCA6Bu ^ candidate * 0xC2B2AE35u;
+  h ^= h >> 16;
+  h *= 0x7FEB352Du;
+  h ^= h >> 15;
+  h *= 0x846CA68Bu;
+  h ^= h >> 16;
+  return ((float)(h >> 8) + 1.0f) * (1.0f / 16777216.0f);
+}
+
+/* Candidates first, first + stride, ...: each finds its best move whose gain beats the threshold (min_gain
+ * when temperature is 0, else tau as above), else target BVHKIT_INVALID. Nodes whose parent is the root
+ * stay (moving them would change the root), and nothing is inserted above the root. */
 __kernel void find_moves(__global const BvhNode* nodes, __global const uint* parents, __global const uint* root_node,
                          uint node_count, uint first, uint stride, uint candidates, float min_gain,
-                         __global float* gains, __global uint* targets, __global uint* tops) {
+                         float temperature, uint seed, uint iteration, __global float* gains,
+                         __global uint* targets, __global uint* tops) {
   uint k = get_global_id(0);
   if (k >= candidates) return;
   uint nn = first + k * stride, root = root_node[0];
-  Best best = {min_gain, BVHKIT_INVALID, BVHKIT_INVALID}; /* rounding noise is no gain */
+  float threshold = temperature > 0.0f ? temperature * log(uniform(seed, iteration, nn)) : min_gain;
+  Best best = {threshold, BVHKIT_INVALID, BVHKIT_INVALID}; /* rounding noise is no gain */
   uint p = nn < node_count && nn != root ? parents[nn] : BVHKIT_INVALID;
   if (p != BVHKIT_INVALID && p != root) {
     BvhNode n = nodes[nn];
@@ -95,7 +112,7 @@ __kernel void find_moves(__global const BvhNode* nodes, __global const uint* par
       removed += without_n - node_area(nodes[a]);
     }
   }
-  gains[k] = best.target == BVHKIT_INVALID ? 0.0f : best.gain;
+  gains[k] = best.gain;
   targets[k] = best.target;
   tops[k] = best.top;
 }
@@ -118,13 +135,18 @@ __kernel void find_moves(__global const BvhNode* nodes, __global const uint* par
     }                                                                                     \
   }
 
-inline ulong move_key(float gain, uint candidate) { return (ulong)as_uint(gain) << 32 | candidate; }
+/* Larger gains win; the float's bits made to sort as unsigned (negative gains under annealing). */
+inline ulong move_key(float gain, uint candidate) {
+  uint bits = as_uint(gain);
+  bits ^= (bits & 0x80000000u) ? 0xFFFFFFFFu : 0x80000000u;
+  return (ulong)bits << 32 | candidate;
+}
 
 __kernel void lock_moves(__global const BvhNode* nodes, __global const uint* parents, uint first, uint stride,
                          uint candidates, __global const float* gains, __global const uint* targets,
                          __global const uint* tops, __global ulong* locks) {
   uint k = get_global_id(0);
-  if (k >= candidates || !(gains[k] > 0.0f)) return;
+  if (k >= candidates || targets[k] == BVHKIT_INVALID) return;
   uint nn = first + k * stride, target = targets[k], top = tops[k];
   ulong key = move_key(gains[k], k);
 #define LOCK(x) atom_max(&locks[x], key)
@@ -138,7 +160,7 @@ __kernel void apply_moves(__global BvhNode* nodes, __global uint* parents, uint 
                           __global const float* gains, __global const uint* targets, __global const uint* tops,
                           __global const ulong* locks, __global uint* applied) {
   uint k = get_global_id(0);
-  if (k >= candidates || !(gains[k] > 0.0f)) return;
+  if (k >= candidates || targets[k] == BVHKIT_INVALID) return;
   uint nn = first + k * stride, target = targets[k], top = tops[k];
   ulong key = move_key(gains[k], k);
   bool owns = true;

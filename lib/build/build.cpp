@@ -54,7 +54,10 @@ std::string method_settings(const BuildOptions& o) {
       std::snprintf(threshold, sizeof threshold, "%g", double(o.prbvh.threshold));
       return "base=" + method_name(o.prbvh.base) + (inner.empty() ? "" : " (" + inner + ")") +
              " iterations=" + std::to_string(o.prbvh.iterations) + " stride=" + std::to_string(o.prbvh.stride) +
-             " threshold=" + threshold;
+             " threshold=" + threshold +
+             (o.prbvh.anneal ? " anneal=yes tmax=" + std::to_string(o.prbvh.tmax) +
+                                   " frequency=" + std::to_string(o.prbvh.frequency) + " seed=" + std::to_string(o.prbvh.seed)
+                             : "");
     }
   }
   return "";
@@ -76,6 +79,9 @@ static void check_options(const BuildOptions& o) {
   if (o.prbvh.base == Method::Prbvh) throw Error("build: prbvh.base must be another method than prbvh");
   if (o.prbvh.stride < 1 || o.prbvh.stride > 64)
     throw Error("build: prbvh.stride must be in 1..64, got " + std::to_string(o.prbvh.stride));
+  if (o.prbvh.anneal && (!(o.prbvh.tmax >= 0) || !std::isfinite(o.prbvh.tmax) || o.prbvh.frequency < 2 ||
+                         o.prbvh.iterations < 1))
+    throw Error("build: prbvh annealing needs tmax >= 0, frequency >= 2 and iterations >= 1");
   if (!(o.prbvh.threshold >= 0) || !std::isfinite(o.prbvh.threshold))
     throw Error("build: prbvh.threshold must be finite and not negative");
   if (o.hploc.max_clusters < 2 || o.hploc.max_clusters > 32)

@@ -9,10 +9,10 @@
 namespace bvhkit::detail {
 
 void prbvh_find_moves(Context& ctx, RawTree& t, std::uint32_t first, std::uint32_t stride, std::uint32_t candidates,
-                      float min_gain, Buffer<float>& gains, Buffer<std::uint32_t>& targets,
-                      Buffer<std::uint32_t>& tops) {
+                      float min_gain, float temperature, std::uint32_t seed, std::uint32_t iteration,
+                      Buffer<float>& gains, Buffer<std::uint32_t>& targets, Buffer<std::uint32_t>& tops) {
   launch(ctx, ctx.impl().kernel("build/prbvh.cl", "find_moves"), candidates, 64, t.nodes, t.parents, t.root,
-         t.node_count, first, stride, candidates, min_gain, gains, targets, tops);
+         t.node_count, first, stride, candidates, min_gain, temperature, seed, iteration, gains, targets, tops);
 }
 
 void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& timer, BuildStats* stats) {
@@ -59,7 +59,13 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
   auto& refit = impl.kernel(src, "refit");
   for (; iterations < o.iterations; ++iterations) {
     std::uint32_t first = iterations % stride, candidates = (n - first + stride - 1) / stride;
-    prbvh_find_moves(ctx, t, first, stride, candidates, min_gain, gains, targets, tops);
+    // Annealing: T(i) = max(0, -sin(2 pi i / f)) * Tmax * (I - i) / I, Tmax relative to the root's area.
+    const double phase = -std::sin(2 * 3.14159265358979 * iterations / std::max(1u, o.frequency));
+    const float temperature = o.anneal ? float(std::max(0.0, phase) * o.tmax * root_area *
+                                               double(o.iterations - iterations) / o.iterations)
+                                       : 0.0f;
+    prbvh_find_moves(ctx, t, first, stride, candidates, min_gain, temperature, o.seed, iterations, gains, targets,
+                     tops);
     locks.fill_zero();
     applied.fill_zero();
     launch(ctx, lock, candidates, 64, t.nodes, t.parents, first, stride, candidates, gains, targets, tops, locks);
@@ -69,6 +75,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
     launch(ctx, refit, t.leaf_count, 64, t.nodes, t.parents, t.leaves, t.leaf_count, arrivals);
     const double now = cost();
     if (stats) stats->optimizer_costs.push_back(now);
+    if (o.on_iteration) o.on_iteration(iterations + 1, now);
     if (now < best) {
       best = now;
       best_nodes.copy_from(t.nodes);
@@ -76,7 +83,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
     }
     const bool faded = applied.download_one(0) == 0 || (previous - now) < o.threshold * previous;
     previous = now;
-    if (faded) {
+    if (faded && !o.anneal) {  // annealing runs its whole schedule
       if (stride == 1) {
         ++iterations;
         break;

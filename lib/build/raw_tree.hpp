@@ -120,9 +120,11 @@ RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, P
 void prbvh(Context& ctx, const BuildOptions& options, RawTree& tree, PhaseTimer& timer, BuildStats* stats);
 
 /// Its search stage: for candidates first, first + stride, ... (count of them), the best move's gain
-/// (interior area saved; 0 when none beats min_gain), target X and the highest node it changes.
+/// (interior area saved), target X (BVHKIT_INVALID when no move beats min_gain, or with temperature > 0
+/// the annealing threshold) and the highest node it changes.
 void prbvh_find_moves(Context& ctx, RawTree& tree, std::uint32_t first, std::uint32_t stride, std::uint32_t candidates,
-                      float min_gain, Buffer<float>& gains, Buffer<std::uint32_t>& targets, Buffer<std::uint32_t>& tops);
+                      float min_gain, float temperature, std::uint32_t seed, std::uint32_t iteration,
+                      Buffer<float>& gains, Buffer<std::uint32_t>& targets, Buffer<std::uint32_t>& tops);
 
 /// The leaf collapse's bottom-up pass alone (boxes, sizes, costs, decisions), unless already done.
 void bottom_up(Context& ctx, RawTree& tree, const BuildOptions& options, PhaseTimer& timer);

@@ -61,10 +61,18 @@ int main(int argc, char** argv) {
            [&](const std::string& v) { base_arg = v; });
   p.option("--prbvh-iterations", "N", "prbvh: iterations at most (default 200)",
            [&](const std::string& v) { options.prbvh.iterations = unsigned(cli::to_uint(v)); });
-  p.option("--stride", "M", "prbvh: first candidate stride, halved as gains fade, 1..64 (default 8)",
+  p.option("--stride", "M", "prbvh: first candidate stride, halved as gains fade, 1..64 (default 16)",
            [&](const std::string& v) { options.prbvh.stride = unsigned(cli::to_uint(v)); });
   p.option("--threshold", "X", "prbvh: relative improvement under which gains count as faded (default 1e-3)",
            [&](const std::string& v) { options.prbvh.threshold = cli::to_float(v); });
+  p.flag("--anneal", "prbvh: simulated annealing (PRBVH^A), all --prbvh-iterations, the best tree kept",
+         options.prbvh.anneal);
+  p.option("--tmax", "T", "prbvh --anneal: top temperature relative to the root's area (default 1e-3)",
+           [&](const std::string& v) { options.prbvh.tmax = cli::to_float(v); });
+  p.option("--freq", "F", "prbvh --anneal: iterations per temperature period (default 50)",
+           [&](const std::string& v) { options.prbvh.frequency = unsigned(cli::to_uint(v)); });
+  p.option("--seed", "S", "prbvh --anneal: random seed (default 1)",
+           [&](const std::string& v) { options.prbvh.seed = unsigned(cli::to_uint(v)); });
   p.option("-o,--output", "OUT.bvh", "write the BVH to a file", [&](const std::string& v) { out_path = v; });
   p.option("--repeat", "N", "build N times and report the median time (default 1)",
            [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
@@ -76,6 +84,9 @@ int main(int argc, char** argv) {
   try {
     options.method = parse_method(method_arg);
     options.prbvh.base = parse_method(base_arg);
+    options.prbvh.on_iteration = [](std::uint32_t i, double cost) {
+      if (i % 10 == 0) cli::progress("prbvh iteration " + std::to_string(i) + ": raw-tree cost " + std::to_string(cost));
+    };
     options.ploc.adaptive = !fixed_radius;
     options.profile = profile;
     std::string path;
