@@ -166,3 +166,31 @@ TEST(PrbvhStages, AnyBaseAndBadOptions) {
   bad.prbvh.stride = 0;
   EXPECT_NE(test::error_of([&] { test::build_host(mesh, bad); }).find("prbvh.stride"), std::string::npos);
 }
+
+TEST(PrbvhStages, AnnealingRepeatsWithItsSeedAndKeepsTheBest) {
+  Mesh mesh = scenes::random_triangles(4000, 0.03f, 12);
+  BuildOptions o;
+  o.method = Method::Prbvh;
+  o.prbvh.anneal = true;
+  o.prbvh.iterations = 40;
+  o.prbvh.frequency = 10;
+  o.prbvh.tmax = 1e-2f;  // hot enough that some moves lose area
+  BuildStats a_stats, b_stats, c_stats;
+  HostBvh a = build(test::context(), mesh, o, &a_stats).to_host();
+  HostBvh b = build(test::context(), mesh, o, &b_stats).to_host();
+  o.prbvh.seed = 2;
+  HostBvh c = build(test::context(), mesh, o, &c_stats).to_host();
+  ASSERT_EQ(a.nodes.size(), b.nodes.size());
+  EXPECT_EQ(0, std::memcmp(a.nodes.data(), b.nodes.data(), a.nodes.size() * sizeof(BvhNode))) << "same seed, other tree";
+  EXPECT_EQ(a.refs, b.refs);
+  EXPECT_NE(a_stats.optimizer_costs, c_stats.optimizer_costs) << "the seed changes nothing";
+  EXPECT_EQ(a_stats.optimizer_iterations, 40u);  // annealing runs its whole schedule
+  bool rose = false;
+  for (std::size_t i = 1; i < a_stats.optimizer_costs.size(); ++i) rose |= a_stats.optimizer_costs[i] > a_stats.optimizer_costs[i - 1];
+  EXPECT_TRUE(rose) << "no iteration accepted a loss: the temperature had no effect";
+  double lowest = a_stats.cost_before_optimizer;
+  for (double x : a_stats.optimizer_costs) lowest = std::min(lowest, x);
+  EXPECT_EQ(a_stats.cost_after_optimizer, lowest);
+  EXPECT_TRUE(validate(a, mesh)) << validate(a, mesh).error;
+  EXPECT_NE(a.params.settings.find("anneal=yes"), std::string::npos) << a.params.settings;
+}

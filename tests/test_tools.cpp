@@ -63,6 +63,18 @@ TEST(Tools, HelpVersionAndUsageErrors) {
   EXPECT_NE(missing.out.find("/nonexistent/in.bvh: cannot open"), std::string::npos) << missing.out;
 }
 
+TEST(Tools, PrbvhReportsItsOptimizer) {
+  Result r = run(bin + "/bvh-build " + scene + " -m prbvh --base ploc --stride 4 --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  expect_keys(r.out, {"optimizer_iterations", "raw_cost_before_optimizer", "raw_cost_after_optimizer", "settings"});
+  EXPECT_NE(r.out.find("base=ploc"), std::string::npos) << r.out;
+  Result text = run(bin + "/bvh-build " + scene + " -m prbvh --anneal --prbvh-iterations 20 --seed 3");
+  EXPECT_EQ(text.code, 0) << text.out;
+  EXPECT_NE(text.out.find("optimizer      20 iterations"), std::string::npos) << text.out;
+  EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m prbvh --base prbvh").code, 1);
+  EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m prbvh --base nope").code, 1);
+}
+
 TEST(Tools, CollapseAndTraceEveryWidthAndLayout) {
   namespace fs = std::filesystem;
   std::string stem = (fs::temp_directory_path() / ("bvhkit_collapse_" + std::to_string(::getpid()))).string();
