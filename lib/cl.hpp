@@ -74,6 +74,9 @@ inline void set_arg(const Kernel& k, cl_uint i, const RawBuffer& b) {
   cl_mem m = b.handle();
   check(clSetKernelArg(k.handle, i, sizeof(cl_mem), &m), ("clSetKernelArg(" + k.name + ")").c_str());
 }
+inline void set_arg(const Kernel& k, cl_uint i, const cl_float4& v) {
+  check(clSetKernelArg(k.handle, i, sizeof(cl_float4), &v), ("clSetKernelArg(" + k.name + ")").c_str());
+}
 template <class T, class = std::enable_if_t<std::is_arithmetic_v<T>>>
 void set_arg(const Kernel& k, cl_uint i, T v) {
   check(clSetKernelArg(k.handle, i, sizeof(T), &v), ("clSetKernelArg(" + k.name + ")").c_str());

@@ -310,6 +310,40 @@ TEST(Variants, EveryVariantGivesTheDefaultsHits) {
         }
 }
 
+TEST(Variants, ReorderingChangesNoHit) {
+  const Mesh& mesh = test::shared_mesh("stanford_dragon_100k.glb");
+  std::mt19937 rng(8);
+  std::normal_distribution<float> g(0, 1);
+  std::vector<Ray> rays;  // more than auto_reorder_min_rays, so Auto sorts too; some invalid ones among them
+  for (std::uint32_t i = 0; i < auto_reorder_min_rays + 1000; ++i)
+    rays.push_back(Ray{{0.05f * g(rng), 0.1f + 0.05f * g(rng), 0.05f * g(rng)}, 0, {g(rng), g(rng), g(rng)},
+                       i % 97 == 0 ? -1.0f : INFINITY});
+  for (const auto& t : test::every_traversal()) {
+    if (t.layout == TraceOptions::Layout::Nodes) continue;
+    auto expect = trace_mesh(mesh, rays, Query::Closest, {}, t);
+    auto expect_any = trace_mesh(mesh, rays, Query::Any, {}, t);
+    for (auto mode : {TraceOptions::Reorder::On, TraceOptions::Reorder::Auto}) {
+      TraceOptions o;
+      o.reorder = mode;
+      auto got = trace_mesh(mesh, rays, Query::Closest, o, t);
+      auto got_any = trace_mesh(mesh, rays, Query::Any, o, t);
+      for (std::size_t i = 0; i < rays.size(); ++i) {
+        ASSERT_EQ(got[i].t, expect[i].t) << t.name << " ray " << i;
+        ASSERT_EQ(got[i].id, expect[i].id) << t.name << " ray " << i;
+        ASSERT_EQ(got[i].u, expect[i].u) << t.name << " ray " << i;
+        ASSERT_EQ(got_any[i].id == BVHKIT_INVALID, expect_any[i].id == BVHKIT_INVALID) << t.name << " ray " << i;
+      }
+    }
+  }
+  // A small batch under Auto is not sorted, and still right.
+  std::vector<Ray> few(rays.begin(), rays.begin() + 1000);
+  TraceOptions o;
+  o.reorder = TraceOptions::Reorder::Auto;
+  auto small = trace_mesh(mesh, few, Query::Closest, o);
+  auto plain = trace_mesh(mesh, few);
+  for (std::size_t i = 0; i < few.size(); ++i) ASSERT_EQ(small[i].t, plain[i].t);
+}
+
 TEST(Variants, TreeDeeperThanTheStackIsAnError) {
   // A caterpillar: each level has the rest of the chain (left) and an interior "pair" node (right), all
   // boxes on the ray at the same distance, so the pair is pushed at every level while the chain descends.

@@ -33,7 +33,15 @@ struct TraceOptions {
   bool persistent = false;          ///< finished rays' slots fetch new rays from a global counter
   std::uint32_t local_size = 32;    ///< work-group size
   std::uint32_t stack_size = 96;    ///< traversal stack entries per ray; deeper trees are an Error
+  /// Ray reordering (Meister et al. 2020): sort each batch by a Morton-style key of the rays' origins and
+  /// end points before tracing, the key computation and sort counted in the trace. Auto sorts batches of
+  /// at least auto_reorder_min_rays rays (see README for the measurement behind it).
+  enum class Reorder { Off, On, Auto };
+  Reorder reorder = Reorder::Off;
 };
+
+/// The smallest batch that Reorder::Auto sorts.
+constexpr std::uint32_t auto_reorder_min_rays = 1u << 18;
 
 /// A BVH prepared for traversal: its traversal layout and its triangles in leaf order, on the device.
 /// Keeps its own copies: the BVH and DeviceMesh may go away afterwards. Throws Error for a layout that

@@ -19,6 +19,7 @@ struct Tracer::State {
   Buffer<cl_float4> triangles;  // 3 per reference, in the layout's triangle order
   std::uint32_t root_leaf_count = 0;
   bool empty = false;
+  cl_float4 scene_lo{}, scene_hi{};  // the root's box: the frame of the reordering keys
   Buffer<std::uint32_t> next_ray, overflow;  // the persistent mode's ray counter; the stack overflow flag
 
   /// The set-up every tree shares; false for a tree without nodes (every ray misses).
@@ -31,6 +32,10 @@ struct Tracer::State {
     overflow = Buffer<std::uint32_t>(c, 1);
     empty = node_count == 0;
     return !empty;
+  }
+  void set_scene_box(const BvhNode& root) {
+    scene_lo = cl_float4{{root.lo[0], root.lo[1], root.lo[2], 0}};
+    scene_hi = cl_float4{{root.hi[0], root.hi[1], root.hi[2], 0}};
   }
 
   const RawBuffer& traversal_nodes() const {
@@ -80,6 +85,12 @@ TraceOptions::Layout parse_layout(const std::string& name) {
 }
 
 namespace {
+// Whether a batch of `count` rays is sorted first. Auto: see TraceOptions::Reorder.
+bool reorders(TraceOptions::Reorder mode, std::uint32_t count) {
+  if (mode == TraceOptions::Reorder::Auto) return count >= auto_reorder_min_rays;
+  return mode == TraceOptions::Reorder::On;
+}
+
 void check_options(const TraceOptions& options, std::uint32_t tree_triangles, const DeviceMesh& mesh) {
   if (options.rays_per_item < 1 || options.rays_per_item > 8)
     throw Error("trace: rays_per_item must be in 1..8, got " + std::to_string(options.rays_per_item));
@@ -114,6 +125,7 @@ Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Trac
   const char* src = "trace/traversal_layout.cl";
   gather(ctx, bvh.refs, mesh, s.triangles);
   BvhNode root = bvh.nodes.download_one(0);
+  s.set_scene_box(root);
   if (is_leaf(root)) {
     s.root_leaf_count = leaf_count(root);
     return;
@@ -150,6 +162,7 @@ Tracer::Tracer(Context& ctx, const WideBvh& bvh, const DeviceMesh& mesh, const T
   const char* src = "trace/traversal_layout.cl";
   std::string width = "-DWIDTH=" + std::to_string(bvh.width);
   BvhNode root = bvh.nodes.download_one(0);
+  s.set_scene_box(root);
   if (is_leaf(root)) {
     gather(ctx, bvh.refs, mesh, s.triangles);
     s.root_leaf_count = leaf_count(root);
@@ -202,14 +215,33 @@ void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std:
     return;
   }
   const TraceOptions& o = s.options;
-  std::uint32_t items = (count + o.rays_per_item - 1) / o.rays_per_item;
-  std::uint32_t padded = std::uint32_t(detail::round_up(items, o.local_size));
-  std::uint32_t start = padded * o.rays_per_item;
-  s.next_ray.upload(&start, 1);
-  s.overflow.fill_zero();
-  auto& k = s.ctx->impl().kernel("trace/trace.cl", "trace", defines(o, s.width, query));
-  detail::launch(*s.ctx, k, items, o.local_size, s.traversal_nodes(), s.triangles, s.root_leaf_count, rays, count,
-                 hits, s.next_ray, s.overflow);
+  auto traverse = [&](const Buffer<Ray>& in, Buffer<Hit>& out) {
+    std::uint32_t items = (count + o.rays_per_item - 1) / o.rays_per_item;
+    std::uint32_t padded = std::uint32_t(detail::round_up(items, o.local_size));
+    std::uint32_t start = padded * o.rays_per_item;
+    s.next_ray.upload(&start, 1);
+    s.overflow.fill_zero();
+    auto& k = s.ctx->impl().kernel("trace/trace.cl", "trace", defines(o, s.width, query));
+    detail::launch(*s.ctx, k, items, o.local_size, s.traversal_nodes(), s.triangles, s.root_leaf_count, in, count,
+                   out, s.next_ray, s.overflow);
+  };
+  if (reorders(o.reorder, count)) {
+    // Sort by the rays' keys, trace in that order, put the hits back: all of it is the trace's time.
+    Context& ctx = *s.ctx;
+    auto& impl = ctx.impl();
+    const char* src = "trace/reorder.cl";
+    Buffer<std::uint64_t> keys(ctx, count);
+    Buffer<std::uint32_t> order(ctx, count);
+    Buffer<Ray> sorted(ctx, count);
+    Buffer<Hit> sorted_hits(ctx, count);
+    detail::launch(ctx, impl.kernel(src, "ray_keys"), count, 64, rays, count, s.scene_lo, s.scene_hi, keys, order);
+    detail::radix_sort(ctx, keys, order, count, 63);
+    detail::launch(ctx, impl.kernel(src, "gather_rays"), count, 64, rays, order, count, sorted);
+    traverse(sorted, sorted_hits);
+    detail::launch(ctx, impl.kernel(src, "scatter_hits"), count, 64, sorted_hits, order, count, hits);
+  } else {
+    traverse(rays, hits);
+  }
   if (s.overflow.download_one(0))
     throw Error("trace: the BVH is deeper than the traversal stack (" + std::to_string(o.stack_size) +
                 " entries): raise TraceOptions::stack_size");

@@ -27,6 +27,7 @@ struct RaySet {
   double trace_ms = 0;
   double embree_ms = 0, embree_robust_ms = 0;
   embree::Agreement vs_embree;
+  double reorder_ms[3] = {0, 0, 0};  // --reorder-sweep: off, on, auto
 };
 
 void write_exr(const std::string& path, const std::vector<Ray>& rays, const std::vector<Hit>& hits,
@@ -100,6 +101,11 @@ int main(int argc, char** argv) {
   p.option("--local-size", "N", "work-group size (default 32)", [&](const std::string& v) { topt.local_size = unsigned(cli::to_uint(v)); });
   p.flag("--unordered", "visit the left child first instead of the nearer one", unordered);
   p.flag("--persistent", "finished rays' slots fetch the next ray from a global counter", persistent);
+  std::string reorder_arg = "off";
+  bool reorder_sweep = false;
+  p.option("--reorder", "off|on|auto", "sort rays by origin and end point before tracing (sort timed with the trace;\n"
+           "auto: batches of at least 2^18 rays; default off)", [&](const std::string& v) { reorder_arg = v; });
+  p.flag("--reorder-sweep", "also trace every set with reordering off, on and auto, and report each", reorder_sweep);
   p.flag("--sweep", "trace every traversal variant (widths 2, 4, 8 and every layout) on the same rays, compare speeds", sweep);
   p.flag("--json", "print one JSON object instead of text", json);
   p.parse(argc, argv);
@@ -109,6 +115,15 @@ int main(int argc, char** argv) {
     p.fail(e.what());
   }
   if (tree_width != 2 && tree_width != 4 && tree_width != 8) p.fail("--width must be 2, 4 or 8");
+  const TraceOptions::Reorder reorder_modes[3] = {TraceOptions::Reorder::Off, TraceOptions::Reorder::On,
+                                                  TraceOptions::Reorder::Auto};
+  const char* reorder_names[3] = {"off", "on", "auto"};
+  {
+    int m = 0;
+    while (m < 3 && reorder_arg != reorder_names[m]) ++m;
+    if (m == 3) p.fail("--reorder must be off, on or auto");
+    topt.reorder = reorder_modes[m];
+  }
   topt.nearest_first = !unordered;
   topt.persistent = persistent;
   std::uint32_t width = 0, height = 0;
@@ -204,6 +219,22 @@ int main(int argc, char** argv) {
       if (!s.rays.empty()) tracer.trace(std::vector<Ray>(s.rays.begin(), s.rays.begin() + 1), s.any_hit ? Query::Any : Query::Closest);  // compile
       s.trace_ms = s.rays.empty() ? 0 : time_device(tracer, s);
     }
+    if (reorder_sweep)
+      for (int m = 0; m < 3; ++m) {
+        TraceOptions o = topt;
+        o.reorder = reorder_modes[m];
+        Tracer t = make_tracer(tree_width, o);
+        for (auto& s : sets) {
+          if (s.rays.empty()) continue;
+          cli::progress(std::string("reorder ") + reorder_names[m] + ": " + s.name);
+          RaySet copy{s.name, s.rays, s.any_hit};
+          s.reorder_ms[m] = time_device(t, copy);
+          if (copy.hits.size() == s.hits.size())
+            for (std::size_t i = 0; i < s.hits.size(); ++i)
+              if (copy.hits[i].t != s.hits[i].t || (copy.hits[i].id == BVHKIT_INVALID) != (s.hits[i].id == BVHKIT_INVALID))
+                throw Error("reordering changed the hit of ray " + std::to_string(i) + " (" + s.name + ")");
+        }
+      }
     bool disagree = false;
     if (vs_embree) {
       cli::progress("building the Embree scenes");
@@ -282,12 +313,15 @@ int main(int argc, char** argv) {
       cli::Json j;
       j.begin_object();
       j.field("scene", path).field("method", method).field("triangles", scene.mesh.triangle_count());
-      j.field("width", tree_width).field("layout", layout_name(topt.layout));
+      j.field("width", tree_width).field("layout", layout_name(topt.layout)).field("reorder", reorder_arg);
       j.field("device", ctx.device_name()).field("variant", describe(topt, tree_width)).field("repeat", repeat);
       for (auto& s : sets) {
         j.key(s.name).begin_object();
         j.field("rays", s.rays.size()).field("any_hit", s.any_hit).field("trace_ms", s.trace_ms);
         j.field("mrays_s", mrays(s.rays.size(), s.trace_ms));
+        if (reorder_sweep)
+          for (int m = 0; m < 3; ++m)
+            j.field(std::string("reorder_") + reorder_names[m] + "_mrays_s", mrays(s.rays.size(), s.reorder_ms[m]));
         if (vs_embree) {
           j.field("embree_mrays_s", mrays(s.rays.size(), s.embree_ms));
           j.field("embree_robust_mrays_s", mrays(s.rays.size(), s.embree_robust_ms));
@@ -327,6 +361,13 @@ int main(int argc, char** argv) {
                       s.vs_embree.mismatches(), s.vs_embree.ours_wrong, s.vs_embree.reference_wrong, s.vs_embree.on_edge,
                       s.vs_embree.ties, s.vs_embree.max_rel_t);
         std::printf("\n");
+      }
+      if (reorder_sweep) {
+        std::printf("\nreordering (Mrays/s, the sort included)   off        on      auto   on/off\n");
+        for (auto& s : sets)
+          std::printf("  %-36s %9.2f %9.2f %9.2f %8.3f\n", s.name.c_str(), mrays(s.rays.size(), s.reorder_ms[0]),
+                      mrays(s.rays.size(), s.reorder_ms[1]), mrays(s.rays.size(), s.reorder_ms[2]),
+                      s.reorder_ms[1] > 0 ? s.reorder_ms[0] / s.reorder_ms[1] : 0.0);
       }
       if (vs_embree)
         std::printf("(ratio = bvhkit speed / Embree speed, same rays, same run; Mrays/s of the fastest of %u runs;\n"
