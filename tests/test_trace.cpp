@@ -311,13 +311,13 @@ TEST(Variants, EveryVariantGivesTheDefaultsHits) {
 }
 
 TEST(Variants, ReorderingChangesNoHit) {
-  const Mesh& mesh = test::shared_mesh("stanford_dragon_100k.glb");
+  // Big enough in triangles and rays, and the rays incoherent, so that Auto sorts too; some rays invalid.
+  Mesh mesh = scenes::random_triangles(auto_reorder_min_triangles + 1000, 0.004f, 6);
   std::mt19937 rng(8);
-  std::normal_distribution<float> g(0, 1);
-  std::vector<Ray> rays;  // more than auto_reorder_min_rays, so Auto sorts too; some invalid ones among them
+  std::uniform_real_distribution<float> u(0, 1), d(-1, 1);
+  std::vector<Ray> rays;
   for (std::uint32_t i = 0; i < auto_reorder_min_rays + 1000; ++i)
-    rays.push_back(Ray{{0.05f * g(rng), 0.1f + 0.05f * g(rng), 0.05f * g(rng)}, 0, {g(rng), g(rng), g(rng)},
-                       i % 97 == 0 ? -1.0f : INFINITY});
+    rays.push_back(Ray{{u(rng), u(rng), u(rng)}, 0, {d(rng), d(rng), d(rng)}, i % 97 == 0 ? -1.0f : INFINITY});
   for (const auto& t : test::every_traversal()) {
     if (t.layout == TraceOptions::Layout::Nodes) continue;
     auto expect = trace_mesh(mesh, rays, Query::Closest, {}, t);

@@ -34,14 +34,18 @@ struct TraceOptions {
   std::uint32_t local_size = 32;    ///< work-group size
   std::uint32_t stack_size = 96;    ///< traversal stack entries per ray; deeper trees are an Error
   /// Ray reordering (Meister et al. 2020): sort each batch by a Morton-style key of the rays' origins and
-  /// end points before tracing, the key computation and sort counted in the trace. Auto sorts batches of
-  /// at least auto_reorder_min_rays rays (see README for the measurement behind it).
+  /// end points before tracing, the key computation and sort counted in the trace. Auto sorts only where it
+  /// was measured to pay off (README, Ray reordering): batches of at least auto_reorder_min_rays rays, in
+  /// scenes of at least auto_reorder_min_triangles triangles, whose neighbouring rays are incoherent (at
+  /// least auto_reorder_min_incoherence of neighbouring pairs far apart in key space; camera and shadow
+  /// rays in pixel order are not).
   enum class Reorder { Off, On, Auto };
   Reorder reorder = Reorder::Off;
 };
 
-/// The smallest batch that Reorder::Auto sorts.
 constexpr std::uint32_t auto_reorder_min_rays = 1u << 18;
+constexpr std::uint32_t auto_reorder_min_triangles = 250000;
+constexpr double auto_reorder_min_incoherence = 0.5;
 
 /// A BVH prepared for traversal: its traversal layout and its triangles in leaf order, on the device.
 /// Keeps its own copies: the BVH and DeviceMesh may go away afterwards. Throws Error for a layout that

@@ -18,16 +18,8 @@ inline ulong spread(uint v, uint bits, uint stride, uint offset) { /* bit b of v
   return out;
 }
 
-__kernel void ray_keys(__global const Ray* rays, uint count, float4 scene_lo, float4 scene_hi, __global ulong* keys,
-                       __global uint* order) {
-  uint i = get_global_id(0);
-  if (i >= count) return;
-  Ray r = rays[i];
-  order[i] = i;
-  if (!ray_is_valid(r)) {
-    keys[i] = 0;
-    return;
-  }
+inline ulong ray_key(Ray r, float4 scene_lo, float4 scene_hi) {
+  if (!ray_is_valid(r)) return 0;
   float lo[3] = {scene_lo.x, scene_lo.y, scene_lo.z}, hi[3] = {scene_hi.x, scene_hi.y, scene_hi.z};
   float exit = r.tmax;
   for (int k = 0; k < 3; ++k) { /* where the ray leaves the scene's box */
@@ -45,7 +37,27 @@ __kernel void ray_keys(__global const Ray* rays, uint count, float4 scene_lo, fl
     /* bit level L < 10 holds ox oy oz ex ey ez at 6L + 5 .. 6L; the origin's top bits (level 10) sit above */
     key |= spread(o & 0x3FFu, 10, 6, 5 - k) | spread(e, 10, 6, 2 - k) | (ulong)(o >> 10) << (62 - k);
   }
-  keys[i] = key;
+  return key;
+}
+
+__kernel void ray_keys(__global const Ray* rays, uint count, float4 scene_lo, float4 scene_hi, __global ulong* keys,
+                       __global uint* order) {
+  uint i = get_global_id(0);
+  if (i >= count) return;
+  order[i] = i;
+  keys[i] = ray_key(rays[i], scene_lo, scene_hi);
+}
+
+/* Reorder::Auto's test on `samples` evenly spread pairs of neighbouring rays: 1 when the pair shares fewer
+ * than 24 top key bits (4 levels of the 6-d grid; bit 63 is always 0). Camera and shadow rays in pixel
+ * order give nearly none, scattered bounces nearly all. */
+__kernel void incoherent_pairs(__global const Ray* rays, uint count, uint samples, float4 scene_lo, float4 scene_hi,
+                               __global uint* incoherent) {
+  uint j = get_global_id(0);
+  if (j >= samples) return;
+  uint i = (uint)((ulong)j * (count - 1u) / samples);
+  ulong a = ray_key(rays[i], scene_lo, scene_hi), b = ray_key(rays[i + 1], scene_lo, scene_hi);
+  incoherent[j] = clz(a ^ b) < 25u;
 }
 
 __kernel void gather_rays(__global const Ray* rays, __global const uint* order, uint count, __global Ray* sorted) {

@@ -20,6 +20,7 @@ struct Tracer::State {
   std::uint32_t root_leaf_count = 0;
   bool empty = false;
   cl_float4 scene_lo{}, scene_hi{};  // the root's box: the frame of the reordering keys
+  std::uint32_t triangle_count = 0;
   Buffer<std::uint32_t> next_ray, overflow;  // the persistent mode's ray counter; the stack overflow flag
 
   /// The set-up every tree shares; false for a tree without nodes (every ray misses).
@@ -28,6 +29,7 @@ struct Tracer::State {
     options = o;
     options.layout = l;
     width = w;
+    triangle_count = 0;
     next_ray = Buffer<std::uint32_t>(c, 1);
     overflow = Buffer<std::uint32_t>(c, 1);
     empty = node_count == 0;
@@ -85,12 +87,6 @@ TraceOptions::Layout parse_layout(const std::string& name) {
 }
 
 namespace {
-// Whether a batch of `count` rays is sorted first. Auto: see TraceOptions::Reorder.
-bool reorders(TraceOptions::Reorder mode, std::uint32_t count) {
-  if (mode == TraceOptions::Reorder::Auto) return count >= auto_reorder_min_rays;
-  return mode == TraceOptions::Reorder::On;
-}
-
 void check_options(const TraceOptions& options, std::uint32_t tree_triangles, const DeviceMesh& mesh) {
   if (options.rays_per_item < 1 || options.rays_per_item > 8)
     throw Error("trace: rays_per_item must be in 1..8, got " + std::to_string(options.rays_per_item));
@@ -120,6 +116,7 @@ Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Trac
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
   if (!s.start(ctx, options, layout, 2, bvh.nodes.size())) return;
+  s.triangle_count = bvh.triangle_count;
   std::uint32_t n = std::uint32_t(bvh.nodes.size());
   auto& impl = ctx.impl();
   const char* src = "trace/traversal_layout.cl";
@@ -157,6 +154,7 @@ Tracer::Tracer(Context& ctx, const WideBvh& bvh, const DeviceMesh& mesh, const T
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
   if (!s.start(ctx, options, layout, bvh.width, bvh.nodes.size())) return;
+  s.triangle_count = bvh.triangle_count;
   std::uint32_t n = std::uint32_t(bvh.nodes.size());
   auto& impl = ctx.impl();
   const char* src = "trace/traversal_layout.cl";
@@ -225,11 +223,25 @@ void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std:
     detail::launch(*s.ctx, k, items, o.local_size, s.traversal_nodes(), s.triangles, s.root_leaf_count, in, count,
                    out, s.next_ray, s.overflow);
   };
-  if (reorders(o.reorder, count)) {
+  // Auto considers only big batches in big scenes (see TraceOptions::Reorder) and measures the rest.
+  const bool consider = o.reorder == TraceOptions::Reorder::On ||
+                        (o.reorder == TraceOptions::Reorder::Auto && count >= auto_reorder_min_rays &&
+                         s.triangle_count >= auto_reorder_min_triangles);
+  Context& ctx = *s.ctx;
+  auto& impl = ctx.impl();
+  const char* src = "trace/reorder.cl";
+  bool sort = o.reorder == TraceOptions::Reorder::On;
+  if (consider && !sort) {  // Auto: sort only rays that are not already coherent in their given order
+    const std::uint32_t samples = 4096;
+    Buffer<std::uint32_t> incoherent(ctx, samples);
+    detail::launch(ctx, impl.kernel(src, "incoherent_pairs"), samples, 64, rays, count, samples, s.scene_lo,
+                   s.scene_hi, incoherent);
+    double n = 0;
+    for (std::uint32_t x : incoherent.download()) n += x;
+    sort = n >= auto_reorder_min_incoherence * samples;
+  }
+  if (sort) {
     // Sort by the rays' keys, trace in that order, put the hits back: all of it is the trace's time.
-    Context& ctx = *s.ctx;
-    auto& impl = ctx.impl();
-    const char* src = "trace/reorder.cl";
     Buffer<std::uint64_t> keys(ctx, count);
     Buffer<std::uint32_t> order(ctx, count);
     Buffer<Ray> sorted(ctx, count);

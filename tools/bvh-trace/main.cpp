@@ -219,22 +219,30 @@ int main(int argc, char** argv) {
       if (!s.rays.empty()) tracer.trace(std::vector<Ray>(s.rays.begin(), s.rays.begin() + 1), s.any_hit ? Query::Any : Query::Closest);  // compile
       s.trace_ms = s.rays.empty() ? 0 : time_device(tracer, s);
     }
-    if (reorder_sweep)
+    if (reorder_sweep) {  // the three modes interleaved, run by run, so the machine's drift hits all alike
+      std::vector<Tracer> tracers;
       for (int m = 0; m < 3; ++m) {
         TraceOptions o = topt;
         o.reorder = reorder_modes[m];
-        Tracer t = make_tracer(tree_width, o);
-        for (auto& s : sets) {
-          if (s.rays.empty()) continue;
-          cli::progress(std::string("reorder ") + reorder_names[m] + ": " + s.name);
-          RaySet copy{s.name, s.rays, s.any_hit};
-          s.reorder_ms[m] = time_device(t, copy);
-          if (copy.hits.size() == s.hits.size())
-            for (std::size_t i = 0; i < s.hits.size(); ++i)
-              if (copy.hits[i].t != s.hits[i].t || (copy.hits[i].id == BVHKIT_INVALID) != (s.hits[i].id == BVHKIT_INVALID))
-                throw Error("reordering changed the hit of ray " + std::to_string(i) + " (" + s.name + ")");
-        }
+        tracers.push_back(make_tracer(tree_width, o));
       }
+      for (auto& s : sets) {
+        if (s.rays.empty()) continue;
+        cli::progress("reorder off/on/auto: " + s.name);
+        for (int m = 0; m < 3; ++m) s.reorder_ms[m] = INFINITY;
+        for (unsigned r = 0; r < repeat; ++r)
+          for (int m = 0; m < 3; ++m) {
+            RaySet copy{s.name, s.rays, s.any_hit};
+            cli::TimedTrace timed =
+                cli::fastest_trace(ctx, tracers[m], copy.rays, s.any_hit ? Query::Any : Query::Closest, 1);
+            s.reorder_ms[m] = std::min(s.reorder_ms[m], timed.ms);
+            for (std::size_t i = 0; i < s.hits.size() && i < timed.hits.size(); ++i)
+              if (timed.hits[i].t != s.hits[i].t ||
+                  (timed.hits[i].id == BVHKIT_INVALID) != (s.hits[i].id == BVHKIT_INVALID))
+                throw Error("reordering changed the hit of ray " + std::to_string(i) + " (" + s.name + ")");
+          }
+      }
+    }
     bool disagree = false;
     if (vs_embree) {
       cli::progress("building the Embree scenes");
