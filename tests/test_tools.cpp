@@ -63,6 +63,14 @@ TEST(Tools, HelpVersionAndUsageErrors) {
   EXPECT_NE(missing.out.find("/nonexistent/in.bvh: cannot open"), std::string::npos) << missing.out;
 }
 
+TEST(Tools, TraceWithReordering) {
+  Result r = run(bin + "/bvh-trace " + scene + " -b 8 --size 64x48 --reorder on --reorder-sweep --repeat 1 --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  expect_keys(r.out, {"reorder", "reorder_off_mrays_s", "reorder_on_mrays_s", "reorder_auto_mrays_s"});
+  EXPECT_NE(r.out.find("\"reorder\":\"on\""), std::string::npos) << r.out;
+  EXPECT_EQ(run(bin + "/bvh-trace " + scene + " --reorder sideways").code, 2);
+}
+
 TEST(Tools, PrbvhReportsItsOptimizer) {
   Result r = run(bin + "/bvh-build " + scene + " -m prbvh --base ploc --stride 4 --json");
   ASSERT_EQ(r.code, 0) << r.out;
