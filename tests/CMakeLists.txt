@@ -15,7 +15,7 @@ endfunction()
 
 bvhkit_test(unit_tests test_context.cpp test_primitives.cpp test_lbvh_stages.cpp test_clustering_stages.cpp test_atrbvh_stages.cpp test_sah_stages.cpp test_prbvh_stages.cpp test_builders.cpp test_collapse.cpp test_scene.cpp test_io.cpp)
 bvhkit_test(scene_tests test_scenes.cpp)
-bvhkit_test(trace_tests test_trace.cpp)
+bvhkit_test(trace_tests test_trace.cpp test_render.cpp)
 bvhkit_test(tool_tests test_tools.cpp test_report.cpp)
 target_link_libraries(tool_tests PRIVATE bvhkit_report)
 bvhkit_test(stress_tests test_stress.cpp)

@@ -9,6 +9,7 @@
 #include "bvhkit/io.hpp"
 #include "bvhkit/mesh_buffer.hpp"
 #include "bvhkit/rays.hpp"
+#include "bvhkit/render.hpp"
 #include "bvhkit/scene.hpp"
 #include "bvhkit/trace.hpp"
 #include "bvhkit/types.h"

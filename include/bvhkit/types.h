@@ -87,10 +87,34 @@ typedef struct CompressedNode {
   uint q[12];
 } CompressedNode;
 
+/* A light of the path tracer: kind 0 a point light (p0 its position, emission its intensity x colour),
+ * kind 1 an emissive triangle (p0, p1, p2 its vertices, emission its radiance, area its area). cdf: the
+ * sum of the lights' powers up to and including this one, over the total (lights are picked by power). */
+typedef struct RenderLight {
+  float p0[3];
+  uint kind;
+  float p1[3];
+  float cdf;
+  float p2[3];
+  float area;
+  float emission[3];
+  float probability; /* this light's power over the total */
+} RenderLight;
+
+/* A path in flight: what its next vertex's light is multiplied by, its pixel and its depth (0: the camera
+ * ray's hit). */
+typedef struct PathState {
+  float throughput[3];
+  uint pixel;
+  uint depth;
+  uint pad[3];
+} PathState;
+
 #ifndef __OPENCL_VERSION__
 static_assert(sizeof(Ray) == 32 && sizeof(Hit) == 16 && sizeof(TraversalNode) == 64, "host and device layouts differ");
 static_assert(sizeof(WideNode4) == 128 && sizeof(WideNode8) == 256 && sizeof(CompressedNode) == 80,
               "wide node layouts differ");
+static_assert(sizeof(RenderLight) == 64 && sizeof(PathState) == 32, "render layouts differ");
 static_assert(sizeof(BvhNode) == 32, "BvhNode must be 32 bytes on the host as on the device");
 inline bool is_leaf(const BvhNode& n) { return (n.right & BVHKIT_LEAF_BIT) != 0; }
 inline uint leaf_count(const BvhNode& n) { return n.right & ~BVHKIT_LEAF_BIT; }
