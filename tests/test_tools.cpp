@@ -63,6 +63,24 @@ TEST(Tools, HelpVersionAndUsageErrors) {
   EXPECT_NE(missing.out.find("/nonexistent/in.bvh: cannot open"), std::string::npos) << missing.out;
 }
 
+TEST(Tools, RenderWritesAnExrPerCamera) {
+  namespace fs = std::filesystem;
+  std::string stem = (fs::temp_directory_path() / ("bvhkit_render_" + std::to_string(::getpid()))).string();
+  Result r = run(bin + "/bvh-trace " + scene + " --render --spp 1 --bounces 2 --size 32x24 --json -o " + stem + ".exr");
+  ASSERT_EQ(r.code, 0) << r.out;
+  expect_keys(r.out, {"spp", "bounces", "shadow_rays", "cameras", "render_ms", "primary_rays", "secondary_rays",
+                      "shadow_rays", "primary_mrays_s", "shadow_mrays_s", "non_finite_pixels"});
+  std::size_t files = 0;
+  for (int c = 0; c < 3; ++c) files += fs::exists(stem + "_cam" + std::to_string(c) + ".exr");
+  EXPECT_EQ(files, 3u) << r.out;  // the bunny has three cameras
+  for (int c = 0; c < 3; ++c) fs::remove(stem + "_cam" + std::to_string(c) + ".exr");
+  Result one = run(bin + "/bvh-trace " + scene + " --render --spp 1 --size 16x12 --camera 1 --exr-float -o " + stem + ".exr");
+  EXPECT_EQ(one.code, 0) << one.out;
+  EXPECT_TRUE(fs::exists(stem + ".exr"));
+  fs::remove(stem + ".exr");
+  EXPECT_EQ(run(bin + "/bvh-trace " + scene + " --render --size 16x12").code, 2) << "no -o";
+}
+
 TEST(Tools, TraceWithReordering) {
   Result r = run(bin + "/bvh-trace " + scene + " -b 8 --size 64x48 --reorder on --reorder-sweep --repeat 1 --json");
   ASSERT_EQ(r.code, 0) << r.out;

@@ -25,7 +25,7 @@ struct RenderOptions {
 struct RenderStats {
   std::uint64_t primary = 0, secondary = 0, shadow = 0;  ///< shadow: samples x shadow_rays per path vertex
   double primary_ms = 0, secondary_ms = 0, shadow_ms = 0;
-  double render_ms = 0;  ///< the whole render, uploads and the image's download included
+  double render_ms = 0;  ///< the whole render, uploads and the image's download included, kernel compilation not
 };
 
 /// Linear RGB radiance per pixel, rows from the top.

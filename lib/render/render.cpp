@@ -58,6 +58,13 @@ std::vector<RenderLight> scene_lights(const Scene& scene) {
 
 Image render(Context& ctx, Tracer& tracer, const DeviceMesh& mesh, const Scene& scene, const Camera& camera,
              const RenderOptions& o, RenderStats* stats) {
+  {  // compile the traversal kernels first: compilation is not part of any timing (Context::compile_ms)
+    Buffer<Ray> one(ctx, std::vector<Ray>{Ray{{0, 0, 0}, 0, {0, 0, 1}, 1}});
+    Buffer<Hit> hit(ctx, 1);
+    tracer.trace(one, hit, Query::Closest);
+    tracer.trace(one, hit, Query::Any);
+    for (const char* k : {"start_paths", "shade", "accumulate", "compact"}) ctx.impl().kernel("render/path.cl", k);
+  }
   auto start = Clock::now();
   if (o.width == 0 || o.height == 0 || std::uint64_t(o.width) * o.height > (1u << 26))
     throw Error("render: the image size must be between 1x1 and 2^26 pixels");

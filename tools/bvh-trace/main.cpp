@@ -1,6 +1,10 @@
 // bvh-trace: traces the comparison's rays (camera, shadow, diffuse) or rays from a file through a BVH on
 // the OpenCL device, optionally next to Embree on the same rays.
+#include <ImfChannelList.h>
+#include <ImfFrameBuffer.h>
+#include <ImfOutputFile.h>
 #include <ImfRgbaFile.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -63,6 +67,42 @@ void write_exr(const std::string& path, const std::vector<Ray>& rays, const std:
   }
 }
 
+// A render as OpenEXR: linear RGB, half floats (RgbaOutputFile) or 32-bit floats.
+void write_render(const std::string& path, const Image& image, bool full_float) {
+  try {
+    if (full_float) {
+      Imf::Header header(int(image.width), int(image.height));
+      for (const char* c : {"R", "G", "B"}) header.channels().insert(c, Imf::Channel(Imf::FLOAT));
+      Imf::OutputFile file(path.c_str(), header);
+      Imf::FrameBuffer fb;
+      const char* names[3] = {"R", "G", "B"};
+      for (int k = 0; k < 3; ++k)
+        fb.insert(names[k], Imf::Slice(Imf::FLOAT, (char*)(image.rgb.data() + k), 3 * sizeof(float),
+                                       3 * sizeof(float) * image.width));
+      file.setFrameBuffer(fb);
+      file.writePixels(int(image.height));
+    } else {
+      std::vector<Imf::Rgba> pixels(std::size_t(image.width) * image.height);
+      for (std::size_t i = 0; i < pixels.size(); ++i)
+        pixels[i] = Imf::Rgba(image.rgb[3 * i], image.rgb[3 * i + 1], image.rgb[3 * i + 2], 1.0f);
+      Imf::RgbaOutputFile file(path.c_str(), int(image.width), int(image.height), Imf::WRITE_RGB);
+      file.setFrameBuffer(pixels.data(), 1, image.width);
+      file.writePixels(int(image.height));
+    }
+  } catch (const std::exception& e) {
+    throw Error(path + ": cannot write the EXR image: " + e.what());
+  }
+}
+
+// OUT.exr for one camera; OUT_cam<k>.exr for each of several.
+std::string camera_file(const std::string& path, std::size_t camera, std::size_t cameras) {
+  if (cameras == 1) return path;
+  std::size_t dot = path.rfind('.');
+  std::string stem = dot == std::string::npos ? path : path.substr(0, dot);
+  std::string ext = dot == std::string::npos ? ".exr" : path.substr(dot);
+  return stem + "_cam" + std::to_string(camera) + ext;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -101,6 +141,15 @@ int main(int argc, char** argv) {
   p.option("--local-size", "N", "work-group size (default 32)", [&](const std::string& v) { topt.local_size = unsigned(cli::to_uint(v)); });
   p.flag("--unordered", "visit the left child first instead of the nearer one", unordered);
   p.flag("--persistent", "finished rays' slots fetch the next ray from a global counter", persistent);
+  bool render_mode = false, exr_float = false;
+  RenderOptions ropt;
+  p.flag("--render", "path-trace the scene (wavefront, next-event estimation) and write -o OUT.exr", render_mode);
+  p.option("--spp", "N", "--render: samples per pixel (default 32)", [&](const std::string& v) { ropt.samples = unsigned(cli::to_uint(v)); });
+  p.option("--bounces", "N", "--render: path vertices with next-event estimation (default 8)", [&](const std::string& v) { ropt.bounces = unsigned(cli::to_uint(v)); });
+  p.option("--shadow-rays", "N", "--render: shadow rays per vertex (default 2)", [&](const std::string& v) { ropt.shadow_rays = unsigned(cli::to_uint(v)); });
+  p.flag("--roulette", "--render: Russian roulette (default off)", ropt.russian_roulette);
+  p.option("--seed", "S", "--render: random seed (default 1)", [&](const std::string& v) { ropt.seed = unsigned(cli::to_uint(v)); });
+  p.flag("--exr-float", "--render: 32-bit float EXR channels (default half)", exr_float);
   std::string reorder_arg = "off";
   bool reorder_sweep = false;
   p.option("--reorder", "off|on|auto", "sort rays by origin and end point before tracing (sort timed with the trace;\n"
@@ -133,7 +182,7 @@ int main(int argc, char** argv) {
   try {
     std::string path = cli::resolve_scene(scene_arg);
     cli::progress("loading " + path);
-    Scene scene = load_scene(path, LoadOptions{!exr_path.empty()});
+    Scene scene = load_scene(path, LoadOptions{!exr_path.empty() || render_mode});
     Context ctx;
     DeviceMesh dmesh(ctx, scene.mesh);
     Bvh2 bvh;                           // the binary tree, unless a wide .bvh file was given
@@ -183,6 +232,61 @@ int main(int argc, char** argv) {
     auto wants = [&](const char* t) { return std::find(types.begin(), types.end(), t) != types.end(); };
     Tracer tracer = make_tracer(tree_width, topt);
     topt = tracer.options();  // the layout Auto resolved
+    if (render_mode) {
+      if (exr_path.empty()) p.fail("--render needs -o OUT.exr");
+      if (scene.cameras.empty()) throw Error(path + ": the scene has no camera");
+      ropt.width = width;
+      ropt.height = height;
+      std::vector<std::size_t> cams;
+      if (camera_arg == "all")
+        for (std::size_t c = 0; c < scene.cameras.size(); ++c) cams.push_back(c);
+      else if (cli::to_uint(camera_arg) < scene.cameras.size())
+        cams.push_back(cli::to_uint(camera_arg));
+      else
+        throw Error("camera " + camera_arg + " does not exist (the scene has " + std::to_string(scene.cameras.size()) + ")");
+      bool bar = isatty(2);
+      cli::Json j;
+      j.begin_object().field("scene", path).field("method", method).field("width", tree_width);
+      j.field("layout", layout_name(topt.layout)).field("reorder", reorder_arg).field("spp", ropt.samples);
+      j.field("bounces", ropt.bounces).field("shadow_rays", ropt.shadow_rays).field("seed", ropt.seed);
+      j.field("image", std::to_string(width) + "x" + std::to_string(height)).key("cameras").begin_array();
+      if (!json)
+        std::printf("scene     %s (%zu triangles)\nBVH       %s, %s layout, %u wide, reorder %s\n", path.c_str(),
+                    scene.mesh.triangle_count(), method.c_str(), layout_name(topt.layout), tree_width, reorder_arg.c_str());
+      for (std::size_t c : cams) {
+        RenderOptions o = ropt;
+        o.on_progress = [&](double done) {
+          if (!bar) return;
+          int filled = int(done * 40);
+          std::fprintf(stderr, "\rrendering camera %zu [%s%s] %3d%%", c, std::string(filled, '#').c_str(),
+                       std::string(40 - filled, '.').c_str(), int(done * 100));
+          if (done >= 1) std::fprintf(stderr, "\n");
+        };
+        RenderStats st;
+        Image image = render(ctx, tracer, dmesh, scene, scene.cameras[c], o, &st);
+        std::size_t bad = 0;
+        for (float v : image.rgb) bad += !std::isfinite(v);
+        std::string file = camera_file(exr_path, c, cams.size());
+        write_render(file, image, exr_float);
+        auto rate = [](std::uint64_t n, double ms) { return ms > 0 ? double(n) / ms / 1e3 : 0.0; };
+        j.begin_object().field("camera", c).field("file", file).field("render_ms", st.render_ms);
+        j.field("primary_rays", st.primary).field("secondary_rays", st.secondary).field("shadow_rays", st.shadow);
+        j.field("primary_ms", st.primary_ms).field("secondary_ms", st.secondary_ms).field("shadow_ms", st.shadow_ms);
+        j.field("primary_mrays_s", rate(st.primary, st.primary_ms)).field("secondary_mrays_s", rate(st.secondary, st.secondary_ms));
+        j.field("shadow_mrays_s", rate(st.shadow, st.shadow_ms)).field("non_finite_pixels", bad).end_object();
+        if (!json)
+          std::printf("camera %zu  %s: %.0f ms; rays (count, trace ms, Mrays/s): primary %llu %.0f %.2f, secondary "
+                      "%llu %.0f %.2f, shadow %llu %.0f %.2f%s\n",
+                      c, file.c_str(), st.render_ms, (unsigned long long)st.primary, st.primary_ms,
+                      rate(st.primary, st.primary_ms), (unsigned long long)st.secondary, st.secondary_ms,
+                      rate(st.secondary, st.secondary_ms), (unsigned long long)st.shadow, st.shadow_ms,
+                      rate(st.shadow, st.shadow_ms), bad ? (", " + std::to_string(bad) + " NON-FINITE values").c_str() : "");
+        if (bad) return cli::failure;
+      }
+      j.end_array().end_object();
+      if (json) std::printf("%s\n", j.str().c_str());
+      return cli::ok;
+    }
     if (!rays_in.empty()) {
       sets.push_back({"file", read_rays(rays_in), any_hit});
     } else {
