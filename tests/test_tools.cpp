@@ -74,8 +74,10 @@ TEST(Tools, RenderWritesAnExrPerCamera) {
   for (int c = 0; c < 3; ++c) files += fs::exists(stem + "_cam" + std::to_string(c) + ".exr");
   EXPECT_EQ(files, 3u) << r.out;  // the bunny has three cameras
   for (int c = 0; c < 3; ++c) fs::remove(stem + "_cam" + std::to_string(c) + ".exr");
-  Result one = run(bin + "/bvh-trace " + scene + " --render --spp 1 --size 16x12 --camera 1 --exr-float -o " + stem + ".exr");
+  Result one = run(bin + "/bvh-trace " + scene + " --render --spp 1 --size 16x12 --camera 1 --exr-float --reorder-sweep -o " +
+                   stem + ".exr");
   EXPECT_EQ(one.code, 0) << one.out;
+  for (const char* mode : {"reorder off", "reorder on", "reorder auto"}) EXPECT_NE(one.out.find(mode), std::string::npos) << one.out;
   EXPECT_TRUE(fs::exists(stem + ".exr"));
   fs::remove(stem + ".exr");
   EXPECT_EQ(run(bin + "/bvh-trace " + scene + " --render --size 16x12").code, 2) << "no -o";

@@ -43,7 +43,7 @@ struct TraceOptions {
   Reorder reorder = Reorder::Off;
 };
 
-constexpr std::uint32_t auto_reorder_min_rays = 1u << 18;
+constexpr std::uint32_t auto_reorder_min_rays = 1u << 16;
 constexpr std::uint32_t auto_reorder_min_triangles = 250000;
 constexpr double auto_reorder_min_incoherence = 0.5;
 

@@ -153,7 +153,7 @@ int main(int argc, char** argv) {
   std::string reorder_arg = "off";
   bool reorder_sweep = false;
   p.option("--reorder", "off|on|auto", "sort rays by origin and end point before tracing (sort timed with the trace;\n"
-           "auto: batches of at least 2^18 rays; default off)", [&](const std::string& v) { reorder_arg = v; });
+           "auto: large incoherent batches in scenes of 250k+ triangles, see README; default off)", [&](const std::string& v) { reorder_arg = v; });
   p.flag("--reorder-sweep", "also trace every set with reordering off, on and auto, and report each", reorder_sweep);
   p.flag("--sweep", "trace every traversal variant (widths 2, 4, 8 and every layout) on the same rays, compare speeds", sweep);
   p.flag("--json", "print one JSON object instead of text", json);
@@ -253,35 +253,61 @@ int main(int argc, char** argv) {
       if (!json)
         std::printf("scene     %s (%zu triangles)\nBVH       %s, %s layout, %u wide, reorder %s\n", path.c_str(),
                     scene.mesh.triangle_count(), method.c_str(), layout_name(topt.layout), tree_width, reorder_arg.c_str());
+      // With --reorder-sweep each camera renders with reordering off, on and auto (the images must be
+      // identical: reordering changes no hit); otherwise with the --reorder mode only.
+      std::vector<int> modes;
+      if (reorder_sweep) modes = {0, 1, 2};
+      else
+        for (int m = 0; m < 3; ++m)
+          if (topt.reorder == reorder_modes[m]) modes.push_back(m);
+      std::vector<Tracer> mode_tracers;
+      for (int m : modes) {
+        TraceOptions o = topt;
+        o.reorder = reorder_modes[m];
+        mode_tracers.push_back(make_tracer(tree_width, o));
+      }
       for (std::size_t c : cams) {
-        RenderOptions o = ropt;
-        o.on_progress = [&](double done) {
-          if (!bar) return;
-          int filled = int(done * 40);
-          std::fprintf(stderr, "\rrendering camera %zu [%s%s] %3d%%", c, std::string(filled, '#').c_str(),
-                       std::string(40 - filled, '.').c_str(), int(done * 100));
-          if (done >= 1) std::fprintf(stderr, "\n");
-        };
-        RenderStats st;
-        Image image = render(ctx, tracer, dmesh, scene, scene.cameras[c], o, &st);
-        std::size_t bad = 0;
-        for (float v : image.rgb) bad += !std::isfinite(v);
         std::string file = camera_file(exr_path, c, cams.size());
-        write_render(file, image, exr_float);
-        auto rate = [](std::uint64_t n, double ms) { return ms > 0 ? double(n) / ms / 1e3 : 0.0; };
-        j.begin_object().field("camera", c).field("file", file).field("render_ms", st.render_ms);
-        j.field("primary_rays", st.primary).field("secondary_rays", st.secondary).field("shadow_rays", st.shadow);
-        j.field("primary_ms", st.primary_ms).field("secondary_ms", st.secondary_ms).field("shadow_ms", st.shadow_ms);
-        j.field("primary_mrays_s", rate(st.primary, st.primary_ms)).field("secondary_mrays_s", rate(st.secondary, st.secondary_ms));
-        j.field("shadow_mrays_s", rate(st.shadow, st.shadow_ms)).field("non_finite_pixels", bad).end_object();
-        if (!json)
-          std::printf("camera %zu  %s: %.0f ms; rays (count, trace ms, Mrays/s): primary %llu %.0f %.2f, secondary "
-                      "%llu %.0f %.2f, shadow %llu %.0f %.2f%s\n",
-                      c, file.c_str(), st.render_ms, (unsigned long long)st.primary, st.primary_ms,
-                      rate(st.primary, st.primary_ms), (unsigned long long)st.secondary, st.secondary_ms,
-                      rate(st.secondary, st.secondary_ms), (unsigned long long)st.shadow, st.shadow_ms,
-                      rate(st.shadow, st.shadow_ms), bad ? (", " + std::to_string(bad) + " NON-FINITE values").c_str() : "");
-        if (bad) return cli::failure;
+        j.begin_object().field("camera", c).field("file", file).key("runs").begin_array();
+        Image first;
+        for (std::size_t mi = 0; mi < modes.size(); ++mi) {
+          RenderOptions o = ropt;
+          o.on_progress = [&](double done) {
+            if (!bar) return;
+            int filled = int(done * 40);
+            std::fprintf(stderr, "\rrendering camera %zu, reorder %s [%s%s] %3d%%", c, reorder_names[modes[mi]],
+                         std::string(filled, '#').c_str(), std::string(40 - filled, '.').c_str(), int(done * 100));
+            if (done >= 1) std::fprintf(stderr, "\n");
+          };
+          RenderStats st;
+          Image image = render(ctx, mode_tracers[mi], dmesh, scene, scene.cameras[c], o, &st);
+          std::size_t bad = 0;
+          for (float v : image.rgb) bad += !std::isfinite(v);
+          if (mi == 0) {
+            write_render(file, image, exr_float);
+            first = image;
+          } else if (image.rgb != first.rgb) {
+            throw Error("camera " + std::to_string(c) + ": reordering " + reorder_names[modes[mi]] +
+                        " changed the image");
+          }
+          auto rate = [](std::uint64_t n, double ms) { return ms > 0 ? double(n) / ms / 1e3 : 0.0; };
+          j.begin_object().field("reorder", reorder_names[modes[mi]]).field("render_ms", st.render_ms);
+          j.field("primary_rays", st.primary).field("secondary_rays", st.secondary).field("shadow_rays", st.shadow);
+          j.field("primary_ms", st.primary_ms).field("secondary_ms", st.secondary_ms).field("shadow_ms", st.shadow_ms);
+          j.field("primary_mrays_s", rate(st.primary, st.primary_ms));
+          j.field("secondary_mrays_s", rate(st.secondary, st.secondary_ms));
+          j.field("shadow_mrays_s", rate(st.shadow, st.shadow_ms)).field("non_finite_pixels", bad).end_object();
+          if (!json)
+            std::printf("camera %zu  %s, reorder %s: %.0f ms; rays (count, trace ms, Mrays/s): primary %llu %.0f %.2f, "
+                        "secondary %llu %.0f %.2f, shadow %llu %.0f %.2f%s\n",
+                        c, file.c_str(), reorder_names[modes[mi]], st.render_ms, (unsigned long long)st.primary,
+                        st.primary_ms, rate(st.primary, st.primary_ms), (unsigned long long)st.secondary,
+                        st.secondary_ms, rate(st.secondary, st.secondary_ms), (unsigned long long)st.shadow,
+                        st.shadow_ms, rate(st.shadow, st.shadow_ms),
+                        bad ? (", " + std::to_string(bad) + " NON-FINITE values").c_str() : "");
+          if (bad) return cli::failure;
+        }
+        j.end_array().end_object();
       }
       j.end_array().end_object();
       if (json) std::printf("%s\n", j.str().c_str());
