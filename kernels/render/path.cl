@@ -24,6 +24,16 @@ inline float random(uint seed, uint sample, uint pixel, uint depth, uint use) {
 /* a float3 from any float[3] (private or global) */
 #define load3(p) ((float3)((p)[0], (p)[1], (p)[2]))
 
+inline Ray make_ray(float3 o, float3 d, float tmin, float tmax) {
+  Ray r = {{o.x, o.y, o.z}, tmin, {d.x, d.y, d.z}, tmax};
+  return r;
+}
+
+inline PathState make_path(float3 throughput, uint pixel, uint depth) {
+  PathState p = {{throughput.x, throughput.y, throughput.z}, pixel, depth, {0, 0, 0}};
+  return p;
+}
+
 __kernel void start_paths(float4 position, float4 forward, float4 right, float4 up, uint width, uint height,
                           uint sample, uint seed, __global Ray* rays, __global PathState* paths) {
   uint i = get_global_id(0);
@@ -32,19 +42,8 @@ __kernel void start_paths(float4 position, float4 forward, float4 right, float4 
   float sx = 2.0f * ((float)x + random(seed, sample, i, 0, 100)) / (float)width - 1.0f;
   float sy = 1.0f - 2.0f * ((float)y + random(seed, sample, i, 0, 101)) / (float)height;
   float3 d = normalize(forward.xyz + sx * right.xyz + sy * up.xyz); /* right and up carry the field of view */
-  Ray r;
-  for (int k = 0; k < 3; ++k) {
-    r.org[k] = ((float*)&position)[k];
-    r.dir[k] = ((float*)&d)[k];
-  }
-  r.tmin = 0.0f;
-  r.tmax = INFINITY;
-  rays[i] = r;
-  PathState p;
-  p.throughput[0] = p.throughput[1] = p.throughput[2] = 1.0f;
-  p.pixel = i;
-  p.depth = 0;
-  paths[i] = p;
+  rays[i] = make_ray(position.xyz, d, 0.0f, INFINITY);
+  paths[i] = make_path((float3)(1.0f), i, 0);
 }
 
 /* The light picked by u over the power CDF (binary search). */
@@ -115,14 +114,7 @@ __kernel void shade(__global const Ray* rays, __global const Hit* hits, uint cou
     }
     float weight = geometry / (light.probability * (float)shadow_rays);
     if (!(weight > 0.0f) || !isfinite(weight)) continue;
-    Ray sr;
-    for (int i = 0; i < 3; ++i) {
-      sr.org[i] = ((float*)&origin)[i];
-      sr.dir[i] = ((float*)&q)[i] - ((float*)&origin)[i];
-    }
-    sr.tmin = 0.0f;
-    sr.tmax = 1.0f - 1e-4f; /* stop short of the light's own surface */
-    shadow[k * shadow_rays + s] = sr;
+    shadow[k * shadow_rays + s] = make_ray(origin, q - origin, 0.0f, 1.0f - 1e-4f); /* short of the light */
     shadow_light[k * shadow_rays + s] = (float4)(throughput * rho * (1.0f / PI) * radiance * weight, 0.0f);
   }
   if (depth + 1 >= bounces) return;
@@ -140,19 +132,8 @@ __kernel void shade(__global const Ray* rays, __global const Hit* hits, uint cou
   t = normalize(t);
   float3 bt = cross(n, t);
   float3 dir = radius * cos(phi) * t + radius * sin(phi) * bt + sqrt(fmax(0.0f, 1.0f - u1)) * n;
-  Ray nr;
-  for (int i = 0; i < 3; ++i) {
-    nr.org[i] = ((float*)&origin)[i];
-    nr.dir[i] = ((float*)&dir)[i];
-  }
-  nr.tmin = 0.0f;
-  nr.tmax = INFINITY;
-  next_rays[k] = nr;
-  PathState np;
-  for (int i = 0; i < 3; ++i) np.throughput[i] = ((float*)&next)[i];
-  np.pixel = pixel;
-  np.depth = depth + 1;
-  next_paths[k] = np;
+  next_rays[k] = make_ray(origin, dir, 0.0f, INFINITY);
+  next_paths[k] = make_path(next, pixel, depth + 1);
   keep[k] = 1;
 }
 
