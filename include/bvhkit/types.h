@@ -110,7 +110,10 @@ typedef struct PathState {
   uint pad[3];
 } PathState;
 
-#ifndef __OPENCL_VERSION__
+#ifdef __OPENCL_VERSION__
+inline bool is_leaf(BvhNode n) { return (n.right & BVHKIT_LEAF_BIT) != 0; }
+inline uint leaf_count(BvhNode n) { return n.right & ~BVHKIT_LEAF_BIT; }
+#else
 static_assert(sizeof(Ray) == 32 && sizeof(Hit) == 16 && sizeof(TraversalNode) == 64, "host and device layouts differ");
 static_assert(sizeof(WideNode4) == 128 && sizeof(WideNode8) == 256 && sizeof(CompressedNode) == 80,
               "wide node layouts differ");

@@ -13,7 +13,6 @@
 
 #define SEARCH_STACK 64
 
-inline bool leaf(BvhNode n) { return (n.right & BVHKIT_LEAF_BIT) != 0; }
 inline float4 lo_of(BvhNode n) { return (float4)(n.lo[0], n.lo[1], n.lo[2], 0.0f); }
 inline float4 hi_of(BvhNode n) { return (float4)(n.hi[0], n.hi[1], n.hi[2], 0.0f); }
 inline float node_area(BvhNode n) { return box_area(lo_of(n), hi_of(n)); }
@@ -45,7 +44,7 @@ inline void search(__global const BvhNode* nodes, uint c, bool skip_c, float rem
       best->target = y;
       best->top = top;
     }
-    if (leaf(n)) continue;
+    if (is_leaf(n)) continue;
     float child_induced = induced + with_n - node_area(n);
     if (-(removed + child_induced + an) > best->gain && sp + 2 <= SEARCH_STACK) {
       stack_node[sp] = n.right;
@@ -206,8 +205,8 @@ __kernel void area_sums(__global const BvhNode* nodes, uint node_count, uint chu
   float interior = 0.0f, leaves = 0.0f;
   for (uint i = begin; i < end; ++i) {
     BvhNode n = nodes[i];
-    if (leaf(n))
-      leaves += node_area(n) * (float)(n.right & ~BVHKIT_LEAF_BIT);
+    if (is_leaf(n))
+      leaves += node_area(n) * (float)leaf_count(n);
     else
       interior += node_area(n);
   }

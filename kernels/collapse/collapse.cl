@@ -22,8 +22,6 @@
 #define ROUND_LEAF 0
 #endif
 
-inline bool is_leaf_node(BvhNode n) { return (n.right & BVHKIT_LEAF_BIT) != 0; }
-
 inline float relative_area(BvhNode n, float inv_root_area, uint flat) {
   return flat ? 1.0f
               : box_area((float4)(n.lo[0], n.lo[1], n.lo[2], 0.0f), (float4)(n.hi[0], n.hi[1], n.hi[2], 0.0f)) *
@@ -62,7 +60,7 @@ __kernel void parents(__global const BvhNode* nodes, uint n, __global uint* pare
   if (i >= n) return;
   if (i == 0) parent[0] = BVHKIT_INVALID;
   BvhNode node = nodes[i];
-  if (!is_leaf_node(node)) {
+  if (!is_leaf(node)) {
     parent[node.left] = i;
     parent[node.right] = i;
   }
@@ -76,8 +74,8 @@ __kernel void dp(__global const BvhNode* nodes, uint n, __global const uint* par
   uint i = get_global_id(0);
   if (i >= n) return;
   BvhNode leaf = nodes[i];
-  if (!is_leaf_node(leaf)) return;
-  uint size = leaf.right & ~BVHKIT_LEAF_BIT;
+  if (!is_leaf(leaf)) return;
+  uint size = leaf_count(leaf);
   sizes[i] = size;
   float c = leaf_cost(relative_area(leaf, inv_root_area, flat), size, ci);
   for (uint j = 0; j < WIDTH; ++j) cost[i * WIDTH + j] = c;
@@ -142,7 +140,7 @@ __kernel void count_children(__global const BvhNode* nodes, __global const uint*
   uint k = get_global_id(0);
   if (k >= count) return;
   uint w = first + k, children[WIDTH];
-  child_counts[k] = is_leaf_node(wide[w]) ? 0u : expand(nodes, decisions, source[w], children);
+  child_counts[k] = is_leaf(wide[w]) ? 0u : expand(nodes, decisions, source[w], children);
 }
 
 /* Writes binary node b as wide node `at` with its references from `base` on: a leaf gathers its binary
@@ -158,8 +156,8 @@ inline bool place(__global const BvhNode* nodes, __global const uint* refs, __gl
     stack[sp++] = b;
     while (sp) {
       BvhNode s = nodes[stack[--sp]];
-      if (is_leaf_node(s)) {
-        for (uint r = 0; r < (s.right & ~BVHKIT_LEAF_BIT); ++r) wide_refs[put++] = refs[s.left + r];
+      if (is_leaf(s)) {
+        for (uint r = 0; r < leaf_count(s); ++r) wide_refs[put++] = refs[s.left + r];
       } else {
         stack[sp++] = s.right;
         stack[sp++] = s.left;
@@ -201,7 +199,7 @@ __kernel void emit_children(__global const BvhNode* nodes, __global const uint* 
   uint k = get_global_id(0);
   if (k >= count) return;
   uint w = first + k;
-  if (is_leaf_node(wide[w])) return;
+  if (is_leaf(wide[w])) return;
   uint children[WIDTH];
   uint n = expand(nodes, decisions, source[w], children), at = next + offsets[k], base = ref_base[w];
   wide[w].left = at;

@@ -162,12 +162,10 @@ BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const
 /* Wide layouts: all children's slab tests at once as WIDTH-lane vectors, read straight from the node. */
 #if WIDTH == 4
 typedef float4 floatW;
-typedef int4 intW;
 #define vloadW vload4
 #define vstoreW vstore4
 #else
 typedef float8 floatW;
-typedef int8 intW;
 #define vloadW vload8
 #define vstoreW vstore8
 #endif
@@ -179,7 +177,7 @@ BVHKIT_INLINE void child_planes(__global const Node* n, int k, int neg, floatW* 
   *near = neg ? hi : lo;
   *far = neg ? lo : hi;
 }
-/* Bit c set: slot c holds a leaf; slot c holds an interior node. */
+/* Bit c set: slot c holds a leaf (leaf_slots), an interior node (interior_slots). */
 BVHKIT_INLINE uint leaf_slots(__global const Node* n) {
   uint bits = 0;
   for (int c = 0; c < WIDTH; ++c) bits |= (n->count[c] != 0u ? 1u : 0u) << c;
@@ -252,8 +250,8 @@ BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const
     if (entries[c] <= s->t && intersect_leaf(s, tris, child_index(n, c), child_count(n, c))) return false;
   }
   uint count = 0, order[WIDTH];
-  float order_entry[WIDTH];
 #if ORDERED
+  float order_entry[WIDTH];
   while (interior) {
     uint c = lowest_bit(interior);
     interior &= interior - 1u;

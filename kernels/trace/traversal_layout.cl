@@ -48,8 +48,6 @@ typedef WideNode4 WideNode;
 typedef WideNode8 WideNode;
 #endif
 
-inline bool wide_leaf(BvhNode n) { return (n.right & BVHKIT_LEAF_BIT) != 0; }
-
 /* Slots of the children of every interior node p: 8 wide, by octant (slot bit k set: the child's centre
  * lies toward +axis k from p's centre), assigned greedily, the best remaining (child, slot) pair first;
  * 4 wide, in child order. slot_of[child] = its slot; leaf_refs[p] = references of p's leaf children
@@ -58,14 +56,14 @@ __kernel void wide_slots(__global const BvhNode* nodes, uint n, __global uint* s
   uint p = get_global_id(0);
   if (p >= n) return;
   BvhNode parent = nodes[p];
-  if (wide_leaf(parent)) {
+  if (is_leaf(parent)) {
     leaf_refs[p] = 0;
     return;
   }
   uint nc = parent.right, refs = 0;
   for (uint c = 0; c < nc; ++c) {
     BvhNode child = nodes[parent.left + c];
-    refs += wide_leaf(child) ? (child.right & ~BVHKIT_LEAF_BIT) : 0u;
+    refs += is_leaf(child) ? leaf_count(child) : 0u;
   }
   leaf_refs[p] = refs;
   if (WIDTH != 8) {
@@ -106,7 +104,7 @@ __kernel void wide_slots(__global const BvhNode* nodes, uint n, __global uint* s
 __kernel void wide_nodes(__global const BvhNode* nodes, uint n, __global const uint* new_index,
                          __global const uint* slot_of, __global WideNode* out) {
   uint p = get_global_id(0);
-  if (p >= n || wide_leaf(nodes[p])) return;
+  if (p >= n || is_leaf(nodes[p])) return;
   BvhNode parent = nodes[p];
   WideNode w;
   for (uint s = 0; s < WIDTH; ++s) {
@@ -124,9 +122,9 @@ __kernel void wide_nodes(__global const BvhNode* nodes, uint n, __global const u
       w.lo[k][s] = child.lo[k];
       w.hi[k][s] = child.hi[k];
     }
-    bool leaf = wide_leaf(child);
+    bool leaf = is_leaf(child);
     w.child[s] = leaf ? child.left : new_index[i];
-    w.count[s] = leaf ? (child.right & ~BVHKIT_LEAF_BIT) : 0u;
+    w.count[s] = leaf ? leaf_count(child) : 0u;
   }
   out[new_index[p]] = w;
 }
@@ -140,15 +138,15 @@ __kernel void compressed_index(__global const BvhNode* nodes, uint n, __global c
   if (p >= n) return;
   if (p == 0) new_index[0] = 0;
   BvhNode parent = nodes[p];
-  if (wide_leaf(parent)) return;
+  if (is_leaf(parent)) return;
   uint base = BVHKIT_INVALID;
   for (uint c = 0; c < parent.right && base == BVHKIT_INVALID; ++c)
-    if (!wide_leaf(nodes[parent.left + c])) base = interior_index[parent.left + c];
+    if (!is_leaf(nodes[parent.left + c])) base = interior_index[parent.left + c];
   for (uint c = 0; c < parent.right; ++c) {
     uint i = parent.left + c, rank = 0;
-    if (wide_leaf(nodes[i])) continue;
+    if (is_leaf(nodes[i])) continue;
     for (uint d = 0; d < parent.right; ++d)
-      rank += !wide_leaf(nodes[parent.left + d]) && slot_of[parent.left + d] < slot_of[i];
+      rank += !is_leaf(nodes[parent.left + d]) && slot_of[parent.left + d] < slot_of[i];
     new_index[i] = base + rank;
   }
 }
@@ -163,7 +161,7 @@ __kernel void compressed_nodes(__global const BvhNode* nodes, uint n, __global c
                                __global const uint* triangle_base, __global CompressedNode* out,
                                __global uint* triangle_of) {
   uint p = get_global_id(0);
-  if (p >= n || wide_leaf(nodes[p])) return;
+  if (p >= n || is_leaf(nodes[p])) return;
   BvhNode parent = nodes[p];
   CompressedNode c;
   uchar q[6][8], counts[8], exponent[3], interior = 0;
@@ -197,8 +195,8 @@ __kernel void compressed_nodes(__global const BvhNode* nodes, uint n, __global c
       q[k][s] = (uchar)lo;
       q[3 + k][s] = (uchar)hi;
     }
-    if (wide_leaf(child)) {
-      counts[s] = (uchar)(child.right & ~BVHKIT_LEAF_BIT);
+    if (is_leaf(child)) {
+      counts[s] = (uchar)leaf_count(child);
     } else {
       interior |= (uchar)(1u << s);
       if (first_interior) child_base = interior_index[i];
@@ -219,8 +217,8 @@ __kernel void compressed_nodes(__global const BvhNode* nodes, uint n, __global c
     for (uint ci = 0; ci < parent.right; ++ci) {
       uint i = parent.left + ci;
       BvhNode child = nodes[i];
-      if (slot_of[i] != s || !wide_leaf(child)) continue;
-      for (uint r = 0; r < (child.right & ~BVHKIT_LEAF_BIT); ++r) triangle_of[at++] = child.left + r;
+      if (slot_of[i] != s || !is_leaf(child)) continue;
+      for (uint r = 0; r < leaf_count(child); ++r) triangle_of[at++] = child.left + r;
     }
 }
 #endif

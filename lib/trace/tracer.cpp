@@ -24,12 +24,13 @@ struct Tracer::State {
   Buffer<std::uint32_t> next_ray, overflow;  // the persistent mode's ray counter; the stack overflow flag
 
   /// The set-up every tree shares; false for a tree without nodes (every ray misses).
-  bool start(Context& c, const TraceOptions& o, TraceOptions::Layout l, std::uint32_t w, std::size_t node_count) {
+  bool start(Context& c, const TraceOptions& o, TraceOptions::Layout l, std::uint32_t w, std::size_t node_count,
+             std::uint32_t triangles) {
     ctx = &c;
     options = o;
     options.layout = l;
     width = w;
-    triangle_count = 0;
+    triangle_count = triangles;
     next_ray = Buffer<std::uint32_t>(c, 1);
     overflow = Buffer<std::uint32_t>(c, 1);
     empty = node_count == 0;
@@ -115,8 +116,7 @@ Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Trac
     throw Error(std::string("trace: the ") + layout_name(layout) + " layout needs a wide BVH (see collapse.hpp)");
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
-  if (!s.start(ctx, options, layout, 2, bvh.nodes.size())) return;
-  s.triangle_count = bvh.triangle_count;
+  if (!s.start(ctx, options, layout, 2, bvh.nodes.size(), bvh.triangle_count)) return;
   std::uint32_t n = std::uint32_t(bvh.nodes.size());
   auto& impl = ctx.impl();
   const char* src = "trace/traversal_layout.cl";
@@ -153,8 +153,7 @@ Tracer::Tracer(Context& ctx, const WideBvh& bvh, const DeviceMesh& mesh, const T
     throw Error("trace: the compressed layout is 8 wide, this BVH is " + std::to_string(bvh.width) + " wide");
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
-  if (!s.start(ctx, options, layout, bvh.width, bvh.nodes.size())) return;
-  s.triangle_count = bvh.triangle_count;
+  if (!s.start(ctx, options, layout, bvh.width, bvh.nodes.size(), bvh.triangle_count)) return;
   std::uint32_t n = std::uint32_t(bvh.nodes.size());
   auto& impl = ctx.impl();
   const char* src = "trace/traversal_layout.cl";
@@ -223,15 +222,14 @@ void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std:
     detail::launch(*s.ctx, k, items, o.local_size, s.traversal_nodes(), s.triangles, s.root_leaf_count, in, count,
                    out, s.next_ray, s.overflow);
   };
-  // Auto considers only big batches in big scenes (see TraceOptions::Reorder) and measures the rest.
-  const bool consider = o.reorder == TraceOptions::Reorder::On ||
-                        (o.reorder == TraceOptions::Reorder::Auto && count >= auto_reorder_min_rays &&
-                         s.triangle_count >= auto_reorder_min_triangles);
   Context& ctx = *s.ctx;
   auto& impl = ctx.impl();
   const char* src = "trace/reorder.cl";
   bool sort = o.reorder == TraceOptions::Reorder::On;
-  if (consider && !sort) {  // Auto: sort only rays that are not already coherent in their given order
+  // Auto: only big batches in big scenes (see TraceOptions::Reorder), and only rays that are not already
+  // coherent in their given order.
+  if (o.reorder == TraceOptions::Reorder::Auto && count >= auto_reorder_min_rays &&
+      s.triangle_count >= auto_reorder_min_triangles) {
     const std::uint32_t samples = 4096;
     Buffer<std::uint32_t> incoherent(ctx, samples);
     detail::launch(ctx, impl.kernel(src, "incoherent_pairs"), samples, 64, rays, count, samples, s.scene_lo,
