@@ -30,19 +30,26 @@ float offset_for(const Ray& r, const Hit& h, V3 p) {
 }
 }  // namespace
 
+CameraFrame camera_frame(const Camera& c, std::uint32_t width, std::uint32_t height) {
+  CameraFrame f;
+  f.position = c.position;
+  f.forward = normalize(c.forward);
+  f.right = normalize(cross(f.forward, c.up));
+  f.up = cross(f.right, f.forward);
+  f.tan_half = std::tan(0.5f * c.yfov);
+  f.aspect = c.aspect > 0 ? c.aspect : float(width) / float(height);
+  return f;
+}
+
 std::vector<Ray> camera_rays(const Camera& c, std::uint32_t width, std::uint32_t height) {
   std::vector<Ray> rays;
   rays.reserve(std::size_t(width) * height);
-  float aspect = c.aspect > 0 ? c.aspect : float(width) / float(height);
-  float tan_half = std::tan(0.5f * c.yfov);
-  V3 forward = normalize(c.forward);
-  V3 right = normalize(cross(forward, c.up));
-  V3 up = cross(right, forward);
+  const CameraFrame f = camera_frame(c, width, height);
   for (std::uint32_t y = 0; y < height; ++y)
     for (std::uint32_t x = 0; x < width; ++x) {
-      float sx = (2.0f * (x + 0.5f) / width - 1.0f) * tan_half * aspect;
-      float sy = (1.0f - 2.0f * (y + 0.5f) / height) * tan_half;
-      rays.push_back(make_ray(c.position, normalize(add(forward, add(mul(right, sx), mul(up, sy)))), 0.0f, INFINITY));
+      float sx = (2.0f * (x + 0.5f) / width - 1.0f) * f.tan_half * f.aspect;
+      float sy = (1.0f - 2.0f * (y + 0.5f) / height) * f.tan_half;
+      rays.push_back(make_ray(c.position, normalize(add(f.forward, add(mul(f.right, sx), mul(f.up, sy)))), 0.0f, INFINITY));
     }
   return rays;
 }

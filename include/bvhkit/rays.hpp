@@ -10,6 +10,15 @@
 
 namespace bvhkit {
 
+/// A camera's frame for an image of width x height: unit forward, right and up vectors, tan(yfov / 2) and
+/// the aspect ratio (the camera's when it has one, else width / height). The point (sx, sy) of [-1, 1]^2
+/// on the image plane (sy up) lies along forward + sx tan_half aspect right + sy tan_half up.
+struct CameraFrame {
+  std::array<float, 3> position, forward, right, up;
+  float tan_half, aspect;
+};
+CameraFrame camera_frame(const Camera& camera, std::uint32_t width, std::uint32_t height);
+
 /// One primary ray per pixel through its centre, rows from the top; the camera's aspect ratio when it has
 /// one, else width/height. tmin 0, tmax +inf.
 std::vector<Ray> camera_rays(const Camera& camera, std::uint32_t width, std::uint32_t height);

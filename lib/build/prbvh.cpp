@@ -20,6 +20,14 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
   bottom_up(ctx, t, options, timer);  // the boxes the search needs
   auto& impl = ctx.impl();
   const char* src = "build/prbvh.cl";
+  BvhNode root = t.nodes.download_one(t.root.download_one(0));
+  double root_area = 0;
+  {
+    double d[3];
+    for (int k = 0; k < 3; ++k) d[k] = std::max(0.0, double(root.hi[k]) - double(root.lo[k]));
+    root_area = 2 * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
+  }
+  if (!(root_area > 0) || !std::isfinite(root_area)) return;  // flat or degenerate: no area to lower
   const std::uint32_t n = t.node_count;
   if (t.leaves.size() < t.leaf_count) {  // binary raw trees number their leaves n-1 .. 2n-2
     t.leaves = Buffer<std::uint32_t>(ctx, t.leaf_count);
@@ -32,14 +40,6 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
   Buffer<BvhNode> best_nodes(ctx, n);
   Buffer<std::uint32_t> best_parents(ctx, n);
 
-  BvhNode root = t.nodes.download_one(t.root.download_one(0));
-  double root_area = 0;
-  {
-    double d[3];
-    for (int k = 0; k < 3; ++k) d[k] = std::max(0.0, double(root.hi[k]) - double(root.lo[k]));
-    root_area = 2 * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
-  }
-  if (!(root_area > 0) || !std::isfinite(root_area)) return;  // flat or degenerate: no area to lower
   auto cost = [&] {  // the raw tree's SAH cost, relative to the root's area
     launch(ctx, impl.kernel(src, "area_sums"), chunks, 64, t.nodes, n, chunk, chunks, sums);
     std::vector<float> s = sums.download();

@@ -5,6 +5,7 @@
 
 #include "../cl.hpp"
 #include "../primitives/primitives.hpp"
+#include "bvhkit/rays.hpp"
 
 namespace bvhkit {
 
@@ -58,6 +59,13 @@ std::vector<RenderLight> scene_lights(const Scene& scene) {
 
 Image render(Context& ctx, Tracer& tracer, const DeviceMesh& mesh, const Scene& scene, const Camera& camera,
              const RenderOptions& o, RenderStats* stats) {
+  if (o.width == 0 || o.height == 0 || std::uint64_t(o.width) * o.height > (1u << 26))
+    throw Error("render: the image size must be between 1x1 and 2^26 pixels");
+  if (o.samples == 0 || o.bounces == 0 || o.shadow_rays > 16)
+    throw Error("render: samples and bounces must be at least 1, shadow_rays at most 16");
+  if (mesh.triangle_count != scene.mesh.triangle_count())
+    throw Error("render: the device mesh is not the scene's (" + std::to_string(mesh.triangle_count) + " vs " +
+                std::to_string(scene.mesh.triangle_count()) + " triangles)");
   {  // compile the traversal kernels first: compilation is not part of any timing (Context::compile_ms)
     Buffer<Ray> one(ctx, std::vector<Ray>{Ray{{0, 0, 0}, 0, {0, 0, 1}, 1}});
     Buffer<Hit> hit(ctx, 1);
@@ -66,18 +74,12 @@ Image render(Context& ctx, Tracer& tracer, const DeviceMesh& mesh, const Scene& 
     for (const char* k : {"start_paths", "shade", "accumulate", "compact"}) ctx.impl().kernel("render/path.cl", k);
   }
   auto start = Clock::now();
-  if (o.width == 0 || o.height == 0 || std::uint64_t(o.width) * o.height > (1u << 26))
-    throw Error("render: the image size must be between 1x1 and 2^26 pixels");
-  if (o.samples == 0 || o.bounces == 0 || o.shadow_rays > 16)
-    throw Error("render: samples and bounces must be at least 1, shadow_rays at most 16");
-  if (mesh.triangle_count != scene.mesh.triangle_count())
-    throw Error("render: the device mesh is not the scene's (" + std::to_string(mesh.triangle_count) + " vs " +
-                std::to_string(scene.mesh.triangle_count()) + " triangles)");
   detail::AllocationPurpose purpose(ctx, "the path tracer's rays and image");
   RenderStats local;
   RenderStats& st = stats ? *stats : local;
   st = {};
   const std::uint32_t pixels = o.width * o.height, s_rays = o.shadow_rays;
+  const std::size_t shadow_slots = std::size_t(pixels) * std::max(1u, s_rays);
   // Per-triangle materials: base colour and emission (grey and none when the scene has no materials).
   std::size_t nt = scene.mesh.triangle_count();
   std::vector<cl_float4> albedo(std::max<std::size_t>(nt, 1), cl_float4{{0.8f, 0.8f, 0.8f, 0}}),
@@ -93,25 +95,18 @@ Image render(Context& ctx, Tracer& tracer, const DeviceMesh& mesh, const Scene& 
   if (!lights.empty()) d_lights.upload(lights);
   Buffer<cl_float4> image(ctx, pixels);
   image.fill_zero();
-  Buffer<Ray> rays(ctx, pixels), next_rays(ctx, pixels), shadow(ctx, std::size_t(pixels) * std::max(1u, s_rays));
-  Buffer<Hit> hits(ctx, pixels), shadow_hits(ctx, std::size_t(pixels) * std::max(1u, s_rays));
+  Buffer<Ray> rays(ctx, pixels), next_rays(ctx, pixels), shadow(ctx, shadow_slots);
+  Buffer<Hit> hits(ctx, pixels), shadow_hits(ctx, shadow_slots);
   Buffer<PathState> paths(ctx, pixels), next_paths(ctx, pixels);
-  Buffer<cl_float4> shadow_light(ctx, std::size_t(pixels) * std::max(1u, s_rays));
+  Buffer<cl_float4> shadow_light(ctx, shadow_slots);
   Buffer<std::uint32_t> keep(ctx, pixels), offsets(ctx, pixels);
 
   // The camera frame, with the field of view in the lengths of right and up.
-  auto normalize = [](std::array<float, 3> v) {
-    float l = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    return std::array<float, 3>{v[0] / l, v[1] / l, v[2] / l};
-  };
-  auto f = normalize(camera.forward);
-  auto r = normalize({f[1] * camera.up[2] - f[2] * camera.up[1], f[2] * camera.up[0] - f[0] * camera.up[2],
-                      f[0] * camera.up[1] - f[1] * camera.up[0]});
-  std::array<float, 3> u{r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]};
-  float tan_half = std::tan(0.5f * camera.yfov), aspect = camera.aspect > 0 ? camera.aspect : float(o.width) / o.height;
-  cl_float4 position{{camera.position[0], camera.position[1], camera.position[2], 0}}, forward{{f[0], f[1], f[2], 0}},
-      right{{r[0] * tan_half * aspect, r[1] * tan_half * aspect, r[2] * tan_half * aspect, 0}},
-      up{{u[0] * tan_half, u[1] * tan_half, u[2] * tan_half, 0}};
+  const CameraFrame f = camera_frame(camera, o.width, o.height);
+  const float sx = f.tan_half * f.aspect, sy = f.tan_half;
+  cl_float4 position{{f.position[0], f.position[1], f.position[2], 0}},
+      forward{{f.forward[0], f.forward[1], f.forward[2], 0}},
+      right{{f.right[0] * sx, f.right[1] * sx, f.right[2] * sx, 0}}, up{{f.up[0] * sy, f.up[1] * sy, f.up[2] * sy, 0}};
 
   auto& impl = ctx.impl();
   const char* src = "render/path.cl";

@@ -232,18 +232,29 @@ int main(int argc, char** argv) {
     auto wants = [&](const char* t) { return std::find(types.begin(), types.end(), t) != types.end(); };
     Tracer tracer = make_tracer(tree_width, topt);
     topt = tracer.options();  // the layout Auto resolved
-    if (render_mode) {
-      if (exr_path.empty()) p.fail("--render needs -o OUT.exr");
+    auto tracer_reordering = [&](int mode) {  // the same tracer with another reordering mode
+      TraceOptions o = topt;
+      o.reorder = reorder_modes[mode];
+      return make_tracer(tree_width, o);
+    };
+    auto selected_cameras = [&] {
       if (scene.cameras.empty()) throw Error(path + ": the scene has no camera");
-      ropt.width = width;
-      ropt.height = height;
       std::vector<std::size_t> cams;
       if (camera_arg == "all")
         for (std::size_t c = 0; c < scene.cameras.size(); ++c) cams.push_back(c);
       else if (cli::to_uint(camera_arg) < scene.cameras.size())
         cams.push_back(cli::to_uint(camera_arg));
       else
-        throw Error("camera " + camera_arg + " does not exist (the scene has " + std::to_string(scene.cameras.size()) + ")");
+        throw Error("camera " + camera_arg + " does not exist (the scene has " + std::to_string(scene.cameras.size()) +
+                    ")");
+      return cams;
+    };
+    auto mrays = [](double n, double ms) { return ms > 0 ? n / ms / 1e3 : 0.0; };
+    if (render_mode) {
+      if (exr_path.empty()) p.fail("--render needs -o OUT.exr");
+      ropt.width = width;
+      ropt.height = height;
+      std::vector<std::size_t> cams = selected_cameras();
       bool bar = isatty(2);
       cli::Json j;
       j.begin_object().field("scene", path).field("method", method).field("width", tree_width);
@@ -256,15 +267,13 @@ int main(int argc, char** argv) {
       // With --reorder-sweep each camera renders with reordering off, on and auto (the images must be
       // identical: reordering changes no hit); otherwise with the --reorder mode only.
       std::vector<int> modes;
-      if (reorder_sweep) modes = {0, 1, 2};
-      else
+      std::vector<Tracer> mode_tracers;
+      if (reorder_sweep) {
+        for (int m = 0; m < 3; ++m) modes.push_back(m), mode_tracers.push_back(tracer_reordering(m));
+      } else {
         for (int m = 0; m < 3; ++m)
           if (topt.reorder == reorder_modes[m]) modes.push_back(m);
-      std::vector<Tracer> mode_tracers;
-      for (int m : modes) {
-        TraceOptions o = topt;
-        o.reorder = reorder_modes[m];
-        mode_tracers.push_back(make_tracer(tree_width, o));
+        mode_tracers.push_back(std::move(tracer));
       }
       for (std::size_t c : cams) {
         std::string file = camera_file(exr_path, c, cams.size());
@@ -290,20 +299,19 @@ int main(int argc, char** argv) {
             throw Error("camera " + std::to_string(c) + ": reordering " + reorder_names[modes[mi]] +
                         " changed the image");
           }
-          auto rate = [](std::uint64_t n, double ms) { return ms > 0 ? double(n) / ms / 1e3 : 0.0; };
           j.begin_object().field("reorder", reorder_names[modes[mi]]).field("render_ms", st.render_ms);
           j.field("primary_rays", st.primary).field("secondary_rays", st.secondary).field("shadow_rays", st.shadow);
           j.field("primary_ms", st.primary_ms).field("secondary_ms", st.secondary_ms).field("shadow_ms", st.shadow_ms);
-          j.field("primary_mrays_s", rate(st.primary, st.primary_ms));
-          j.field("secondary_mrays_s", rate(st.secondary, st.secondary_ms));
-          j.field("shadow_mrays_s", rate(st.shadow, st.shadow_ms)).field("non_finite_pixels", bad).end_object();
+          j.field("primary_mrays_s", mrays(double(st.primary), st.primary_ms));
+          j.field("secondary_mrays_s", mrays(double(st.secondary), st.secondary_ms));
+          j.field("shadow_mrays_s", mrays(double(st.shadow), st.shadow_ms)).field("non_finite_pixels", bad).end_object();
           if (!json)
             std::printf("camera %zu  %s, reorder %s: %.0f ms; rays (count, trace ms, Mrays/s): primary %llu %.0f %.2f, "
                         "secondary %llu %.0f %.2f, shadow %llu %.0f %.2f%s\n",
                         c, file.c_str(), reorder_names[modes[mi]], st.render_ms, (unsigned long long)st.primary,
-                        st.primary_ms, rate(st.primary, st.primary_ms), (unsigned long long)st.secondary,
-                        st.secondary_ms, rate(st.secondary, st.secondary_ms), (unsigned long long)st.shadow,
-                        st.shadow_ms, rate(st.shadow, st.shadow_ms),
+                        st.primary_ms, mrays(double(st.primary), st.primary_ms), (unsigned long long)st.secondary,
+                        st.secondary_ms, mrays(double(st.secondary), st.secondary_ms), (unsigned long long)st.shadow,
+                        st.shadow_ms, mrays(double(st.shadow), st.shadow_ms),
                         bad ? (", " + std::to_string(bad) + " NON-FINITE values").c_str() : "");
           if (bad) return cli::failure;
         }
@@ -316,16 +324,7 @@ int main(int argc, char** argv) {
     if (!rays_in.empty()) {
       sets.push_back({"file", read_rays(rays_in), any_hit});
     } else {
-      if (scene.cameras.empty()) throw Error(path + ": the scene has no camera");
-      std::vector<std::size_t> cams;
-      if (camera_arg == "all")
-        for (std::size_t c = 0; c < scene.cameras.size(); ++c) cams.push_back(c);
-      else {
-        std::size_t c = cli::to_uint(camera_arg);
-        if (c >= scene.cameras.size()) throw Error("camera " + camera_arg + " does not exist (the scene has " + std::to_string(scene.cameras.size()) + ")");
-        cams.push_back(c);
-      }
-      for (std::size_t c : cams) {
+      for (std::size_t c : selected_cameras()) {
         auto r = camera_rays(scene.cameras[c], width, height);
         primary.insert(primary.end(), r.begin(), r.end());
       }
@@ -351,11 +350,7 @@ int main(int argc, char** argv) {
     }
     if (reorder_sweep) {  // the three modes interleaved, run by run, so the machine's drift hits all alike
       std::vector<Tracer> tracers;
-      for (int m = 0; m < 3; ++m) {
-        TraceOptions o = topt;
-        o.reorder = reorder_modes[m];
-        tracers.push_back(make_tracer(tree_width, o));
-      }
+      for (int m = 0; m < 3; ++m) tracers.push_back(tracer_reordering(m));
       for (auto& s : sets) {
         if (s.rays.empty()) continue;
         cli::progress("reorder off/on/auto: " + s.name);
@@ -446,7 +441,6 @@ int main(int argc, char** argv) {
       write_hits(hits_out, sets[0].hits);
     }
 
-    auto mrays = [](std::size_t n, double ms) { return ms > 0 ? double(n) / ms / 1e3 : 0.0; };
     if (json) {
       cli::Json j;
       j.begin_object();
