@@ -17,6 +17,7 @@ enum class Method {
   Ploc,   ///< Meister & Bittner 2018 in the PLOC++ form: agglomerative clustering over the Morton order
   Hploc,  ///< Benthin et al. 2024: PLOC on short cluster lists in one bottom-up pass over the LBVH
   Sah,    ///< top-down full-sweep SAH (object splits; Stich et al.'s SBVH without spatial splits)
+  Sbvh,   ///< Stich et al. 2009: the full-sweep SAH with spatial splits (triangles clipped, duplicated)
   Prbvh,  ///< Meister & Bittner 2018: another builder's tree optimised by parallel reinsertion
 };
 
@@ -58,6 +59,19 @@ struct HplocOptions {
   std::uint32_t max_clusters = 16;
 };
 
+/// SBVH's parameters (BuildOptions::sbvh).
+struct SbvhOptions {
+  /// Spatial split candidates per axis: the node's box cut into this many equal bins (2..256; default
+  /// 128, as in the comparison).
+  std::uint32_t bins = 128;
+  /// Spatial splits are tried only where the best object split's children overlap by more than
+  /// alpha * A(root) (>= 0; default 1e-5, Stich et al.'s). 0 tries them wherever the children overlap.
+  float alpha = 1e-5f;
+  /// Spatial splits only in nodes above this depth (the root has depth 0; default 48, the comparison's);
+  /// 0 gives the full-sweep SAH's tree.
+  std::uint32_t max_depth = 48;
+};
+
 /// PRBVH's parameters (BuildOptions::prbvh).
 struct PrbvhOptions {
   Method base = Method::Lbvh;  ///< the builder whose tree is optimised (any but Prbvh; default LBVH)
@@ -96,6 +110,7 @@ struct BuildOptions {
   AtrbvhOptions atrbvh;
   PlocOptions ploc;
   HplocOptions hploc;
+  SbvhOptions sbvh;
   PrbvhOptions prbvh;
   /// Wait after each phase and record its time in BuildStats::phases (slightly slower builds).
   bool profile = false;
@@ -114,6 +129,12 @@ struct BuildStats {
   std::uint32_t optimizer_iterations = 0;
   double cost_before_optimizer = 0, cost_after_optimizer = 0;
   std::vector<double> optimizer_costs;  ///< PRBVH: the raw tree's cost after each iteration
+  /// SBVH: the spatial splits made, and the references before the leaf collapse (triangles plus duplicates;
+  /// the same as the BVH's reference count).
+  std::uint32_t spatial_splits = 0, references = 0;
+  /// SBVH: candidate (node, axis) pairs whose clipped binning was skipped because a lower bound of their
+  /// spatial split's cost, from the references' whole boxes, could not beat the object split.
+  std::uint32_t spatial_axes_skipped = 0;
 };
 
 /// Builds a binary BVH of the mesh. Throws Error for invalid options or geometry (non-finite positions,

@@ -287,9 +287,10 @@ __kernel void init_segments(uint n, __global uint2* seg, __global uint2* parent_
 
 /* A segment of 2..SMALL references [s, e), to single references, in one work-item: the same full sweep
  * (split_key) and stable partitions as the levels, on local copies, recursing with a small stack; then
- * the final order back into the first axis's order. Slots index the segment's references. */
+ * the final order, with the boxes, back into the first axis's order (the boxes of a position: the SBVH's
+ * clipped references have no box per triangle). Slots index the segment's references. */
 __kernel void finish_small(uint n, __global const uint2* seg, __global const uint2* parent_at,
-                           __global const float4* prim_lo, __global const float4* prim_hi, __global uint* order,
+                           __global float4* olo, __global float4* ohi, __global uint* order,
                            __global BvhNode* nodes, __global uint* parents, __global uint* root) {
   uint i = get_global_id(0);
   if (i >= n) return;
@@ -301,8 +302,8 @@ __kernel void finish_small(uint n, __global const uint2* seg, __global const uin
   uchar ord[3][SMALL], tmp[SMALL], left[SMALL];
   for (uint j = 0; j < k; ++j) {
     ref[j] = order[s.x + j];
-    lo[j] = prim_lo[ref[j]];
-    hi[j] = prim_hi[ref[j]];
+    lo[j] = olo[s.x + j];
+    hi[j] = ohi[s.x + j];
     ord[0][j] = (uchar)j;
   }
   for (uint a = 1; a < 3; ++a)
@@ -353,5 +354,9 @@ __kernel void finish_small(uint n, __global const uint2* seg, __global const uin
         stack[top++] = (uint4)(child[side].x, child[side].y, p, side);
     }
   }
-  for (uint j = 0; j < k; ++j) order[s.x + j] = ref[ord[0][j]];
+  for (uint j = 0; j < k; ++j) {
+    order[s.x + j] = ref[ord[0][j]];
+    olo[s.x + j] = lo[ord[0][j]];
+    ohi[s.x + j] = hi[ord[0][j]];
+  }
 }

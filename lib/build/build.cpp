@@ -9,7 +9,7 @@
 namespace bvhkit {
 
 std::vector<Method> all_methods() {
-  return {Method::Lbvh, Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc, Method::Sah, Method::Prbvh};
+  return {Method::Lbvh, Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc, Method::Sah, Method::Sbvh, Method::Prbvh};
 }
 
 Method parse_method(const std::string& name) {
@@ -29,6 +29,7 @@ std::string method_name(Method m) {
     case Method::Ploc: return "ploc";
     case Method::Hploc: return "hploc";
     case Method::Sah: return "sah";
+    case Method::Sbvh: return "sbvh";
     case Method::Prbvh: return "prbvh";
   }
   return "unknown";
@@ -46,6 +47,11 @@ std::string method_settings(const BuildOptions& o) {
              " tail=" + std::to_string(o.ploc.tail);
     case Method::Hploc:
       return "radius=" + std::to_string(o.hploc.radius) + " max_clusters=" + std::to_string(o.hploc.max_clusters);
+    case Method::Sbvh: {
+      char alpha[32];
+      std::snprintf(alpha, sizeof alpha, "%g", double(o.sbvh.alpha));
+      return "bins=" + std::to_string(o.sbvh.bins) + " alpha=" + alpha + " max_depth=" + std::to_string(o.sbvh.max_depth);
+    }
     case Method::Prbvh: {
       BuildOptions base = o;
       base.method = o.prbvh.base;
@@ -84,6 +90,9 @@ static void check_options(const BuildOptions& o) {
     throw Error("build: prbvh annealing needs tmax >= 0, frequency >= 2 and iterations >= 1");
   if (!(o.prbvh.threshold >= 0) || !std::isfinite(o.prbvh.threshold))
     throw Error("build: prbvh.threshold must be finite and not negative");
+  if (o.sbvh.bins < 2 || o.sbvh.bins > 256)
+    throw Error("build: sbvh.bins must be in 2..256, got " + std::to_string(o.sbvh.bins));
+  if (!(o.sbvh.alpha >= 0) || !std::isfinite(o.sbvh.alpha)) throw Error("build: sbvh.alpha must be finite and not negative");
   if (o.hploc.max_clusters < 2 || o.hploc.max_clusters > 32)
     throw Error("build: hploc.max_clusters must be in 2..32, got " + std::to_string(o.hploc.max_clusters));
 }
@@ -98,6 +107,7 @@ static detail::RawTree raw_tree(Context& ctx, const DeviceMesh& mesh, const Buil
     case Method::Ploc: return detail::ploc(ctx, mesh, o, timer);
     case Method::Hploc: return detail::hploc(ctx, mesh, o, timer);
     case Method::Sah: return detail::sah(ctx, mesh, o, timer);
+    case Method::Sbvh: return detail::sbvh(ctx, mesh, o, timer, stats);
     case Method::Prbvh: {
       BuildOptions base = o;
       base.method = o.prbvh.base;

@@ -115,6 +115,11 @@ void atrbvh_passes(Context& ctx, std::uint32_t n, const BuildOptions& options, R
 /// Full-sweep SAH, breadth-first over all references at once: see kernels/build/sah.cl.
 RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
 
+/// SBVH, breadth-first with spatial splits and duplicated references: see kernels/build/sbvh.cl. Leaves
+/// hold single references, with boxes by reference position (boxes_by_reference); stats get the spatial
+/// splits and references.
+RawTree sbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer, BuildStats* stats);
+
 /// PRBVH: parallel reinsertion on the raw tree of any builder (boxes computed first if need be), until the
 /// gains fade; the tree keeps its leaves and root, and its bottom-up pass is redone by the leaf collapse.
 void prbvh(Context& ctx, const BuildOptions& options, RawTree& tree, PhaseTimer& timer, BuildStats* stats);

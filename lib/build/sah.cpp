@@ -70,7 +70,7 @@ RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, P
     segments = active.download_one(0);  // one short round trip per level
   }
   timer.mark("sah: levels of full sweeps and partitions");
-  launch(ctx, impl.kernel(src, "finish_small", defines), n, 64, n, seg, parent_at, t.prim_lo, t.prim_hi, order[cur],
+  launch(ctx, impl.kernel(src, "finish_small", defines), n, 64, n, seg, parent_at, olo[cur], ohi[cur], order[cur],
          t.nodes, t.parents, t.root);
   launch(ctx, impl.kernel(src, "finish_leaves", defines), n, 64, n, t.nodes, t.leaves);
   t.refs = std::move(order[cur]);  // its first n entries: every order is the same once segments are single

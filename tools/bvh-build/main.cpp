@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
                 "device and reports build time (mesh on the host to BVH on the device, compilation excluded), SAH\n"
                 "cost, and the tree's shape. Exit codes: 0 success, 1 failure (bad input, invalid tree), 2 usage.");
   p.positional("SCENE", scene_arg);
-  p.option("-m,--method", "METHOD", "build method: lbvh, hlbvh, atrbvh, ploc, hploc, sah, prbvh (default lbvh)", [&](const std::string& v) { method_arg = v; });
+  p.option("-m,--method", "METHOD", "build method: lbvh, hlbvh, atrbvh, ploc, hploc, sah, sbvh, prbvh (default lbvh)", [&](const std::string& v) { method_arg = v; });
   p.option("--leaf-size", "N", "maximum references per leaf, 1..64 (default 8)",
            [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
   p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = cli::to_float(v); });
@@ -56,6 +56,12 @@ int main(int argc, char** argv) {
            [&](const std::string& v) { options.hploc.radius = unsigned(cli::to_uint(v)); });
   p.option("--max-clusters", "N", "hploc: clusters a subtree hands up, 2..32 (default 16)",
            [&](const std::string& v) { options.hploc.max_clusters = unsigned(cli::to_uint(v)); });
+  p.option("--bins", "K", "sbvh: spatial split bins per axis, 2..256 (default 128)",
+           [&](const std::string& v) { options.sbvh.bins = unsigned(cli::to_uint(v)); });
+  p.option("--alpha", "A", "sbvh: try spatial splits where object children overlap by > A * root area (default 1e-5)",
+           [&](const std::string& v) { options.sbvh.alpha = cli::to_float(v); });
+  p.option("--max-depth", "D", "sbvh: spatial splits only above depth D, 0 = none (default 48)",
+           [&](const std::string& v) { options.sbvh.max_depth = unsigned(cli::to_uint(v)); });
   std::string base_arg = "lbvh";
   p.option("--base", "METHOD", "prbvh: the builder whose tree is optimised (default lbvh)",
            [&](const std::string& v) { base_arg = v; });
@@ -136,7 +142,9 @@ int main(int argc, char** argv) {
     double build_ms = cli::median(times);
     double fastest_ms = *std::min_element(times.begin(), times.end());
     HostBvh host = bvh.to_host();
-    Validation valid = validate(host, scene.mesh);
+    ValidateOptions validation;
+    validation.allow_duplicate_references = host.refs.size() != host.triangle_count;  // spatial splits
+    Validation valid = validate(host, scene.mesh, validation);
     double cost = sah_cost(host, options.cost);
     BvhStats shape = statistics(host);
     if (!out_path.empty()) save_bvh(out_path, host, scene.mesh);
@@ -154,6 +162,8 @@ int main(int argc, char** argv) {
       j.field("method", method_name(options.method)).field("settings", method_settings(options)).field("scene", path).field("triangles", scene.mesh.triangle_count());
       j.field("references", host.refs.size()).field("build_ms", build_ms).field("first_build_ms", first_ms);
       j.field("fastest_build_ms", fastest_ms);
+      if (optimizer.references)
+        j.field("spatial_splits", optimizer.spatial_splits).field("spatial_axes_skipped", optimizer.spatial_axes_skipped);
       if (options.method == Method::Prbvh)
         j.field("optimizer_iterations", optimizer.optimizer_iterations)
             .field("raw_cost_before_optimizer", optimizer.cost_before_optimizer)
@@ -196,6 +206,10 @@ int main(int argc, char** argv) {
       if (options.method == Method::Prbvh)
         std::printf("optimizer      %u iterations, raw-tree cost %.3f -> %.3f (before the leaf collapse)\n",
                     optimizer.optimizer_iterations, optimizer.cost_before_optimizer, optimizer.cost_after_optimizer);
+      if (optimizer.references)
+        std::printf("references     %u (%u spatial splits, %.1f %% duplicates; %u node axes not binned: bound)\n",
+                    optimizer.references, optimizer.spatial_splits,
+                    100.0 * (double(optimizer.references) / double(host.triangle_count) - 1), optimizer.spatial_axes_skipped);
       std::printf("SAH cost       %.3f\n", cost);
       std::printf("peak memory    %.1f MB of device buffers during the build (mesh included)\n", peak_bytes / 1e6);
       std::printf("nodes          %zu (%zu leaves, %.2f references per leaf, depth %u)\n", shape.nodes, shape.leaves,
