@@ -20,9 +20,14 @@ void Builder::expect_valid(const Mesh& mesh, std::uint32_t max_leaf) const {
   BuildOptions o = options();
   o.max_leaf_size = max_leaf;
   HostBvh bvh = test::build_host(mesh, o);
-  Validation v = validate(bvh, mesh);
+  ValidateOptions vo;
+  vo.allow_duplicate_references = GetParam() == Method::Sbvh;  // spatial splits: clipped parts
+  Validation v = validate(bvh, mesh, vo);
   ASSERT_TRUE(v.ok) << v.error;
-  EXPECT_EQ(bvh.refs.size(), mesh.triangle_count());
+  if (GetParam() == Method::Sbvh)
+    EXPECT_LE(bvh.refs.size(), 2 * mesh.triangle_count());  // the duplicates' budget
+  else
+    EXPECT_EQ(bvh.refs.size(), mesh.triangle_count());
   for (const auto& n : bvh.nodes)
     if (is_leaf(n)) EXPECT_LE(leaf_count(n), max_leaf);
   EXPECT_TRUE(std::isfinite(sah_cost(bvh)));
@@ -90,6 +95,17 @@ TEST(BuildOptions, RejectsInvalidOptions) {
   o.cost.ct = -1;
   EXPECT_THROW(build(test::context(), m, o), Error);
   EXPECT_THROW(parse_method("nope"), Error);
+  o = {};
+  o.method = Method::Sbvh;
+  for (std::uint32_t bins : {0u, 1u, 257u}) {
+    o.sbvh.bins = bins;
+    EXPECT_NE(test::error_of([&] { build(test::context(), m, o); }).find("sbvh.bins"), std::string::npos) << bins;
+  }
+  o.sbvh.bins = 128;
+  for (float alpha : {-1.0f, NAN, INFINITY}) {
+    o.sbvh.alpha = alpha;
+    EXPECT_NE(test::error_of([&] { build(test::context(), m, o); }).find("sbvh.alpha"), std::string::npos) << alpha;
+  }
 }
 
 TEST_P(Builder, DeterministicAcrossBuilds) {

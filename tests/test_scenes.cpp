@@ -59,7 +59,9 @@ TEST_P(SceneAndMethod, ValidAndBelowLbvh) {
   BuildOptions o;
   o.method = std::get<1>(GetParam());
   HostBvh bvh = test::build_host(mesh, o);
-  Validation v = validate(bvh, mesh);
+  ValidateOptions vo;
+  vo.allow_duplicate_references = o.method == Method::Sbvh;
+  Validation v = validate(bvh, mesh, vo);
   ASSERT_TRUE(v.ok) << info.file << ": " << v.error;
   double cost = sah_cost(bvh), lbvh = lbvh_cost(mesh), medium = embree_medium_cost(mesh);
   EXPECT_LT(cost, lbvh) << info.file << ": " << method_name(o.method) << " " << cost << " vs LBVH " << lbvh;
@@ -69,7 +71,7 @@ TEST_P(SceneAndMethod, ValidAndBelowLbvh) {
 }
 
 INSTANTIATE_TEST_SUITE_P(All, SceneAndMethod,
-                         ::testing::Combine(::testing::Range(0, scenes::shared_scene_count), ::testing::Values(Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc, Method::Sah, Method::Prbvh)),
+                         ::testing::Combine(::testing::Range(0, scenes::shared_scene_count), ::testing::Values(Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc, Method::Sah, Method::Sbvh, Method::Prbvh)),
                          [](const ::testing::TestParamInfo<std::tuple<int, Method>>& info) {
                            return test::scene_test_name({std::get<0>(info.param), info.index}) + "_" +
                                   method_name(std::get<1>(info.param));
@@ -90,6 +92,36 @@ TEST_P(SharedScene, SahEqualsHostReference) {
   for (std::size_t p = 0; p + 1 < mesh.triangle_count(); ++p)
     differing += nodes[p].left != expected.children[p].first || nodes[p].right != expected.children[p].second;
   EXPECT_EQ(differing, 0u) << info.file;
+}
+
+// The device's SBVH on real geometry: within 1 % of the recursive host reference's cost (same bins,
+// alpha and depth limit), never above the full-sweep SAH's, and next to Embree HIGH's clipped-split tree
+// (recorded; the goal, at or below it on the interiors, is bvh-build --vs-embree's to show).
+TEST_P(SharedScene, SbvhNearHostReferenceAndNotAboveSah) {
+  const auto& info = scenes::shared_scenes[GetParam()];
+  const Mesh& mesh = test::shared_mesh(info.file);
+  if (mesh.triangle_count() > 300000) GTEST_SKIP() << "the host reference on 1M+ triangles is left out for time";
+  BuildOptions o;
+  o.method = Method::Sbvh;
+  HostBvh bvh = test::build_host(mesh, o);
+  o.method = Method::Sah;
+  double cost = sah_cost(bvh), sah = sah_cost(test::build_host(mesh, o));
+  reference::SbvhTree s = reference::sbvh(mesh, o.sbvh.bins, o.sbvh.alpha, o.sbvh.max_depth);
+  HostBvh by_position = s.raw;
+  for (std::uint32_t p = 0; p < by_position.refs.size(); ++p) by_position.refs[p] = p;
+  const BvhNode& r = s.raw.nodes[s.root];
+  double d[3];
+  for (int k = 0; k < 3; ++k) d[k] = double(r.hi[k]) - double(r.lo[k]);
+  double expected = reference::collapse_leaves(by_position, s.root, s.ref_boxes, 3, 2, 8).root_cost /
+                    (2 * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]));
+  EXPECT_NEAR(cost, expected, 0.01 * expected) << info.file;
+  EXPECT_LE(cost, sah * 1.0001) << info.file << ": SBVH " << cost << " vs SAH " << sah;
+  HostBvh high = embree::build_bvh(test::embree_device(), mesh, embree::Quality::High, 8, CostModel{});
+  RecordProperty("sbvh_cost", std::to_string(cost));
+  RecordProperty("host_reference_cost", std::to_string(expected));
+  RecordProperty("sbvh_over_embree_high", std::to_string(cost / sah_cost(high)));
+  std::printf("%s: SBVH %.3f (%zu references), host reference %.3f (%zu), SAH %.3f, Embree HIGH %.3f\n", info.file, cost,
+              bvh.refs.size(), expected, s.raw.refs.size(), sah, sah_cost(high));
 }
 
 TEST_P(SharedScene, EmbreeMediumAndHighTreesAreValidAndBetter) {

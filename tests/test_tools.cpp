@@ -103,6 +103,26 @@ TEST(Tools, PrbvhReportsItsOptimizer) {
   EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m prbvh --base nope").code, 1);
 }
 
+TEST(Tools, SbvhReportsItsReferencesAndKeepsThemInTheFile) {
+  const std::string sibenik = bvhkit::scene_dir() + "/sibenik.glb", out = ::testing::TempDir() + "/sbvh.bvh";
+  Result r = run(bin + "/bvh-build " + sibenik + " -m sbvh --bins 32 --alpha 1e-4 --max-depth 40 --json -o " + out);
+  ASSERT_EQ(r.code, 0) << r.out;
+  expect_keys(r.out, {"references", "spatial_splits", "spatial_axes_skipped"});
+  EXPECT_NE(r.out.find("bins=32 alpha=0.0001 max_depth=40"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"valid\":true"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("\"references\":75284,"), std::string::npos) << "no duplicates: " << r.out;
+  Result text = run(bin + "/bvh-build " + sibenik + " -m sbvh");
+  EXPECT_NE(text.out.find("spatial splits"), std::string::npos) << text.out;
+  // the file keeps the duplicated references and traces like any tree
+  Result t = run(bin + "/bvh-trace " + sibenik + " --bvh " + out + " --size 64x48 --json");
+  EXPECT_EQ(t.code, 0) << t.out;
+  Result prbvh = run(bin + "/bvh-build " + sibenik + " -m prbvh --base sbvh --json");  // PRBVH_S
+  EXPECT_EQ(prbvh.code, 0) << prbvh.out;
+  EXPECT_NE(prbvh.out.find("base=sbvh (bins=128"), std::string::npos) << prbvh.out;
+  EXPECT_EQ(run(bin + "/bvh-build " + sibenik + " -m sbvh --bins 1").code, 1);
+  EXPECT_EQ(run(bin + "/bvh-build " + sibenik + " -m sbvh --alpha -1").code, 1);
+}
+
 TEST(Tools, CollapseAndTraceEveryWidthAndLayout) {
   namespace fs = std::filesystem;
   std::string stem = (fs::temp_directory_path() / ("bvhkit_collapse_" + std::to_string(::getpid()))).string();

@@ -464,8 +464,12 @@ SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t m
     for (std::uint32_t a = 0; a < 3; ++a) {
       order[a].resize(count);
       for (std::uint32_t i = 0; i < count; ++i) order[a][i] = i;
-      auto centre = [&](std::uint32_t i) { return 0.5f * (refs[i].box.lo[a] + refs[i].box.hi[a]) + 0.0f; };
-      std::stable_sort(order[a].begin(), order[a].end(), [&](std::uint32_t x, std::uint32_t y) { return centre(x) < centre(y); });
+      // by the triangle's centre, ties by triangle: a clipped part keeps its triangle's place (as on the device)
+      auto centre = [&](std::uint32_t i) {
+        const Box& b = tri_boxes[refs[i].tri];
+        return std::make_pair(0.5f * (b.lo[a] + b.hi[a]) + 0.0f, refs[i].tri);
+      };
+      std::sort(order[a].begin(), order[a].end(), [&](std::uint32_t x, std::uint32_t y) { return centre(x) < centre(y); });
       std::vector<Box> right(count + 1, empty_box());
       for (std::uint32_t i = count; i-- > 0;) {
         right[i] = right[i + 1];

@@ -72,7 +72,10 @@ struct SahTree {
 SahTree full_sweep_sah(const std::vector<Box>& boxes);
 
 /// SBVH (Stich et al. 2009) as plainly as possible, recursively, down to single references: the full
-/// object sweep as full_sweep_sah; when the best object split's children overlap by more than
+/// object sweep as full_sweep_sah, over the references ordered by their triangle's centre (ties by
+/// triangle), so a clipped part keeps its triangle's place as on the device (Stich et al. sort the parts'
+/// own centres: 172.0 instead of 174.6 on crytek_sponza, but 71.5 / 129.5 instead of 70.8 / 127.2 on
+/// dream_apartment / reciprocating_saw); when the best object split's children overlap by more than
 /// alpha * A(root), spatial splits over `bins` bins per axis with each reference's triangle clipped to
 /// every bin it spans (kernels/shared/clip.h, the kernels' own code); the cheaper wins. A spatial split
 /// sends straddling references to both sides (clipped) unless putting one on one side only is cheaper
