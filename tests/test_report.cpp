@@ -53,6 +53,27 @@ TEST(Report, ParetoFrontAndTimeToImage) {
   EXPECT_DOUBLE_EQ(report::time_to_image_ms(c, 1e8), 100 + 1e8 * 500 / 2e6);
 }
 
+TEST(Report, VariantsAndReorderingGain) {
+  EXPECT_EQ(report::parse_variant("sbvh").options.method, Method::Sbvh);
+  report::Variant s_a = report::parse_variant("prbvh_s_a");
+  EXPECT_EQ(s_a.options.method, Method::Prbvh);
+  EXPECT_EQ(s_a.options.prbvh.base, Method::Sbvh);
+  EXPECT_TRUE(s_a.options.prbvh.anneal);
+  EXPECT_FALSE(report::parse_variant("prbvh_s").options.prbvh.anneal);
+  EXPECT_EQ(report::parse_variant("prbvh_a").options.prbvh.base, Method::Lbvh);
+  EXPECT_NE(test::error_of([] { report::parse_variant("prbvh_x"); }).find("prbvh_s_a"), std::string::npos);
+  EXPECT_EQ(report::all_variants().size(), all_methods().size() + 3);
+  std::vector<report::Cell> cells(3);
+  cells[0] = {"a", "ploc", 1, 1, {{"shadow", 10}, {"diffuse", 4}}, 0, 0, "bvh2", 0, {{"shadow", 12}, {"diffuse", 2}}};
+  cells[1] = {"b", "ploc", 1, 1, {{"shadow", 10}, {"diffuse", 4}}, 0, 0, "bvh2", 0, {{"shadow", 8}, {"diffuse", 4}}};
+  cells[2] = {"a", "ploc", 1, 1, {{"shadow", 5}}, 0, 0, "bvh8", 0, {{"shadow", 10}}};
+  auto shadow = report::average_reordering_gain(cells, "shadow"), diffuse = report::average_reordering_gain(cells, "diffuse");
+  EXPECT_DOUBLE_EQ(shadow["ploc"], (1.2 + 0.8) / 2);
+  EXPECT_DOUBLE_EQ(diffuse["ploc"], (0.5 + 1.0) / 2);
+  EXPECT_DOUBLE_EQ(shadow["ploc bvh8"], 2.0);
+  EXPECT_EQ(diffuse.count("ploc bvh8"), 0u);
+}
+
 TEST(Report, QuickRunHasARowForEveryCell) {
   namespace fs = std::filesystem;
   const std::string tool = std::string(BVHKIT_BIN_DIR) + "/bvh-report";
@@ -75,21 +96,23 @@ TEST(Report, QuickRunHasARowForEveryCell) {
   EXPECT_TRUE(std::any_of(machine.begin(), machine.end(), [](const std::string& l) {
     return l.rfind("bvhkit: " + std::string(version_string) + " (commit ", 0) == 0;
   }));
-  const std::size_t methods = all_methods().size(), layouts = 4;
-  EXPECT_EQ(builds.size(), 1 + 2 * methods * layouts);
-  EXPECT_EQ(traces.size(), 1 + 2 * methods * layouts * 3);  // both quick scenes have a light: three ray types
-  for (Method m : all_methods())
+  const std::size_t variants = report::all_variants().size(), layouts = 4;
+  EXPECT_EQ(builds.size(), 1 + 2 * variants * layouts);
+  // both quick scenes have a light: three ray types, the two secondary ones also reordered
+  EXPECT_EQ(traces.size(), 1 + 2 * variants * layouts * 5);
+  for (const report::Variant& v : report::all_variants())
     for (const char* scene : {"stanford_bunny", "sibenik"})
       for (const char* layout : {"bvh2", "bvh4", "bvh8", "cbvh8"}) {
-        std::string key = std::string(scene) + "," + method_name(m) + "," + layout + ",";
+        std::string key = std::string(scene) + "," + v.name + "," + layout + ",";
         EXPECT_EQ(std::count_if(builds.begin(), builds.end(), [&](const std::string& l) { return l.rfind(key, 0) == 0; }),
                   1)
             << key;
-        for (const char* type : {"primary", "shadow", "diffuse"})
-          EXPECT_EQ(std::count_if(traces.begin(), traces.end(),
-                                  [&](const std::string& l) { return l.rfind(key + type + ",", 0) == 0; }),
-                    1)
-              << key << type;
+        auto rows = [&](const std::string& prefix) {
+          return std::count_if(traces.begin(), traces.end(), [&](const std::string& l) { return l.rfind(prefix, 0) == 0; });
+        };
+        for (const char* type : {"primary", "shadow", "diffuse"}) EXPECT_EQ(rows(key + type + ",off,"), 1) << key << type;
+        for (const char* type : {"shadow", "diffuse"}) EXPECT_EQ(rows(key + type + ",on,"), 1) << key << type;
       }
+  for (const char* f : {"speed_sibenik.svg", "reordering_sibenik.svg"}) EXPECT_TRUE(fs::exists(out / f)) << f;
   fs::remove_all(out);
 }

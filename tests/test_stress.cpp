@@ -57,7 +57,9 @@ void stress(const Mesh& m, const char* what_scene, std::size_t ray_count = 20000
     bo.method = method;
     Bvh2 bvh = build(ctx, mesh, bo);
     HostBvh host = bvh.to_host();
-    Validation v = validate(host, m);
+    ValidateOptions vo;
+    vo.allow_duplicate_references = method == Method::Sbvh;  // spatial splits: clipped parts
+    Validation v = validate(host, m, vo);
     ASSERT_TRUE(v.ok) << v.error;
     double cost = sah_cost(host);
     EXPECT_TRUE(std::isfinite(cost)) << cost;
@@ -67,7 +69,7 @@ void stress(const Mesh& m, const char* what_scene, std::size_t ray_count = 20000
       co.width = width;
       wide[width] = collapse(ctx, bvh, co);
       HostBvh host_wide = wide[width].to_host();
-      Validation wv = validate(host_wide, m);
+      Validation wv = validate(host_wide, m, vo);
       ASSERT_TRUE(wv.ok) << width << " wide: " << wv.error;
       EXPECT_LE(sah_cost(host_wide), cost) << width << " wide";
     }

@@ -15,6 +15,7 @@ target_link_libraries(bvh-trace PRIVATE bvhkit_cli bvhkit_embree OpenEXR::OpenEX
 # The comparison as one command; its arithmetic in a library of its own so the tests can check it.
 add_library(bvhkit_report STATIC bvh-report/report.cpp)
 target_include_directories(bvhkit_report PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/bvh-report)
+target_link_libraries(bvhkit_report PUBLIC bvhkit)
 add_executable(bvh-report bvh-report/main.cpp)
 target_link_libraries(bvh-report PRIVATE bvhkit_cli bvhkit_embree bvhkit_report)
 

@@ -52,7 +52,7 @@ struct RaySet {
 };
 
 struct TraceResult {
-  std::string scene, method, layout, type;
+  std::string scene, method, layout, type, reorder = "off";
   std::size_t rays = 0;
   double ms = 0, mrays = 0;
   embree::Agreement agreement;
@@ -104,6 +104,46 @@ void write_svg(const fs::path& file, const std::string& title, const std::vector
     double x = m + (std::log10(p.x) - x0) / (x1 - x0) * w, y = m + h - (p.y - y0) / (y1 - y0) * h;
     out << "<circle cx='" << x << "' cy='" << y << "' r='4' fill='" << (p.reference ? "gray" : "steelblue")
         << "'/><text x='" << x + 6 << "' y='" << y - 4 << "'>" << p.label << "</text>\n";
+  }
+  out << "</svg>\n";
+}
+
+// Grouped bars: one group per category, one bar per series (values[series][category]; 0 or missing: none).
+void write_bars(const fs::path& file, const std::string& title, const std::string& y_label,
+                const std::vector<std::string>& categories, const std::vector<std::string>& series,
+                const std::vector<std::vector<double>>& values, double reference_line = 0) {
+  static const char* colours[] = {"steelblue", "darkorange", "seagreen", "firebrick"};
+  double top = reference_line;
+  for (const auto& v : values)
+    for (double x : v) top = std::max(top, x);
+  top = top > 0 ? top * 1.1 : 1;
+  const double m = 60, h = 300, group = 12.0 * (series.size() + 1), w = std::max(300.0, group * categories.size());
+  std::ofstream out(file);
+  out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << w + 2 * m << "' height='" << h + 2 * m + 90
+      << "' font-family='sans-serif' font-size='10'>\n<rect width='100%' height='100%' fill='white'/>\n"
+      << "<text x='" << m << "' y='20' font-size='13'>" << title << "</text>\n"
+      << "<text x='5' y='" << m - 10 << "'>" << y_label << "</text>\n"
+      << "<text x='5' y='" << m + 4 << "'>" << fmt("%.2f", top) << "</text><text x='5' y='" << m + h << "'>0</text>\n"
+      << "<line x1='" << m << "' y1='" << m + h << "' x2='" << m + w << "' y2='" << m + h << "' stroke='black'/>\n";
+  if (reference_line > 0) {
+    double y = m + h - reference_line / top * h;
+    out << "<line x1='" << m << "' y1='" << y << "' x2='" << m + w << "' y2='" << y << "' stroke='gray' stroke-dasharray='4'/>\n";
+  }
+  for (std::size_t k = 0; k < series.size(); ++k)
+    out << "<rect x='" << m + w - 110 << "' y='" << 30 + 14 * k << "' width='10' height='10' fill='" << colours[k % 4]
+        << "'/><text x='" << m + w - 95 << "' y='" << 39 + 14 * k << "'>" << series[k] << "</text>\n";
+  for (std::size_t c = 0; c < categories.size(); ++c) {
+    double x0 = m + c * group;
+    for (std::size_t k = 0; k < series.size(); ++k) {
+      double v = c < values[k].size() ? values[k][c] : 0;
+      if (!(v > 0)) continue;
+      double bh = v / top * h;
+      out << "<rect x='" << x0 + 12 * k + 6 << "' y='" << m + h - bh << "' width='11' height='" << bh << "' fill='"
+          << colours[k % 4] << "'><title>" << categories[c] << " " << series[k] << ": " << fmt("%.3g", v)
+          << "</title></rect>\n";
+    }
+    out << "<text transform='translate(" << x0 + group / 2 << "," << m + h + 8 << ") rotate(60)'>" << categories[c]
+        << "</text>\n";
   }
   out << "</svg>\n";
 }
@@ -160,11 +200,11 @@ int main(int argc, char** argv) {
         p.fail("unknown layout '" + l + "' (bvh2, bvh4, bvh8 or cbvh8)");
     if (std::find(layouts.begin(), layouts.end(), "bvh2") == layouts.end())
       layouts.insert(layouts.begin(), "bvh2");  // the baseline of the speed figures
-    std::vector<Method> methods;
-    for (const std::string& m : split_list(methods_arg)) methods.push_back(parse_method(m));
-    if (methods.empty()) methods = all_methods();
-    if (std::find(methods.begin(), methods.end(), Method::Lbvh) == methods.end())
-      methods.insert(methods.begin(), Method::Lbvh);  // the baseline of every normalised figure
+    std::vector<report::Variant> variants;
+    for (const std::string& m : split_list(methods_arg)) variants.push_back(report::parse_variant(m));
+    if (variants.empty()) variants = report::all_variants();
+    if (std::none_of(variants.begin(), variants.end(), [](const report::Variant& v) { return v.name == "lbvh"; }))
+      variants.insert(variants.begin(), report::parse_variant("lbvh"));  // the baseline of every normalised figure
     fs::create_directories(out_dir);
 
     Context ctx;
@@ -215,10 +255,9 @@ int main(int argc, char** argv) {
         s.embree_robust_mrays = s.rays.size() / e.robust_ms / 1e3;
         embree_traces.push_back({scene_id, s});
       }
-      for (Method m : methods) {
-        cli::progress(scene_id + ": " + method_name(m));
-        BuildOptions o;
-        o.method = m;
+      for (const report::Variant& variant : variants) {
+        cli::progress(scene_id + ": " + variant.name);
+        const BuildOptions& o = variant.options;
         warm_up(ctx, o);
         std::vector<double> t;
         Bvh2 bvh;
@@ -234,10 +273,13 @@ int main(int argc, char** argv) {
         invalid |= !validate(host, scene.mesh, vo).ok;
         const double build_ms = cli::median(t);
         for (const std::string& layout : layouts) {
-          report::Cell cell{scene_id, method_name(m), build_ms, sah_cost(host), {}, 0, 0, layout, 0};
-          std::unique_ptr<Tracer> tracer;
+          report::Cell cell{scene_id, variant.name, build_ms, sah_cost(host), {}, 0, 0, layout, 0, {}};
+          std::unique_ptr<Tracer> tracer, reordering;
+          TraceOptions reorder_on;
+          reorder_on.reorder = TraceOptions::Reorder::On;
           if (layout == "bvh2") {
             tracer = std::make_unique<Tracer>(ctx, bvh, dmesh);
+            reordering = std::make_unique<Tracer>(ctx, bvh, dmesh, reorder_on);
           } else {
             CollapseOptions co;
             co.width = layout == "bvh4" ? 4 : 8;
@@ -256,19 +298,29 @@ int main(int argc, char** argv) {
             cell.collapse_ms = cli::median(ct);
             cell.build_ms += cell.collapse_ms;
             tracer = std::make_unique<Tracer>(ctx, wide, dmesh);
+            reordering = std::make_unique<Tracer>(ctx, wide, dmesh, reorder_on);
           }
           for (RaySet& s : sets) {
             Query q = s.any_hit ? Query::Any : Query::Closest;
             tracer->trace(s.rays, q);  // first launch: code generation
             cli::TimedTrace timed = cli::fastest_trace(ctx, *tracer, s.rays, q, repeat);
             const double best = timed.ms;
-            TraceResult tr{scene_id, cell.method, layout, s.type, s.rays.size(), best, s.rays.size() / best / 1e3, {}};
+            TraceResult tr{scene_id, cell.method, layout, s.type, "off", s.rays.size(), best, s.rays.size() / best / 1e3, {}};
             tr.agreement = embree::agree(scene.mesh, s.rays, timed.hits, s.reference, s.any_hit);
             wrong |= tr.agreement.ours_wrong > 0;
             cell.mrays[s.type] = tr.mrays;
             cell.rays += double(s.rays.size());
             cell.trace_ms += best;
             traces.push_back(tr);
+            if (s.type == "primary") continue;  // camera rays are coherent already: reordering is for the others
+            reordering->trace(s.rays, q);
+            cli::TimedTrace sorted = cli::fastest_trace(ctx, *reordering, s.rays, q, repeat);
+            TraceResult rr{scene_id, cell.method, layout, s.type, "on", s.rays.size(), sorted.ms,
+                           s.rays.size() / sorted.ms / 1e3, {}};
+            rr.agreement = embree::agree(scene.mesh, s.rays, sorted.hits, s.reference, s.any_hit);
+            wrong |= rr.agreement.ours_wrong > 0;
+            cell.mrays_reordered[s.type] = rr.mrays;
+            traces.push_back(rr);
           }
           cells.push_back(cell);
         }
@@ -283,10 +335,10 @@ int main(int argc, char** argv) {
         b << c.scene << ',' << c.method << ',' << c.layout << ',' << c.build_ms << ',' << c.collapse_ms << ','
           << c.cost << ',' << c.trace_ms << ',' << c.rays << '\n';
       std::ofstream t(fs::path(out_dir) / "traces.csv");
-      t << "scene,method,layout,ray_type,rays,trace_ms,mrays_s,mismatches,ours_wrong,embree_wrong,on_edge,"
+      t << "scene,method,layout,ray_type,reorder,rays,trace_ms,mrays_s,mismatches,ours_wrong,embree_wrong,on_edge,"
            "max_rel_t_error\n";
       for (const auto& r : traces)
-        t << r.scene << ',' << r.method << ',' << r.layout << ',' << r.type << ',' << r.rays << ',' << r.ms << ',' << r.mrays << ','
+        t << r.scene << ',' << r.method << ',' << r.layout << ',' << r.type << ',' << r.reorder << ',' << r.rays << ',' << r.ms << ',' << r.mrays << ','
           << r.agreement.mismatches() << ',' << r.agreement.ours_wrong << ',' << r.agreement.reference_wrong << ','
           << r.agreement.on_edge << ',' << r.agreement.max_rel_t << '\n';
       std::ofstream e(fs::path(out_dir) / "embree.csv");
@@ -310,7 +362,10 @@ int main(int argc, char** argv) {
     std::ofstream md(fs::path(out_dir) / "index.md");
     md << "# bvh-report\n\nMachine and versions: see machine.txt. Build time: mesh on the host to BVH on the device,"
           " median of " << repeat << ", kernel compilation excluded. Trace time: the fastest of " << repeat
-       << ", rays and hits on the device. Embree in the same process on the same meshes and rays.\n\n";
+       << ", rays and hits on the device (with reordering: the sort, gather and scatter included). Embree in the"
+          " same process on the same meshes and rays. The ray workload is the path tracer's first bounce: primary"
+          " rays of every camera, shadow rays to the light and one diffuse bounce from their hits. prbvh_a is"
+          " PRBVH^A (annealing), prbvh_s PRBVH_S (on SBVH), prbvh_s_a PRBVH_S^A.\n\n";
     auto rel_cost = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.cost; }, true);
     auto rel_time = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.build_ms; });
     auto rel_shadow = report::average_relative(cells, "lbvh", [](const report::Cell& c) {
@@ -321,16 +376,19 @@ int main(int argc, char** argv) {
       auto it = c.mrays.find("diffuse");
       return it == c.mrays.end() ? 0.0 : it->second;
     });
+    auto gain_shadow = report::average_reordering_gain(cells, "shadow");
+    auto gain_diffuse = report::average_reordering_gain(cells, "diffuse");
     md << "## Averages over the scenes\n\nSAH cost normalised by LBVH of the same layout (branching factor), build"
-          " time (the collapse included for wide layouts) and ray speeds by binary LBVH, on each scene.\n\n"
+          " time (the collapse included for wide layouts) and ray speeds by binary LBVH, on each scene; the effect of"
+          " ray reordering as the speed with it over the speed without, same tree and rays.\n\n"
        << "| method | layout | relative SAH cost | relative build time | relative shadow-ray speed | relative "
-          "diffuse-ray speed |\n|---|---|---|---|---|---|\n";
+          "diffuse-ray speed | reordering: shadow | reordering: diffuse |\n|---|---|---|---|---|---|---|---|\n";
     for (const std::string& layout : layouts)
-      for (Method m : methods) {
-        std::string n = report::label(report::Cell{"", method_name(m), 0, 0, {}, 0, 0, layout, 0});
-        md << "| " << method_name(m) << " | " << layout << " | " << fmt("%.3f", rel_cost[n]) << " | "
+      for (const report::Variant& v : variants) {
+        std::string n = report::label(report::Cell{"", v.name, 0, 0, {}, 0, 0, layout, 0, {}});
+        md << "| " << v.name << " | " << layout << " | " << fmt("%.3f", rel_cost[n]) << " | "
            << fmt("%.2f", rel_time[n]) << " | " << fmt("%.2f", rel_shadow[n]) << " | " << fmt("%.2f", rel_diffuse[n])
-           << " |\n";
+           << " | " << fmt("%.2f", gain_shadow[n]) << " | " << fmt("%.2f", gain_diffuse[n]) << " |\n";
       }
     for (const std::string& scene_id : scene_ids) {
       std::vector<report::Cell> sc;
@@ -351,9 +409,9 @@ int main(int argc, char** argv) {
       }
       auto trace_front = report::pareto_front(sc, [](const report::Cell& c) { return c.trace_ms; });
       md << "\n## " << scene_id << "\n\n| method | build ms | / Embree MEDIUM | SAH cost | primary | shadow | diffuse "
-         << "(Mrays/s) | time to image, " << fmt("%g", image_rays) << " rays (s) | hits Embree disagrees with "
+         << "(Mrays/s) | shadow, diffuse reordered | time to image, " << fmt("%g", image_rays) << " rays (s) | hits Embree disagrees with "
          << "(ours wrong) | Pareto (build time, cost) | Pareto (build time, trace time) |\n"
-         << "|---|---|---|---|---|---|---|---|---|---|---|\n";
+         << "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
       for (const auto& c : sc) {
         std::size_t mism = 0, ours = 0;
         for (const auto& r : traces)
@@ -361,13 +419,14 @@ int main(int argc, char** argv) {
             mism += r.agreement.mismatches();
             ours += r.agreement.ours_wrong;
           }
-        auto rate = [&](const char* t) {
-          auto it = c.mrays.find(t);
-          return it == c.mrays.end() ? std::string("-") : fmt("%.2f", it->second);
+        auto rate = [&](const char* t, const std::map<std::string, double>& of) {
+          auto it = of.find(t);
+          return it == of.end() ? std::string("-") : fmt("%.2f", it->second);
         };
         md << "| " << report::label(c) << " | " << fmt("%.1f", c.build_ms) << " | "
            << (medium_ms > 0 ? fmt("%.2f", c.build_ms / medium_ms) : "-") << " | " << fmt("%.2f", c.cost) << " | "
-           << rate("primary") << " | " << rate("shadow") << " | " << rate("diffuse") << " | "
+           << rate("primary", c.mrays) << " | " << rate("shadow", c.mrays) << " | " << rate("diffuse", c.mrays) << " | "
+           << rate("shadow", c.mrays_reordered) << ", " << rate("diffuse", c.mrays_reordered) << " | "
            << fmt("%.2f", report::time_to_image_ms(c, image_rays) / 1e3) << " | " << mism << " (" << ours << ") | "
            << (std::find(front.begin(), front.end(), report::label(c)) != front.end() ? "yes" : "") << " | "
            << (std::find(trace_front.begin(), trace_front.end(), report::label(c)) != trace_front.end() ? "yes" : "")
@@ -376,7 +435,7 @@ int main(int argc, char** argv) {
       for (const auto& e : eb)
         md << "| embree " << e.quality << " | " << fmt("%.1f", e.commit_ms) << " | "
            << (medium_ms > 0 ? fmt("%.2f", e.commit_ms / medium_ms) : "-") << " | " << fmt("%.2f", e.cost)
-           << " | | | | | | | |\n";
+           << " | | | | | | | | |\n";
       for (const auto& [s_id, s] : embree_traces)
         if (s_id == scene_id)
           md << "\nEmbree " << s.type << " rays: " << fmt("%.2f", s.embree_mrays) << " Mrays/s (robust "
@@ -384,6 +443,24 @@ int main(int argc, char** argv) {
       std::string svg = "cost_vs_build_time_" + scene_id + ".svg";
       write_svg(fs::path(out_dir) / svg, scene_id + ": SAH cost against build time", sc, eb);
       md << "\n\n![" << scene_id << "](" << svg << ")\n";
+      // Speed per ray type, and what reordering gives, per method and layout.
+      std::vector<std::string> labels;
+      std::vector<std::vector<double>> speed(3), gain(2);
+      const char* types[] = {"primary", "shadow", "diffuse"};
+      for (const auto& c : sc) {
+        labels.push_back(report::label(c));
+        for (int k = 0; k < 3; ++k) speed[k].push_back(c.mrays.count(types[k]) ? c.mrays.at(types[k]) : 0);
+        for (int k = 0; k < 2; ++k) {
+          const char* t = types[k + 1];
+          gain[k].push_back(c.mrays_reordered.count(t) && c.mrays.count(t) ? c.mrays_reordered.at(t) / c.mrays.at(t) : 0);
+        }
+      }
+      std::string bars = "speed_" + scene_id + ".svg", gains = "reordering_" + scene_id + ".svg";
+      write_bars(fs::path(out_dir) / bars, scene_id + ": Mrays/s per ray type", "Mrays/s", labels,
+                 {"primary", "shadow", "diffuse"}, speed);
+      write_bars(fs::path(out_dir) / gains, scene_id + ": ray reordering, speed on / off (dashed: 1)", "speed-up",
+                 labels, {"shadow", "diffuse"}, gain, 1.0);
+      md << "\n![" << scene_id << " speed](" << bars << ")\n\n![" << scene_id << " reordering](" << gains << ")\n";
     }
     std::printf("report written to %s/index.md (%zu builds, %zu traces)\n", out_dir.c_str(), cells.size(), traces.size());
     if (invalid) std::fprintf(stderr, "bvh-report: a tree failed validation\n");

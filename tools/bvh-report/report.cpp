@@ -1,5 +1,7 @@
 #include "report.hpp"
 
+#include "bvhkit/error.hpp"
+
 namespace bvhkit::report {
 
 std::string label(const Cell& cell) { return cell.layout == "bvh2" ? cell.method : cell.method + " " + cell.layout; }
@@ -32,6 +34,46 @@ std::vector<std::string> pareto_front(const std::vector<Cell>& cells, double (*y
     if (!dominated) front.push_back(label(a));
   }
   return front;
+}
+
+Variant parse_variant(const std::string& name) {
+  std::string valid;
+  for (Variant& v : all_variants()) {
+    if (v.name == name) return v;
+    valid += (valid.empty() ? "" : ", ") + v.name;
+  }
+  throw Error("unknown method '" + name + "' (valid: " + valid + ")");
+}
+
+std::vector<Variant> all_variants() {
+  std::vector<Variant> out;
+  for (Method m : all_methods()) {
+    BuildOptions o;
+    o.method = m;
+    out.push_back({method_name(m), o});
+  }
+  for (const char* name : {"prbvh_a", "prbvh_s", "prbvh_s_a"}) {
+    BuildOptions o;
+    o.method = Method::Prbvh;
+    o.prbvh.anneal = std::string(name).find("_a") != std::string::npos;
+    o.prbvh.base = std::string(name).find("_s") != std::string::npos ? Method::Sbvh : Method::Lbvh;
+    out.push_back({name, o});
+  }
+  return out;
+}
+
+std::map<std::string, double> average_reordering_gain(const std::vector<Cell>& cells, const std::string& type) {
+  std::map<std::string, double> sum, count;
+  for (const Cell& c : cells) {
+    auto on = c.mrays_reordered.find(type);
+    auto off = c.mrays.find(type);
+    if (on == c.mrays_reordered.end() || off == c.mrays.end() || !(off->second > 0)) continue;
+    sum[label(c)] += on->second / off->second;
+    count[label(c)] += 1;
+  }
+  std::map<std::string, double> out;
+  for (auto& [l, s] : sum) out[l] = s / count[l];
+  return out;
 }
 
 double time_to_image_ms(const Cell& cell, double rays) {

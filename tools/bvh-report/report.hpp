@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "bvhkit/build.hpp"
+
 namespace bvhkit::report {
 
 /// One method's result on one scene in one layout.
@@ -15,7 +17,24 @@ struct Cell {
   double rays = 0, trace_ms = 0;        ///< all ray types together
   std::string layout = "bvh2";          ///< bvh2, bvh4, bvh8 (full-precision wide) or cbvh8 (compressed)
   double collapse_ms = 0;               ///< the part of build_ms spent collapsing
+  std::map<std::string, double> mrays_reordered;  ///< per secondary ray type, with ray reordering on
 };
+
+/// A row of the comparison: a builder with its options. The comparison's PRBVH variants are PRBVH on LBVH
+/// (prbvh), with annealing (prbvh_a: PRBVH^A), on SBVH (prbvh_s: PRBVH_S) and on SBVH with annealing
+/// (prbvh_s_a: PRBVH_S^A); every other name is a method with its defaults.
+struct Variant {
+  std::string name;
+  BuildOptions options;
+};
+/// "ploc" or "prbvh_s_a" -> its variant; throws Error naming the valid ones.
+Variant parse_variant(const std::string& name);
+/// Every method and the three PRBVH variants, in the comparison's order.
+std::vector<Variant> all_variants();
+
+/// mrays_reordered / mrays of one ray type, averaged over the scenes, per label (cells without it skipped):
+/// the speed-up ray reordering gives.
+std::map<std::string, double> average_reordering_gain(const std::vector<Cell>& cells, const std::string& type);
 
 /// "method" for binary cells, "method layout" for the others.
 std::string label(const Cell& cell);
