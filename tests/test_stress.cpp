@@ -149,7 +149,10 @@ TEST(Stress, TwoToTheTwentyIdenticalTriangles) {
     bo.method = method;
     Bvh2 bvh = build(ctx, mesh, bo);
     HostBvh host = bvh.to_host();
-    ASSERT_TRUE(validate(host, m)) << validate(host, m).error;
+    ValidateOptions vo;
+    vo.allow_duplicate_references = method == Method::Sbvh;  // equal costs may still clip some in two
+    ASSERT_TRUE(validate(host, m, vo)) << validate(host, m, vo).error;
+    EXPECT_LE(host.refs.size(), 2 * m.triangle_count());
     BvhStats st = statistics(host);
     EXPECT_LE(st.max_depth, 64u);  // a balanced tree, not a chain
     Tracer tracer(ctx, bvh, mesh);
