@@ -418,6 +418,18 @@ __kernel void choose(uint n, __global const uint2* seg, __global const ulong* be
 
 /* ---- the spatial split's references ---- */
 
+/* From position *i on, below end: the next run of positions of a segment the level treats as `wanted`
+ * (its segment *s, the run's end *stop); false when none is left. */
+inline bool next_run(__global const uint2* seg, __global const uchar* kind, uint wanted, uint end, uint* i, uint2* s,
+                     uint* stop) {
+  for (; *i < end; *i = *stop) {
+    *s = seg[*i];
+    *stop = min(end, s->y);
+    if (kind[s->x] == wanted) return true;
+  }
+  return false;
+}
+
 /* Reference classes of a spatial split: wholly left, wholly right, or straddling with a left part
  * (STRADDLE | 1), a right part (| 2) or both. */
 #define LEFT 1u
@@ -434,13 +446,9 @@ __kernel void spatial_parts(uint n, uint chunk, __global const uint2* seg, __glo
                             __global uint* side_hi, __global uint* side_counts) {
   uint c = get_global_id(0);
   uint begin = c * chunk, end = min(n, begin + chunk);
-  for (uint i = begin; i < end;) {
-    uint2 s = seg[i];
-    uint stop = min(end, s.y);
-    if (kind[s.x] != SPATIAL) {
-      i = stop;
-      continue;
-    }
+  uint2 s;
+  uint stop;
+  for (uint i = begin; next_run(seg, kind, SPATIAL, end, &i, &s, &stop);) {
     uint a = spatial_axis(spatial_best[s.x]);
     float p = plane[s.x];
     float4 llo, lhi, rlo, rhi;
@@ -492,13 +500,9 @@ __kernel void spatial_sides(uint n, uint chunk, __global const uint2* seg, __glo
                             __global const uint* side_counts, __global uchar* side, __global uint* counts) {
   uint c = get_global_id(0);
   uint begin = c * chunk, end = min(n, begin + chunk);
-  for (uint i = begin; i < end;) {
-    uint2 s = seg[i];
-    uint stop = min(end, s.y);
-    if (kind[s.x] != SPATIAL) {
-      i = stop;
-      continue;
-    }
+  uint2 s;
+  uint stop;
+  for (uint i = begin; next_run(seg, kind, SPATIAL, end, &i, &s, &stop);) {
     float4 llo = read_key_box(side_lo, 2 * s.x), lhi = read_key_box(side_hi, 2 * s.x);
     float4 rlo = read_key_box(side_lo, 2 * s.x + 1), rhi = read_key_box(side_hi, 2 * s.x + 1);
     float nl = (float)side_counts[2 * s.x], nr = (float)side_counts[2 * s.x + 1];
