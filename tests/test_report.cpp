@@ -114,5 +114,12 @@ TEST(Report, QuickRunHasARowForEveryCell) {
         for (const char* type : {"shadow", "diffuse"}) EXPECT_EQ(rows(key + type + ",on,"), 1) << key << type;
       }
   for (const char* f : {"speed_sibenik.svg", "reordering_sibenik.svg"}) EXPECT_TRUE(fs::exists(out / f)) << f;
+  // every build row has the path tracer's speed, reordering off and on (the last two columns)
+  for (std::size_t i = 1; i < builds.size(); ++i) {
+    std::string row = builds[i];
+    std::size_t last = row.rfind(','), before = row.rfind(',', last - 1);
+    EXPECT_GT(std::stod(row.substr(before + 1, last - before - 1)), 0.0) << row;
+    EXPECT_GT(std::stod(row.substr(last + 1)), 0.0) << row;
+  }
   fs::remove_all(out);
 }

@@ -155,6 +155,11 @@ int main(int argc, char** argv) {
   bool quick = false;
   unsigned repeat = 3;
   double image_rays = 1e8;
+  RenderOptions render_options;
+  render_options.samples = 1;
+  render_options.bounces = 4;
+  render_options.shadow_rays = 1;
+  std::string render_size = "256x192";
   cli::Parser p("bvh-report [--quick] [--scenes a,b,...] [--methods m,...] [--layouts l,...] [--size WxH] [--repeat N]\n"
                 "                  [--out DIR]",
                 "Runs every builder on every scene (default: all shared scenes and all methods) and writes DIR/index.md\n"
@@ -176,6 +181,10 @@ int main(int argc, char** argv) {
   p.option("--layouts", "LIST", "traversal layouts, comma-separated: bvh2, bvh4, bvh8 (wide, full precision), cbvh8\n"
            "(compressed 8-wide); wide ones are collapsed from each builder's tree (default: all four)",
            [&](const std::string& v) { layouts_arg = v; });
+  p.option("--render", "WxH", "path tracer workload: camera 0 rendered at this size with each tree, reordering off and\n"
+           "on (default 256x192; 0x0: none)", [&](const std::string& v) { render_size = v; });
+  p.option("--spp", "N", "path tracer samples per pixel (default 1; bounces 4, 1 shadow ray per vertex)",
+           [&](const std::string& v) { render_options.samples = unsigned(cli::to_uint(v)); });
   p.option("--out", "DIR", "output folder (default bvh-report)", [&](const std::string& v) { out_dir = v; });
   p.flag("--quick", "two small scenes at 128x96, one repeat (for CI)", quick);
   p.parse(argc, argv);
@@ -184,12 +193,16 @@ int main(int argc, char** argv) {
     unsigned width = 0, height = 0;
     if (std::sscanf(size_arg.c_str(), "%ux%u", &width, &height) != 2 || !width || !height)
       p.fail("bad --size '" + size_arg + "' (want WxH)");
+    if (std::sscanf(render_size.c_str(), "%ux%u", &render_options.width, &render_options.height) != 2)
+      p.fail("bad --render '" + render_size + "' (want WxH)");
     std::vector<std::string> scene_names = split_list(scenes_arg);
     if (quick) {
       if (scene_names.empty()) scene_names = {"stanford_bunny", "sibenik"};
       width = 128;
       height = 96;
       repeat = 1;
+      render_options.width = 64;
+      render_options.height = 48;
     }
     if (scene_names.empty())
       for (int s = 0; s < scenes::shared_scene_count; ++s) scene_names.push_back(scenes::shared_scenes[s].file);
@@ -207,6 +220,7 @@ int main(int argc, char** argv) {
       variants.insert(variants.begin(), report::parse_variant("lbvh"));  // the baseline of every normalised figure
     fs::create_directories(out_dir);
 
+    const double started_ms = cli::now_ms();
     Context ctx;
     embree::Device dev;
     std::vector<report::Cell> cells;
@@ -322,6 +336,18 @@ int main(int argc, char** argv) {
             cell.mrays_reordered[s.type] = rr.mrays;
             traces.push_back(rr);
           }
+          // The path tracer's workload: the fastest of `repeat` renders, reordering off and on.
+          for (int on = 0; on < 2 && render_options.width > 0 && render_options.height > 0; ++on) {
+            Tracer& t = on ? *reordering : *tracer;
+            double best = INFINITY, rays = 0;
+            for (unsigned r = 0; r <= repeat; ++r) {  // the first run generates code
+              RenderStats st;
+              render(ctx, t, dmesh, scene, scene.cameras[0], render_options, &st);
+              if (r > 0 && st.render_ms < best) best = st.render_ms;
+              rays = double(st.primary + st.secondary + st.shadow);
+            }
+            (on ? cell.render_mrays_reordered : cell.render_mrays) = rays / best / 1e3;
+          }
           cells.push_back(cell);
         }
       }
@@ -330,10 +356,11 @@ int main(int argc, char** argv) {
     // CSV files: every raw measurement.
     {
       std::ofstream b(fs::path(out_dir) / "builds.csv");
-      b << "scene,method,layout,build_ms,collapse_ms,sah_cost,trace_ms_all_rays,rays\n";
+      b << "scene,method,layout,build_ms,collapse_ms,sah_cost,trace_ms_all_rays,rays,render_mrays_s,"
+           "render_reordered_mrays_s\n";
       for (const auto& c : cells)
         b << c.scene << ',' << c.method << ',' << c.layout << ',' << c.build_ms << ',' << c.collapse_ms << ','
-          << c.cost << ',' << c.trace_ms << ',' << c.rays << '\n';
+          << c.cost << ',' << c.trace_ms << ',' << c.rays << ',' << c.render_mrays << ',' << c.render_mrays_reordered << '\n';
       std::ofstream t(fs::path(out_dir) / "traces.csv");
       t << "scene,method,layout,ray_type,reorder,rays,trace_ms,mrays_s,mismatches,ours_wrong,embree_wrong,on_edge,"
            "max_rel_t_error\n";
@@ -355,12 +382,17 @@ int main(int argc, char** argv) {
       m << "cpu: " << cpu_name() << "\nkernel: " << u.sysname << ' ' << u.release << "\nopencl device: "
         << ctx.device_name() << "\nopencl platform: " << ctx.platform_name() << "\nembree: " << RTC_VERSION_MAJOR << '.'
         << RTC_VERSION_MINOR << '.' << RTC_VERSION_PATCH << "\nbvhkit: " << version_string << " (commit " << source_commit() << ")\nrepeat: " << repeat
-        << "\nimage: " << width << 'x' << height << " per camera\n";
+        << "\nimage: " << width << 'x' << height << " per camera\npath tracer: camera 0 at " << render_options.width << 'x'
+        << render_options.height << ", " << render_options.samples << " spp, " << render_options.bounces << " bounces, "
+        << render_options.shadow_rays << " shadow ray per vertex\n";
     }
 
     // index.md: the comparison's tables, per-scene tables and plots.
     std::ofstream md(fs::path(out_dir) / "index.md");
-    md << "# bvh-report\n\nMachine and versions: see machine.txt. Build time: mesh on the host to BVH on the device,"
+    std::string command;
+    for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(argv[i]);
+    md << "# bvh-report\n\nCommand: `" << command << "` (" << fmt("%.0f", (cli::now_ms() - started_ms) / 60e3)
+       << " minutes).\n\nMachine and versions: see machine.txt. Build time: mesh on the host to BVH on the device,"
           " median of " << repeat << ", kernel compilation excluded. Trace time: the fastest of " << repeat
        << ", rays and hits on the device (with reordering: the sort, gather and scatter included). Embree in the"
           " same process on the same meshes and rays. The ray workload is the path tracer's first bounce: primary"
@@ -376,19 +408,29 @@ int main(int argc, char** argv) {
       auto it = c.mrays.find("diffuse");
       return it == c.mrays.end() ? 0.0 : it->second;
     });
+    auto rel_render = report::average_relative(cells, "lbvh", [](const report::Cell& c) { return c.render_mrays; });
+    std::vector<report::Cell> as_rays = cells;  // the render as one more ray type, for the reordering average
+    for (auto& c : as_rays)
+      if (c.render_mrays > 0) {
+        c.mrays["render"] = c.render_mrays;
+        c.mrays_reordered["render"] = c.render_mrays_reordered;
+      }
+    auto gain_render = report::average_reordering_gain(as_rays, "render");
     auto gain_shadow = report::average_reordering_gain(cells, "shadow");
     auto gain_diffuse = report::average_reordering_gain(cells, "diffuse");
     md << "## Averages over the scenes\n\nSAH cost normalised by LBVH of the same layout (branching factor), build"
           " time (the collapse included for wide layouts) and ray speeds by binary LBVH, on each scene; the effect of"
           " ray reordering as the speed with it over the speed without, same tree and rays.\n\n"
        << "| method | layout | relative SAH cost | relative build time | relative shadow-ray speed | relative "
-          "diffuse-ray speed | reordering: shadow | reordering: diffuse |\n|---|---|---|---|---|---|---|---|\n";
+          "diffuse-ray speed | reordering: shadow | reordering: diffuse | relative path-tracer speed | reordering: "
+          "path tracer |\n|---|---|---|---|---|---|---|---|---|---|\n";
     for (const std::string& layout : layouts)
       for (const report::Variant& v : variants) {
         std::string n = report::label(report::Cell{"", v.name, 0, 0, {}, 0, 0, layout, 0, {}});
         md << "| " << v.name << " | " << layout << " | " << fmt("%.3f", rel_cost[n]) << " | "
            << fmt("%.2f", rel_time[n]) << " | " << fmt("%.2f", rel_shadow[n]) << " | " << fmt("%.2f", rel_diffuse[n])
-           << " | " << fmt("%.2f", gain_shadow[n]) << " | " << fmt("%.2f", gain_diffuse[n]) << " |\n";
+           << " | " << fmt("%.2f", gain_shadow[n]) << " | " << fmt("%.2f", gain_diffuse[n]) << " | "
+           << fmt("%.2f", rel_render[n]) << " | " << fmt("%.2f", gain_render[n]) << " |\n";
       }
     for (const std::string& scene_id : scene_ids) {
       std::vector<report::Cell> sc;
@@ -409,9 +451,9 @@ int main(int argc, char** argv) {
       }
       auto trace_front = report::pareto_front(sc, [](const report::Cell& c) { return c.trace_ms; });
       md << "\n## " << scene_id << "\n\n| method | build ms | / Embree MEDIUM | SAH cost | primary | shadow | diffuse "
-         << "(Mrays/s) | shadow, diffuse reordered | time to image, " << fmt("%g", image_rays) << " rays (s) | hits Embree disagrees with "
+         << "(Mrays/s) | shadow, diffuse reordered | path tracer, reordered | time to image, " << fmt("%g", image_rays) << " rays (s) | hits Embree disagrees with "
          << "(ours wrong) | Pareto (build time, cost) | Pareto (build time, trace time) |\n"
-         << "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+         << "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
       for (const auto& c : sc) {
         std::size_t mism = 0, ours = 0;
         for (const auto& r : traces)
@@ -427,6 +469,7 @@ int main(int argc, char** argv) {
            << (medium_ms > 0 ? fmt("%.2f", c.build_ms / medium_ms) : "-") << " | " << fmt("%.2f", c.cost) << " | "
            << rate("primary", c.mrays) << " | " << rate("shadow", c.mrays) << " | " << rate("diffuse", c.mrays) << " | "
            << rate("shadow", c.mrays_reordered) << ", " << rate("diffuse", c.mrays_reordered) << " | "
+           << (c.render_mrays > 0 ? fmt("%.2f", c.render_mrays) + ", " + fmt("%.2f", c.render_mrays_reordered) : "-") << " | "
            << fmt("%.2f", report::time_to_image_ms(c, image_rays) / 1e3) << " | " << mism << " (" << ours << ") | "
            << (std::find(front.begin(), front.end(), report::label(c)) != front.end() ? "yes" : "") << " | "
            << (std::find(trace_front.begin(), trace_front.end(), report::label(c)) != trace_front.end() ? "yes" : "")
@@ -435,7 +478,7 @@ int main(int argc, char** argv) {
       for (const auto& e : eb)
         md << "| embree " << e.quality << " | " << fmt("%.1f", e.commit_ms) << " | "
            << (medium_ms > 0 ? fmt("%.2f", e.commit_ms / medium_ms) : "-") << " | " << fmt("%.2f", e.cost)
-           << " | | | | | | | | |\n";
+           << " | | | | | | | | | |\n";
       for (const auto& [s_id, s] : embree_traces)
         if (s_id == scene_id)
           md << "\nEmbree " << s.type << " rays: " << fmt("%.2f", s.embree_mrays) << " Mrays/s (robust "
@@ -445,7 +488,7 @@ int main(int argc, char** argv) {
       md << "\n\n![" << scene_id << "](" << svg << ")\n";
       // Speed per ray type, and what reordering gives, per method and layout.
       std::vector<std::string> labels;
-      std::vector<std::vector<double>> speed(3), gain(2);
+      std::vector<std::vector<double>> speed(4), gain(3);
       const char* types[] = {"primary", "shadow", "diffuse"};
       for (const auto& c : sc) {
         labels.push_back(report::label(c));
@@ -454,12 +497,14 @@ int main(int argc, char** argv) {
           const char* t = types[k + 1];
           gain[k].push_back(c.mrays_reordered.count(t) && c.mrays.count(t) ? c.mrays_reordered.at(t) / c.mrays.at(t) : 0);
         }
+        speed[3].push_back(c.render_mrays);
+        gain[2].push_back(c.render_mrays > 0 ? c.render_mrays_reordered / c.render_mrays : 0);
       }
       std::string bars = "speed_" + scene_id + ".svg", gains = "reordering_" + scene_id + ".svg";
       write_bars(fs::path(out_dir) / bars, scene_id + ": Mrays/s per ray type", "Mrays/s", labels,
-                 {"primary", "shadow", "diffuse"}, speed);
+                 {"primary", "shadow", "diffuse", "path tracer"}, speed);
       write_bars(fs::path(out_dir) / gains, scene_id + ": ray reordering, speed on / off (dashed: 1)", "speed-up",
-                 labels, {"shadow", "diffuse"}, gain, 1.0);
+                 labels, {"shadow", "diffuse", "path tracer"}, gain, 1.0);
       md << "\n![" << scene_id << " speed](" << bars << ")\n\n![" << scene_id << " reordering](" << gains << ")\n";
     }
     std::printf("report written to %s/index.md (%zu builds, %zu traces)\n", out_dir.c_str(), cells.size(), traces.size());

@@ -18,6 +18,9 @@ struct Cell {
   std::string layout = "bvh2";          ///< bvh2, bvh4, bvh8 (full-precision wide) or cbvh8 (compressed)
   double collapse_ms = 0;               ///< the part of build_ms spent collapsing
   std::map<std::string, double> mrays_reordered;  ///< per secondary ray type, with ray reordering on
+  /// The path tracer's rays per second over a whole render (every ray type, shading and compaction
+  /// included), Mrays/s, with reordering off and on; 0: not measured.
+  double render_mrays = 0, render_mrays_reordered = 0;
 };
 
 /// A row of the comparison: a builder with its options. The comparison's PRBVH variants are PRBVH on LBVH
