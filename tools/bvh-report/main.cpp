@@ -452,14 +452,16 @@ int main(int argc, char** argv) {
       auto trace_front = report::pareto_front(sc, [](const report::Cell& c) { return c.trace_ms; });
       md << "\n## " << scene_id << "\n\n| method | build ms | / Embree MEDIUM | SAH cost | primary | shadow | diffuse "
          << "(Mrays/s) | shadow, diffuse reordered | path tracer, reordered | time to image, " << fmt("%g", image_rays) << " rays (s) | hits Embree disagrees with "
-         << "(ours wrong) | Pareto (build time, cost) | Pareto (build time, trace time) |\n"
-         << "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+         << "(ours wrong) | largest relative t error | Pareto (build time, cost) | Pareto (build time, trace time) |\n"
+         << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
       for (const auto& c : sc) {
         std::size_t mism = 0, ours = 0;
+        double max_rel_t = 0;
         for (const auto& r : traces)
-          if (r.scene == scene_id && r.method == c.method && r.layout == c.layout) {
+          if (r.scene == scene_id && r.method == c.method && r.layout == c.layout && r.reorder == "off") {
             mism += r.agreement.mismatches();
             ours += r.agreement.ours_wrong;
+            max_rel_t = std::max(max_rel_t, r.agreement.max_rel_t);
           }
         auto rate = [&](const char* t, const std::map<std::string, double>& of) {
           auto it = of.find(t);
@@ -470,7 +472,7 @@ int main(int argc, char** argv) {
            << rate("primary", c.mrays) << " | " << rate("shadow", c.mrays) << " | " << rate("diffuse", c.mrays) << " | "
            << rate("shadow", c.mrays_reordered) << ", " << rate("diffuse", c.mrays_reordered) << " | "
            << (c.render_mrays > 0 ? fmt("%.2f", c.render_mrays) + ", " + fmt("%.2f", c.render_mrays_reordered) : "-") << " | "
-           << fmt("%.2f", report::time_to_image_ms(c, image_rays) / 1e3) << " | " << mism << " (" << ours << ") | "
+           << fmt("%.2f", report::time_to_image_ms(c, image_rays) / 1e3) << " | " << mism << " (" << ours << ") | " << fmt("%.2g", max_rel_t) << " | "
            << (std::find(front.begin(), front.end(), report::label(c)) != front.end() ? "yes" : "") << " | "
            << (std::find(trace_front.begin(), trace_front.end(), report::label(c)) != trace_front.end() ? "yes" : "")
            << " |\n";
@@ -478,7 +480,7 @@ int main(int argc, char** argv) {
       for (const auto& e : eb)
         md << "| embree " << e.quality << " | " << fmt("%.1f", e.commit_ms) << " | "
            << (medium_ms > 0 ? fmt("%.2f", e.commit_ms / medium_ms) : "-") << " | " << fmt("%.2f", e.cost)
-           << " | | | | | | | | | |\n";
+           << " | | | | | | | | | | |\n";
       for (const auto& [s_id, s] : embree_traces)
         if (s_id == scene_id)
           md << "\nEmbree " << s.type << " rays: " << fmt("%.2f", s.embree_mrays) << " Mrays/s (robust "
