@@ -17,7 +17,7 @@ add_custom_target(bvhkit_source_commit
   COMMENT "Recording the source commit")
 
 add_library(bvhkit STATIC
-  context.cpp scene.cpp mesh_buffer.cpp bvh.cpp bvh_stats.cpp cost.cpp validate.cpp io.cpp
+  context.cpp scene.cpp mesh_buffer.cpp bvh.cpp bvh_stats.cpp cost.cpp validate.cpp io.cpp plan.cpp
   primitives/scan.cpp primitives/radix_sort.cpp
   build/build.cpp build/prbvh.cpp build/lbvh.cpp build/hlbvh.cpp build/atrbvh.cpp build/ploc.cpp build/hploc.cpp build/sah.cpp build/sbvh.cpp build/collapse_leaves.cpp
   collapse/collapse.cpp trace/tracer.cpp render/render.cpp rays.cpp

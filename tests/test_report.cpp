@@ -114,6 +114,8 @@ TEST(Report, QuickRunHasARowForEveryCell) {
         for (const char* type : {"shadow", "diffuse"}) EXPECT_EQ(rows(key + type + ",on,"), 1) << key << type;
       }
   for (const char* f : {"speed_sibenik.svg", "reordering_sibenik.svg"}) EXPECT_TRUE(fs::exists(out / f)) << f;
+  // auto's choice against the best fixed one, for three workloads per scene (every variant was run)
+  EXPECT_EQ(lines("auto.csv").size(), 1u + 2 * 3);
   // every build row has the path tracer's speed, reordering off and on (the last two columns)
   for (std::size_t i = 1; i < builds.size(); ++i) {
     std::string row = builds[i];

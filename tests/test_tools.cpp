@@ -123,6 +123,19 @@ TEST(Tools, SbvhReportsItsReferencesAndKeepsThemInTheFile) {
   EXPECT_EQ(run(bin + "/bvh-build " + sibenik + " -m sbvh --alpha -1").code, 1);
 }
 
+TEST(Tools, AutoExplainsItsChoice) {
+  Result few = run(bin + "/bvh-build " + scene + " -m auto --rays 1e3 --json");
+  ASSERT_EQ(few.code, 0) << few.out;
+  expect_keys(few.out, {"auto_choice", "auto_width", "auto_explanation"});
+  EXPECT_NE(few.out.find("box overlap"), std::string::npos) << few.out;
+  Result many = run(bin + "/bvh-build " + scene + " -m auto --rays 1e15");
+  ASSERT_EQ(many.code, 0) << many.out;
+  EXPECT_NE(many.out.find("<- chosen"), std::string::npos) << many.out;
+  EXPECT_NE(few.out.find("\"auto_choice\":\"lbvh\""), std::string::npos) << few.out;  // the cheapest build
+  EXPECT_EQ(many.out.find("auto           lbvh"), std::string::npos) << many.out;
+  EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m auto --rays 0").code, 1);
+}
+
 TEST(Tools, CollapseAndTraceEveryWidthAndLayout) {
   namespace fs = std::filesystem;
   std::string stem = (fs::temp_directory_path() / ("bvhkit_collapse_" + std::to_string(::getpid()))).string();

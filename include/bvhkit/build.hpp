@@ -19,6 +19,9 @@ enum class Method {
   Sah,    ///< top-down full-sweep SAH (object splits; Stich et al.'s SBVH without spatial splits)
   Sbvh,   ///< Stich et al. 2009: the full-sweep SAH with spatial splits (triangles clipped, duplicated)
   Prbvh,  ///< Meister & Bittner 2018: another builder's tree optimised by parallel reinsertion
+  /// The adaptive pipeline (plan.hpp): the builder and optimizer with the least estimated time to image
+  /// for BuildOptions::auto_rays rays, chosen from cheap measurements of the scene. Not in all_methods().
+  Auto,
 };
 
 /// HLBVH's parameters (BuildOptions::hlbvh).
@@ -112,6 +115,8 @@ struct BuildOptions {
   HplocOptions hploc;
   SbvhOptions sbvh;
   PrbvhOptions prbvh;
+  /// Method::Auto: the rays the tree is for (default 1e8, about a 1024x768 image at 32 paths of 4 rays).
+  double auto_rays = 1e8;
   /// Wait after each phase and record its time in BuildStats::phases (slightly slower builds).
   bool profile = false;
 };
@@ -135,6 +140,10 @@ struct BuildStats {
   /// SBVH: candidate (node, axis) pairs whose clipped binning was skipped because a lower bound of their
   /// spatial split's cost, from the references' whole boxes, could not beat the object split.
   std::uint32_t spatial_axes_skipped = 0;
+  /// Method::Auto: the pipeline chosen (a bvh-report variant name, to be collapsed to auto_width) and why
+  /// (Plan::explanation); the planning time is part of build_ms.
+  std::string auto_choice, auto_explanation;
+  std::uint32_t auto_width = 0;
 };
 
 /// Builds a binary BVH of the mesh. Throws Error for invalid options or geometry (non-finite positions,

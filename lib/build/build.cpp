@@ -5,6 +5,7 @@
 
 #include "../cl.hpp"
 #include "raw_tree.hpp"
+#include "bvhkit/plan.hpp"
 
 namespace bvhkit {
 
@@ -13,6 +14,7 @@ std::vector<Method> all_methods() {
 }
 
 Method parse_method(const std::string& name) {
+  if (name == "auto") return Method::Auto;
   std::string valid;
   for (Method m : all_methods()) {
     if (name == method_name(m)) return m;
@@ -31,6 +33,7 @@ std::string method_name(Method m) {
     case Method::Sah: return "sah";
     case Method::Sbvh: return "sbvh";
     case Method::Prbvh: return "prbvh";
+    case Method::Auto: return "auto";
   }
   return "unknown";
 }
@@ -39,6 +42,11 @@ std::string method_settings(const BuildOptions& o) {
   switch (o.method) {
     case Method::Lbvh:
     case Method::Sah: return "";
+    case Method::Auto: {
+      char rays[32];
+      std::snprintf(rays, sizeof rays, "%g", o.auto_rays);
+      return std::string("rays=") + rays;
+    }
     case Method::Hlbvh: return "top_bits=" + std::to_string(o.hlbvh.top_bits);
     case Method::Atrbvh:
       return "treelet=" + std::to_string(o.atrbvh.treelet) + " iterations=" + std::to_string(o.atrbvh.iterations);
@@ -82,7 +90,10 @@ static void check_options(const BuildOptions& o) {
     throw Error("build: ploc.radius must be in 1..256, got " + std::to_string(o.ploc.radius));
   if (o.hploc.radius < 1 || o.hploc.radius > 32)
     throw Error("build: hploc.radius must be in 1..32, got " + std::to_string(o.hploc.radius));
-  if (o.prbvh.base == Method::Prbvh) throw Error("build: prbvh.base must be another method than prbvh");
+  if (o.prbvh.base == Method::Prbvh || o.prbvh.base == Method::Auto)
+    throw Error("build: prbvh.base must be a builder (not prbvh or auto)");
+  if (o.method == Method::Auto && (!(o.auto_rays > 0) || !std::isfinite(o.auto_rays)))
+    throw Error("build: auto_rays must be positive and finite");
   if (o.prbvh.stride < 1 || o.prbvh.stride > 64)
     throw Error("build: prbvh.stride must be in 1..64, got " + std::to_string(o.prbvh.stride));
   if (o.prbvh.anneal && (!(o.prbvh.tmax >= 0) || !std::isfinite(o.prbvh.tmax) || o.prbvh.frequency < 2 ||
@@ -115,12 +126,39 @@ static detail::RawTree raw_tree(Context& ctx, const DeviceMesh& mesh, const Buil
       detail::prbvh(ctx, o, t, timer, stats);
       return t;
     }
+    case Method::Auto: break;  // resolved by build() before this
   }
   throw Error("build: unknown method");
 }
 
+// Method::Auto: the options of the planned pipeline, the choice and its explanation in stats.
+static BuildOptions resolve_auto(const Mesh& mesh, const BuildOptions& options, BuildStats* stats) {
+  Plan plan = plan_pipeline(mesh, options.auto_rays);
+  BuildOptions o = plan.choice().build;
+  o.max_leaf_size = options.max_leaf_size;
+  o.cost = options.cost;
+  o.profile = options.profile;
+  if (stats) {
+    stats->auto_choice = plan.choice().name;
+    stats->auto_width = plan.choice().width;
+    stats->auto_explanation = plan.explanation();
+  }
+  return o;
+}
+
 Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, BuildStats* stats) {
   check_options(options);
+  if (options.method == Method::Auto) {  // the features need the mesh on the host: its download is counted
+    auto t0 = std::chrono::steady_clock::now();
+    Mesh host;
+    host.positions = mesh.positions.download();
+    host.indices = mesh.indices.download();
+    BuildOptions o = resolve_auto(host, options, stats);
+    double plan_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    Bvh2 bvh = build(ctx, mesh, o, stats);
+    if (stats) stats->build_ms += plan_ms;
+    return bvh;
+  }
   auto t0 = std::chrono::steady_clock::now();
   detail::PhaseTimer timer(ctx, stats, options.profile);
   detail::AllocationPurpose purpose(
@@ -144,6 +182,13 @@ Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, Bu
 Bvh2 build(Context& ctx, const Mesh& mesh, const BuildOptions& options, BuildStats* stats) {
   check_options(options);
   auto t0 = std::chrono::steady_clock::now();
+  if (options.method == Method::Auto) {
+    BuildOptions o = resolve_auto(mesh, options, stats);
+    double plan_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    Bvh2 bvh = build(ctx, mesh, o, stats);
+    if (stats) stats->build_ms += plan_ms;
+    return bvh;
+  }
   DeviceMesh device_mesh(ctx, mesh);
   if (stats) {
     stats->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();

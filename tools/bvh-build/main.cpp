@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
                 "device and reports build time (mesh on the host to BVH on the device, compilation excluded), SAH\n"
                 "cost, and the tree's shape. Exit codes: 0 success, 1 failure (bad input, invalid tree), 2 usage.");
   p.positional("SCENE", scene_arg);
-  p.option("-m,--method", "METHOD", "build method: lbvh, hlbvh, atrbvh, ploc, hploc, sah, sbvh, prbvh (default lbvh)", [&](const std::string& v) { method_arg = v; });
+  p.option("-m,--method", "METHOD", "build method: lbvh, hlbvh, atrbvh, ploc, hploc, sah, sbvh, prbvh, or auto (default lbvh)", [&](const std::string& v) { method_arg = v; });
   p.option("--leaf-size", "N", "maximum references per leaf, 1..64 (default 8)",
            [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
   p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = cli::to_float(v); });
@@ -62,6 +62,8 @@ int main(int argc, char** argv) {
            [&](const std::string& v) { options.sbvh.alpha = cli::to_float(v); });
   p.option("--max-depth", "D", "sbvh: spatial splits only above depth D, 0 = none (default 48)",
            [&](const std::string& v) { options.sbvh.max_depth = unsigned(cli::to_uint(v)); });
+  p.option("--rays", "N", "auto: the rays the tree is for, which the choice weighs against build time (default 1e8)",
+           [&](const std::string& v) { options.auto_rays = cli::to_float(v); });
   std::string base_arg = "lbvh";
   p.option("--base", "METHOD", "prbvh: the builder whose tree is optimised (default lbvh)",
            [&](const std::string& v) { base_arg = v; });
@@ -162,6 +164,9 @@ int main(int argc, char** argv) {
       j.field("method", method_name(options.method)).field("settings", method_settings(options)).field("scene", path).field("triangles", scene.mesh.triangle_count());
       j.field("references", host.refs.size()).field("build_ms", build_ms).field("first_build_ms", first_ms);
       j.field("fastest_build_ms", fastest_ms);
+      if (options.method == Method::Auto)
+        j.field("auto_choice", optimizer.auto_choice).field("auto_width", optimizer.auto_width)
+            .field("auto_explanation", optimizer.auto_explanation);
       if (optimizer.references)
         j.field("spatial_splits", optimizer.spatial_splits).field("spatial_axes_skipped", optimizer.spatial_axes_skipped);
       if (options.method == Method::Prbvh)
@@ -206,6 +211,9 @@ int main(int argc, char** argv) {
       if (options.method == Method::Prbvh)
         std::printf("optimizer      %u iterations, raw-tree cost %.3f -> %.3f (before the leaf collapse)\n",
                     optimizer.optimizer_iterations, optimizer.cost_before_optimizer, optimizer.cost_after_optimizer);
+      if (options.method == Method::Auto)
+        std::printf("auto           %s, then collapse to %u-wide\n%s", optimizer.auto_choice.c_str(), optimizer.auto_width,
+                    optimizer.auto_explanation.c_str());
       if (optimizer.references)
         std::printf("references     %u (%u spatial splits, %.1f %% duplicates; %u node axes not binned: bound)\n",
                     optimizer.references, optimizer.spatial_splits,

@@ -58,6 +58,14 @@ struct TraceResult {
   embree::Agreement agreement;
 };
 
+// The adaptive pipeline against the best fixed choice on one scene for one workload.
+struct AutoRow {
+  std::string scene;
+  double rays;
+  std::string choice, best;
+  double auto_ms, best_ms;
+};
+
 struct EmbreeBuild {
   std::string scene, quality;
   double commit_ms, cost;
@@ -228,6 +236,7 @@ int main(int argc, char** argv) {
     std::vector<EmbreeBuild> embree_builds;
     std::vector<std::pair<std::string, RaySet>> embree_traces;
     std::vector<std::string> scene_ids;
+    std::vector<AutoRow> auto_rows;
     bool wrong = false, invalid = false;
     for (const std::string& name : scene_names) {
       std::string path;
@@ -351,6 +360,20 @@ int main(int argc, char** argv) {
           cells.push_back(cell);
         }
       }
+      // Method::Auto's choice for three workloads, timed as time to image from this run's own cells (the
+      // planner's time added), against the best fixed method and layout.
+      for (double rays : {1e6, 3e7, 1e9}) {
+        Plan plan = plan_pipeline(scene.mesh, rays);
+        const report::Cell *chosen = nullptr, *best = nullptr;
+        for (const auto& c : cells)
+          if (c.scene == scene_id) {
+            if (c.method == plan.choice().name && c.layout == (plan.choice().width == 8 ? "bvh8" : "bvh2")) chosen = &c;
+            if (!best || report::time_to_image_ms(c, rays) < report::time_to_image_ms(*best, rays)) best = &c;
+          }
+        if (chosen && best)
+          auto_rows.push_back({scene_id, rays, report::label(*chosen), report::label(*best),
+                               plan.plan_ms + report::time_to_image_ms(*chosen, rays), report::time_to_image_ms(*best, rays)});
+      }
     }
 
     // CSV files: every raw measurement.
@@ -368,6 +391,10 @@ int main(int argc, char** argv) {
         t << r.scene << ',' << r.method << ',' << r.layout << ',' << r.type << ',' << r.reorder << ',' << r.rays << ',' << r.ms << ',' << r.mrays << ','
           << r.agreement.mismatches() << ',' << r.agreement.ours_wrong << ',' << r.agreement.reference_wrong << ','
           << r.agreement.on_edge << ',' << r.agreement.max_rel_t << '\n';
+      std::ofstream a(fs::path(out_dir) / "auto.csv");
+      a << "scene,rays,auto_choice,auto_time_to_image_ms,best_fixed,best_time_to_image_ms\n";
+      for (const auto& r : auto_rows)
+        a << r.scene << ',' << r.rays << ',' << r.choice << ',' << r.auto_ms << ',' << r.best << ',' << r.best_ms << '\n';
       std::ofstream e(fs::path(out_dir) / "embree.csv");
       e << "scene,kind,name,value\n";
       for (const auto& x : embree_builds)
@@ -432,6 +459,19 @@ int main(int argc, char** argv) {
            << " | " << fmt("%.2f", gain_shadow[n]) << " | " << fmt("%.2f", gain_diffuse[n]) << " | "
            << fmt("%.2f", rel_render[n]) << " | " << fmt("%.2f", gain_render[n]) << " |\n";
       }
+    if (!auto_rows.empty()) {
+      std::size_t within = 0;
+      for (const auto& r : auto_rows) within += r.auto_ms <= 1.1 * r.best_ms;
+      md << "\n## The adaptive pipeline (-m auto)\n\nFor each workload, auto's choice (plan.hpp's model, from cheap "
+            "measurements of the scene) timed as time to image = its build time + the planner's time + rays / its "
+            "measured rate, against the best fixed method and layout of this run. Within 10 %: "
+         << within << " of " << auto_rows.size() << ".\n\n| scene | rays | auto's choice | time to image (s) | best fixed | "
+            "its time to image (s) | auto / best |\n|---|---|---|---|---|---|---|\n";
+      for (const auto& r : auto_rows)
+        md << "| " << r.scene << " | " << fmt("%g", r.rays) << " | " << r.choice << " | " << fmt("%.2f", r.auto_ms / 1e3)
+           << " | " << r.best << " | " << fmt("%.2f", r.best_ms / 1e3) << " | " << fmt("%.3f", r.auto_ms / r.best_ms)
+           << " |\n";
+    }
     for (const std::string& scene_id : scene_ids) {
       std::vector<report::Cell> sc;
       for (const auto& c : cells)
