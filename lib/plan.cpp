@@ -11,7 +11,7 @@
 namespace bvhkit {
 namespace {
 
-// The candidates and their constants, from the committed bvh-report run (tools/bvh-report/results, 8-wide
+// The candidates and their constants, from a full bvh-report run (tools/bvh-report/results at 7e2d84f, 8-wide
 // trees): the median over the shared scenes of build time per triangle (µs, the collapse included) and of
 // the trace rate relative to H-PLOC's 8-wide tree on the same scene and rays. The annealing variants are
 // left out: 2.7x the build time of their plain forms for a rate within noise of theirs.

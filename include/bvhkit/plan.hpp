@@ -46,7 +46,7 @@ struct Plan {
 ///   build = triangles x the builder's time per triangle (8-wide collapse included), and
 ///   rate  = a base rate x the builder's speed relative to H-PLOC's tree, the base rate falling with the
 ///           triangle boxes' overlap (interiors trace slower),
-/// every constant the median (or a fit) over the 11 shared scenes of the committed bvh-report run.
+/// every constant the median (or a fit) over the 11 shared scenes of a full bvh-report run (lib/plan.cpp).
 /// rays must be positive and finite.
 Plan plan_pipeline(const Mesh& mesh, double rays);
 
