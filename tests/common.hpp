@@ -61,6 +61,17 @@ inline HostBvh build_host(const Mesh& mesh, const BuildOptions& options = {}) {
   return build(context(), mesh, options).to_host();
 }
 
+/// The top-down builders' stage-test mesh: `size` random triangles, from 100 on with a tenth as many identical
+/// ones (equal costs: the balanced split must win) and a flat grid (flat boxes) mixed in.
+inline Mesh sweep_test_mesh(std::uint32_t size) {
+  Mesh mesh = size == 1 ? scenes::identical_triangles(1) : scenes::random_triangles(size, 0.03f, 5);
+  if (size >= 100) {
+    scenes::append(mesh, scenes::identical_triangles(size / 10));
+    scenes::append(mesh, scenes::grid(20, 0.5f, 0.5f));
+  }
+  return mesh;
+}
+
 /// A raw tree of n single-reference leaves as the builders leave it: from `root` down, every interior
 /// node's box is the union of its children's and its size their sum, and the tree covers all n leaves.
 inline void expect_consistent_raw_tree(const std::vector<BvhNode>& nodes, const std::vector<std::uint32_t>& sizes,

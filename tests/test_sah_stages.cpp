@@ -10,11 +10,7 @@ TEST(SahStages, LevelsMatchRecursiveHostReference) {
   Context& ctx = test::context();
   for (std::uint32_t size : {1u, 2u, 3u, 100u, 20000u}) {
     SCOPED_TRACE("triangles " + std::to_string(size));
-    Mesh mesh = size == 1 ? scenes::identical_triangles(1) : scenes::random_triangles(size, 0.03f, 5);
-    if (size > 3) {
-      scenes::append(mesh, scenes::identical_triangles(size / 10));  // equal costs: the balanced split wins
-      scenes::append(mesh, scenes::grid(20, 0.5f, 0.5f));            // flat boxes
-    }
+    Mesh mesh = test::sweep_test_mesh(size);
     DeviceMesh dmesh(ctx, mesh);
     const std::uint32_t n = dmesh.triangle_count;
     detail::PhaseTimer timer(ctx, nullptr, false);

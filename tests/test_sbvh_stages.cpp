@@ -8,18 +8,6 @@
 using namespace bvhkit;
 
 namespace {
-// A tree of single-reference leaves over (clipped) reference boxes, collapsed as the builders' trees are
-// (reference::collapse_leaves over the references' own boxes); returns its normalised SAH cost.
-double collapsed_cost(const HostBvh& raw, std::uint32_t root, const std::vector<reference::Box>& ref_boxes) {
-  HostBvh by_position = raw;
-  for (std::uint32_t p = 0; p < by_position.refs.size(); ++p) by_position.refs[p] = p;
-  reference::Collapsed c = reference::collapse_leaves(by_position, root, ref_boxes, 3, 2, 8);
-  const BvhNode& r = raw.nodes[root];
-  double d[3];
-  for (int k = 0; k < 3; ++k) d[k] = double(r.hi[k]) - double(r.lo[k]);
-  return c.root_cost / (2 * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]));
-}
-
 // Long thin diagonal triangles crossing each other: where spatial splits pay off.
 Mesh crossing_slivers(int count) {
   Mesh m;
@@ -67,11 +55,7 @@ TEST(SbvhStages, WithoutSpatialSplitsIsTheFullSweepSah) {
   Context& ctx = test::context();
   for (std::uint32_t size : {1u, 2u, 9u, 100u, 20000u}) {
     SCOPED_TRACE("triangles " + std::to_string(size));
-    Mesh mesh = size == 1 ? scenes::identical_triangles(1) : scenes::random_triangles(size, 0.03f, 5);
-    if (size > 9) {
-      scenes::append(mesh, scenes::identical_triangles(size / 10));
-      scenes::append(mesh, scenes::grid(20, 0.5f, 0.5f));
-    }
+    Mesh mesh = test::sweep_test_mesh(size);
     DeviceMesh dmesh(ctx, mesh);
     const std::uint32_t n = dmesh.triangle_count;
     detail::PhaseTimer timer(ctx, nullptr, false);
@@ -143,7 +127,7 @@ TEST(SbvhStages, SpatialSplitsNearHostReference) {
     Validation v = validate(bvh, *mesh, dup);
     ASSERT_TRUE(v.ok) << v.error;
     reference::SbvhTree s = reference::sbvh(*mesh, 128, 1e-5f, 48);
-    double expected = collapsed_cost(s.raw, s.root, s.ref_boxes);
+    double expected = reference::collapsed_cost(s);
     EXPECT_NEAR(sah_cost(bvh), expected, 0.01 * expected) << "device references " << r << ", host " << s.raw.refs.size();
     std::printf("SBVH: %u triangles, device %u references, %u splits, cost %.4f; host %zu references, %zu splits, %.4f\n",
                 n, r, d.stats.spatial_splits, sah_cost(bvh), s.raw.refs.size(), s.spatial_splits, expected);
@@ -181,7 +165,7 @@ TEST(SbvhReference, ValidNotAboveSahNearEmbreeHigh) {
         ASSERT_GE(s.ref_boxes[p].lo[k], boxes[s.raw.refs[p]].lo[k]);
         ASSERT_LE(s.ref_boxes[p].hi[k], boxes[s.raw.refs[p]].hi[k]);
       }
-    double sbvh_cost = collapsed_cost(s.raw, s.root, s.ref_boxes);
+    double sbvh_cost = reference::collapsed_cost(s);
     HostBvh sah = test::build_host(*mesh, [] {
       BuildOptions o;
       o.method = Method::Sah;

@@ -107,13 +107,7 @@ TEST_P(SharedScene, SbvhNearHostReferenceAndNotAboveSah) {
   o.method = Method::Sah;
   double cost = sah_cost(bvh), sah = sah_cost(test::build_host(mesh, o));
   reference::SbvhTree s = reference::sbvh(mesh, o.sbvh.bins, o.sbvh.alpha, o.sbvh.max_depth);
-  HostBvh by_position = s.raw;
-  for (std::uint32_t p = 0; p < by_position.refs.size(); ++p) by_position.refs[p] = p;
-  const BvhNode& r = s.raw.nodes[s.root];
-  double d[3];
-  for (int k = 0; k < 3; ++k) d[k] = double(r.hi[k]) - double(r.lo[k]);
-  double expected = reference::collapse_leaves(by_position, s.root, s.ref_boxes, 3, 2, 8).root_cost /
-                    (2 * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]));
+  double expected = reference::collapsed_cost(s);
   EXPECT_NEAR(cost, expected, 0.01 * expected) << info.file;
   EXPECT_LE(cost, sah * 1.0001) << info.file << ": SBVH " << cost << " vs SAH " << sah;
   HostBvh high = embree::build_bvh(test::embree_device(), mesh, embree::Quality::High, 8, CostModel{});

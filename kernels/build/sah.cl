@@ -16,22 +16,7 @@
 #ifndef SMALL
 #define SMALL 32
 #endif
-
-inline bool is_start(__global const uint2* seg, uint i) { return seg[i].x == i; }
-/* Segments of at most SMALL references are left to finish_small, one work-item each. */
-inline bool is_large(uint2 s) { return s.y - s.x > SMALL; }
-
-/* The running box unions of the sweeps: restarted at segment boundaries, grown by position `at` of an
- * order's boxes. */
-inline void restart_union(float4* lo, float4* hi) {
-  *lo = (float4)(INFINITY);
-  *hi = (float4)(-INFINITY);
-}
-inline void grow_union(float4* lo, float4* hi, __global const float4* olo, __global const float4* ohi, uint at) {
-  *lo = min4(*lo, olo[at]);
-  *hi = max4(*hi, ohi[at]);
-}
-inline bool is_end(__global const uint2* seg, uint i) { return seg[i].y == i + 1; }
+#include "build/segments.h"
 
 /* Centroid keys that sort as the floats do (-0 folded into +0, so the host's float order agrees). */
 __kernel void centroid_keys(__global const float4* prim_lo, __global const float4* prim_hi, uint n, int axis,
@@ -53,15 +38,15 @@ __kernel void sweep_chunks(uint n, uint chunk, __global const uint2* seg, __glob
   uint begin = c * chunk, end = min(n, begin + chunk);
   if (begin >= end) return;
   float4 flo, fhi, blo, bhi;
-  restart_union(&flo, &fhi);
-  restart_union(&blo, &bhi);
+  empty_box(&flo, &fhi);
+  empty_box(&blo, &bhi);
   for (uint i = begin; i < end; ++i) {
-    if (is_start(seg, i)) restart_union(&flo, &fhi);
-    if (is_large(seg[i])) grow_union(&flo, &fhi, olo, ohi, a * n + i);
+    if (is_start(seg, i)) empty_box(&flo, &fhi);
+    if (is_large(seg[i])) grow_box(&flo, &fhi, olo[a * n + i], ohi[a * n + i]);
   }
   for (uint i = end; i-- > begin;) {
-    if (is_end(seg, i)) restart_union(&blo, &bhi);
-    if (is_large(seg[i])) grow_union(&blo, &bhi, olo, ohi, a * n + i);
+    if (is_end(seg, i)) empty_box(&blo, &bhi);
+    if (is_large(seg[i])) grow_box(&blo, &bhi, olo[a * n + i], ohi[a * n + i]);
   }
   __global float4* k = carry + 4 * (3 * c + a);
   k[0] = flo;
@@ -77,11 +62,11 @@ __kernel void sweep_carries(uint n, uint chunk, uint chunks, __global const uint
   if (get_global_id(0) != 0) return;
   for (uint a = 0; a < 3; ++a) {
     float4 lo, hi;
-    restart_union(&lo, &hi);
+    empty_box(&lo, &hi);
     for (uint c = 0; c < chunks; ++c) {
       uint begin = c * chunk;
       if (begin >= n) break;
-      if (is_start(seg, begin)) restart_union(&lo, &hi);
+      if (is_start(seg, begin)) empty_box(&lo, &hi);
       carry_in[4 * (3 * c + a)] = lo;
       carry_in[4 * (3 * c + a) + 1] = hi;
       /* the union up to this chunk's end: its tail alone if a segment starts inside it */
@@ -91,12 +76,12 @@ __kernel void sweep_carries(uint n, uint chunk, uint chunks, __global const uint
       lo = restarted ? k[0] : min4(lo, k[0]);
       hi = restarted ? k[1] : max4(hi, k[1]);
     }
-    restart_union(&lo, &hi);
+    empty_box(&lo, &hi);
     for (uint c = chunks; c-- > 0;) {
       uint begin = c * chunk;
       if (begin >= n) continue;
       uint end = min(n, begin + chunk);
-      if (is_end(seg, end - 1)) restart_union(&lo, &hi);
+      if (is_end(seg, end - 1)) empty_box(&lo, &hi);
       carry_in[4 * (3 * c + a) + 2] = lo;
       carry_in[4 * (3 * c + a) + 3] = hi;
       bool restarted = seg[begin].y < end;
@@ -107,20 +92,6 @@ __kernel void sweep_carries(uint n, uint chunk, uint chunks, __global const uint
   }
 }
 
-/* Cost of the split after position i of its segment [s, e) (s <= i < e-1) on one axis, as a key that
- * orders by cost, then by balance (|2m - s - e| for m = i+1), and names the split: cost bits << 32 |
- * imbalance << 3 | (m above the middle) << 2 | axis. */
-inline ulong split_key(float left_area, float right_area, uint s, uint e, uint i, uint axis) {
-  uint m = i + 1;
-  float cost = left_area * (float)(m - s) + right_area * (float)(e - m);
-  uint twice = 2 * m, mid = s + e;
-  uint imbalance = twice > mid ? twice - mid : mid - twice;
-  return (ulong)as_uint(cost) << 32 | (ulong)imbalance << 3 | (ulong)(twice > mid) << 2 | axis;
-}
-inline uint split_of(ulong key, uint s, uint e) {
-  uint imbalance = (uint)(key >> 3) & 0x1fffffffu, above = (uint)(key >> 2) & 1u;
-  return (s + e + (above ? imbalance : (uint)(-(int)imbalance))) / 2;
-}
 
 /* Pass 3, per chunk and axis: the prefix areas forward (left_area[i] = area of [s, i]) and suffix areas
  * backward (right of the split after i: area of [i+1, e)), and each segment's cheapest split, taken with
@@ -135,9 +106,9 @@ __kernel void sweep_costs(uint n, uint chunk, __global const uint2* seg, __globa
   __global float* area = left_area + a * n;
   float4 lo = k[0], hi = k[1];
   for (uint i = begin; i < end; ++i) {
-    if (is_start(seg, i)) restart_union(&lo, &hi);
+    if (is_start(seg, i)) empty_box(&lo, &hi);
     if (!is_large(seg[i])) continue;
-    grow_union(&lo, &hi, olo, ohi, a * n + i);
+    grow_box(&lo, &hi, olo[a * n + i], ohi[a * n + i]);
     area[i] = box_area(lo, hi);
   }
   lo = k[2];
@@ -147,10 +118,10 @@ __kernel void sweep_costs(uint n, uint chunk, __global const uint2* seg, __globa
     uint2 s = seg[i];
     if (!is_large(s)) continue;
     if (is_end(seg, i))
-      restart_union(&lo, &hi);
+      empty_box(&lo, &hi);
     else  /* lo, hi: the union of [i+1, e), the right side of the split after i */
       part_best = min(part_best, split_key(area[i], box_area(lo, hi), s.x, s.y, i, a));
-    grow_union(&lo, &hi, olo, ohi, a * n + i);
+    grow_box(&lo, &hi, olo[a * n + i], ohi[a * n + i]);
     if (i == begin || s.x == i) {
       if (part_best != ULONG_MAX) atom_min(&best[s.x], part_best);
       part_best = ULONG_MAX;
@@ -166,7 +137,7 @@ __kernel void mark_sides(__global const uint* order, uint n, __global const uint
   uint2 s = seg[i];
   if (!is_large(s)) return;
   ulong key = best[s.x];
-  uint a = (uint)key & 3u, m = split_of(key, s.x, s.y);
+  uint a = split_axis(key), m = split_of(key, s.x, s.y);
   left[order[a * n + i]] = i < m;
 }
 
@@ -336,7 +307,7 @@ __kernel void finish_small(uint n, __global const uint2* seg, __global const uin
         best = min(best, split_key(box_area(l, h), right_area[j], first, last, s.x + j, a));
       }
     }
-    uint axis = (uint)best & 3u, m = split_of(best, first, last) - s.x;
+    uint axis = split_axis(best), m = split_of(best, first, last) - s.x;
     for (uint j = b; j < e; ++j) left[ord[axis][j]] = j < m;
     for (uint a = 0; a < 3; ++a) {
       uint w = b;

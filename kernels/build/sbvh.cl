@@ -28,6 +28,7 @@
 #ifndef SMALL
 #define SMALL 8
 #endif
+#include "build/segments.h"
 #ifndef BINS
 #define BINS 128
 #endif
@@ -38,16 +39,8 @@
 #define SPATIAL 2u    /* spatial split */
 #define CANDIDATE 3u  /* object split unless a spatial split is cheaper */
 
-inline bool is_large(uint2 s) { return s.y - s.x > SMALL; }
 inline bool splits(uchar kind) { return kind == OBJECT || kind == SPATIAL; }
 
-/* The object split chosen by the sweeps (sah.cl's split_key): axis and first right position. */
-inline uint object_axis(ulong key) { return (uint)key & 3u; }
-inline uint object_split(ulong key, uint s, uint e) {
-  uint imbalance = (uint)(key >> 3) & 0x1fffffffu, above = (uint)(key >> 2) & 1u;
-  return (s + e + (above ? imbalance : (uint)(-(int)imbalance))) / 2;
-}
-inline float key_cost(ulong key) { return as_float((uint)(key >> 32)); }
 /* A spatial split's key: cost, then axis, then plane (the host reference's order of equals). */
 inline ulong spatial_key(float cost, uint axis, uint plane) {
   return (ulong)as_uint(cost) << 32 | (ulong)axis << 16 | plane;
@@ -74,14 +67,6 @@ inline void merge_box(__global uint* lo_keys, __global uint* hi_keys, uint box, 
 inline float4 read_key_box(__global const uint* keys, uint box) {
   __global const uint* k = keys + 4 * box;
   return (float4)(key_float(k[0]), key_float(k[1]), key_float(k[2]), 0.0f);
-}
-inline void empty_box(float4* lo, float4* hi) {
-  *lo = (float4)(INFINITY);
-  *hi = (float4)(-INFINITY);
-}
-inline void grow_box(float4* lo, float4* hi, float4 l, float4 h) {
-  *lo = min4(*lo, l);
-  *hi = max4(*hi, h);
 }
 inline float axis_of(float4 v, uint a) { return a == 0 ? v.x : a == 1 ? v.y : v.z; }
 
@@ -122,7 +107,7 @@ __kernel void object_boxes(uint n, uint chunk, __global const uint2* seg, __glob
   for (uint i = begin; i < end; ++i) {
     uint2 s = seg[i];
     uint here = BVHKIT_INVALID;
-    if (is_large(s) && object_axis(best[s.x]) == a) here = 2 * s.x + (i < object_split(best[s.x], s.x, s.y) ? 0u : 1u);
+    if (is_large(s) && split_axis(best[s.x]) == a) here = 2 * s.x + (i < split_of(best[s.x], s.x, s.y) ? 0u : 1u);
     if (here != run) {
       if (run != BVHKIT_INVALID) merge_box(child_lo, child_hi, run, lo, hi);
       empty_box(&lo, &hi);
@@ -158,7 +143,7 @@ __kernel void classify(uint n, uint allowed, float alpha, __global const float* 
   float4 olo = fmax(llo, rlo), ohi = fmin(lhi, rhi);
   node_lo[i] = fmin(llo, rlo);
   node_hi[i] = fmax(lhi, rhi);
-  if (olo.x <= ohi.x && olo.y <= ohi.y && olo.z <= ohi.z && box_area(olo, ohi) > alpha * root_area[0])
+  if (nonempty(olo, ohi) && box_area(olo, ohi) > alpha * root_area[0])
     kind[i] = CANDIDATE;
 }
 
@@ -222,7 +207,6 @@ inline void split_triangle(const float4 v[3], uint a, float x, float4* llo, floa
     }
   }
 }
-inline bool nonempty(float4 lo, float4 hi) { return lo.x <= hi.x && lo.y <= hi.y && lo.z <= hi.z; }
 
 /* Adds one reference to the bins of axis a: one entry and one exit, and its box (BOUND) or its part in
  * every bin it spans (CLIPPED): the triangle is split at each plane in turn, a bin's part is what lies
@@ -242,11 +226,9 @@ inline void bin_reference(Bins* b, uint mode, __global const float* positions, _
   }
   float4 rest_lo = box_lo, rest_hi = box_hi;  /* the part right of the planes so far */
   if (b0 < b1) {
-    float4 v[3];
-    for (uint i = 0; i < 3; ++i) {
-      uint p = 3 * indices[3 * t + i];
-      v[i] = (float4)(positions[p], positions[p + 1], positions[p + 2], 0.0f);
-    }
+    float c[9];
+    triangle_vertices(positions, indices, t, c);
+    float4 v[3] = {(float4)(c[0], c[1], c[2], 0.0f), (float4)(c[3], c[4], c[5], 0.0f), (float4)(c[6], c[7], c[8], 0.0f)};
     for (uint k = b0; k < b1; ++k) {
       float4 llo, lhi, rlo, rhi;
       split_triangle(v, a, bin_plane(lo, hi, width, k + 1), &llo, &lhi, &rlo, &rhi);
@@ -312,7 +294,7 @@ inline ulong sweep_bins(const Bins* b, uint mode, uint a, float lo, float hi, fl
 inline void sweep_result(uint mode, ulong key, uint s, uint a, __global const ulong* best, __global uint* axes,
                          __global uint* skipped, __global ulong* spatial_best) {
   if (mode == BOUND) {
-    if (key != ULONG_MAX && key_cost(key) * 0.9999f < key_cost(best[s]))
+    if (key != ULONG_MAX && split_cost(key) * 0.9999f < split_cost(best[s]))
       atomic_or(&axes[s], 1u << a);
     else
       atomic_inc(skipped);
@@ -406,7 +388,7 @@ __kernel void choose(uint n, __global const uint2* seg, __global const ulong* be
   uint i = get_global_id(0);
   if (i >= n || seg[i].x != i || kind[i] != CANDIDATE) return;
   ulong key = spatial_best[i];
-  if (key == ULONG_MAX || !(key_cost(key) < key_cost(best[i]))) {
+  if (key == ULONG_MAX || !(split_cost(key) < split_cost(best[i]))) {
     kind[i] = OBJECT;
     return;
   }
@@ -552,7 +534,7 @@ __kernel void finalize(uint n, __global const uint2* seg, __global const ulong* 
       }
     }
     if (kind[i] == OBJECT) {
-      uint m = object_split(best[i], s.x, s.y);
+      uint m = split_of(best[i], s.x, s.y);
       counts[2 * i] = m - s.x;
       counts[2 * i + 1] = s.y - m;
     }
@@ -568,8 +550,8 @@ __kernel void object_sides(uint n, __global const uint2* seg, __global const ulo
   if (i >= n) return;
   uint2 s = seg[i];
   if (kind[s.x] != OBJECT) return;
-  uint a = object_axis(best[s.x]);
-  side[a == 0 ? i : ids[a * n + i]] = i < object_split(best[s.x], s.x, s.y) ? LEFT : RIGHT;
+  uint a = split_axis(best[s.x]);
+  side[a == 0 ? i : ids[a * n + i]] = i < split_of(best[s.x], s.x, s.y) ? LEFT : RIGHT;
 }
 
 /* ---- the duplicating partition ---- */
@@ -582,8 +564,8 @@ __kernel void count_sides(uint n, uint chunk, __global const uint2* seg, __globa
   if (begin >= end) return;
   uint2 count = (uint2)(0);
   for (uint i = begin; i < end; ++i) {
+    if (is_start(seg, i)) count = (uint2)(0);
     uint2 s = seg[i];
-    if (s.x == i) count = (uint2)(0);
     if (!splits(kind[s.x])) continue;
     uint d = side[a == 0 ? i : ids[a * n + i]];
     count += (uint2)(d & 1u, d >> 1);
@@ -599,7 +581,7 @@ __kernel void count_carries(uint n, uint chunk, uint chunks, __global const uint
     uint2 count = (uint2)(0);
     for (uint c = 0; c < chunks && c * chunk < n; ++c) {
       uint begin = c * chunk, end = min(n, begin + chunk);
-      if (seg[begin].x == begin) count = (uint2)(0);
+      if (is_start(seg, begin)) count = (uint2)(0);
       carry_in[3 * c + a] = count;
       count = seg[end - 1].x > begin ? carry[3 * c + a] : count + carry[3 * c + a];
     }

@@ -14,6 +14,17 @@ inline float box_area(float4 lo, float4 hi) {
 inline float4 min4(float4 a, float4 b) { return select(b, a, isless(a, b)); }
 inline float4 max4(float4 a, float4 b) { return select(b, a, isgreater(a, b)); }
 
+/* An empty union of boxes, and a union grown by a box. */
+inline void empty_box(float4* lo, float4* hi) {
+  *lo = (float4)(INFINITY);
+  *hi = (float4)(-INFINITY);
+}
+inline void grow_box(float4* lo, float4* hi, float4 l, float4 h) {
+  *lo = min4(*lo, l);
+  *hi = max4(*hi, h);
+}
+inline bool nonempty(float4 lo, float4 hi) { return lo.x <= hi.x && lo.y <= hi.y && lo.z <= hi.z; }
+
 inline float4 node_lo(__global const BvhNode* n) { return (float4)(n->lo[0], n->lo[1], n->lo[2], 0.0f); }
 inline float4 node_hi(__global const BvhNode* n) { return (float4)(n->hi[0], n->hi[1], n->hi[2], 0.0f); }
 

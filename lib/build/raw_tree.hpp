@@ -112,6 +112,13 @@ RawTree atrbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options
 /// Its restructuring passes on a raw tree of n single-reference leaves (nodes n-1+i) with costs set.
 void atrbvh_passes(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
 
+/// The references in the three centroid orders (sah.cl, three radix sorts): order[a n + i] is the triangle
+/// at position i of axis a's order, olo/ohi its box (3n each); ties keep triangle order. `defines`: the
+/// caller's sah.cl program (the kernels do not depend on them), so no other program is compiled.
+void centroid_orders(Context& ctx, const std::string& defines, const Buffer<cl_float4>& prim_lo,
+                     const Buffer<cl_float4>& prim_hi, std::uint32_t n, Buffer<std::uint32_t>& order,
+                     Buffer<cl_float4>& olo, Buffer<cl_float4>& ohi);
+
 /// Full-sweep SAH, breadth-first over all references at once: see kernels/build/sah.cl.
 RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
 

@@ -8,6 +8,21 @@
 
 namespace bvhkit::detail {
 
+void centroid_orders(Context& ctx, const std::string& defines, const Buffer<cl_float4>& prim_lo,
+                     const Buffer<cl_float4>& prim_hi, std::uint32_t n, Buffer<std::uint32_t>& order,
+                     Buffer<cl_float4>& olo, Buffer<cl_float4>& ohi) {
+  auto& impl = ctx.impl();
+  Buffer<std::uint64_t> keys(ctx, n);
+  Buffer<std::uint32_t> values(ctx, n);
+  for (cl_int axis = 0; axis < 3; ++axis) {
+    launch(ctx, impl.kernel("build/sah.cl", "centroid_keys", defines), n, 64, prim_lo, prim_hi, n, axis, keys,
+           values);
+    radix_sort(ctx, keys, values, n, 32);
+    launch(ctx, impl.kernel("build/sah.cl", "store_order", defines), n, 64, values, n, std::uint32_t(axis), prim_lo,
+           prim_hi, order, olo, ohi);
+  }
+}
+
 RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
   (void)options;
   RawTree t;
@@ -25,16 +40,7 @@ RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, P
   Buffer<std::uint32_t> order[2] = {{ctx, 3 * std::size_t(n)}, {ctx, 3 * std::size_t(n)}};
   Buffer<cl_float4> olo[2] = {{ctx, 3 * std::size_t(n)}, {ctx, 3 * std::size_t(n)}};
   Buffer<cl_float4> ohi[2] = {{ctx, 3 * std::size_t(n)}, {ctx, 3 * std::size_t(n)}};
-  {
-    Buffer<std::uint64_t> keys(ctx, n);
-    Buffer<std::uint32_t> values(ctx, n);
-    for (cl_int axis = 0; axis < 3; ++axis) {
-      launch(ctx, impl.kernel(src, "centroid_keys", defines), n, 64, t.prim_lo, t.prim_hi, n, axis, keys, values);
-      radix_sort(ctx, keys, values, n, 32);
-      launch(ctx, impl.kernel(src, "store_order", defines), n, 64, values, n, std::uint32_t(axis), t.prim_lo,
-             t.prim_hi, order[0], olo[0], ohi[0]);
-    }
-  }
+  centroid_orders(ctx, defines, t.prim_lo, t.prim_hi, n, order[0], olo[0], ohi[0]);
   timer.mark("sah: centroid orders (3 sorts)");
 
   t.allocate_binary(ctx, n);

@@ -49,14 +49,8 @@ RawTree sbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, 
 
   auto cur = std::make_unique<Level>(ctx, n);
   {
-    Buffer<std::uint64_t> keys(ctx, n);
-    Buffer<std::uint32_t> values(ctx, n), position0(ctx, n);
-    for (cl_int axis = 0; axis < 3; ++axis) {
-      launch(ctx, impl.kernel(sah_src, "centroid_keys", defines), n, 64, t.prim_lo, t.prim_hi, n, axis, keys, values);
-      radix_sort(ctx, keys, values, n, 32);
-      launch(ctx, impl.kernel(sah_src, "store_order", defines), n, 64, values, n, std::uint32_t(axis), t.prim_lo,
-             t.prim_hi, cur->tri, cur->lo, cur->hi);
-    }
+    centroid_orders(ctx, defines, t.prim_lo, t.prim_hi, n, cur->tri, cur->lo, cur->hi);
+    Buffer<std::uint32_t> position0(ctx, n);
     launch(ctx, impl.kernel(src, "init_level", defines), n, 64, n, n, cur->tri, position0, cur->seg, cur->up, cur->tag,
            cur->budget);
     launch(ctx, impl.kernel(src, "init_ids", defines), 2 * std::size_t(n), 64, n, cur->tri, position0, cur->ids);

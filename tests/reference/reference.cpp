@@ -618,6 +618,16 @@ SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t m
   return out;
 }
 
+double collapsed_cost(const SbvhTree& tree) {
+  HostBvh by_position = tree.raw;  // leaf boxes by reference position, as the device's boxes_by_reference
+  for (std::uint32_t p = 0; p < by_position.refs.size(); ++p) by_position.refs[p] = p;
+  Collapsed c = collapse_leaves(by_position, tree.root, tree.ref_boxes, 3, 2, 8);
+  const BvhNode& r = tree.raw.nodes[tree.root];
+  double d[3];
+  for (int k = 0; k < 3; ++k) d[k] = double(r.hi[k]) - double(r.lo[k]);
+  return c.root_cost / (2 * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]));
+}
+
 namespace {
 float node_area(const BvhNode& n) { return box_area(n.lo, n.hi); }
 

@@ -88,6 +88,9 @@ struct SbvhTree {
   std::size_t spatial_splits = 0;
 };
 SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins = 128, float alpha = 1e-5f, std::uint32_t max_depth = 64);
+/// Its normalised SAH cost once collapsed as the builders' trees are (collapse_leaves over the references'
+/// own, clipped boxes; ct 3, ci 2, leaves of at most 8): comparable with sah_cost of a built BVH.
+double collapsed_cost(const SbvhTree& tree);
 
 /// A raw binary tree with the leaf collapse's per-node values, as the builders keep it on the device.
 struct RawTree {

@@ -323,27 +323,26 @@ int main(int argc, char** argv) {
             tracer = std::make_unique<Tracer>(ctx, wide, dmesh);
             reordering = std::make_unique<Tracer>(ctx, wide, dmesh, reorder_on);
           }
-          for (RaySet& s : sets) {
+          // One ray set traced with a tracer: the fastest of `repeat` after a run for code generation, its
+          // hits judged against Embree's, recorded in traces.
+          auto measure = [&](Tracer& t, const RaySet& s, const char* reorder) {
             Query q = s.any_hit ? Query::Any : Query::Closest;
-            tracer->trace(s.rays, q);  // first launch: code generation
-            cli::TimedTrace timed = cli::fastest_trace(ctx, *tracer, s.rays, q, repeat);
-            const double best = timed.ms;
-            TraceResult tr{scene_id, cell.method, layout, s.type, "off", s.rays.size(), best, s.rays.size() / best / 1e3, {}};
-            tr.agreement = embree::agree(scene.mesh, s.rays, timed.hits, s.reference, s.any_hit);
-            wrong |= tr.agreement.ours_wrong > 0;
-            cell.mrays[s.type] = tr.mrays;
+            t.trace(s.rays, q);
+            cli::TimedTrace timed = cli::fastest_trace(ctx, t, s.rays, q, repeat);
+            TraceResult r{scene_id, cell.method, layout, s.type, reorder, s.rays.size(), timed.ms,
+                          s.rays.size() / timed.ms / 1e3, {}};
+            r.agreement = embree::agree(scene.mesh, s.rays, timed.hits, s.reference, s.any_hit);
+            wrong |= r.agreement.ours_wrong > 0;
+            traces.push_back(r);
+            return r;
+          };
+          for (const RaySet& s : sets) {
+            TraceResult off = measure(*tracer, s, "off");
+            cell.mrays[s.type] = off.mrays;
             cell.rays += double(s.rays.size());
-            cell.trace_ms += best;
-            traces.push_back(tr);
+            cell.trace_ms += off.ms;
             if (s.type == "primary") continue;  // camera rays are coherent already: reordering is for the others
-            reordering->trace(s.rays, q);
-            cli::TimedTrace sorted = cli::fastest_trace(ctx, *reordering, s.rays, q, repeat);
-            TraceResult rr{scene_id, cell.method, layout, s.type, "on", s.rays.size(), sorted.ms,
-                           s.rays.size() / sorted.ms / 1e3, {}};
-            rr.agreement = embree::agree(scene.mesh, s.rays, sorted.hits, s.reference, s.any_hit);
-            wrong |= rr.agreement.ours_wrong > 0;
-            cell.mrays_reordered[s.type] = rr.mrays;
-            traces.push_back(rr);
+            cell.mrays_reordered[s.type] = measure(*reordering, s, "on").mrays;
           }
           // The path tracer's workload: the fastest of `repeat` renders, reordering off and on.
           for (int on = 0; on < 2 && render_options.width > 0 && render_options.height > 0; ++on) {
