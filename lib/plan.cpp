@@ -11,28 +11,61 @@
 namespace bvhkit {
 namespace {
 
-// The candidates and their constants, from a full bvh-report run (tools/bvh-report/results at 7e2d84f, 8-wide
-// trees): the median over the shared scenes of build time per triangle (µs, the collapse included) and of
-// the trace rate relative to H-PLOC's 8-wide tree on the same scene and rays. The annealing variants are
-// left out: 2.7x the build time of their plain forms for a rate within noise of theirs.
+// The candidates and their constants, fitted on a full bvh-report run (tools/bvh-report/results at a731874,
+// 512x384 rays per camera, every builder and layout on the 11 shared scenes): per pipeline the median build
+// time per triangle (µs, collapse included) and a least-squares fit of log(rate / base) on log(overlap),
+// where a scene's base is the geometric mean of its 8-wide trees' rates. The annealing variants are left
+// out: 2.7x the build time of their plain forms for a rate within noise of theirs.
 struct Model {
   const char* name;
   Method method, base;
-  double build_us_per_triangle, relative_rate;
+  std::uint32_t width;
+  bool compressed;
+  double build_us_per_triangle, rate_at_overlap_1, rate_exponent;
 };
 constexpr Model models[] = {
-    {"lbvh", Method::Lbvh, Method::Lbvh, 0.117, 0.840},   {"hlbvh", Method::Hlbvh, Method::Lbvh, 0.139, 0.954},
-    {"hploc", Method::Hploc, Method::Lbvh, 0.189, 1.000}, {"ploc", Method::Ploc, Method::Lbvh, 0.240, 0.913},
-    {"atrbvh", Method::Atrbvh, Method::Lbvh, 0.393, 0.956}, {"sah", Method::Sah, Method::Lbvh, 0.743, 1.051},
-    {"sbvh", Method::Sbvh, Method::Lbvh, 4.507, 1.062},   {"prbvh", Method::Prbvh, Method::Lbvh, 4.525, 1.044},
-    {"prbvh_s", Method::Prbvh, Method::Sbvh, 6.632, 1.091},
+    {"lbvh", Method::Lbvh, Method::Lbvh, 2, false, 0.077, 0.707, -0.130},
+    {"lbvh", Method::Lbvh, Method::Lbvh, 4, false, 0.114, 0.929, -0.113},
+    {"lbvh", Method::Lbvh, Method::Lbvh, 8, false, 0.116, 1.072, -0.098},
+    {"lbvh", Method::Lbvh, Method::Lbvh, 8, true, 0.113, 1.042, -0.143},
+    {"hlbvh", Method::Hlbvh, Method::Lbvh, 2, false, 0.095, 0.694, -0.073},
+    {"hlbvh", Method::Hlbvh, Method::Lbvh, 4, false, 0.130, 0.963, -0.077},
+    {"hlbvh", Method::Hlbvh, Method::Lbvh, 8, false, 0.141, 1.059, -0.064},
+    {"hlbvh", Method::Hlbvh, Method::Lbvh, 8, true, 0.134, 0.917, -0.051},
+    {"hploc", Method::Hploc, Method::Lbvh, 2, false, 0.149, 0.606, 0.004},
+    {"hploc", Method::Hploc, Method::Lbvh, 4, false, 0.188, 0.818, -0.004},
+    {"hploc", Method::Hploc, Method::Lbvh, 8, false, 0.203, 0.958, 0.007},
+    {"hploc", Method::Hploc, Method::Lbvh, 8, true, 0.203, 0.876, 0.002},
+    {"ploc", Method::Ploc, Method::Lbvh, 2, false, 0.178, 0.570, 0.039},
+    {"ploc", Method::Ploc, Method::Lbvh, 4, false, 0.220, 0.811, 0.020},
+    {"ploc", Method::Ploc, Method::Lbvh, 8, false, 0.230, 0.962, 0.000},
+    {"ploc", Method::Ploc, Method::Lbvh, 8, true, 0.221, 0.931, -0.033},
+    {"atrbvh", Method::Atrbvh, Method::Lbvh, 2, false, 0.336, 0.629, 0.011},
+    {"atrbvh", Method::Atrbvh, Method::Lbvh, 4, false, 0.374, 0.812, 0.026},
+    {"atrbvh", Method::Atrbvh, Method::Lbvh, 8, false, 0.379, 0.964, 0.020},
+    {"atrbvh", Method::Atrbvh, Method::Lbvh, 8, true, 0.382, 0.874, 0.004},
+    {"sah", Method::Sah, Method::Lbvh, 2, false, 0.692, 0.657, 0.016},
+    {"sah", Method::Sah, Method::Lbvh, 4, false, 0.725, 0.903, -0.010},
+    {"sah", Method::Sah, Method::Lbvh, 8, false, 0.722, 1.002, 0.011},
+    {"sah", Method::Sah, Method::Lbvh, 8, true, 0.720, 0.915, -0.011},
+    {"sbvh", Method::Sbvh, Method::Lbvh, 2, false, 4.422, 0.591, 0.118},
+    {"sbvh", Method::Sbvh, Method::Lbvh, 4, false, 4.451, 0.844, 0.070},
+    {"sbvh", Method::Sbvh, Method::Lbvh, 8, false, 4.474, 0.955, 0.068},
+    {"sbvh", Method::Sbvh, Method::Lbvh, 8, true, 4.458, 0.935, 0.024},
+    {"prbvh", Method::Prbvh, Method::Lbvh, 2, false, 4.174, 0.642, 0.034},
+    {"prbvh", Method::Prbvh, Method::Lbvh, 4, false, 4.213, 0.834, 0.040},
+    {"prbvh", Method::Prbvh, Method::Lbvh, 8, false, 4.215, 1.035, -0.004},
+    {"prbvh", Method::Prbvh, Method::Lbvh, 8, true, 4.220, 0.973, -0.043},
+    {"prbvh_s", Method::Prbvh, Method::Sbvh, 2, false, 6.940, 0.614, 0.110},
+    {"prbvh_s", Method::Prbvh, Method::Sbvh, 4, false, 6.991, 0.851, 0.066},
+    {"prbvh_s", Method::Prbvh, Method::Sbvh, 8, false, 6.995, 1.000, 0.060},
+    {"prbvh_s", Method::Prbvh, Method::Sbvh, 8, true, 6.991, 0.929, 0.048},
 };
 
-// H-PLOC's 8-wide rate on the report's workload (Mrays/s) against the box overlap: a least-squares fit of
-// log(rate) on log(overlap) over the shared scenes: 16.24 overlap^-0.302 (interiors trace slower; the fit
-// is rough, reciprocating_saw runs 2.8x faster than it says). The builders' relative rates showed no
-// dependence on the features above the machine's noise, so they are medians.
-constexpr double base_rate_at_overlap_1 = 16.24, base_rate_exponent = -0.302;
+// A scene's base rate (Mrays/s on the report's workload) against the box overlap, fitted the same way:
+// 18.50 overlap^-0.351. Rough: the scenes' rates scatter by 0.43 in log around it (reciprocating_saw runs
+// 2.7x faster than it says, its rays missing more often than the overlap tells).
+constexpr double base_rate_at_overlap_1 = 18.50, base_rate_exponent = -0.351;
 
 double box_area(const float lo[3], const float hi[3]) {
   double d[3];
@@ -93,14 +126,18 @@ Plan plan_pipeline(const Mesh& mesh, double rays) {
   Plan p;
   p.rays = rays;
   p.features = measure_features(mesh);
-  const double base = base_rate_at_overlap_1 * std::pow(std::max(p.features.box_overlap, 1e-3), base_rate_exponent);
+  const double overlap = std::max(p.features.box_overlap, 1e-3);
+  const double base = base_rate_at_overlap_1 * std::pow(overlap, base_rate_exponent);
   for (const Model& m : models) {
     PlanCandidate c;
     c.name = m.name;
     c.build.method = m.method;
     c.build.prbvh.base = m.base;
+    c.width = m.width;
+    c.compressed = m.compressed;
     c.build_ms = m.build_us_per_triangle * p.features.triangles / 1e3;
-    c.trace_ms = rays / (base * m.relative_rate) / 1e3;  // Mrays/s = rays per µs
+    const double rate = base * m.rate_at_overlap_1 * std::pow(overlap, m.rate_exponent);
+    c.trace_ms = rays / rate / 1e3;  // Mrays/s = rays per µs
     p.candidates.push_back(c);
   }
   for (std::size_t i = 1; i < p.candidates.size(); ++i)
@@ -109,18 +146,22 @@ Plan plan_pipeline(const Mesh& mesh, double rays) {
   return p;
 }
 
+std::string PlanCandidate::layout() const {
+  return (compressed ? "cbvh" : "bvh") + std::to_string(width);
+}
+
 std::string Plan::explanation() const {
   char line[256];
   std::string s;
   std::snprintf(line, sizeof line,
                 "features: %u triangles, box overlap %.3g, oblong %.3g (measured in %.1f ms)\n"
-                "workload: %.3g rays; estimated time to image = build + rays / rate, 8-wide trees:\n",
+                "workload: %.3g rays; estimated time to image = build + rays / rate:\n",
                 features.triangles, features.box_overlap, features.oblong, plan_ms, rays);
   s += line;
   for (std::size_t i = 0; i < candidates.size(); ++i) {
     const PlanCandidate& c = candidates[i];
-    std::snprintf(line, sizeof line, "  %-8s build %9.1f ms + trace %11.1f ms = %11.1f ms%s\n", c.name.c_str(),
-                  c.build_ms, c.trace_ms, c.total_ms(), i == chosen ? "   <- chosen" : "");
+    std::snprintf(line, sizeof line, "  %-8s %-5s build %9.1f ms + trace %11.1f ms = %11.1f ms%s\n", c.name.c_str(),
+                  c.layout().c_str(), c.build_ms, c.trace_ms, c.total_ms(), i == chosen ? "   <- chosen" : "");
     s += line;
   }
   return s;

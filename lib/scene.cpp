@@ -90,10 +90,24 @@ struct Loader {
     return buf.data.data() + begin;
   }
 
+  // Counts an attribute the job does not use (all but POSITION) without reading its data.
+  void skip_attribute(const std::string& name, int index) {
+    if (name == "POSITION") return;
+    ++scene.skipped.attributes;
+    if (index >= 0 && index < int(model.accessors.size())) {
+      const auto& acc = model.accessors[index];
+      int csize = tinygltf::GetComponentSizeInBytes(acc.componentType), ncomp = tinygltf::GetNumComponentsInType(acc.type);
+      if (csize > 0 && ncomp > 0) scene.skipped.attribute_bytes += std::uint64_t(acc.count) * csize * ncomp;
+    }
+  }
+
   void add_primitive(const tinygltf::Primitive& prim, const glm::dmat4& m, const std::string& where) {
     int mode = prim.mode < 0 ? TINYGLTF_MODE_TRIANGLES : prim.mode;
     if (mode > TINYGLTF_MODE_TRIANGLE_FAN) fail(where + ": unsupported primitive mode " + std::to_string(mode));
     if (mode < TINYGLTF_MODE_TRIANGLES) return;  // points and lines hold no triangles
+    for (const auto& [name, index] : prim.attributes) skip_attribute(name, index);
+    for (const auto& target : prim.targets)
+      for (const auto& [name, index] : target) skip_attribute("", index);
     auto pos_it = prim.attributes.find("POSITION");
     if (pos_it == prim.attributes.end()) fail(where + ": primitive has no POSITION attribute");
     std::size_t stride, nv;
@@ -238,6 +252,8 @@ struct Loader {
 
   void run() {
     if (options.materials) load_materials();
+    else scene.skipped.materials = std::uint32_t(model.materials.size());
+    scene.skipped.images = std::uint32_t(model.images.size());
     if (model.scenes.empty()) fail("the file has no scene");
     int s = model.defaultScene >= 0 ? model.defaultScene : 0;
     if (s >= int(model.scenes.size())) fail("default scene " + std::to_string(s) + " does not exist");

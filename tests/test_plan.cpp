@@ -43,8 +43,14 @@ TEST(Plan, FewRaysTakeTheFastestBuildManyTheFastestTree) {
       EXPECT_NE(p->explanation().find(c.name), std::string::npos) << c.name;
     }
     EXPECT_NE(p->explanation().find("<- chosen"), std::string::npos);
-    EXPECT_EQ(p->choice().width, 8u);
   }
+  // Every builder at every width and layout is weighed; the layouts are named as bvh-report names them.
+  for (const char* layout : {"bvh2", "bvh4", "bvh8", "cbvh8"})
+    EXPECT_EQ(std::count_if(few.candidates.begin(), few.candidates.end(),
+                            [&](const PlanCandidate& c) { return c.layout() == layout; }),
+              9)
+        << layout;
+  EXPECT_NE(few.explanation().find("cbvh8"), std::string::npos);
   for (double bad : {0.0, -1.0, double(NAN), double(INFINITY)}) EXPECT_THROW(plan_pipeline(m, bad), Error) << bad;
 }
 
@@ -58,12 +64,20 @@ TEST(Plan, AutoBuildsThePlannedMethod) {
   HostBvh bvh = build(test::context(), m, o, &stats).to_host();
   Plan plan = plan_pipeline(m, 1e6);
   EXPECT_EQ(stats.auto_choice, plan.choice().name);
-  EXPECT_EQ(stats.auto_width, 8u);
+  EXPECT_EQ(stats.auto_width, plan.choice().width);
+  EXPECT_EQ(stats.auto_compressed, plan.choice().compressed);
   EXPECT_NE(stats.auto_explanation.find("<- chosen"), std::string::npos);
   EXPECT_EQ(bvh.params.method, method_name(plan.choice().build.method));
   ValidateOptions vo;
   vo.allow_duplicate_references = true;
   EXPECT_TRUE(validate(bvh, m, vo).ok);
+  // PRBVH under Auto stops by gain against cost, for the planned workload.
+  o.auto_rays = 1e15;
+  BuildStats many;
+  build(test::context(), m, o, &many);
+  EXPECT_EQ(many.auto_choice.rfind("prbvh", 0), 0u) << many.auto_choice;
+  EXPECT_FALSE(many.optimizer_stop.empty());
+  EXPECT_NE(many.optimizer_stop, "threshold");  // Auto weighs gains against their cost instead
   o.auto_rays = -5;
   EXPECT_NE(test::error_of([&] { build(test::context(), m, o); }).find("auto_rays"), std::string::npos);
 }

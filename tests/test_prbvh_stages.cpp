@@ -167,6 +167,31 @@ TEST(PrbvhStages, AnyBaseAndBadOptions) {
   EXPECT_NE(test::error_of([&] { test::build_host(mesh, bad); }).find("prbvh.stride"), std::string::npos);
 }
 
+TEST(PrbvhStages, GainAgainstCostStopsWhereIterationsCostMoreThanTheySave) {
+  Mesh mesh = scenes::random_triangles(20000, 0.02f, 5);
+  BuildOptions o;
+  o.method = Method::Prbvh;
+  BuildStats by_threshold, few, many;
+  Context& ctx = test::context();
+  HostBvh plain = build(ctx, mesh, o, &by_threshold).to_host();
+  EXPECT_EQ(by_threshold.optimizer_stop, "threshold");
+  // A workload too small to pay for any iteration: the search stops at the first fade at stride 1, long
+  // before the threshold would; one too big for any iteration to cost more than it saves runs further.
+  o.prbvh.workload_trace_ms = 1e-9;
+  HostBvh cheap = build(ctx, mesh, o, &few).to_host();
+  o.prbvh.workload_trace_ms = 1e12;
+  HostBvh thorough = build(ctx, mesh, o, &many).to_host();
+  EXPECT_EQ(few.optimizer_stop, "gain below cost");
+  EXPECT_LT(few.optimizer_iterations, by_threshold.optimizer_iterations);
+  EXPECT_GT(many.optimizer_iterations, by_threshold.optimizer_iterations);
+  EXPECT_LE(many.cost_after_optimizer, by_threshold.cost_after_optimizer);
+  EXPECT_LE(by_threshold.cost_after_optimizer, few.cost_after_optimizer);
+  for (const HostBvh* b : {&plain, &cheap, &thorough}) EXPECT_TRUE(validate(*b, mesh)) << validate(*b, mesh).error;
+  EXPECT_NE(thorough.params.settings.find("workload_trace_ms=1e+12"), std::string::npos) << thorough.params.settings;
+  o.prbvh.workload_trace_ms = -1;
+  EXPECT_NE(test::error_of([&] { test::build_host(mesh, o); }).find("workload_trace_ms"), std::string::npos);
+}
+
 TEST(PrbvhStages, AnnealingRepeatsWithItsSeedAndKeepsTheBest) {
   Mesh mesh = scenes::random_triangles(4000, 0.03f, 12);
   BuildOptions o;

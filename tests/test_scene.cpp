@@ -232,10 +232,38 @@ TEST_F(Loader, MaterialsCamerasLights) {
   ASSERT_EQ(s.lights.size(), 1u);
   EXPECT_EQ(s.lights[0].position, (std::array<float, 3>{0, 5, 0}));
   EXPECT_FLOAT_EQ(s.lights[0].intensity, 20);
-  // Without materials, the loader skips them.
+  EXPECT_EQ(s.skipped.materials, 0u);
+  // Without materials, the loader skips them, and counts them.
   Scene bare = load_scene(g.write_embedded(dir, "m2.gltf"), LoadOptions{false});
   EXPECT_TRUE(bare.material_ids.empty());
   EXPECT_EQ(bare.mesh.triangle_count(), 2u);
+  EXPECT_EQ(bare.skipped.materials, 2u);
+}
+
+TEST_F(Loader, AttributesTheJobDoesNotUseAreSkippedAndCounted) {
+  Gltf g;
+  int pos = g.positions(quad);
+  int normals = g.positions({0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1});  // 4 VEC3 floats: 48 bytes
+  int idx = g.indices(std::vector<std::uint16_t>{0, 1, 2, 0, 2, 3});
+  const std::string p = std::to_string(pos), n = std::to_string(normals);
+  g.meshes.push_back("{\"primitives\":[{\"attributes\":{\"POSITION\":" + p + ",\"NORMAL\":" + n + ",\"COLOR_0\":" + n +
+                     "},\"indices\":" + std::to_string(idx) + ",\"targets\":[{\"POSITION\":" + n + "}]}]}");
+  g.nodes.push_back("{\"mesh\":0,\"children\":[1]}");
+  g.nodes.push_back("{\"mesh\":0,\"translation\":[0,0,2]}");  // the mesh drawn twice
+  g.extra_root = ",\"images\":[{\"uri\":\"missing.png\"}]";
+  Scene s = load_scene(g.write_glb(dir, "attributes"));
+  EXPECT_EQ(s.mesh.triangle_count(), 4u);
+  EXPECT_EQ(s.skipped.attributes, 2u * 3u);  // NORMAL, COLOR_0 and a morph target, per instance
+  EXPECT_EQ(s.skipped.attribute_bytes, 2u * 3u * 48u);
+  EXPECT_EQ(s.skipped.images, 1u);
+  Gltf plain;
+  plain.positions(quad);
+  plain.meshes.push_back("{\"primitives\":[{\"attributes\":{\"POSITION\":0}}]}");
+  plain.nodes.push_back("{\"mesh\":0}");
+  Scene bare = load_scene(plain.write_glb(dir, "plain"));
+  EXPECT_EQ(bare.skipped.attributes, 0u);
+  EXPECT_EQ(bare.skipped.attribute_bytes, 0u);
+  EXPECT_EQ(bare.skipped.images, 0u);
 }
 
 TEST_F(Loader, BadFilesNameTheProblem) {

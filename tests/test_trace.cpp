@@ -342,6 +342,27 @@ TEST(Variants, ReorderingChangesNoHit) {
   auto small = trace_mesh(mesh, few, Query::Closest, o);
   auto plain = trace_mesh(mesh, few);
   for (std::size_t i = 0; i < few.size(); ++i) ASSERT_EQ(small[i].t, plain[i].t);
+  // Each decision is counted: Auto sorts the big incoherent batch and keeps the small one and a big batch
+  // of coherent rays (a pinhole camera's, in pixel order) as they are; On sorts everything.
+  Context& ctx = test::context();
+  DeviceMesh dmesh(ctx, mesh);
+  Bvh2 bvh = build(ctx, dmesh);
+  Tracer automatic(ctx, bvh, dmesh, o);
+  automatic.trace(rays);
+  automatic.trace(few);
+  std::vector<Ray> coherent;
+  for (std::uint32_t y = 0; y < 320; ++y)
+    for (std::uint32_t x = 0; x < 320; ++x)
+      coherent.push_back(Ray{{0.5f, 0.5f, -1}, 0, {(x - 160.0f) / 320, (y - 160.0f) / 320, 1}, INFINITY});
+  automatic.trace(coherent);
+  EXPECT_EQ(automatic.reorder_counts().sorted, 1u);
+  EXPECT_EQ(automatic.reorder_counts().kept_in_order, 2u);
+  TraceOptions on;
+  on.reorder = TraceOptions::Reorder::On;
+  Tracer always(ctx, bvh, dmesh, on);
+  always.trace(few);
+  EXPECT_EQ(always.reorder_counts().sorted, 1u);
+  EXPECT_EQ(always.reorder_counts().kept_in_order, 0u);
 }
 
 TEST(Variants, TreeDeeperThanTheStackIsAnError) {

@@ -86,6 +86,11 @@ struct PrbvhOptions {
   /// at stride 1.
   std::uint32_t stride = 16;
   float threshold = 1e-3f;  ///< relative cost improvement below which gains count as faded (default 1e-3)
+  /// Gain against cost (Method::Auto sets it): when > 0, the estimated time (ms) to trace the workload on
+  /// the tree as given. An iteration's gain is that time times its relative cost drop (trace time taken as
+  /// proportional to the SAH cost); gains count as faded when one is below the iteration's own time, so
+  /// the search stops once more iterations cost more than they can save. 0 (default): only `threshold`.
+  double workload_trace_ms = 0;
   /// Simulated annealing (PRBVH^A): a move that raises the interior area by d is accepted with probability
   /// min(e^(-d/T), 1), T(i) = max(0, -sin(2 pi i / frequency)) * tmax * A(root) * (iterations - i) /
   /// iterations; it runs all `iterations` and returns the best tree seen.
@@ -132,6 +137,10 @@ struct BuildStats {
   std::vector<std::pair<std::string, double>> phases;  ///< only with BuildOptions::profile
   /// PRBVH: iterations run, and the raw tree's SAH cost (before the leaf collapse) before and after.
   std::uint32_t optimizer_iterations = 0;
+  /// PRBVH: why the search ended: "threshold", "gain below cost" (PrbvhOptions::workload_trace_ms), "no
+  /// moves", "iterations" (the limit) or "annealing schedule"; the iterations it did not run are
+  /// PrbvhOptions::iterations - optimizer_iterations.
+  std::string optimizer_stop;
   double cost_before_optimizer = 0, cost_after_optimizer = 0;
   std::vector<double> optimizer_costs;  ///< PRBVH: the raw tree's cost after each iteration
   /// SBVH: the spatial splits made, and the references before the leaf collapse (triangles plus duplicates;
@@ -140,10 +149,12 @@ struct BuildStats {
   /// SBVH: candidate (node, axis) pairs whose clipped binning was skipped because a lower bound of their
   /// spatial split's cost, from the references' whole boxes, could not beat the object split.
   std::uint32_t spatial_axes_skipped = 0;
-  /// Method::Auto: the pipeline chosen (a bvh-report variant name, to be collapsed to auto_width) and why
-  /// (Plan::explanation); the planning time is part of build_ms.
+  /// Method::Auto: the pipeline chosen (a bvh-report variant name, to be collapsed to auto_width, in
+  /// compressed nodes when auto_compressed) and why (Plan::explanation); the planning time is part of
+  /// build_ms. auto_width 2: trace the binary tree.
   std::string auto_choice, auto_explanation;
   std::uint32_t auto_width = 0;
+  bool auto_compressed = false;
 };
 
 /// Builds a binary BVH of the mesh. Throws Error for invalid options or geometry (non-finite positions,

@@ -22,13 +22,15 @@ struct SceneFeatures {
 };
 SceneFeatures measure_features(const Mesh& mesh);
 
-/// One pipeline the planner weighs: a builder with its optimizer, collapsed to an 8-wide tree.
+/// One pipeline the planner weighs: a builder with its optimizer, and the tree's width and traversal layout.
 struct PlanCandidate {
   std::string name;  ///< as bvh-report names it: "hploc", "sbvh", "prbvh_s", ...
   BuildOptions build;
-  std::uint32_t width = 8;
+  std::uint32_t width = 8;  ///< 2 (trace the binary tree), or collapse to 4 or 8 wide
+  bool compressed = false;  ///< 8-wide compressed nodes (Layout::Compressed)
   double build_ms = 0, trace_ms = 0;  ///< the model's estimates for this scene and workload
   double total_ms() const { return build_ms + trace_ms; }
+  std::string layout() const;  ///< "bvh2", "bvh4", "bvh8" or "cbvh8", as bvh-report names layouts
 };
 
 struct Plan {
@@ -43,11 +45,12 @@ struct Plan {
 };
 
 /// The model (README, "Adaptive pipeline"): time to image = build + rays / rate, with
-///   build = triangles x the builder's time per triangle (8-wide collapse included), and
-///   rate  = a base rate x the builder's speed relative to H-PLOC's tree, the base rate falling with the
-///           triangle boxes' overlap (interiors trace slower),
-/// every constant the median (or a fit) over the 11 shared scenes of a full bvh-report run (lib/plan.cpp).
-/// rays must be positive and finite.
+///   build = triangles x the pipeline's time per triangle (the collapse to its width included), and
+///   rate  = base x relative, base = b0 overlap^b1 the scene's rate (interiors trace slower) and
+///           relative = r0 overlap^r1 the pipeline's speed against it (Morton-code trees lose ground in
+///           interiors, spatial splits gain),
+/// every constant a median or a least-squares fit over the 11 shared scenes of a full bvh-report run
+/// (lib/plan.cpp). rays must be positive and finite.
 Plan plan_pipeline(const Mesh& mesh, double rays);
 
 }  // namespace bvhkit

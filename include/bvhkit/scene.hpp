@@ -45,6 +45,16 @@ struct Light {
   float intensity = 1;
 };
 
+/// What the loader read past without decoding: the job uses positions, indices and, when asked, materials.
+struct LoadSkips {
+  /// Vertex attributes of drawn triangle primitives other than POSITION (normals, texture coordinates,
+  /// tangents, colours, skinning, morph targets), each primitive instance counted, and their bytes.
+  std::uint32_t attributes = 0;
+  std::uint64_t attribute_bytes = 0;
+  std::uint32_t images = 0;     ///< images (never decoded)
+  std::uint32_t materials = 0;  ///< materials not read (LoadOptions::materials off)
+};
+
 /// A glTF scene flattened to world space. Triangle ids follow the flattening order: the default scene's
 /// root nodes in order, each node's mesh primitives before its children (depth first), triangles in
 /// index order.
@@ -54,6 +64,7 @@ struct Scene {
   std::vector<Material> materials;
   std::vector<Camera> cameras;
   std::vector<Light> lights;
+  LoadSkips skipped;  ///< what loading it did not decode
 };
 
 struct LoadOptions {

@@ -47,6 +47,12 @@ constexpr std::uint32_t auto_reorder_min_rays = 1u << 16;
 constexpr std::uint32_t auto_reorder_min_triangles = 250000;
 constexpr double auto_reorder_min_incoherence = 0.5;
 
+/// Ray reordering's decisions over a Tracer's trace calls (calls with no rays or no triangles count in neither).
+struct ReorderCounts {
+  std::uint64_t sorted = 0;         ///< batches sorted (Reorder::On, or Auto where it pays off)
+  std::uint64_t kept_in_order = 0;  ///< batches Reorder::Auto left in order: few rays, a small scene, or coherent rays
+};
+
 /// A BVH prepared for traversal: its traversal layout and its triangles in leaf order, on the device.
 /// Keeps its own copies: the BVH and DeviceMesh may go away afterwards. Throws Error for a layout that
 /// does not fit the tree (Pairs or Nodes for a wide tree, Wide or Compressed for a binary one, Compressed
@@ -69,6 +75,7 @@ class Tracer {
   /// The options, with Layout::Auto resolved to the layout in use.
   const TraceOptions& options() const;
   std::uint32_t width() const;  ///< 2, 4 or 8
+  ReorderCounts reorder_counts() const;
 
  private:
   struct State;

@@ -64,11 +64,14 @@ std::string method_settings(const BuildOptions& o) {
       BuildOptions base = o;
       base.method = o.prbvh.base;
       std::string inner = method_settings(base);
-      char threshold[32];
-      std::snprintf(threshold, sizeof threshold, "%g", double(o.prbvh.threshold));
+      char threshold[64];
+      if (o.prbvh.workload_trace_ms > 0)
+        std::snprintf(threshold, sizeof threshold, "workload_trace_ms=%g", o.prbvh.workload_trace_ms);
+      else
+        std::snprintf(threshold, sizeof threshold, "threshold=%g", double(o.prbvh.threshold));
       return "base=" + method_name(o.prbvh.base) + (inner.empty() ? "" : " (" + inner + ")") +
              " iterations=" + std::to_string(o.prbvh.iterations) + " stride=" + std::to_string(o.prbvh.stride) +
-             " threshold=" + threshold +
+             " " + threshold +
              (o.prbvh.anneal ? " anneal=yes tmax=" + std::to_string(o.prbvh.tmax) +
                                    " frequency=" + std::to_string(o.prbvh.frequency) + " seed=" + std::to_string(o.prbvh.seed)
                              : "");
@@ -101,6 +104,8 @@ static void check_options(const BuildOptions& o) {
     throw Error("build: prbvh annealing needs tmax >= 0, frequency >= 2 and iterations >= 1");
   if (!(o.prbvh.threshold >= 0) || !std::isfinite(o.prbvh.threshold))
     throw Error("build: prbvh.threshold must be finite and not negative");
+  if (!(o.prbvh.workload_trace_ms >= 0) || !std::isfinite(o.prbvh.workload_trace_ms))
+    throw Error("build: prbvh.workload_trace_ms must be finite and not negative");
   if (o.sbvh.bins < 2 || o.sbvh.bins > 256)
     throw Error("build: sbvh.bins must be in 2..256, got " + std::to_string(o.sbvh.bins));
   if (!(o.sbvh.alpha >= 0) || !std::isfinite(o.sbvh.alpha)) throw Error("build: sbvh.alpha must be finite and not negative");
@@ -138,9 +143,11 @@ static BuildOptions resolve_auto(const Mesh& mesh, const BuildOptions& options, 
   o.max_leaf_size = options.max_leaf_size;
   o.cost = options.cost;
   o.profile = options.profile;
+  o.prbvh.workload_trace_ms = plan.choice().trace_ms;  // PRBVH stops when an iteration costs more than it saves
   if (stats) {
     stats->auto_choice = plan.choice().name;
     stats->auto_width = plan.choice().width;
+    stats->auto_compressed = plan.choice().compressed;
     stats->auto_explanation = plan.explanation();
   }
   return o;

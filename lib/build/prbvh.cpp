@@ -1,4 +1,5 @@
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <vector>
 
@@ -57,7 +58,9 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
   auto& lock = impl.kernel(src, "lock_moves");
   auto& apply = impl.kernel(src, "apply_moves");
   auto& refit = impl.kernel(src, "refit");
+  std::string stop = o.anneal ? "annealing schedule" : "iterations";
   for (; iterations < o.iterations; ++iterations) {
+    const auto started = std::chrono::steady_clock::now();
     std::uint32_t first = iterations % stride, candidates = (n - first + stride - 1) / stride;
     // Annealing: T(i) = max(0, -sin(2 pi i / f)) * Tmax * (I - i) / I, Tmax relative to the root's area.
     const double phase = -std::sin(2 * 3.14159265358979 * iterations / std::max(1u, o.frequency));
@@ -81,11 +84,18 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
       best_nodes.copy_from(t.nodes);
       best_parents.copy_from(t.parents);
     }
-    const bool faded = applied.download_one(0) == 0 || (previous - now) < o.threshold * previous;
+    const bool moved = applied.download_one(0) != 0;
+    // Faded: no move, or (with a workload) less trace time saved than the iteration took, or else a
+    // relative drop below the threshold.
+    const double took_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started).count();
+    const bool by_gain = o.workload_trace_ms > 0;
+    const bool faded = !moved || (by_gain ? o.workload_trace_ms * (previous - now) / start < took_ms
+                                          : (previous - now) < o.threshold * previous);
     previous = now;
     if (faded && !o.anneal) {  // annealing runs its whole schedule
       if (stride == 1) {
         ++iterations;
+        stop = !moved ? "no moves" : by_gain ? "gain below cost" : "threshold";
         break;
       }
       stride /= 2;  // gains fade: look at more candidates per iteration
@@ -99,6 +109,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
   timer.mark("prbvh reinsertion");
   if (stats) {
     stats->optimizer_iterations = iterations;
+    stats->optimizer_stop = stop;
     stats->cost_before_optimizer = start;
     stats->cost_after_optimizer = best;
   }

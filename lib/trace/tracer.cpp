@@ -22,6 +22,7 @@ struct Tracer::State {
   cl_float4 scene_lo{}, scene_hi{};  // the root's box: the frame of the reordering keys
   std::uint32_t triangle_count = 0;
   Buffer<std::uint32_t> next_ray, overflow;  // the persistent mode's ray counter; the stack overflow flag
+  ReorderCounts reorder_counts;
 
   /// The set-up every tree shares; false for a tree without nodes (every ray misses).
   bool start(Context& c, const TraceOptions& o, TraceOptions::Layout l, std::uint32_t w, std::size_t node_count,
@@ -199,6 +200,7 @@ Tracer::Tracer(Tracer&&) noexcept = default;
 Tracer& Tracer::operator=(Tracer&&) noexcept = default;
 const TraceOptions& Tracer::options() const { return s_->options; }
 std::uint32_t Tracer::width() const { return s_->width; }
+ReorderCounts Tracer::reorder_counts() const { return s_->reorder_counts; }
 
 void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std::uint32_t count) {
   State& s = *s_;
@@ -238,6 +240,8 @@ void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std:
     for (std::uint32_t x : incoherent.download()) n += x;
     sort = n >= auto_reorder_min_incoherence * samples;
   }
+  if (o.reorder == TraceOptions::Reorder::Auto && !sort) ++s.reorder_counts.kept_in_order;
+  if (sort) ++s.reorder_counts.sorted;
   if (sort) {
     // Sort by the rays' keys, trace in that order, put the hits back: all of it is the trace's time.
     Buffer<std::uint64_t> keys(ctx, count);

@@ -166,15 +166,21 @@ int main(int argc, char** argv) {
       j.field("fastest_build_ms", fastest_ms);
       if (options.method == Method::Auto)
         j.field("auto_choice", optimizer.auto_choice).field("auto_width", optimizer.auto_width)
-            .field("auto_explanation", optimizer.auto_explanation);
+            .field("auto_compressed", optimizer.auto_compressed).field("auto_explanation", optimizer.auto_explanation);
       if (optimizer.references)
         j.field("spatial_splits", optimizer.spatial_splits).field("spatial_axes_skipped", optimizer.spatial_axes_skipped);
-      if (options.method == Method::Prbvh)
+      if (!optimizer.optimizer_stop.empty())
         j.field("optimizer_iterations", optimizer.optimizer_iterations)
+            .field("optimizer_iterations_not_run", options.prbvh.iterations - optimizer.optimizer_iterations)
+            .field("optimizer_stop", optimizer.optimizer_stop)
             .field("raw_cost_before_optimizer", optimizer.cost_before_optimizer)
             .field("raw_cost_after_optimizer", optimizer.cost_after_optimizer);
       j.field("compile_ms", compile_ms).field("peak_device_bytes", peak_bytes);
       j.field("load_ms", load_ms).field("repeat", repeat).field("sah_cost", cost);
+      j.key("load_skipped").begin_object();
+      j.field("attributes", scene.skipped.attributes).field("attribute_bytes", scene.skipped.attribute_bytes);
+      j.field("images", scene.skipped.images).field("materials", scene.skipped.materials);
+      j.end_object();
       j.field("ct", double(options.cost.ct)).field("ci", double(options.cost.ci)).field("max_leaf_size", options.max_leaf_size);
       j.field("nodes", shape.nodes).field("leaves", shape.leaves).field("average_leaf_size", shape.average_leaf_size);
       j.field("max_depth", shape.max_depth).field("valid", valid.ok);
@@ -208,12 +214,21 @@ int main(int argc, char** argv) {
       std::printf("triangles      %zu\n", scene.mesh.triangle_count());
       std::printf("build time     %.2f ms (median of %u, first %.2f ms; compile %.0f ms excluded; load %.0f ms)\n",
                   build_ms, repeat, first_ms, compile_ms, load_ms);
-      if (options.method == Method::Prbvh)
-        std::printf("optimizer      %u iterations, raw-tree cost %.3f -> %.3f (before the leaf collapse)\n",
-                    optimizer.optimizer_iterations, optimizer.cost_before_optimizer, optimizer.cost_after_optimizer);
-      if (options.method == Method::Auto)
-        std::printf("auto           %s, then collapse to %u-wide\n%s", optimizer.auto_choice.c_str(), optimizer.auto_width,
+      std::printf("load skipped   %u vertex attributes (%.1f MB), %u images, %u materials: not decoded\n",
+                  scene.skipped.attributes, scene.skipped.attribute_bytes / 1e6, scene.skipped.images,
+                  scene.skipped.materials);
+      if (!optimizer.optimizer_stop.empty())
+        std::printf("optimizer      %u iterations (stop: %s; %u of %u not run), raw-tree cost %.3f -> %.3f (before the leaf collapse)\n",
+                    optimizer.optimizer_iterations, optimizer.optimizer_stop.c_str(),
+                    options.prbvh.iterations - optimizer.optimizer_iterations, options.prbvh.iterations,
+                    optimizer.cost_before_optimizer, optimizer.cost_after_optimizer);
+      if (options.method == Method::Auto) {
+        std::string then = optimizer.auto_width == 2 ? "trace the binary tree"
+                                                     : "collapse to " + std::to_string(optimizer.auto_width) + "-wide" +
+                                                           (optimizer.auto_compressed ? " compressed" : "");
+        std::printf("auto           %s, then %s\n%s", optimizer.auto_choice.c_str(), then.c_str(),
                     optimizer.auto_explanation.c_str());
+      }
       if (optimizer.references)
         std::printf("references     %u (%u spatial splits, %.1f %% duplicates; %u node axes not binned: bound)\n",
                     optimizer.references, optimizer.spatial_splits,

@@ -366,7 +366,7 @@ int main(int argc, char** argv) {
         const report::Cell *chosen = nullptr, *best = nullptr;
         for (const auto& c : cells)
           if (c.scene == scene_id) {
-            if (c.method == plan.choice().name && c.layout == (plan.choice().width == 8 ? "bvh8" : "bvh2")) chosen = &c;
+            if (c.method == plan.choice().name && c.layout == plan.choice().layout()) chosen = &c;
             if (!best || report::time_to_image_ms(c, rays) < report::time_to_image_ms(*best, rays)) best = &c;
           }
         if (chosen && best)

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <sstream>
@@ -108,7 +109,7 @@ std::string camera_file(const std::string& path, std::size_t camera, std::size_t
 int main(int argc, char** argv) {
   std::string scene_arg, bvh_path, method_arg = "lbvh", camera_arg = "all", size_arg = "1024x768";
   std::string types_arg = "primary,shadow,diffuse", exr_path, rays_in, hits_out, layout_arg = "auto";
-  std::uint32_t tree_width = 2;
+  std::uint32_t tree_width = 0;  // 0: not given (2, or Method::Auto's choice)
   bool vs_embree = false, json = false, any_hit = false, sweep = false, unordered = false, persistent = false;
   unsigned repeat = 3;
   TraceOptions topt;
@@ -124,7 +125,8 @@ int main(int argc, char** argv) {
       "Exit codes: 0 success, 1 failure (bad input; with --vs-embree, a hit that exact arithmetic shows wrong), 2 usage.");
   p.positional("SCENE", scene_arg);
   p.option("--bvh", "FILE", "trace this .bvh file (built for SCENE) instead of building one", [&](const std::string& v) { bvh_path = v; });
-  p.option("-m,--method", "METHOD", "build method when no --bvh is given (default lbvh)", [&](const std::string& v) { method_arg = v; });
+  p.option("-m,--method", "METHOD", "build method when no --bvh is given (default lbvh; auto: chosen for the rays\n"
+           "this command traces, collapsed to the chosen width and layout unless -b or --layout says otherwise)", [&](const std::string& v) { method_arg = v; });
   p.option("--camera", "all|0|1|2", "which of the scene's cameras (default all)", [&](const std::string& v) { camera_arg = v; });
   p.option("--size", "WxH", "image size per camera (default 1024x768)", [&](const std::string& v) { size_arg = v; });
   p.option("--rays", "LIST", "ray types to trace, comma-separated (default primary,shadow,diffuse)", [&](const std::string& v) { types_arg = v; });
@@ -163,7 +165,7 @@ int main(int argc, char** argv) {
   } catch (const Error& e) {
     p.fail(e.what());
   }
-  if (tree_width != 2 && tree_width != 4 && tree_width != 8) p.fail("--width must be 2, 4 or 8");
+  if (tree_width != 0 && tree_width != 2 && tree_width != 4 && tree_width != 8) p.fail("--width must be 2, 4 or 8");
   const TraceOptions::Reorder reorder_modes[3] = {TraceOptions::Reorder::Off, TraceOptions::Reorder::On,
                                                   TraceOptions::Reorder::Auto};
   const char* reorder_names[3] = {"off", "on", "auto"};
@@ -200,8 +202,28 @@ int main(int argc, char** argv) {
       BuildOptions bo;
       bo.method = parse_method(method_arg);
       method = method_name(bo.method);
-      bvh = build(ctx, dmesh, bo);
+      if (bo.method == Method::Auto) {  // the workload is the rays this command traces (repeats aside)
+        const double cameras = camera_arg == "all" ? double(scene.cameras.size()) : 1.0;
+        const double pixels = double(width) * height;
+        std::error_code missing;  // a missing file is read_rays' error to name, later
+        bo.auto_rays = !rays_in.empty() ? double(std::filesystem::file_size(rays_in, missing)) / sizeof(Ray)
+                       : render_mode    ? cameras * pixels * ropt.samples * ropt.bounces * (1.0 + ropt.shadow_rays)
+                                        : cameras * pixels * double(std::count(types_arg.begin(), types_arg.end(), ',') + 1);
+        bo.auto_rays = std::max(bo.auto_rays, 1.0);
+      }
+      BuildStats stats;
+      bvh = build(ctx, dmesh, bo, &stats);
+      if (bo.method == Method::Auto) {
+        char rays[32];
+        std::snprintf(rays, sizeof rays, "%.3g", bo.auto_rays);
+        method = "auto: " + stats.auto_choice + " for " + rays + " rays";
+        if (tree_width == 0) tree_width = stats.auto_width;
+        if (topt.layout == TraceOptions::Layout::Auto && stats.auto_compressed && tree_width == 8)
+          topt.layout = TraceOptions::Layout::Compressed;
+        cli::progress(method + "\n" + stats.auto_explanation);
+      }
     }
+    if (tree_width == 0) tree_width = 2;
     bool binary_given = bvh_path.empty() || tree_width == 2;
     auto wide_tree = [&](std::uint32_t w) -> const WideBvh& {  // collapsed on first use
       if (!wide.count(w)) {
@@ -447,6 +469,8 @@ int main(int argc, char** argv) {
       j.field("scene", path).field("method", method).field("triangles", scene.mesh.triangle_count());
       j.field("width", tree_width).field("layout", layout_name(topt.layout)).field("reorder", reorder_arg);
       j.field("device", ctx.device_name()).field("variant", describe(topt, tree_width)).field("repeat", repeat);
+      j.field("reorder_batches_sorted", tracer.reorder_counts().sorted)
+          .field("reorder_batches_kept_in_order", tracer.reorder_counts().kept_in_order);
       for (auto& s : sets) {
         j.key(s.name).begin_object();
         j.field("rays", s.rays.size()).field("any_hit", s.any_hit).field("trace_ms", s.trace_ms);
@@ -480,6 +504,10 @@ int main(int argc, char** argv) {
       std::printf("scene     %s (%zu triangles)\nBVH       %s\nlayout    %s, %u wide\ndevice    %s\nvariant   %s\n",
                   path.c_str(), scene.mesh.triangle_count(), method.c_str(), layout_name(topt.layout), tree_width,
                   ctx.device_name().c_str(), describe(topt, tree_width).c_str());
+      if (topt.reorder != TraceOptions::Reorder::Off)
+        std::printf("reorder   %s: %llu trace calls sorted, %llu kept in order (repeats counted)\n", reorder_arg.c_str(),
+                    (unsigned long long)tracer.reorder_counts().sorted,
+                    (unsigned long long)tracer.reorder_counts().kept_in_order);
       std::printf("\n%-8s %10s %10s %9s", "rays", "count", "trace ms", "Mrays/s");
       if (vs_embree)
         std::printf(" %9s %9s %8s %8s %10s %17s %6s %10s", "Embree", "robust", "ratio", "ratio-r", "mismatch",
