@@ -257,7 +257,7 @@ TEST_F(Loader, AttributesTheJobDoesNotUseAreSkippedAndCounted) {
   EXPECT_EQ(s.skipped.attribute_bytes, 2u * 3u * 48u);
   EXPECT_EQ(s.skipped.images, 1u);
   Gltf plain;
-  plain.positions(quad);
+  plain.positions({0, 0, 0, 1, 0, 0, 0, 1, 0});
   plain.meshes.push_back("{\"primitives\":[{\"attributes\":{\"POSITION\":0}}]}");
   plain.nodes.push_back("{\"mesh\":0}");
   Scene bare = load_scene(plain.write_glb(dir, "plain"));
