@@ -1,30 +1,47 @@
-// The adaptive pipeline: the features on hand-made meshes, the model's choices at the extremes of the
-// workload, Method::Auto end to end, and bad input.
+// The adaptive pipeline: the enclosure on meshes whose solid angles are known, the model's choices at the
+// extremes of the workload and inside or outside, Method::Auto end to end, and bad input.
 #include "common.hpp"
 
 using namespace bvhkit;
 
-TEST(Plan, FeaturesOfHandMadeMeshes) {
-  Mesh right;  // legs along x and y: box area 2, triangle area 1/2
-  right.positions = {0, 0, 0, 1, 0, 0, 0, 1, 0};
-  right.indices = {0, 1, 2};
-  SceneFeatures f = measure_features(right);
-  EXPECT_EQ(f.triangles, 1u);
-  EXPECT_DOUBLE_EQ(f.box_overlap, 1.0);
-  EXPECT_DOUBLE_EQ(f.oblong, 1.0);
-  Mesh two = right;  // a second, far away copy: the scene box grows, the boxes' sum doubles
-  scenes::append(two, [&] {
-    Mesh m = right;
-    scenes::transform(m, 1, 9, 0, 0);
-    return m;
-  }());
-  f = measure_features(two);
-  EXPECT_NEAR(f.box_overlap, 2 * 2.0 / (2 * 10 * 1), 1e-12);  // 2 boxes of area 2 over a 10 x 1 box
-  Mesh grid = scenes::grid(200);  // 80000 triangles: sampled, still every box the same
-  f = measure_features(grid);
+TEST(Plan, EnclosureCountsTheSurfacesAroundTheViewpoints) {
+  // A closed surface around the viewpoint covers every direction once; two nested ones twice, also far
+  // from the origin.
+  Mesh sphere = scenes::sphere(32, 16);
+  EXPECT_NEAR(measure_features(sphere, {{0, 0, 0}}).enclosure, 1.0, 1e-9);
+  Mesh nested = scenes::sphere(32, 16, 1e5f, 1e5f, 1e5f, 1);
+  scenes::append(nested, scenes::sphere(24, 12, 1e5f, 1e5f, 1e5f, 2));
+  EXPECT_NEAR(measure_features(nested, {{1e5f, 1e5f, 1e5f}}).enclosure, 2.0, 1e-3);
+  // From far outside: the rays that hit cross it twice, 2 pi r^2 / d^2 / (4 pi) = 1 / (2 d^2).
+  EXPECT_NEAR(measure_features(sphere, {{1000, 0, 0}}).enclosure, 0.5e-6, 0.05e-6);
+  // The mean over viewpoints; none means from outside.
+  EXPECT_NEAR(measure_features(sphere, {{0, 0, 0}, {1000, 0, 0}}).enclosure, 0.5, 1e-6);
+  EXPECT_EQ(measure_features(sphere).enclosure, 0.0);
+  EXPECT_EQ(measure_features(sphere).triangles, sphere.triangle_count());
+  // 80000 triangles, sampled: a 200 x 200 square seen from 100 above its centre spans 4 asin(1/2) = 2 pi / 3.
+  Mesh grid = scenes::grid(200);
+  SceneFeatures f = measure_features(grid, {{100, 100, 100}});
   EXPECT_EQ(f.triangles, 80000u);
-  EXPECT_NEAR(f.oblong, 1.0, 1e-6);
-  EXPECT_EQ(measure_features(Mesh{}).triangles, 0u);
+  EXPECT_NEAR(f.enclosure, 1.0 / 6, 0.01 / 6);
+  EXPECT_EQ(measure_features(Mesh{}, {{0, 0, 0}}).enclosure, 0.0);
+  EXPECT_NE(test::error_of([&] { measure_features(sphere, {{0, float(NAN), 0}}); }).find("viewpoint"), std::string::npos);
+}
+
+TEST(Plan, InteriorsTraceSlowerAndFavourBetterTrees) {
+  Mesh room = scenes::sphere(32, 16);  // seen from inside
+  scenes::append(room, scenes::random_triangles(20000, 0.05f));
+  bool better_somewhere = false;
+  for (double rays = 1e4; rays <= 1e10; rays *= 10) {
+    Plan outside = plan_pipeline(room, rays), inside = plan_pipeline(room, rays, {{0, 0, 0}});
+    EXPECT_GT(inside.features.enclosure, 0.9);
+    EXPECT_GT(inside.choice().trace_ms, outside.choice().trace_ms) << rays;
+    // Tracing weighs more inside: never a cheaper build there, and somewhere a dearer one.
+    EXPECT_GE(inside.choice().build_ms, outside.choice().build_ms) << rays;
+    better_somewhere |= inside.choice().build_ms > outside.choice().build_ms;
+    for (std::size_t i = 0; i < inside.candidates.size(); ++i)
+      EXPECT_EQ(inside.candidates[i].build_ms, outside.candidates[i].build_ms) << inside.candidates[i].name;
+  }
+  EXPECT_TRUE(better_somewhere);
 }
 
 TEST(Plan, FewRaysTakeTheFastestBuildManyTheFastestTree) {

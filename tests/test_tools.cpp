@@ -126,14 +126,23 @@ TEST(Tools, SbvhReportsItsReferencesAndKeepsThemInTheFile) {
 TEST(Tools, AutoExplainsItsChoice) {
   Result few = run(bin + "/bvh-build " + scene + " -m auto --rays 1e3 --json");
   ASSERT_EQ(few.code, 0) << few.out;
-  expect_keys(few.out, {"auto_choice", "auto_width", "auto_explanation"});
-  EXPECT_NE(few.out.find("box overlap"), std::string::npos) << few.out;
+  expect_keys(few.out, {"auto_choice", "auto_width", "auto_compressed", "auto_explanation", "load_skipped"});
+  EXPECT_NE(few.out.find("enclosure"), std::string::npos) << few.out;
+  EXPECT_NE(few.out.find("viewpoints=3"), std::string::npos) << few.out;  // the scene's cameras
   Result many = run(bin + "/bvh-build " + scene + " -m auto --rays 1e15");
   ASSERT_EQ(many.code, 0) << many.out;
   EXPECT_NE(many.out.find("<- chosen"), std::string::npos) << many.out;
   EXPECT_NE(few.out.find("\"auto_choice\":\"lbvh\""), std::string::npos) << few.out;  // the cheapest build
   EXPECT_EQ(many.out.find("auto           lbvh"), std::string::npos) << many.out;
   EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m auto --rays 0").code, 1);
+  // bvh-trace plans for the rays it traces: few here, so the cheapest build, traced at the chosen width;
+  // and it counts reordering's decisions.
+  Result trace = run(bin + "/bvh-trace " + scene + " -m auto --size 64x48 --repeat 1 --reorder auto --json");
+  ASSERT_EQ(trace.code, 0) << trace.out;
+  EXPECT_NE(trace.out.find("\"method\":\"auto: lbvh for 2.76e+04 rays"), std::string::npos) << trace.out;
+  expect_keys(trace.out, {"reorder_batches_sorted", "reorder_batches_kept_in_order"});
+  EXPECT_NE(trace.out.find("\"reorder_batches_sorted\":0,"), std::string::npos) << trace.out;  // a small scene: kept
+  EXPECT_EQ(trace.out.find("\"reorder_batches_kept_in_order\":0"), std::string::npos) << trace.out;
 }
 
 TEST(Tools, CollapseAndTraceEveryWidthAndLayout) {

@@ -1,4 +1,5 @@
 #pragma once
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -122,6 +123,9 @@ struct BuildOptions {
   PrbvhOptions prbvh;
   /// Method::Auto: the rays the tree is for (default 1e8, about a 1024x768 image at 32 paths of 4 rays).
   double auto_rays = 1e8;
+  /// Method::Auto: where the rays start (the cameras' positions; at most 8 are used). Empty (default): the
+  /// rays are taken to come from outside the geometry; give them for interiors, which trace slower.
+  std::vector<std::array<float, 3>> auto_viewpoints;
   /// Wait after each phase and record its time in BuildStats::phases (slightly slower builds).
   bool profile = false;
 };

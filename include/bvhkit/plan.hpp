@@ -1,6 +1,7 @@
 #pragma once
 // The adaptive pipeline (Method::Auto): cheap measurements of a scene and a model fitted on the shared
 // scenes choose the builder, optimizer and layout with the least estimated time to image.
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -10,17 +11,17 @@
 
 namespace bvhkit {
 
-/// Cheap measurements of a mesh (on an even sample of at most 2^16 triangles) that the model reads.
+/// Cheap measurements of a scene that the model reads (on an even sample of 2^14 to 2^15 triangles, or all).
 struct SceneFeatures {
   std::uint32_t triangles = 0;
-  /// The triangles' box areas summed, over the scene box's area (both of the sample, scaled to all): how much triangle boxes overlap (large
-  /// triangles in an interior: high; a fine scan: low).
-  double box_overlap = 0;
-  /// The median over triangles of box area / (4 x triangle area): how oblong or diagonal they are (1 for
-  /// a right triangle with its legs along two axes).
-  double oblong = 0;
+  /// How much the geometry surrounds the viewpoints: the sampled triangles' solid angle seen from each,
+  /// over 4 pi, scaled to all triangles and averaged over the viewpoints (at most 8): the surfaces a ray
+  /// from a viewpoint crosses on average (about 0.02 for a scan seen from outside, 2-6 in an interior).
+  /// 0 without viewpoints: the rays are taken to come from outside.
+  double enclosure = 0;
 };
-SceneFeatures measure_features(const Mesh& mesh);
+/// Throws Error for a non-finite viewpoint.
+SceneFeatures measure_features(const Mesh& mesh, const std::vector<std::array<float, 3>>& viewpoints = {});
 
 /// One pipeline the planner weighs: a builder with its optimizer, and the tree's width and traversal layout.
 struct PlanCandidate {
@@ -46,11 +47,12 @@ struct Plan {
 
 /// The model (README, "Adaptive pipeline"): time to image = build + rays / rate, with
 ///   build = triangles x the pipeline's time per triangle (the collapse to its width included), and
-///   rate  = base x relative, base = b0 overlap^b1 the scene's rate (interiors trace slower) and
-///           relative = r0 overlap^r1 the pipeline's speed against it (Morton-code trees lose ground in
-///           interiors, spatial splits gain),
+///   rate  = base x relative, base = b0 (1 + enclosure)^b1 the scene's rate (interiors trace slower)
+///           and relative = r0 (1 + enclosure)^r1 the pipeline's speed against it (Morton-code trees
+///           lose ground in interiors, spatial splits gain),
 /// every constant a median or a least-squares fit over the 11 shared scenes of a full bvh-report run
 /// (lib/plan.cpp). rays must be positive and finite.
-Plan plan_pipeline(const Mesh& mesh, double rays);
+/// viewpoints: where the rays start (the cameras' positions), for SceneFeatures::enclosure.
+Plan plan_pipeline(const Mesh& mesh, double rays, const std::vector<std::array<float, 3>>& viewpoints = {});
 
 }  // namespace bvhkit

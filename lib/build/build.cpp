@@ -45,7 +45,7 @@ std::string method_settings(const BuildOptions& o) {
     case Method::Auto: {
       char rays[32];
       std::snprintf(rays, sizeof rays, "%g", o.auto_rays);
-      return std::string("rays=") + rays;
+      return std::string("rays=") + rays + " viewpoints=" + std::to_string(o.auto_viewpoints.size());
     }
     case Method::Hlbvh: return "top_bits=" + std::to_string(o.hlbvh.top_bits);
     case Method::Atrbvh:
@@ -138,7 +138,7 @@ static detail::RawTree raw_tree(Context& ctx, const DeviceMesh& mesh, const Buil
 
 // Method::Auto: the options of the planned pipeline, the choice and its explanation in stats.
 static BuildOptions resolve_auto(const Mesh& mesh, const BuildOptions& options, BuildStats* stats) {
-  Plan plan = plan_pipeline(mesh, options.auto_rays);
+  Plan plan = plan_pipeline(mesh, options.auto_rays, options.auto_viewpoints);
   BuildOptions o = plan.choice().build;
   o.max_leaf_size = options.max_leaf_size;
   o.cost = options.cost;

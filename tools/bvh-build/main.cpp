@@ -102,6 +102,7 @@ int main(int argc, char** argv) {
     const double t_load = cli::now_ms();
     Scene scene = cli::load_scene_arg(scene_arg, path);
     const double load_ms = cli::now_ms() - t_load;
+    for (const Camera& c : scene.cameras) options.auto_viewpoints.push_back(c.position);  // where the rays start
 
     Context ctx;
     warm_up(ctx, options);

@@ -61,7 +61,7 @@ struct TraceResult {
 // The adaptive pipeline against the best fixed choice on one scene for one workload.
 struct AutoRow {
   std::string scene;
-  double rays;
+  double rays, enclosure;
   std::string choice, best;
   double auto_ms, best_ms;
 };
@@ -361,8 +361,10 @@ int main(int argc, char** argv) {
       }
       // Method::Auto's choice for three workloads, timed as time to image from this run's own cells (the
       // planner's time added), against the best fixed method and layout.
+      std::vector<std::array<float, 3>> viewpoints;  // the workload's rays start at the cameras
+      for (const Camera& cam : scene.cameras) viewpoints.push_back(cam.position);
       for (double rays : {1e6, 3e7, 1e9}) {
-        Plan plan = plan_pipeline(scene.mesh, rays);
+        Plan plan = plan_pipeline(scene.mesh, rays, viewpoints);
         const report::Cell *chosen = nullptr, *best = nullptr;
         for (const auto& c : cells)
           if (c.scene == scene_id) {
@@ -370,7 +372,7 @@ int main(int argc, char** argv) {
             if (!best || report::time_to_image_ms(c, rays) < report::time_to_image_ms(*best, rays)) best = &c;
           }
         if (chosen && best)
-          auto_rows.push_back({scene_id, rays, report::label(*chosen), report::label(*best),
+          auto_rows.push_back({scene_id, rays, plan.features.enclosure, report::label(*chosen), report::label(*best),
                                plan.plan_ms + report::time_to_image_ms(*chosen, rays), report::time_to_image_ms(*best, rays)});
       }
     }
@@ -391,9 +393,9 @@ int main(int argc, char** argv) {
           << r.agreement.mismatches() << ',' << r.agreement.ours_wrong << ',' << r.agreement.reference_wrong << ','
           << r.agreement.on_edge << ',' << r.agreement.max_rel_t << '\n';
       std::ofstream a(fs::path(out_dir) / "auto.csv");
-      a << "scene,rays,auto_choice,auto_time_to_image_ms,best_fixed,best_time_to_image_ms\n";
+      a << "scene,rays,enclosure,auto_choice,auto_time_to_image_ms,best_fixed,best_time_to_image_ms\n";
       for (const auto& r : auto_rows)
-        a << r.scene << ',' << r.rays << ',' << r.choice << ',' << r.auto_ms << ',' << r.best << ',' << r.best_ms << '\n';
+        a << r.scene << ',' << r.rays << ',' << r.enclosure << ',' << r.choice << ',' << r.auto_ms << ',' << r.best << ',' << r.best_ms << '\n';
       std::ofstream e(fs::path(out_dir) / "embree.csv");
       e << "scene,kind,name,value\n";
       for (const auto& x : embree_builds)
@@ -462,12 +464,12 @@ int main(int argc, char** argv) {
       std::size_t within = 0;
       for (const auto& r : auto_rows) within += r.auto_ms <= 1.1 * r.best_ms;
       md << "\n## The adaptive pipeline (-m auto)\n\nFor each workload, auto's choice (plan.hpp's model, from cheap "
-            "measurements of the scene) timed as time to image = its build time + the planner's time + rays / its "
+            "measurements of the scene and its cameras) timed as time to image = its build time + the planner's time + rays / its "
             "measured rate, against the best fixed method and layout of this run. Within 10 %: "
-         << within << " of " << auto_rows.size() << ".\n\n| scene | rays | auto's choice | time to image (s) | best fixed | "
-            "its time to image (s) | auto / best |\n|---|---|---|---|---|---|---|\n";
+         << within << " of " << auto_rows.size() << ".\n\n| scene | enclosure | rays | auto's choice | time to image (s) | "
+            "best fixed | its time to image (s) | auto / best |\n|---|---|---|---|---|---|---|---|\n";
       for (const auto& r : auto_rows)
-        md << "| " << r.scene << " | " << fmt("%g", r.rays) << " | " << r.choice << " | " << fmt("%.2f", r.auto_ms / 1e3)
+        md << "| " << r.scene << " | " << fmt("%.3g", r.enclosure) << " | " << fmt("%g", r.rays) << " | " << r.choice << " | " << fmt("%.2f", r.auto_ms / 1e3)
            << " | " << r.best << " | " << fmt("%.2f", r.best_ms / 1e3) << " | " << fmt("%.3f", r.auto_ms / r.best_ms)
            << " |\n";
     }

@@ -9,7 +9,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <map>
 #include <memory>
 #include <sstream>
@@ -187,6 +186,19 @@ int main(int argc, char** argv) {
     Scene scene = load_scene(path, LoadOptions{!exr_path.empty() || render_mode});
     Context ctx;
     DeviceMesh dmesh(ctx, scene.mesh);
+    auto selected_cameras = [&] {
+      if (scene.cameras.empty()) throw Error(path + ": the scene has no camera");
+      std::vector<std::size_t> cams;
+      if (camera_arg == "all")
+        for (std::size_t c = 0; c < scene.cameras.size(); ++c) cams.push_back(c);
+      else if (cli::to_uint(camera_arg) < scene.cameras.size())
+        cams.push_back(cli::to_uint(camera_arg));
+      else
+        throw Error("camera " + camera_arg + " does not exist (the scene has " + std::to_string(scene.cameras.size()) +
+                    ")");
+      return cams;
+    };
+    std::vector<Ray> file_rays;  // --rays-in, read early for Method::Auto
     Bvh2 bvh;                           // the binary tree, unless a wide .bvh file was given
     std::map<std::uint32_t, WideBvh> wide;  // by width
     std::string method;
@@ -202,13 +214,21 @@ int main(int argc, char** argv) {
       BuildOptions bo;
       bo.method = parse_method(method_arg);
       method = method_name(bo.method);
-      if (bo.method == Method::Auto) {  // the workload is the rays this command traces (repeats aside)
-        const double cameras = camera_arg == "all" ? double(scene.cameras.size()) : 1.0;
-        const double pixels = double(width) * height;
-        std::error_code missing;  // a missing file is read_rays' error to name, later
-        bo.auto_rays = !rays_in.empty() ? double(std::filesystem::file_size(rays_in, missing)) / sizeof(Ray)
-                       : render_mode    ? cameras * pixels * ropt.samples * ropt.bounces * (1.0 + ropt.shadow_rays)
-                                        : cameras * pixels * double(std::count(types_arg.begin(), types_arg.end(), ',') + 1);
+      if (bo.method == Method::Auto) {  // the workload: the rays this command traces (repeats aside), and where they start
+        if (!rays_in.empty()) {
+          file_rays = read_rays(rays_in);
+          for (std::size_t i = 0; i < std::min<std::size_t>(8, file_rays.size()); ++i) {
+            const Ray& r = file_rays[i * file_rays.size() / std::min<std::size_t>(8, file_rays.size())];
+            bo.auto_viewpoints.push_back({r.org[0], r.org[1], r.org[2]});
+          }
+          bo.auto_rays = double(file_rays.size());
+        } else {
+          const std::vector<std::size_t> cams = selected_cameras();
+          for (std::size_t c : cams) bo.auto_viewpoints.push_back(scene.cameras[c].position);
+          const double pixels = double(width) * height * double(cams.size());
+          bo.auto_rays = render_mode ? pixels * ropt.samples * ropt.bounces * (1.0 + ropt.shadow_rays)
+                                     : pixels * double(std::count(types_arg.begin(), types_arg.end(), ',') + 1);
+        }
         bo.auto_rays = std::max(bo.auto_rays, 1.0);
       }
       BuildStats stats;
@@ -258,18 +278,6 @@ int main(int argc, char** argv) {
       TraceOptions o = topt;
       o.reorder = reorder_modes[mode];
       return make_tracer(tree_width, o);
-    };
-    auto selected_cameras = [&] {
-      if (scene.cameras.empty()) throw Error(path + ": the scene has no camera");
-      std::vector<std::size_t> cams;
-      if (camera_arg == "all")
-        for (std::size_t c = 0; c < scene.cameras.size(); ++c) cams.push_back(c);
-      else if (cli::to_uint(camera_arg) < scene.cameras.size())
-        cams.push_back(cli::to_uint(camera_arg));
-      else
-        throw Error("camera " + camera_arg + " does not exist (the scene has " + std::to_string(scene.cameras.size()) +
-                    ")");
-      return cams;
     };
     auto mrays = [](double n, double ms) { return ms > 0 ? n / ms / 1e3 : 0.0; };
     if (render_mode) {
@@ -344,7 +352,7 @@ int main(int argc, char** argv) {
       return cli::ok;
     }
     if (!rays_in.empty()) {
-      sets.push_back({"file", read_rays(rays_in), any_hit});
+      sets.push_back({"file", file_rays.empty() ? read_rays(rays_in) : std::move(file_rays), any_hit});
     } else {
       for (std::size_t c : selected_cameras()) {
         auto r = camera_rays(scene.cameras[c], width, height);
