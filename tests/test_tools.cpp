@@ -135,6 +135,10 @@ TEST(Tools, AutoExplainsItsChoice) {
   EXPECT_NE(few.out.find("\"auto_choice\":\"lbvh\""), std::string::npos) << few.out;  // the cheapest build
   EXPECT_EQ(many.out.find("auto           lbvh"), std::string::npos) << many.out;
   EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m auto --rays 0").code, 1);
+  // A render's samples per pixel as the workload: 3 cameras x 1024 x 768 x 4 spp x 8 bounces x 3 rays.
+  Result render = run(bin + "/bvh-build " + scene + " -m auto --spp 4 --json");
+  ASSERT_EQ(render.code, 0) << render.out;
+  EXPECT_NE(render.out.find("rays=2.26492e+08"), std::string::npos) << render.out;
   // bvh-trace plans for the rays it traces: few here, so the cheapest build, traced at the chosen width;
   // and it counts reordering's decisions.
   Result trace = run(bin + "/bvh-trace " + scene + " -m auto --size 64x48 --repeat 1 --reorder auto --json");

@@ -21,6 +21,11 @@ struct RenderOptions {
   std::function<void(double done)> on_progress;
 };
 
+/// The most rays one render traces: width x height x samples x bounces x (1 + shadow_rays), a camera or
+/// continuation ray and the shadow rays at each path vertex (paths that leave the scene end sooner): the
+/// workload Method::Auto plans a render's tree for.
+double render_ray_budget(const RenderOptions& options);
+
 /// Rays traced per type and their trace time (the tracer's, reordering included when it is on).
 struct RenderStats {
   std::uint64_t primary = 0, secondary = 0, shadow = 0;  ///< shadow: samples x shadow_rays per path vertex

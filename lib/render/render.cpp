@@ -57,6 +57,10 @@ std::vector<RenderLight> scene_lights(const Scene& scene) {
 }
 }  // namespace
 
+double render_ray_budget(const RenderOptions& o) {
+  return double(o.width) * o.height * o.samples * o.bounces * (1.0 + o.shadow_rays);
+}
+
 Image render(Context& ctx, Tracer& tracer, const DeviceMesh& mesh, const Scene& scene, const Camera& camera,
              const RenderOptions& o, RenderStats* stats) {
   if (o.width == 0 || o.height == 0 || std::uint64_t(o.width) * o.height > (1u << 26))

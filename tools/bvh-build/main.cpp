@@ -64,6 +64,9 @@ int main(int argc, char** argv) {
            [&](const std::string& v) { options.sbvh.max_depth = unsigned(cli::to_uint(v)); });
   p.option("--rays", "N", "auto: the rays the tree is for, which the choice weighs against build time (default 1e8)",
            [&](const std::string& v) { options.auto_rays = cli::to_float(v); });
+  std::uint32_t spp = 0;
+  p.option("--spp", "N", "auto: plan for a path-traced render of each camera at 1024x768, N samples per pixel\n"
+           "(bvh-trace --render's other defaults; instead of --rays)", [&](const std::string& v) { spp = unsigned(cli::to_uint(v)); });
   std::string base_arg = "lbvh";
   p.option("--base", "METHOD", "prbvh: the builder whose tree is optimised (default lbvh)",
            [&](const std::string& v) { base_arg = v; });
@@ -103,6 +106,11 @@ int main(int argc, char** argv) {
     Scene scene = cli::load_scene_arg(scene_arg, path);
     const double load_ms = cli::now_ms() - t_load;
     for (const Camera& c : scene.cameras) options.auto_viewpoints.push_back(c.position);  // where the rays start
+    if (spp > 0) {
+      RenderOptions render;
+      render.samples = spp;
+      options.auto_rays = render_ray_budget(render) * double(std::max<std::size_t>(1, scene.cameras.size()));
+    }
 
     Context ctx;
     warm_up(ctx, options);

@@ -225,9 +225,12 @@ int main(int argc, char** argv) {
         } else {
           const std::vector<std::size_t> cams = selected_cameras();
           for (std::size_t c : cams) bo.auto_viewpoints.push_back(scene.cameras[c].position);
-          const double pixels = double(width) * height * double(cams.size());
-          bo.auto_rays = render_mode ? pixels * ropt.samples * ropt.bounces * (1.0 + ropt.shadow_rays)
-                                     : pixels * double(std::count(types_arg.begin(), types_arg.end(), ',') + 1);
+          RenderOptions frame = ropt;
+          frame.width = width;
+          frame.height = height;
+          bo.auto_rays = double(cams.size()) *
+                         (render_mode ? render_ray_budget(frame)
+                                      : double(width) * height * double(std::count(types_arg.begin(), types_arg.end(), ',') + 1));
         }
         bo.auto_rays = std::max(bo.auto_rays, 1.0);
       }
