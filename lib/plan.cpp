@@ -11,11 +11,12 @@
 namespace bvhkit {
 namespace {
 
-// The candidates and their constants, fitted on a full bvh-report run (tools/bvh-report/results at a731874,
-// 512x384 rays per camera, every builder and layout on the 11 shared scenes): per pipeline the median build
-// time per triangle (µs, collapse included) and a least-squares fit of log(rate / base) on
-// log(1 + enclosure), where a scene's base is the geometric mean of its 8-wide trees' rates. The annealing variants are left
-// out: 2.7x the build time of their plain forms for a rate within noise of theirs.
+// The candidates and their constants, fitted on two full bvh-report runs (tools/bvh-report/results as
+// committed at a731874 and 56601bf; 512x384 rays per camera, every builder and layout on the 11 shared
+// scenes, 22 scene-runs): per pipeline the median build time per triangle (µs, collapse included) and a
+// least-squares fit of log(rate / base) on log(1 + enclosure), where a scene-run's base is the geometric
+// mean of its 8-wide trees' rates. The annealing variants are left out: 2.7x the build time of their
+// plain forms for a rate within noise of theirs.
 struct Model {
   const char* name;
   Method method, base;
@@ -24,49 +25,50 @@ struct Model {
   double build_us_per_triangle, relative_rate_outside, relative_rate_exponent;
 };
 constexpr Model models[] = {
-    {"lbvh", Method::Lbvh, Method::Lbvh, 2, false, 0.077, 0.609, -0.230},
-    {"lbvh", Method::Lbvh, Method::Lbvh, 4, false, 0.114, 0.783, -0.126},
-    {"lbvh", Method::Lbvh, Method::Lbvh, 8, false, 0.116, 0.938, -0.134},
-    {"lbvh", Method::Lbvh, Method::Lbvh, 8, true, 0.113, 0.852, -0.185},
-    {"hlbvh", Method::Hlbvh, Method::Lbvh, 2, false, 0.095, 0.635, -0.119},
-    {"hlbvh", Method::Hlbvh, Method::Lbvh, 4, false, 0.130, 0.863, -0.101},
-    {"hlbvh", Method::Hlbvh, Method::Lbvh, 8, false, 0.141, 0.949, -0.047},
-    {"hlbvh", Method::Hlbvh, Method::Lbvh, 8, true, 0.134, 0.864, -0.086},
-    {"hploc", Method::Hploc, Method::Lbvh, 2, false, 0.149, 0.614, -0.008},
-    {"hploc", Method::Hploc, Method::Lbvh, 4, false, 0.188, 0.804, 0.016},
-    {"hploc", Method::Hploc, Method::Lbvh, 8, false, 0.203, 0.941, 0.057},
-    {"hploc", Method::Hploc, Method::Lbvh, 8, true, 0.203, 0.900, -0.040},
-    {"ploc", Method::Ploc, Method::Lbvh, 2, false, 0.178, 0.623, -0.006},
-    {"ploc", Method::Ploc, Method::Lbvh, 4, false, 0.220, 0.852, -0.009},
-    {"ploc", Method::Ploc, Method::Lbvh, 8, false, 0.230, 0.968, -0.009},
-    {"ploc", Method::Ploc, Method::Lbvh, 8, true, 0.221, 0.902, -0.068},
-    {"atrbvh", Method::Atrbvh, Method::Lbvh, 2, false, 0.336, 0.645, -0.001},
-    {"atrbvh", Method::Atrbvh, Method::Lbvh, 4, false, 0.374, 0.860, -0.003},
-    {"atrbvh", Method::Atrbvh, Method::Lbvh, 8, false, 0.379, 1.004, 0.006},
-    {"atrbvh", Method::Atrbvh, Method::Lbvh, 8, true, 0.382, 0.916, -0.069},
-    {"sah", Method::Sah, Method::Lbvh, 2, false, 0.692, 0.707, -0.070},
-    {"sah", Method::Sah, Method::Lbvh, 4, false, 0.725, 0.900, -0.031},
-    {"sah", Method::Sah, Method::Lbvh, 8, false, 0.722, 1.034, -0.016},
-    {"sah", Method::Sah, Method::Lbvh, 8, true, 0.720, 0.915, -0.041},
-    {"sbvh", Method::Sbvh, Method::Lbvh, 2, false, 4.422, 0.728, 0.077},
-    {"sbvh", Method::Sbvh, Method::Lbvh, 4, false, 4.451, 0.965, 0.028},
-    {"sbvh", Method::Sbvh, Method::Lbvh, 8, false, 4.474, 1.070, 0.055},
-    {"sbvh", Method::Sbvh, Method::Lbvh, 8, true, 4.458, 0.977, 0.014},
-    {"prbvh", Method::Prbvh, Method::Lbvh, 2, false, 4.174, 0.676, 0.037},
-    {"prbvh", Method::Prbvh, Method::Lbvh, 4, false, 4.213, 0.915, -0.014},
-    {"prbvh", Method::Prbvh, Method::Lbvh, 8, false, 4.215, 1.018, 0.016},
-    {"prbvh", Method::Prbvh, Method::Lbvh, 8, true, 4.220, 0.899, -0.022},
-    {"prbvh_s", Method::Prbvh, Method::Sbvh, 2, false, 6.940, 0.748, 0.070},
-    {"prbvh_s", Method::Prbvh, Method::Sbvh, 4, false, 6.991, 0.952, 0.049},
-    {"prbvh_s", Method::Prbvh, Method::Sbvh, 8, false, 6.995, 1.090, 0.073},
-    {"prbvh_s", Method::Prbvh, Method::Sbvh, 8, true, 6.991, 1.022, 0.015},
+    {"lbvh", Method::Lbvh, Method::Lbvh, 2, false, 0.063, 0.606, -0.230},
+    {"lbvh", Method::Lbvh, Method::Lbvh, 4, false, 0.110, 0.795, -0.144},
+    {"lbvh", Method::Lbvh, Method::Lbvh, 8, false, 0.104, 0.950, -0.138},
+    {"lbvh", Method::Lbvh, Method::Lbvh, 8, true, 0.113, 0.874, -0.207},
+    {"hlbvh", Method::Hlbvh, Method::Lbvh, 2, false, 0.093, 0.637, -0.127},
+    {"hlbvh", Method::Hlbvh, Method::Lbvh, 4, false, 0.128, 0.865, -0.099},
+    {"hlbvh", Method::Hlbvh, Method::Lbvh, 8, false, 0.139, 0.956, -0.049},
+    {"hlbvh", Method::Hlbvh, Method::Lbvh, 8, true, 0.134, 0.890, -0.099},
+    {"hploc", Method::Hploc, Method::Lbvh, 2, false, 0.150, 0.632, -0.053},
+    {"hploc", Method::Hploc, Method::Lbvh, 4, false, 0.193, 0.829, -0.018},
+    {"hploc", Method::Hploc, Method::Lbvh, 8, false, 0.202, 0.951, 0.026},
+    {"hploc", Method::Hploc, Method::Lbvh, 8, true, 0.199, 0.905, -0.044},
+    {"ploc", Method::Ploc, Method::Lbvh, 2, false, 0.175, 0.627, -0.002},
+    {"ploc", Method::Ploc, Method::Lbvh, 4, false, 0.214, 0.847, 0.001},
+    {"ploc", Method::Ploc, Method::Lbvh, 8, false, 0.224, 0.968, 0.002},
+    {"ploc", Method::Ploc, Method::Lbvh, 8, true, 0.222, 0.886, -0.064},
+    {"atrbvh", Method::Atrbvh, Method::Lbvh, 2, false, 0.330, 0.652, -0.016},
+    {"atrbvh", Method::Atrbvh, Method::Lbvh, 4, false, 0.377, 0.877, -0.005},
+    {"atrbvh", Method::Atrbvh, Method::Lbvh, 8, false, 0.375, 0.999, 0.006},
+    {"atrbvh", Method::Atrbvh, Method::Lbvh, 8, true, 0.381, 0.915, -0.048},
+    {"sah", Method::Sah, Method::Lbvh, 2, false, 0.696, 0.707, -0.069},
+    {"sah", Method::Sah, Method::Lbvh, 4, false, 0.729, 0.908, -0.042},
+    {"sah", Method::Sah, Method::Lbvh, 8, false, 0.727, 1.005, 0.001},
+    {"sah", Method::Sah, Method::Lbvh, 8, true, 0.725, 0.924, -0.053},
+    {"sbvh", Method::Sbvh, Method::Lbvh, 2, false, 4.525, 0.739, 0.055},
+    {"sbvh", Method::Sbvh, Method::Lbvh, 4, false, 4.572, 0.966, 0.037},
+    {"sbvh", Method::Sbvh, Method::Lbvh, 8, false, 4.577, 1.073, 0.055},
+    {"sbvh", Method::Sbvh, Method::Lbvh, 8, true, 4.561, 0.979, 0.006},
+    {"prbvh", Method::Prbvh, Method::Lbvh, 2, false, 4.218, 0.700, 0.015},
+    {"prbvh", Method::Prbvh, Method::Lbvh, 4, false, 4.259, 0.903, 0.022},
+    {"prbvh", Method::Prbvh, Method::Lbvh, 8, false, 4.259, 1.035, 0.022},
+    {"prbvh", Method::Prbvh, Method::Lbvh, 8, true, 4.271, 0.935, -0.024},
+    {"prbvh_s", Method::Prbvh, Method::Sbvh, 2, false, 6.998, 0.737, 0.075},
+    {"prbvh_s", Method::Prbvh, Method::Sbvh, 4, false, 7.077, 0.938, 0.073},
+    {"prbvh_s", Method::Prbvh, Method::Sbvh, 8, false, 7.050, 1.073, 0.075},
+    {"prbvh_s", Method::Prbvh, Method::Sbvh, 8, true, 7.056, 0.968, 0.023},
 };
 
 // A scene's base rate (Mrays/s on the report's workload) against the enclosure, fitted the same way:
-// 11.92 (1 + enclosure)^-0.553. Rough: the scenes' rates scatter by 0.31 in log around it
-// (reciprocating_saw runs 1.5x faster than it says, metal_rough_spheres 2x slower). Features of the mesh
+// 11.64 (1 + enclosure)^-0.530. Rough: the scenes' rates scatter by 0.31 in log around it
+// (reciprocating_saw runs 1.6x faster than it says, metal_rough_spheres 2x slower; between the two runs
+// the same trees' rates differ by 10 % in the median, 25 % at the 90th percentile). Features of the mesh
 // alone explained less: the triangle boxes' summed area over the scene box's scattered by 0.43.
-constexpr double base_rate_outside = 11.92, base_rate_exponent = -0.553;
+constexpr double base_rate_outside = 11.64, base_rate_exponent = -0.530;
 
 // The solid angle of the triangle (a, b, c), its corners relative to the viewpoint (Van Oosterom and
 // Strackee's formula).

@@ -88,11 +88,15 @@ TEST(Plan, AutoBuildsThePlannedMethod) {
   ValidateOptions vo;
   vo.allow_duplicate_references = true;
   EXPECT_TRUE(validate(bvh, m, vo).ok);
-  // PRBVH under Auto stops by gain against cost, for the planned workload.
+  // PRBVH under Auto stops by gain against cost, for the planned workload: a huge one seen from inside,
+  // where the optimised spatial-split tree traces fastest.
   o.auto_rays = 1e15;
+  o.auto_viewpoints = {{0.5f, 0.5f, 0.5f}};
+  ASSERT_EQ(plan_pipeline(m, o.auto_rays, o.auto_viewpoints).choice().name, "prbvh_s")
+      << plan_pipeline(m, o.auto_rays, o.auto_viewpoints).explanation();
   BuildStats many;
   build(test::context(), m, o, &many);
-  EXPECT_EQ(many.auto_choice.rfind("prbvh", 0), 0u) << many.auto_choice;
+  EXPECT_EQ(many.auto_choice, "prbvh_s");
   EXPECT_FALSE(many.optimizer_stop.empty());
   EXPECT_NE(many.optimizer_stop, "threshold");  // Auto weighs gains against their cost instead
   o.auto_rays = -5;

@@ -151,10 +151,10 @@ int main(int argc, char** argv) {
   p.flag("--roulette", "--render: Russian roulette (default off)", ropt.russian_roulette);
   p.option("--seed", "S", "--render: random seed (default 1)", [&](const std::string& v) { ropt.seed = unsigned(cli::to_uint(v)); });
   p.flag("--exr-float", "--render: 32-bit float EXR channels (default half)", exr_float);
-  std::string reorder_arg = "off";
+  std::string reorder_arg;  // empty: off, or auto with -m auto
   bool reorder_sweep = false;
   p.option("--reorder", "off|on|auto", "sort rays by origin and end point before tracing (sort timed with the trace;\n"
-           "auto: large incoherent batches in scenes of 250k+ triangles, see README; default off)", [&](const std::string& v) { reorder_arg = v; });
+           "auto: large incoherent batches in scenes of 250k+ triangles, see README; default off, auto with -m auto)", [&](const std::string& v) { reorder_arg = v; });
   p.flag("--reorder-sweep", "also trace every set with reordering off, on and auto, and report each", reorder_sweep);
   p.flag("--sweep", "trace every traversal variant (widths 2, 4, 8 and every layout) on the same rays, compare speeds", sweep);
   p.flag("--json", "print one JSON object instead of text", json);
@@ -170,6 +170,7 @@ int main(int argc, char** argv) {
   const char* reorder_names[3] = {"off", "on", "auto"};
   {
     int m = 0;
+    if (reorder_arg.empty()) reorder_arg = method_arg == "auto" && bvh_path.empty() ? "auto" : "off";
     while (m < 3 && reorder_arg != reorder_names[m]) ++m;
     if (m == 3) p.fail("--reorder must be off, on or auto");
     topt.reorder = reorder_modes[m];
