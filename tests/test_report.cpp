@@ -1,6 +1,7 @@
 // bvh-report: its arithmetic on hand-made numbers, and a --quick run as CI runs it.
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include "common.hpp"
 #include "report.hpp"
@@ -114,8 +115,21 @@ TEST(Report, QuickRunHasARowForEveryCell) {
         for (const char* type : {"shadow", "diffuse"}) EXPECT_EQ(rows(key + type + ",on,"), 1) << key << type;
       }
   for (const char* f : {"speed_sibenik.svg", "reordering_sibenik.svg"}) EXPECT_TRUE(fs::exists(out / f)) << f;
-  // auto's choice against the best fixed one, for three workloads per scene (every variant was run)
-  EXPECT_EQ(lines("auto.csv").size(), 1u + 2 * 3);
+  // auto's choice against the best fixed one, from the cells and head to head
+  std::vector<std::string> autos = lines("auto.csv");
+  ASSERT_EQ(autos.size(), 1u + 2 * 3);
+  EXPECT_NE(autos[0].find("head_to_head_best_ms"), std::string::npos) << autos[0];
+  for (std::size_t i = 1; i < autos.size(); ++i) {
+    std::vector<double> ms;  // the five times: auto and best from the cells, auto and best head to head
+    std::stringstream row(autos[i]);
+    int column = 0;
+    for (std::string f; std::getline(row, f, ','); ++column)
+      if (column == 4 || column == 6 || column == 7 || column == 9) ms.push_back(std::stod(f));
+    ASSERT_EQ(ms.size(), 4u) << autos[i];
+    for (double t : ms) EXPECT_GT(t, 0.0) << autos[i];
+    EXPECT_GE(ms[0] * 1.0001, ms[1]) << "the best of the cells is no slower than auto's: " << autos[i];
+    EXPECT_GE(ms[2] * 1.0001, ms[3]) << "the best head to head is no slower than auto's: " << autos[i];
+  }
   // every build row has the path tracer's speed, reordering off and on (the last two columns)
   for (std::size_t i = 1; i < builds.size(); ++i) {
     std::string row = builds[i];

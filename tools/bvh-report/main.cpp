@@ -58,13 +58,63 @@ struct TraceResult {
   embree::Agreement agreement;
 };
 
-// The adaptive pipeline against the best fixed choice on one scene for one workload.
+// The adaptive pipeline against the best fixed choice on one scene for one workload: from the run's cells,
+// and head to head (see rematch).
 struct AutoRow {
   std::string scene;
   double rays, enclosure;
   std::string choice, best;
   double auto_ms, best_ms;
+  std::string rematch_best;
+  double rematch_auto_ms, rematch_best_ms;
 };
+
+// A pipeline measured again for the auto check.
+struct Contender {
+  std::string method, layout;
+  double build_ms = 0, trace_ms = 0, rays = 0;  // trace_ms: all ray sets together
+  std::string label() const { return layout == "bvh2" ? method : method + " " + layout; }
+  double time_to_image_ms(double workload) const { return build_ms + workload * trace_ms / rays; }
+};
+
+// The auto check's head to head: this machine's slow spells last seconds, longer than one cell's
+// measurement, so a cell can be lucky or unlucky by 10-25 %. Each contender is rebuilt, collapsed and
+// traced in turn for `rounds` rounds, so that a slow spell falls on all of them alike; its build time is
+// the median of the rounds (collapse included), its trace time the fastest (each set the faster of two
+// runs).
+void rematch(Context& ctx, const DeviceMesh& mesh, const std::vector<RaySet>& sets, std::vector<Contender>& contenders,
+             unsigned rounds) {
+  std::vector<std::vector<double>> builds(contenders.size());
+  std::vector<double> traces(contenders.size(), INFINITY);
+  for (unsigned r = 0; r < rounds; ++r)
+    for (std::size_t i = 0; i < contenders.size(); ++i) {
+      const Contender& c = contenders[i];
+      BuildStats stats;
+      Bvh2 bvh = build(ctx, mesh, report::parse_variant(c.method).options, &stats);
+      double ms = stats.build_ms, trace = 0;
+      std::unique_ptr<Tracer> tracer;
+      if (c.layout == "bvh2") {
+        tracer = std::make_unique<Tracer>(ctx, bvh, mesh);
+      } else {
+        CollapseOptions co;
+        co.width = c.layout == "bvh4" ? 4 : 8;
+        co.compressed = c.layout == "cbvh8";
+        CollapseStats cs;
+        WideBvh wide = collapse(ctx, bvh, co, &cs);
+        ms += cs.ms;
+        tracer = std::make_unique<Tracer>(ctx, wide, mesh);
+      }
+      for (const RaySet& s : sets) trace += cli::fastest_trace(ctx, *tracer, s.rays, s.any_hit ? Query::Any : Query::Closest, 2).ms;
+      builds[i].push_back(ms);
+      traces[i] = std::min(traces[i], trace);
+    }
+  for (std::size_t i = 0; i < contenders.size(); ++i) {
+    contenders[i].build_ms = cli::median(builds[i]);
+    contenders[i].trace_ms = traces[i];
+    contenders[i].rays = 0;
+    for (const RaySet& s : sets) contenders[i].rays += double(s.rays.size());
+  }
+}
 
 struct EmbreeBuild {
   std::string scene, quality;
@@ -360,20 +410,49 @@ int main(int argc, char** argv) {
         }
       }
       // Method::Auto's choice for three workloads, timed as time to image from this run's own cells (the
-      // planner's time added), against the best fixed method and layout.
+      // planner's time added), against the best fixed method and layout; then head to head against the
+      // three best fixed pipelines of each workload, measured again in turn.
       std::vector<std::array<float, 3>> viewpoints;  // the workload's rays start at the cameras
       for (const Camera& cam : scene.cameras) viewpoints.push_back(cam.position);
-      for (double rays : {1e6, 3e7, 1e9}) {
-        Plan plan = plan_pipeline(scene.mesh, rays, viewpoints);
+      const double workloads[] = {1e6, 3e7, 1e9};
+      std::vector<Plan> plans;
+      std::vector<Contender> contenders;
+      auto contend = [&](const std::string& method, const std::string& layout) {
+        for (const Contender& c : contenders)
+          if (c.method == method && c.layout == layout) return;
+        contenders.push_back({method, layout});
+      };
+      std::vector<const report::Cell*> own;
+      for (const auto& c : cells)
+        if (c.scene == scene_id) own.push_back(&c);
+      for (double rays : workloads) {
+        plans.push_back(plan_pipeline(scene.mesh, rays, viewpoints));
+        contend(plans.back().choice().name, plans.back().choice().layout());
+        std::sort(own.begin(), own.end(), [&](const report::Cell* a, const report::Cell* b) {
+          return report::time_to_image_ms(*a, rays) < report::time_to_image_ms(*b, rays);
+        });
+        for (std::size_t k = 0; k < std::min<std::size_t>(3, own.size()); ++k) contend(own[k]->method, own[k]->layout);
+      }
+      cli::progress(scene_id + ": auto check, " + std::to_string(contenders.size()) + " pipelines head to head");
+      rematch(ctx, dmesh, sets, contenders, quick ? 1 : std::max(3u, repeat));
+      for (std::size_t w = 0; w < plans.size(); ++w) {
+        const double rays = workloads[w];
+        const Plan& plan = plans[w];
         const report::Cell *chosen = nullptr, *best = nullptr;
-        for (const auto& c : cells)
-          if (c.scene == scene_id) {
-            if (c.method == plan.choice().name && c.layout == plan.choice().layout()) chosen = &c;
-            if (!best || report::time_to_image_ms(c, rays) < report::time_to_image_ms(*best, rays)) best = &c;
-          }
-        if (chosen && best)
+        for (const report::Cell* c : own) {
+          if (c->method == plan.choice().name && c->layout == plan.choice().layout()) chosen = c;
+          if (!best || report::time_to_image_ms(*c, rays) < report::time_to_image_ms(*best, rays)) best = c;
+        }
+        const Contender* mine = nullptr;
+        const Contender* rival = nullptr;
+        for (const Contender& c : contenders) {
+          if (c.method == plan.choice().name && c.layout == plan.choice().layout()) mine = &c;
+          if (!rival || c.time_to_image_ms(rays) < rival->time_to_image_ms(rays)) rival = &c;
+        }
+        if (chosen && best && mine && rival)
           auto_rows.push_back({scene_id, rays, plan.features.enclosure, report::label(*chosen), report::label(*best),
-                               plan.plan_ms + report::time_to_image_ms(*chosen, rays), report::time_to_image_ms(*best, rays)});
+                               plan.plan_ms + report::time_to_image_ms(*chosen, rays), report::time_to_image_ms(*best, rays),
+                               rival->label(), plan.plan_ms + mine->time_to_image_ms(rays), rival->time_to_image_ms(rays)});
       }
     }
 
@@ -393,9 +472,11 @@ int main(int argc, char** argv) {
           << r.agreement.mismatches() << ',' << r.agreement.ours_wrong << ',' << r.agreement.reference_wrong << ','
           << r.agreement.on_edge << ',' << r.agreement.max_rel_t << '\n';
       std::ofstream a(fs::path(out_dir) / "auto.csv");
-      a << "scene,rays,enclosure,auto_choice,auto_time_to_image_ms,best_fixed,best_time_to_image_ms\n";
+      a << "scene,rays,enclosure,auto_choice,auto_time_to_image_ms,best_fixed,best_time_to_image_ms,"
+           "head_to_head_auto_ms,head_to_head_best,head_to_head_best_ms\n";
       for (const auto& r : auto_rows)
-        a << r.scene << ',' << r.rays << ',' << r.enclosure << ',' << r.choice << ',' << r.auto_ms << ',' << r.best << ',' << r.best_ms << '\n';
+        a << r.scene << ',' << r.rays << ',' << r.enclosure << ',' << r.choice << ',' << r.auto_ms << ',' << r.best << ','
+          << r.best_ms << ',' << r.rematch_auto_ms << ',' << r.rematch_best << ',' << r.rematch_best_ms << '\n';
       std::ofstream e(fs::path(out_dir) / "embree.csv");
       e << "scene,kind,name,value\n";
       for (const auto& x : embree_builds)
@@ -461,17 +542,28 @@ int main(int argc, char** argv) {
            << fmt("%.2f", rel_render[n]) << " | " << fmt("%.2f", gain_render[n]) << " |\n";
       }
     if (!auto_rows.empty()) {
-      std::size_t within = 0;
-      for (const auto& r : auto_rows) within += r.auto_ms <= 1.1 * r.best_ms;
+      std::size_t within = 0, within_head_to_head = 0;
+      for (const auto& r : auto_rows) {
+        within += r.auto_ms <= 1.1 * r.best_ms;
+        within_head_to_head += r.rematch_auto_ms <= 1.1 * r.rematch_best_ms;
+      }
       md << "\n## The adaptive pipeline (-m auto)\n\nFor each workload, auto's choice (plan.hpp's model, from cheap "
-            "measurements of the scene and its cameras) timed as time to image = its build time + the planner's time + rays / its "
-            "measured rate, against the best fixed method and layout of this run. Within 10 %: "
-         << within << " of " << auto_rows.size() << ".\n\n| scene | enclosure | rays | auto's choice | time to image (s) | "
-            "best fixed | its time to image (s) | auto / best |\n|---|---|---|---|---|---|---|---|\n";
+            "measurements of the scene and its cameras) timed as time to image = its build time + the planner's time + "
+            "rays / its measured rate, against the best fixed method and layout of this run's cells (within 10 %: "
+         << within << " of " << auto_rows.size()
+         << "); and head to head: auto's choice and the three best fixed pipelines of each workload rebuilt and "
+            "retraced in turn, "
+         << (quick ? 1u : std::max(3u, repeat))
+         << " rounds (build time the median, trace time the fastest), so that the machine's slow spells fall on all "
+            "alike (within 10 %: "
+         << within_head_to_head << " of " << auto_rows.size()
+         << ").\n\n| scene | enclosure | rays | auto's choice | time to image (s) | best fixed | its time to image (s) | "
+            "auto / best | head to head: best | auto / best |\n|---|---|---|---|---|---|---|---|---|---|\n";
       for (const auto& r : auto_rows)
-        md << "| " << r.scene << " | " << fmt("%.3g", r.enclosure) << " | " << fmt("%g", r.rays) << " | " << r.choice << " | " << fmt("%.2f", r.auto_ms / 1e3)
-           << " | " << r.best << " | " << fmt("%.2f", r.best_ms / 1e3) << " | " << fmt("%.3f", r.auto_ms / r.best_ms)
-           << " |\n";
+        md << "| " << r.scene << " | " << fmt("%.3g", r.enclosure) << " | " << fmt("%g", r.rays) << " | " << r.choice
+           << " | " << fmt("%.2f", r.auto_ms / 1e3) << " | " << r.best << " | " << fmt("%.2f", r.best_ms / 1e3) << " | "
+           << fmt("%.3f", r.auto_ms / r.best_ms) << " | " << r.rematch_best << " | "
+           << fmt("%.3f", r.rematch_auto_ms / r.rematch_best_ms) << " |\n";
     }
     for (const std::string& scene_id : scene_ids) {
       std::vector<report::Cell> sc;
