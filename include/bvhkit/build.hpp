@@ -20,8 +20,9 @@ enum class Method {
   Sah,    ///< top-down full-sweep SAH (object splits; Stich et al.'s SBVH without spatial splits)
   Sbvh,   ///< Stich et al. 2009: the full-sweep SAH with spatial splits (triangles clipped, duplicated)
   Prbvh,  ///< Meister & Bittner 2018: another builder's tree optimised by parallel reinsertion
-  /// The adaptive pipeline (plan.hpp): the builder and optimizer with the least estimated time to image
-  /// for BuildOptions::auto_rays rays, chosen from cheap measurements of the scene. Not in all_methods().
+  /// The adaptive pipeline (plan.hpp): the builder, optimizer, width and layout with the least estimated
+  /// time to image for BuildOptions::auto_rays rays from auto_viewpoints, chosen from cheap measurements
+  /// of the scene; the binary tree is returned, the width and layout are in BuildStats. Not in all_methods().
   Auto,
 };
 
