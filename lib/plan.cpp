@@ -72,12 +72,13 @@ constexpr double base_rate_outside = 11.64, base_rate_exponent = -0.530;
 
 // The solid angle of the triangle (a, b, c), its corners relative to the viewpoint (Van Oosterom and
 // Strackee's formula).
+constexpr double pi = 3.14159265358979;
 double solid_angle(const double a[3], const double b[3], const double c[3]) {
   auto dot = [](const double* x, const double* y) { return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]; };
   const double bc[3] = {b[1] * c[2] - b[2] * c[1], b[2] * c[0] - b[0] * c[2], b[0] * c[1] - b[1] * c[0]};
   const double la = std::sqrt(dot(a, a)), lb = std::sqrt(dot(b, b)), lc = std::sqrt(dot(c, c));
   const double omega = 2 * std::atan2(std::fabs(dot(a, bc)), la * lb * lc + dot(a, b) * lc + dot(a, c) * lb + dot(b, c) * la);
-  return omega < 0 ? omega + 4 * 3.14159265358979 : omega;  // atan2 below 0: more than a hemisphere
+  return omega < 0 ? omega + 4 * pi : omega;  // atan2 below 0: more than a hemisphere
 }
 
 }  // namespace
@@ -95,8 +96,8 @@ SceneFeatures measure_features(const Mesh& mesh, const std::vector<std::array<fl
     eyes.push_back({e[0], e[1], e[2]});
   }
   if (f.triangles == 0 || eyes.empty()) return f;
-  // A sample of at most 2^14 triangles, evenly spread, scaled to all of them: the planner's time counts in
-  // the build.
+  // Every step-th triangle (2^14 to 2^15 of them, or all of a smaller mesh), scaled to all of them: the
+  // planner's time counts in the build.
   const std::uint32_t step = std::max<std::uint32_t>(1, f.triangles >> 14);
   double solid = 0, sampled = 0;
   for (std::uint32_t t = 0; t < f.triangles; t += step, ++sampled)
@@ -106,7 +107,7 @@ SceneFeatures measure_features(const Mesh& mesh, const std::vector<std::array<fl
         for (int k = 0; k < 3; ++k) r[i][k] = double(mesh.positions[3 * std::size_t(mesh.indices[3 * std::size_t(t) + i]) + k]) - eye[k];
       solid += solid_angle(r[0], r[1], r[2]);
     }
-  f.enclosure = solid * (f.triangles / sampled) / (4 * 3.14159265358979 * double(eyes.size()));
+  f.enclosure = solid * (f.triangles / sampled) / (4 * pi * double(eyes.size()));
   return f;
 }
 

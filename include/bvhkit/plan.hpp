@@ -50,7 +50,7 @@ struct Plan {
 ///   rate  = base x relative, base = b0 (1 + enclosure)^b1 the scene's rate (interiors trace slower)
 ///           and relative = r0 (1 + enclosure)^r1 the pipeline's speed against it (Morton-code trees
 ///           lose ground in interiors, spatial splits gain),
-/// every constant a median or a least-squares fit over the 11 shared scenes of a full bvh-report run
+/// every constant a median or a least-squares fit over the 11 shared scenes of two full bvh-report runs
 /// (lib/plan.cpp). rays must be positive and finite.
 /// viewpoints: where the rays start (the cameras' positions), for SceneFeatures::enclosure.
 Plan plan_pipeline(const Mesh& mesh, double rays, const std::vector<std::array<float, 3>>& viewpoints = {});

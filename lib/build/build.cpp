@@ -153,6 +153,18 @@ static BuildOptions resolve_auto(const Mesh& mesh, const BuildOptions& options, 
   return o;
 }
 
+// Method::Auto: plans on `host`, then builds the planned pipeline from `mesh` (the same geometry, on the
+// host or the device); the time from `started` to the plan is added to build_ms.
+template <class AnyMesh>
+static Bvh2 build_planned(Context& ctx, const Mesh& host, const AnyMesh& mesh, const BuildOptions& options,
+                          BuildStats* stats, std::chrono::steady_clock::time_point started) {
+  BuildOptions o = resolve_auto(host, options, stats);
+  double plan_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started).count();
+  Bvh2 bvh = build(ctx, mesh, o, stats);
+  if (stats) stats->build_ms += plan_ms;
+  return bvh;
+}
+
 Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, BuildStats* stats) {
   check_options(options);
   if (options.method == Method::Auto) {  // the features need the mesh on the host: its download is counted
@@ -160,11 +172,7 @@ Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, Bu
     Mesh host;
     host.positions = mesh.positions.download();
     host.indices = mesh.indices.download();
-    BuildOptions o = resolve_auto(host, options, stats);
-    double plan_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    Bvh2 bvh = build(ctx, mesh, o, stats);
-    if (stats) stats->build_ms += plan_ms;
-    return bvh;
+    return build_planned(ctx, host, mesh, options, stats, t0);
   }
   auto t0 = std::chrono::steady_clock::now();
   detail::PhaseTimer timer(ctx, stats, options.profile);
@@ -189,13 +197,7 @@ Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, Bu
 Bvh2 build(Context& ctx, const Mesh& mesh, const BuildOptions& options, BuildStats* stats) {
   check_options(options);
   auto t0 = std::chrono::steady_clock::now();
-  if (options.method == Method::Auto) {
-    BuildOptions o = resolve_auto(mesh, options, stats);
-    double plan_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    Bvh2 bvh = build(ctx, mesh, o, stats);
-    if (stats) stats->build_ms += plan_ms;
-    return bvh;
-  }
+  if (options.method == Method::Auto) return build_planned(ctx, mesh, mesh, options, stats, t0);
   DeviceMesh device_mesh(ctx, mesh);
   if (stats) {
     stats->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();

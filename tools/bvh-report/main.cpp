@@ -69,26 +69,26 @@ struct AutoRow {
   double rematch_auto_ms, rematch_best_ms;
 };
 
-// A pipeline measured again for the auto check.
-struct Contender {
-  std::string method, layout;
-  double build_ms = 0, trace_ms = 0, rays = 0;  // trace_ms: all ray sets together
-  std::string label() const { return layout == "bvh2" ? method : method + " " + layout; }
-  double time_to_image_ms(double workload) const { return build_ms + workload * trace_ms / rays; }
-};
+// The collapse to a wide layout ("bvh4", "bvh8", "cbvh8").
+CollapseOptions collapse_options(const std::string& layout) {
+  CollapseOptions co;
+  co.width = layout == "bvh4" ? 4 : 8;
+  co.compressed = layout == "cbvh8";
+  return co;
+}
 
 // The auto check's head to head: this machine's slow spells last seconds, longer than one cell's
 // measurement, so a cell can be lucky or unlucky by 10-25 %. Each contender is rebuilt, collapsed and
 // traced in turn for `rounds` rounds, so that a slow spell falls on all of them alike; its build time is
 // the median of the rounds (collapse included), its trace time the fastest (each set the faster of two
-// runs).
-void rematch(Context& ctx, const DeviceMesh& mesh, const std::vector<RaySet>& sets, std::vector<Contender>& contenders,
-             unsigned rounds) {
+// runs). Sets each contender's build_ms, trace_ms and rays (all sets together).
+void rematch(Context& ctx, const DeviceMesh& mesh, const std::vector<RaySet>& sets,
+             std::vector<report::Cell>& contenders, unsigned rounds) {
   std::vector<std::vector<double>> builds(contenders.size());
   std::vector<double> traces(contenders.size(), INFINITY);
   for (unsigned r = 0; r < rounds; ++r)
     for (std::size_t i = 0; i < contenders.size(); ++i) {
-      const Contender& c = contenders[i];
+      const report::Cell& c = contenders[i];
       BuildStats stats;
       Bvh2 bvh = build(ctx, mesh, report::parse_variant(c.method).options, &stats);
       double ms = stats.build_ms, trace = 0;
@@ -96,11 +96,8 @@ void rematch(Context& ctx, const DeviceMesh& mesh, const std::vector<RaySet>& se
       if (c.layout == "bvh2") {
         tracer = std::make_unique<Tracer>(ctx, bvh, mesh);
       } else {
-        CollapseOptions co;
-        co.width = c.layout == "bvh4" ? 4 : 8;
-        co.compressed = c.layout == "cbvh8";
         CollapseStats cs;
-        WideBvh wide = collapse(ctx, bvh, co, &cs);
+        WideBvh wide = collapse(ctx, bvh, collapse_options(c.layout), &cs);
         ms += cs.ms;
         tracer = std::make_unique<Tracer>(ctx, wide, mesh);
       }
@@ -354,9 +351,7 @@ int main(int argc, char** argv) {
             tracer = std::make_unique<Tracer>(ctx, bvh, dmesh);
             reordering = std::make_unique<Tracer>(ctx, bvh, dmesh, reorder_on);
           } else {
-            CollapseOptions co;
-            co.width = layout == "bvh4" ? 4 : 8;
-            co.compressed = layout == "cbvh8";
+            const CollapseOptions co = collapse_options(layout);
             collapse(ctx, bvh, co);  // compiles on first use: not timed
             std::vector<double> ct;
             WideBvh wide;
@@ -416,43 +411,49 @@ int main(int argc, char** argv) {
       for (const Camera& cam : scene.cameras) viewpoints.push_back(cam.position);
       const double workloads[] = {1e6, 3e7, 1e9};
       std::vector<Plan> plans;
-      std::vector<Contender> contenders;
+      std::vector<report::Cell> contenders;  // measured again: method, layout and times only
       auto contend = [&](const std::string& method, const std::string& layout) {
-        for (const Contender& c : contenders)
+        for (const report::Cell& c : contenders)
           if (c.method == method && c.layout == layout) return;
-        contenders.push_back({method, layout});
+        report::Cell c;
+        c.scene = scene_id;
+        c.method = method;
+        c.layout = layout;
+        contenders.push_back(c);
       };
-      std::vector<const report::Cell*> own;
+      std::vector<report::Cell> own;
       for (const auto& c : cells)
-        if (c.scene == scene_id) own.push_back(&c);
+        if (c.scene == scene_id) own.push_back(c);
       for (double rays : workloads) {
         plans.push_back(plan_pipeline(scene.mesh, rays, viewpoints));
         contend(plans.back().choice().name, plans.back().choice().layout());
-        std::sort(own.begin(), own.end(), [&](const report::Cell* a, const report::Cell* b) {
-          return report::time_to_image_ms(*a, rays) < report::time_to_image_ms(*b, rays);
+        std::sort(own.begin(), own.end(), [&](const report::Cell& a, const report::Cell& b) {
+          return report::time_to_image_ms(a, rays) < report::time_to_image_ms(b, rays);
         });
-        for (std::size_t k = 0; k < std::min<std::size_t>(3, own.size()); ++k) contend(own[k]->method, own[k]->layout);
+        for (std::size_t k = 0; k < std::min<std::size_t>(3, own.size()); ++k) contend(own[k].method, own[k].layout);
       }
       cli::progress(scene_id + ": auto check, " + std::to_string(contenders.size()) + " pipelines head to head");
       rematch(ctx, dmesh, sets, contenders, quick ? 1 : std::max(3u, repeat));
       for (std::size_t w = 0; w < plans.size(); ++w) {
         const double rays = workloads[w];
         const Plan& plan = plans[w];
-        const report::Cell *chosen = nullptr, *best = nullptr;
-        for (const report::Cell* c : own) {
-          if (c->method == plan.choice().name && c->layout == plan.choice().layout()) chosen = c;
-          if (!best || report::time_to_image_ms(*c, rays) < report::time_to_image_ms(*best, rays)) best = c;
-        }
-        const Contender* mine = nullptr;
-        const Contender* rival = nullptr;
-        for (const Contender& c : contenders) {
-          if (c.method == plan.choice().name && c.layout == plan.choice().layout()) mine = &c;
-          if (!rival || c.time_to_image_ms(rays) < rival->time_to_image_ms(rays)) rival = &c;
-        }
+        // Auto's choice among `list` and the one with the least time to image.
+        auto chosen_and_best = [&](const auto& list) {
+          std::pair<const report::Cell*, const report::Cell*> found{nullptr, nullptr};
+          for (const report::Cell& c : list) {
+            if (c.method == plan.choice().name && c.layout == plan.choice().layout()) found.first = &c;
+            if (!found.second || report::time_to_image_ms(c, rays) < report::time_to_image_ms(*found.second, rays))
+              found.second = &c;
+          }
+          return found;
+        };
+        auto [chosen, best] = chosen_and_best(own);
+        auto [mine, rival] = chosen_and_best(contenders);
         if (chosen && best && mine && rival)
           auto_rows.push_back({scene_id, rays, plan.features.enclosure, report::label(*chosen), report::label(*best),
                                plan.plan_ms + report::time_to_image_ms(*chosen, rays), report::time_to_image_ms(*best, rays),
-                               rival->label(), plan.plan_ms + mine->time_to_image_ms(rays), rival->time_to_image_ms(rays)});
+                               report::label(*rival), plan.plan_ms + report::time_to_image_ms(*mine, rays),
+                               report::time_to_image_ms(*rival, rays)});
       }
     }
 
