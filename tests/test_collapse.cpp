@@ -32,21 +32,21 @@ TEST(Collapse, DpCostEqualsHostReferenceAndTreeRealisesIt) {
     for (Method method : {Method::Lbvh, Method::Sah})
       for (std::uint32_t binary_leaf : {1u, 4u})
         for (std::uint32_t width : {4u, 8u})
-          for (bool round : {false, true}) {
+          for (std::uint32_t multiple : {1u, 4u, width}) {
             Mesh mesh = scenes::random_triangles(300 * seed, 0.05f, seed);
             HostBvh binary = binary_tree(mesh, method, binary_leaf);
             CollapseOptions o;
             o.width = width;
             o.max_leaf_size = 8;
-            o.round_leaf_cost = round;
+            o.leaf_cost_multiple = multiple;
             Collapsed c = collapse_host(binary, o);
             std::string what = method_name(method) + " seed " + std::to_string(seed) + " width " +
                                std::to_string(width) + " leaf " + std::to_string(binary_leaf) +
-                               (round ? " rounded" : "");
+                               " leaf cost multiple " + std::to_string(multiple);
             ASSERT_TRUE(validate(c.tree, mesh)) << what << ": " << validate(c.tree, mesh).error;
             EXPECT_EQ(c.tree.width, width);
-            EXPECT_EQ(float(c.stats.dp_cost), reference::collapse_dp_cost(binary, width, 8, round)) << what;
-            if (!round) EXPECT_NEAR(sah_cost(c.tree), c.stats.dp_cost, 1e-5 * c.stats.dp_cost) << what;
+            EXPECT_EQ(float(c.stats.dp_cost), reference::collapse_dp_cost(binary, width, 8, multiple)) << what;
+            if (multiple == 1) EXPECT_NEAR(sah_cost(c.tree), c.stats.dp_cost, 1e-5 * c.stats.dp_cost) << what;
             EXPECT_LE(sah_cost(c.tree), sah_cost(binary) * (1 + 1e-6)) << what;
             for (const BvhNode& n : c.tree.nodes)
               if (is_leaf(n)) EXPECT_LE(leaf_count(n), 8u) << what;

@@ -1,5 +1,6 @@
 // Traversal: hits against Embree (RTC_SCENE_FLAG_ROBUST) on every shared scene, watertightness, the
 // numerical corner cases, invalid rays, and every traversal variant agreeing with the default.
+#include <cstring>
 #include <random>
 
 #include "common.hpp"
@@ -423,4 +424,53 @@ TEST(Variants, InvalidOptionsAreErrors) {
   EXPECT_THROW(Tracer(ctx, bvh, mesh, o), Error);
   DeviceMesh other(ctx, scenes::grid(3));
   EXPECT_THROW(Tracer(ctx, bvh, other), Error);
+}
+
+// SIMD leaf packs run the scalar test's arithmetic lane by lane, in the scalar loop's order, so every pack
+// width gives every ray the same hit bit for bit (t, id, u, v) in every layout; the tree has duplicated
+// references (SBVH) and leaves of every size, the rays graze shared edges and vertices as well as
+// crossing at random.
+TEST(Variants, EveryTrianglePackGivesTheSameHitsBitForBit) {
+  Context& ctx = test::context();
+  Mesh mesh = scenes::random_triangles(20000, 0.05f, 9);
+  Mesh grid = scenes::grid(24);  // shared edges and vertices
+  std::uint32_t base = std::uint32_t(mesh.positions.size() / 3);
+  for (float p : grid.positions) mesh.positions.push_back(p * 0.04f);
+  for (std::uint32_t i : grid.indices) mesh.indices.push_back(base + i);
+  DeviceMesh dmesh(ctx, mesh);
+  BuildOptions bo;
+  bo.method = Method::Sbvh;
+  Bvh2 bvh = build(ctx, dmesh, bo);
+  ASSERT_GT(bvh.refs.size(), mesh.triangle_count()) << "the test wants duplicated references";
+  std::mt19937 rng(12);
+  std::uniform_real_distribution<float> u(0, 1), d(-1, 1);
+  std::vector<Ray> rays;
+  for (int i = 0; i < 30000; ++i) rays.push_back(Ray{{u(rng), u(rng), u(rng)}, 0, {d(rng), d(rng), d(rng)}, INFINITY});
+  for (int z = 1; z < 24; ++z)
+    for (int x = 1; x < 24; ++x) {
+      float target[3] = {0.04f * x, 0, 0.04f * (z + 0.5f * (x & 1))};  // vertices and edge midpoints
+      float o[3] = {target[0] + 0.1f * d(rng), 0.5f, target[2] + 0.1f * d(rng)};
+      rays.push_back(Ray{{o[0], o[1], o[2]}, 0, {target[0] - o[0], -0.5f, target[2] - o[2]}, INFINITY});
+    }
+  for (const auto& t : test::every_traversal()) {
+    if (t.layout == TraceOptions::Layout::Nodes) continue;  // always one by one
+    TraceOptions scalar;
+    scalar.triangle_pack = 1;
+    Tracer one = test::make_tracer(ctx, bvh, dmesh, t, scalar);
+    std::vector<Hit> expect = one.trace(rays), expect_any = one.trace(rays, Query::Any);
+    std::size_t hits = rays.size() - misses(expect);
+    EXPECT_GT(hits, rays.size() / 4) << t.name;
+    for (std::uint32_t pack : {4u, 8u}) {
+      TraceOptions o;
+      o.triangle_pack = pack;
+      Tracer packed = test::make_tracer(ctx, bvh, dmesh, t, o);
+      std::vector<Hit> got = packed.trace(rays), got_any = packed.trace(rays, Query::Any);
+      for (std::size_t i = 0; i < rays.size(); ++i) {
+        ASSERT_EQ(std::memcmp(&got[i], &expect[i], sizeof(Hit)), 0)
+            << t.name << " pack " << pack << " ray " << i << ": t " << got[i].t << " vs " << expect[i].t << ", id "
+            << got[i].id << " vs " << expect[i].id;
+        ASSERT_EQ(std::memcmp(&got_any[i], &expect_any[i], sizeof(Hit)), 0) << t.name << " pack " << pack << " any hit, ray " << i;
+      }
+    }
+  }
 }

@@ -12,9 +12,10 @@ struct CollapseOptions {
   /// Most references per wide leaf, 1..32; 0: the binary tree's own max_leaf_size. Binary leaves are kept
   /// whole, so it may not be below the binary tree's largest leaf.
   std::uint32_t max_leaf_size = 0;
-  /// Count a leaf's triangles rounded up to a multiple of the width in the DP's leaf cost (the comparison's
-  /// option for SIMD triangle tests). Reported costs (sah_cost) never round.
-  bool round_leaf_cost = false;
+  /// Count a leaf's triangles rounded up to a multiple of this in the DP's leaf cost, 1..32: 1 does not
+  /// round; the width is the comparison's option for SIMD triangle tests; TraceOptions::triangle_pack
+  /// matches the tracer's triangle packs. Reported costs (sah_cost) never round.
+  std::uint32_t leaf_cost_multiple = 1;
   bool compressed = false;  ///< width 8: mark the tree for the compressed traversal layout
 };
 

@@ -33,6 +33,13 @@ struct TraceOptions {
   bool persistent = false;          ///< finished rays' slots fetch new rays from a global counter
   std::uint32_t local_size = 32;    ///< work-group size
   std::uint32_t stack_size = 96;    ///< traversal stack entries per ray; deeper trees are an Error
+  /// Leaf triangles per SIMD pack (structure of arrays, one vector watertight test per pack, the same hits
+  /// bit for bit): 1 (one by one), 4 or 8. Layout::Nodes always uses 1.
+  std::uint32_t triangle_pack = 4;
+  /// Measurement variants for `bvh-trace --profile` (their hits are not the query's: use Off): every leaf
+  /// test done twice, every node's box tests done twice, or rays set up and misses written without traversal.
+  enum class Profile { Off, RepeatLeaves, RepeatNodes, SetupOnly };
+  Profile profile = Profile::Off;
   /// Ray reordering (Meister et al. 2020): sort each batch by a Morton-style key of the rays' origins and
   /// end points before tracing, the key computation and sort counted in the trace. Auto sorts only where it
   /// was measured to pay off (README, Ray reordering): batches of at least auto_reorder_min_rays rays, in

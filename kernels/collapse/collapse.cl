@@ -8,7 +8,7 @@
  * The DP records its choices per node in one uint (see decision bits below), so the top-down passes never
  * revisit costs. Passes: parents, dp (bottom-up), emit_root, then per level of wide nodes count_children,
  * a scan, emit_children.
- * Options: WIDTH (4 or 8), MAX_LEAF, ROUND_LEAF (count leaf triangles rounded up to a multiple of WIDTH). */
+ * Options: WIDTH (4 or 8), MAX_LEAF, LEAF_COST_MULTIPLE (count leaf triangles rounded up to a multiple of it). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 
@@ -18,8 +18,8 @@
 #ifndef MAX_LEAF
 #define MAX_LEAF 8
 #endif
-#ifndef ROUND_LEAF
-#define ROUND_LEAF 0
+#ifndef LEAF_COST_MULTIPLE
+#define LEAF_COST_MULTIPLE 1
 #endif
 
 inline float relative_area(BvhNode n, float inv_root_area, uint flat) {
@@ -30,7 +30,7 @@ inline float relative_area(BvhNode n, float inv_root_area, uint flat) {
 
 inline float leaf_cost(float area, uint size, float ci) {
   if (size > MAX_LEAF) return INFINITY;
-  uint counted = ROUND_LEAF ? (size + WIDTH - 1) / WIDTH * WIDTH : size;
+  uint counted = (size + LEAF_COST_MULTIPLE - 1) / LEAF_COST_MULTIPLE * LEAF_COST_MULTIPLE;
   return ci * area * (float)counted;
 }
 

@@ -110,15 +110,14 @@ BVHKIT_INLINE Sheared shear(const PreparedRay* r, float4 v, float* p) {
   return s;
 }
 
-/* The edge function of edge (a, b): positive on one side of the ray. Where its float value is within its
- * rounding error bound of 0 it is recomputed in double from the original floats. The bound and the double
- * path depend only on the edge's two vertices, and swapping them negates the result exactly, so the
- * triangles on both sides of an edge always agree on which side the ray passes: watertight. */
-BVHKIT_INLINE float edge_function(const PreparedRay* r, Sheared a, Sheared b, float4 va, float4 vb) {
-  float e = a.x * b.y - a.y * b.x;
-  float bound = 2.0f * (a.err * (fabs(b.x) + fabs(b.y)) + b.err * (fabs(a.x) + fabs(a.y))) +
-                2.0f * 5.9604645e-8f * (fabs(a.x * b.y) + fabs(a.y * b.x));
-  if (fabs(e) > bound) return e;
+/* Rounding-error bound of the float edge function a.x * b.y - a.y * b.x of two sheared vertices. */
+#define BVHKIT_EDGE_BOUND(a_x, a_y, a_err, b_x, b_y, b_err)                                         \
+  (2.0f * ((a_err) * (fabs(b_x) + fabs(b_y)) + (b_err) * (fabs(a_x) + fabs(a_y))) +                \
+   2.0f * 5.9604645e-8f * (fabs((a_x) * (b_y)) + fabs((a_y) * (b_x))))
+
+/* The edge function of edge (va, vb) recomputed in double from the original floats (the exact path of
+ * edge_function, for values within their rounding error bound of 0). */
+BVHKIT_INLINE float edge_exact(const PreparedRay* r, float4 va, float4 vb) {
   typedef BVHKIT_EDGE_TYPE real;
   real pa[3] = {(real)va.x - (real)r->org[0], (real)va.y - (real)r->org[1], (real)va.z - (real)r->org[2]};
   real pb[3] = {(real)vb.x - (real)r->org[0], (real)vb.y - (real)r->org[1], (real)vb.z - (real)r->org[2]};
@@ -130,11 +129,34 @@ BVHKIT_INLINE float edge_function(const PreparedRay* r, Sheared a, Sheared b, fl
   return d > 0 ? fmax((float)d, 1e-37f) : d < 0 ? fmin((float)d, -1e-37f) : 0.0f;
 }
 
+/* The edge function of edge (a, b): positive on one side of the ray. Where its float value is within its
+ * rounding error bound of 0 it is recomputed in double from the original floats. The bound and the double
+ * path depend only on the edge's two vertices, and swapping them negates the result exactly, so the
+ * triangles on both sides of an edge always agree on which side the ray passes: watertight. */
+BVHKIT_INLINE float edge_function(const PreparedRay* r, Sheared a, Sheared b, float4 va, float4 vb) {
+  float e = a.x * b.y - a.y * b.x;
+  float bound = BVHKIT_EDGE_BOUND(a.x, a.y, a.err, b.x, b.y, b.err);
+  return fabs(e) > bound ? e : edge_exact(r, va, vb);
+}
+
+/* The hit distance from the plane equation, t = Ng·(v0 − o) / Ng·d, in double; NaN when the ray runs in
+ * the triangle's plane. Woop's T / det in float loses digits to cancellation for hits close to the origin
+ * on large triangles (0.3 % on Sponza), and the float plane equation for grazing hits. */
+BVHKIT_INLINE float plane_distance(const PreparedRay* r, float4 v0, float4 v1, float4 v2) {
+  typedef BVHKIT_EDGE_TYPE real;
+  real e1[3], e2[3], o[3];
+  o[0] = (real)v0.x - (real)r->org[0]; o[1] = (real)v0.y - (real)r->org[1]; o[2] = (real)v0.z - (real)r->org[2];
+  e1[0] = (real)v1.x - (real)v0.x; e1[1] = (real)v1.y - (real)v0.y; e1[2] = (real)v1.z - (real)v0.z;
+  e2[0] = (real)v2.x - (real)v0.x; e2[1] = (real)v2.y - (real)v0.y; e2[2] = (real)v2.z - (real)v0.z;
+  real ng[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+  real den = ng[0] * r->dir[0] + ng[1] * r->dir[1] + ng[2] * r->dir[2];
+  real num = ng[0] * o[0] + ng[1] * o[1] + ng[2] * o[2];
+  return den == 0 ? NAN : (float)(num / den);
+}
+
 /* Watertight ray/triangle test: a hit in [tmin, tmax] writes t, u, v (Embree's barycentrics) and returns
- * true. The inside test uses the sheared edge functions U, V, W of Woop et al. (edge_function above). The
- * distance comes from the plane equation, t = Ng·(v0 − o) / Ng·d, in double (only for triangles that passed
- * the inside test, about one per ray): Woop's T / det in float loses digits to cancellation for hits close
- * to the origin on large triangles (0.3 % on Sponza), and the float plane equation for grazing hits. */
+ * true. The inside test uses the sheared edge functions U, V, W of Woop et al. (edge_function above); the
+ * distance comes from plane_distance, only for triangles that passed the inside test (about one per ray). */
 BVHKIT_INLINE bool intersect_triangle(const PreparedRay* r, float4 v0, float4 v1, float4 v2, float tmax, float* t,
                                       float* u, float* v) {
   float a[3], b[3], c[3];
@@ -143,16 +165,7 @@ BVHKIT_INLINE bool intersect_triangle(const PreparedRay* r, float4 v0, float4 v1
   if ((U < 0.0f || V < 0.0f || W < 0.0f) && (U > 0.0f || V > 0.0f || W > 0.0f)) return false;
   float det = U + V + W;
   if (det == 0.0f) return false;
-  typedef BVHKIT_EDGE_TYPE real;
-  real e1[3], e2[3], o[3];
-  for (int k = 0; k < 3; ++k) o[k] = (real)((const float*)&v0)[k] - (real)r->org[k];
-  e1[0] = (real)v1.x - (real)v0.x; e1[1] = (real)v1.y - (real)v0.y; e1[2] = (real)v1.z - (real)v0.z;
-  e2[0] = (real)v2.x - (real)v0.x; e2[1] = (real)v2.y - (real)v0.y; e2[2] = (real)v2.z - (real)v0.z;
-  real ng[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
-  real den = ng[0] * r->dir[0] + ng[1] * r->dir[1] + ng[2] * r->dir[2];
-  real num = ng[0] * o[0] + ng[1] * o[1] + ng[2] * o[2];
-  if (den == 0) return false;
-  float tt = (float)(num / den);
+  float tt = plane_distance(r, v0, v1, v2);
   if (!(tt >= r->tmin && tt <= tmax)) return false;
   float inv_det = 1.0f / det;
   *t = tt;
@@ -160,5 +173,105 @@ BVHKIT_INLINE bool intersect_triangle(const PreparedRay* r, float4 v0, float4 v1
   *v = W * inv_det;
   return true;
 }
+
+#if defined(TRIANGLE_PACK) && TRIANGLE_PACK > 1
+/* Leaf triangles in packs of TRIANGLE_PACK (4 or 8), structure of arrays (as Embree's Triangle4v/8v):
+ * pack[(3 * vertex + axis) * TRIANGLE_PACK + lane] are the vertices, pack[9 * TRIANGLE_PACK + lane] the triangle ids (as float
+ * bits; BVHKIT_INVALID in padding lanes). One vector watertight test per pack, the same arithmetic as
+ * intersect_triangle lane by lane (IEEE vector operations in the same order, no fused multiply-add), so
+ * every lane's edge functions, and hence every hit, are bit for bit the scalar test's. */
+#if TRIANGLE_PACK == 4
+typedef float4 floatP;
+typedef int4 intP;
+#define vloadP vload4
+#define vstoreP vstore4
+#else
+typedef float8 floatP;
+typedef int8 intP;
+#define vloadP vload8
+#define vstoreP vstore8
+#endif
+#define BVHKIT_PACK_FLOATS (10 * TRIANGLE_PACK)
+
+typedef struct ShearedP {
+  floatP x, y, err;
+} ShearedP;
+
+/* shear() for one vertex of every lane: rows are the pack's axis rows of that vertex. */
+BVHKIT_INLINE ShearedP shear_pack(const PreparedRay* r, __global const float* rows) {
+  floatP px = vloadP(0, rows + r->kx * TRIANGLE_PACK) - r->org[r->kx];
+  floatP py = vloadP(0, rows + r->ky * TRIANGLE_PACK) - r->org[r->ky];
+  floatP pz = vloadP(0, rows + r->kz * TRIANGLE_PACK) - r->org[r->kz];
+  ShearedP s;
+  s.x = px - r->sx * pz;
+  s.y = py - r->sy * pz;
+  s.err = 3.0f * 5.9604645e-8f * (fabs(px) + fabs(py) + fabs(pz) * r->smax + 1e-30f);
+  return s;
+}
+
+BVHKIT_INLINE float4 pack_vertex(__global const float* pack, int vertex, uint lane) {
+  return (float4)(pack[(3 * vertex) * TRIANGLE_PACK + lane], pack[(3 * vertex + 1) * TRIANGLE_PACK + lane], pack[(3 * vertex + 2) * TRIANGLE_PACK + lane], 0.0f);
+}
+
+/* edge_function() for every lane: float values, with the lanes within their error bound of 0 recomputed
+ * exactly (rare: a ray passing within rounding distance of an edge). */
+BVHKIT_INLINE floatP edge_pack(const PreparedRay* r, ShearedP a, ShearedP b, __global const float* pack, int va,
+                               int vb, intP lanes) {
+  floatP e = a.x * b.y - a.y * b.x;
+  floatP bound = BVHKIT_EDGE_BOUND(a.x, a.y, a.err, b.x, b.y, b.err);
+  intP exact = lanes & ~isgreater(fabs(e), bound);
+  if (any(exact)) {
+    int need[TRIANGLE_PACK];
+    float value[TRIANGLE_PACK];
+    vstoreP(exact, 0, need);
+    vstoreP(e, 0, value);
+    for (uint l = 0; l < TRIANGLE_PACK; ++l)
+      if (need[l]) value[l] = edge_exact(r, pack_vertex(pack, va, l), pack_vertex(pack, vb, l));
+    e = vloadP(0, value);
+  }
+  return e;
+}
+
+/* The first `count` lanes of a pack against the ray: each lane that passes the inside test gets its
+ * distance, in lane order, and is taken when it lies in [tmin, *t] (so the result is the scalar loop's over
+ * the same triangles in the same order). Returns true when a hit was taken. */
+BVHKIT_INLINE bool intersect_pack(const PreparedRay* r, __global const float* pack, uint count, bool any_hit,
+                                  float* t, float* u, float* v, uint* id) {
+  const floatP lane_index = (floatP)(0, 1, 2, 3
+#if TRIANGLE_PACK == 8
+                                     , 4, 5, 6, 7
+#endif
+  );
+  intP lanes = isless(lane_index, (floatP)((float)count));
+  ShearedP A = shear_pack(r, pack), B = shear_pack(r, pack + 3 * TRIANGLE_PACK), C = shear_pack(r, pack + 6 * TRIANGLE_PACK);
+  floatP U = edge_pack(r, C, B, pack, 2, 1, lanes), V = edge_pack(r, A, C, pack, 0, 2, lanes),
+         W = edge_pack(r, B, A, pack, 1, 0, lanes);
+  const floatP zero = (floatP)(0.0f);
+  intP outside = (isless(U, zero) | isless(V, zero) | isless(W, zero)) & (isgreater(U, zero) | isgreater(V, zero) | isgreater(W, zero));
+  floatP det = U + V + W;
+  intP inside = lanes & ~outside & isnotequal(det, zero);
+  if (!any(inside)) return false;
+  int in[TRIANGLE_PACK];
+  float dets[TRIANGLE_PACK], us[TRIANGLE_PACK], vs[TRIANGLE_PACK];
+  vstoreP(inside, 0, in);
+  vstoreP(det, 0, dets);
+  vstoreP(V, 0, us);
+  vstoreP(W, 0, vs);
+  bool hit = false;
+  for (uint l = 0; l < TRIANGLE_PACK; ++l) {
+    if (!in[l]) continue;
+    float tt = plane_distance(r, pack_vertex(pack, 0, l), pack_vertex(pack, 1, l), pack_vertex(pack, 2, l));
+    if (!(tt >= r->tmin && tt <= *t)) continue;
+    float inv_det = 1.0f / dets[l];
+    *t = tt;
+    *u = us[l] * inv_det;
+    *v = vs[l] * inv_det;
+    *id = as_uint(pack[9 * TRIANGLE_PACK + l]);
+    hit = true;
+    if (any_hit) return true;
+  }
+  return hit;
+}
+#endif
 
 #endif

@@ -11,7 +11,13 @@
  *                   system (PoCL runs each work-item as scalar code)
  *   PERSISTENT      1: a finished ray's slot takes the next ray from a global counter; 0: fixed batches
  *   STACK_SIZE      traversal stack entries per ray; a deeper tree sets the overflow flag
- * Triangles are in leaf order: tris[3*i .. 3*i+2] = vertices of reference i, v0.w = the triangle id. */
+ *   TRIANGLE_PACK   1: leaf triangles one by one, tris[3*i .. 3*i+2] = the vertices of leaf triangle i (in leaf
+ *                   order), v0.w = the triangle id; 4 or 8: leaf triangles in packs of that many, structure
+ *                   of arrays (see intersect.h), one vector test per pack; each leaf starts a new pack
+ *   PROFILE         measurement variants for bvh-trace --profile (0 in use): 1 every leaf test done twice,
+ *                   2 every node's box tests done twice, 3 rays set up and their hits written, no traversal;
+ *                   the time they add (or take) against PROFILE 0 is the share of that part
+ * A leaf's index is its first triangle (TRIANGLE_PACK 1) or its first pack, its count its triangles. */
 #include "bvhkit/types.h"
 #include "shared/intersect.h"
 
@@ -35,6 +41,23 @@
 #endif
 #ifndef STACK_SIZE
 #define STACK_SIZE 96
+#endif
+#ifndef TRIANGLE_PACK
+#define TRIANGLE_PACK 1
+#endif
+#ifndef PROFILE
+#define PROFILE 0
+#endif
+#if TRIANGLE_PACK > 1
+typedef float LeafData;
+#else
+typedef float4 LeafData;
+#endif
+
+#if LAYOUT == 3
+#define PLANE_ROW 8 /* bytes of q per row */
+#else
+#define PLANE_ROW WIDTH /* floats per row */
 #endif
 
 #if LAYOUT == 0
@@ -83,7 +106,13 @@ BVHKIT_INLINE void child_of(const Visit* v, int c, uint* index, uint* count) {
 BVHKIT_INLINE float2 child_entries(const Visit* v, const PreparedRay* r, float tmax) { return pair_entry(v, r, tmax); }
 #else
 typedef __global const Node* Visit; /* wide nodes are read in place: copying 80-256 bytes per visit costs more */
-BVHKIT_INLINE Visit load_visit(__global const Node* nodes, uint node) { return nodes + node; }
+/* ...but every slot's node is prefetched first, so that the slots' fetches overlap as the pairs' copies do */
+BVHKIT_INLINE Visit load_visit(__global const Node* nodes, uint node) {
+  __global const char* at = (__global const char*)(nodes + node);
+#pragma unroll
+  for (uint line = 0; line < sizeof(Node); line += 64) __builtin_prefetch(at + line);
+  return nodes + node;
+}
 #endif
 
 /* The state of one ray in flight. Slots live in arrays indexed by a compile-time slot number (the slot
@@ -95,10 +124,22 @@ typedef struct Slot {
   uint sp;    /* stack depth; BVHKIT_INVALID: the ray is finished */
   float t, u, v;
   uint id;
+#if LAYOUT >= 2
+  int rows[6]; /* the node's plane rows this ray reads: near x, y, z, far x, y, z (see child_planes) */
+#endif
+#if PROFILE
+  float one, sink; /* PROFILE: 1, unknown to the compiler (so repeated work is not folded), and its results */
+#endif
 } Slot;
 
-/* Tests a leaf's triangles; true when an any-hit query may stop. */
-BVHKIT_INLINE bool intersect_leaf(Slot* s, __global const float4* tris, uint first, uint count) {
+/* The triangles of a leaf, in order. */
+BVHKIT_INLINE bool test_leaf(Slot* s, __global const LeafData* tris, uint first, uint count) {
+#if TRIANGLE_PACK > 1
+  for (uint j = 0; j * TRIANGLE_PACK < count; ++j)
+    if (intersect_pack(&s->ray, tris + (first + j) * BVHKIT_PACK_FLOATS, count - j * TRIANGLE_PACK, ANY_HIT, &s->t,
+                       &s->u, &s->v, &s->id) && ANY_HIT)
+      return true;
+#else
   for (uint k = first; k < first + count; ++k) {
     float t, u, v;
     if (intersect_triangle(&s->ray, tris[3 * k], tris[3 * k + 1], tris[3 * k + 2], s->t, &t, &u, &v)) {
@@ -109,7 +150,20 @@ BVHKIT_INLINE bool intersect_leaf(Slot* s, __global const float4* tris, uint fir
       if (ANY_HIT) return true;
     }
   }
+#endif
   return false;
+}
+
+/* Tests a leaf's triangles; true when an any-hit query may stop. Not inlined: one copy of the leaf test
+ * instead of one per slot and call site keeps compilation short (a call per leaf costs little). */
+__attribute__((noinline)) bool intersect_leaf(Slot* s, __global const LeafData* tris, uint first, uint count) {
+#if PROFILE == 1
+  Slot again = *s;
+  again.t *= s->one;
+  test_leaf(&again, tris, first, count);
+  s->sink += again.t;
+#endif
+  return test_leaf(s, tris, first, count);
 }
 
 BVHKIT_INLINE void start_ray(Slot* s, __global const Ray* rays, uint index) {
@@ -121,16 +175,33 @@ BVHKIT_INLINE void start_ray(Slot* s, __global const Ray* rays, uint index) {
   s->node = 0;
   s->ray = prepare_ray(r);
   s->t = r.tmax;
+#if LAYOUT >= 2
+  for (int k = 0; k < 3; ++k) { /* rows: lo x, y, z, then hi x, y, z; a negative direction enters at hi */
+    s->rows[k] = (k + 3 * s->ray.neg[k]) * PLANE_ROW;
+    s->rows[3 + k] = (k + 3 * (1 - s->ray.neg[k])) * PLANE_ROW;
+  }
+#endif
+#if PROFILE
+  s->one = r.tmax == -1.0f ? 2.0f : 1.0f;
+  s->sink = 0.0f;
+#endif
+#if PROFILE == 3
+  s->sp = BVHKIT_INVALID;
+#endif
 }
 
 #if LAYOUT < 2
 /* One visit of the node loaded into `visit`; false when the ray is finished. */
-BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const float4* tris, __global uint* overflow) {
+BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const LeafData* tris, __global uint* overflow) {
   if (s->sp == BVHKIT_INVALID) return false;
   uint index0, index1, count0, count1;
   child_of(visit, 0, &index0, &count0);
   child_of(visit, 1, &index1, &count1);
   float2 entry = child_entries(visit, &s->ray, s->t);
+#if PROFILE == 2
+  float2 again = child_entries(visit, &s->ray, s->t * s->one);
+  s->sink += again.x + again.y;
+#endif
   float entry0 = entry.x, entry1 = entry.y;
   if (count0 && entry0 < INFINITY) {
     if (intersect_leaf(s, tris, index0, count0)) return false;
@@ -162,91 +233,119 @@ BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const
 /* Wide layouts: all children's slab tests at once as WIDTH-lane vectors, read straight from the node. */
 #if WIDTH == 4
 typedef float4 floatW;
+typedef int4 intW;
+typedef uint4 uintW;
 #define vloadW vload4
 #define vstoreW vstore4
+#define LANE_BITS (int4)(1, 2, 4, 8)
 #else
 typedef float8 floatW;
+typedef int8 intW;
+typedef uint8 uintW;
 #define vloadW vload8
 #define vstoreW vstore8
+#define LANE_BITS (int8)(1, 2, 4, 8, 16, 32, 64, 128)
 #endif
 
-/* The near and far planes of every child on axis k for a ray whose direction on k is negative (neg) or not. */
+/* Bit c set where lane c of a comparison's result is true: vector AND and a horizontal OR, instead of
+ * testing the lanes one by one. */
+BVHKIT_INLINE uint lane_bits(intW m) {
+  intW b = m & LANE_BITS;
+#if WIDTH == 8
+  int4 b4 = b.lo | b.hi;
+#else
+  int4 b4 = b;
+#endif
+  int2 b2 = b4.lo | b4.hi;
+  return (uint)(b2.x | b2.y);
+}
+
+/* The near and far planes of every child on axis k: planes are rows (lo x, y, z, then hi x, y, z) of WIDTH
+ * floats, or of 8 quantised bytes, and each ray knows from its signs which rows it reads (Slot::rows), so a
+ * visit picks them by offset without a branch or a select. */
 #if LAYOUT == 2
-BVHKIT_INLINE void child_planes(__global const Node* n, int k, int neg, floatW* near, floatW* far) {
-  floatW lo = vloadW(0, n->lo[k]), hi = vloadW(0, n->hi[k]);
-  *near = neg ? hi : lo;
-  *far = neg ? lo : hi;
+BVHKIT_INLINE void child_planes(__global const Node* n, int k, const int* rows, floatW* near, floatW* far) {
+  __global const float* planes = n->lo[0];
+  *near = vloadW(0, planes + rows[k]);
+  *far = vloadW(0, planes + rows[3 + k]);
 }
-/* Bit c set: slot c holds a leaf (leaf_slots), an interior node (interior_slots). */
+/* Bit c set: slot c holds a leaf. (Empty slots have empty boxes, which no ray hits, so the interior
+ * children hit are the hit slots that are not leaves.) */
 BVHKIT_INLINE uint leaf_slots(__global const Node* n) {
-  uint bits = 0;
-  for (int c = 0; c < WIDTH; ++c) bits |= (n->count[c] != 0u ? 1u : 0u) << c;
-  return bits;
-}
-BVHKIT_INLINE uint interior_slots(__global const Node* n) {
-  uint bits = 0;
-  for (int c = 0; c < WIDTH; ++c) bits |= (n->count[c] == 0u && n->child[c] != BVHKIT_INVALID ? 1u : 0u) << c;
-  return bits;
+  return lane_bits(vloadW(0, n->count) != (uintW)(0u));
 }
 BVHKIT_INLINE uint child_index(__global const Node* n, int c) { return n->child[c]; }
 BVHKIT_INLINE uint child_count(__global const Node* n, int c) { return n->count[c]; }
 #else
 /* plane = origin + 2^e * q, exactly as compressed_nodes rounded it outward (no fused multiply-add). */
-BVHKIT_INLINE void child_planes(__global const Node* n, int k, int neg, floatW* near, floatW* far) {
+BVHKIT_INLINE void child_planes(__global const Node* n, int k, const int* rows, floatW* near, floatW* far) {
   __global const uchar* q = (__global const uchar*)n->q;
   float scale = as_float(((n->meta >> (8 * k)) & 0xffu) << 23);
-  floatW lo = (floatW)(n->origin[k]) + (floatW)(scale) * convert_float8(vload8(0, q + 8 * k));
-  floatW hi = (floatW)(n->origin[k]) + (floatW)(scale) * convert_float8(vload8(0, q + 8 * (3 + k)));
-  *near = neg ? hi : lo;
-  *far = neg ? lo : hi;
+  *near = (floatW)(n->origin[k]) + (floatW)(scale) * convert_float8(vload8(0, q + rows[k]));
+  *far = (floatW)(n->origin[k]) + (floatW)(scale) * convert_float8(vload8(0, q + rows[3 + k]));
 }
 BVHKIT_INLINE ulong count_bytes(__global const Node* n) { return (ulong)n->counts[0] | (ulong)n->counts[1] << 32; }
 BVHKIT_INLINE uint leaf_slots(__global const Node* n) {
-  ulong counts = count_bytes(n);
-  uint bits = 0;
-  for (int c = 0; c < 8; ++c) bits |= (((counts >> (8 * c)) & 0xffUL) != 0UL ? 1u : 0u) << c;
-  return bits;
+  return lane_bits(convert_int8(vload8(0, (__global const uchar*)n->counts) != (uchar8)(0)));
 }
-BVHKIT_INLINE uint interior_slots(__global const Node* n) { return n->meta >> 24; }
 BVHKIT_INLINE uint child_count(__global const Node* n, int c) { return (uint)(count_bytes(n) >> (8 * c)) & 0xffu; }
-/* Interior children are contiguous in slot order, so are the leaves' triangles: count what comes before. */
+/* Interior children are contiguous in slot order, so are the leaves' triangles (or packs, each leaf
+ * starting a new one): count what comes before. */
 BVHKIT_INLINE uint child_index(__global const Node* n, int c) {
   uint interior = n->meta >> 24;
   if ((interior >> c) & 1u) return n->child_base + popcount(interior & ((1u << c) - 1u));
+#if TRIANGLE_PACK > 1
+  uint packs = 0;
+  for (int d = 0; d < c; ++d) packs += (child_count(n, d) + TRIANGLE_PACK - 1) / TRIANGLE_PACK;
+  return n->triangle_base + packs;
+#else
   ulong below = c ? count_bytes(n) & (0xffffffffffffffffUL >> (64 - 8 * c)) : 0UL;
   return n->triangle_base + (uint)((below * 0x0101010101010101UL) >> 56);
+#endif
 }
 #endif
+
+/* Every child's entry and exit distance at once (a child is hit where entry <= exit). */
+BVHKIT_INLINE void child_slabs(__global const Node* n, const PreparedRay* r, const int* rows, float tmax,
+                               floatW* entry_out, floatW* exit_out) {
+  floatW entry = (floatW)(r->tmin), exit = (floatW)(INFINITY);
+#pragma unroll
+  for (int k = 0; k < 3; ++k) {
+    floatW near, far;
+    child_planes(n, k, rows, &near, &far);
+    floatW tn = (near - r->org[k]) * r->inv[k], tf = (far - r->org[k]) * r->inv[k];
+    entry = select(entry, tn, isgreater(tn, entry)); /* a NaN lane never wins, as in box_entry */
+    exit = select(exit, tf, isless(tf, exit));
+  }
+  exit *= BVHKIT_BOX_EXIT_SCALE;
+  *exit_out = select(exit, (floatW)(tmax), isless((floatW)(tmax), exit));
+  *entry_out = entry;
+}
 
 BVHKIT_INLINE uint lowest_bit(uint bits) { return 31u - clz(bits & (0u - bits)); }
 
 /* One visit of a wide node: leaf children hit are intersected at once, interior children hit are pushed so
  * that the nearest (ORDERED) or the first in the ray's octant order is popped first. */
-BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const float4* tris, __global uint* overflow) {
+BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const LeafData* tris, __global uint* overflow) {
   if (s->sp == BVHKIT_INVALID) return false;
   __global const Node* n = *visit;
-  floatW entry = (floatW)(s->ray.tmin), exit = (floatW)(INFINITY);
-#pragma unroll
-  for (int k = 0; k < 3; ++k) {
-    floatW near, far;
-    child_planes(n, k, s->ray.neg[k], &near, &far);
-    floatW tn = (near - s->ray.org[k]) * s->ray.inv[k], tf = (far - s->ray.org[k]) * s->ray.inv[k];
-    entry = select(entry, tn, isgreater(tn, entry)); /* a NaN lane never wins, as in box_entry */
-    exit = select(exit, tf, isless(tf, exit));
-  }
-  exit *= BVHKIT_BOX_EXIT_SCALE;
-  exit = select(exit, (floatW)(s->t), isless((floatW)(s->t), exit));
-  int hit_lane[WIDTH];
+  floatW entry, exit;
+  child_slabs(n, &s->ray, s->rows, s->t, &entry, &exit);
+#if PROFILE == 2
+  floatW entry2, exit2;
+  child_slabs(n, &s->ray, s->rows, s->t * s->one, &entry2, &exit2);
+  s->sink += (float)lane_bits(islessequal(entry2, exit2));
+#endif
   float entries[WIDTH];
-  vstoreW(islessequal(entry, exit), 0, hit_lane);
   vstoreW(entry, 0, entries);
-  uint hits = 0;
-#pragma unroll
-  for (int c = 0; c < WIDTH; ++c) hits |= (hit_lane[c] ? 1u : 0u) << c;
-  uint leaves = hits & leaf_slots(n), interior = hits & interior_slots(n);
+  uint hits = lane_bits(islessequal(entry, exit)), leaves = hits & leaf_slots(n), interior = hits & ~leaves;
   while (leaves) {
     uint c = lowest_bit(leaves);
-    leaves &= leaves - 1u;
+#if ORDERED && !ANY_HIT /* the nearest leaf first: its hit can rule out the farther ones */
+    for (uint rest = leaves & (leaves - 1u); rest; rest &= rest - 1u)
+      if (entries[lowest_bit(rest)] < entries[c]) c = lowest_bit(rest);
+#endif
+    leaves &= ~(1u << c);
     if (entries[c] <= s->t && intersect_leaf(s, tris, child_index(n, c), child_count(n, c))) return false;
   }
   uint count = 0, order[WIDTH];
@@ -293,12 +392,15 @@ BVHKIT_INLINE void finish_ray(const Slot* s, __global Hit* hits) {
   h.id = s->id;
   h.u = hit ? s->u : 0.0f;
   h.v = hit ? s->v : 0.0f;
+#if PROFILE
+  if (s->sink == 1.25e-30f) h.u = s->sink; /* keeps the repeated work alive */
+#endif
   hits[s->index] = h;
 }
 
 /* root_leaf_count > 0: the whole tree is one leaf of that many triangles (no interior node to visit).
  * next_ray: the persistent mode's counter, starting at get_global_size(0) * RAYS_PER_ITEM. */
-__kernel void trace(__global const Node* nodes, __global const float4* tris, uint root_leaf_count,
+__kernel void trace(__global const Node* nodes, __global const LeafData* tris, uint root_leaf_count,
                     __global const Ray* rays, uint ray_count, __global Hit* hits, __global uint* next_ray,
                     __global uint* overflow) {
   Slot slot[RAYS_PER_ITEM];

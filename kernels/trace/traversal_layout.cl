@@ -1,15 +1,69 @@
-/* From a Bvh2 (nodes + references) to what traversal reads: TraversalNodes (interior nodes only, both
- * child boxes in the parent) and the triangles' vertices in reference order. */
+/* From a Bvh2 or WideBvh (nodes + references) to what traversal reads: the traversal nodes (interior nodes
+ * only) and the leaves' triangles in packs of TRIANGLE_PACK (1: one by one), each leaf starting a new pack.
+ * Leaf triangles are placed by lanes: lane_ref[pack * TRIANGLE_PACK + lane] = the reference position in that
+ * lane (BVHKIT_INVALID: padding), which the layouts' kernels fill and gather_leaves reads. */
 #include "bvhkit/types.h"
+
+#ifndef TRIANGLE_PACK
+#define TRIANGLE_PACK 1
+#endif
+inline uint pack_count(uint triangles) { return (triangles + TRIANGLE_PACK - 1) / TRIANGLE_PACK; }
+
+/* packs_at[first reference of a leaf] = the leaf's packs (the buffer is zero elsewhere); its exclusive
+ * scan pack_of gives each leaf's first pack. */
+__kernel void leaf_pack_counts(__global const BvhNode* nodes, uint n, __global uint* packs_at) {
+  uint i = get_global_id(0);
+  if (i < n && is_leaf(nodes[i])) packs_at[nodes[i].left] = pack_count(leaf_count(nodes[i]));
+}
+
+/* The lanes of every leaf's packs: its references in order, then padding. */
+__kernel void leaf_lanes(__global const BvhNode* nodes, uint n, __global const uint* pack_of, __global uint* lane_ref) {
+  uint i = get_global_id(0);
+  if (i >= n || !is_leaf(nodes[i])) return;
+  uint first = nodes[i].left, count = leaf_count(nodes[i]), at = pack_of[first] * TRIANGLE_PACK;
+  for (uint k = 0; k < pack_count(count) * TRIANGLE_PACK; ++k) lane_ref[at + k] = k < count ? first + k : BVHKIT_INVALID;
+}
+
+/* The leaf triangles lane by lane. TRIANGLE_PACK 1: out[3*i + k] = vertex k of lane i's triangle, the first
+ * vertex's w its id. Packs: pack p's floats [(3 * vertex + axis) * P + lane], then the ids [9 * P + lane];
+ * padding lanes get zero vertices and id BVHKIT_INVALID (traversal never tests them). */
+__kernel void gather_leaves(__global const uint* refs, __global const uint* lane_ref, uint lanes,
+                            __global const float* positions, __global const uint* indices, __global float* out) {
+  uint i = get_global_id(0);
+  if (i >= lanes) return;
+  uint at = lane_ref[i], t = at == BVHKIT_INVALID ? BVHKIT_INVALID : refs[at];
+  float3 v[3] = {(float3)(0.0f), (float3)(0.0f), (float3)(0.0f)};
+  if (t != BVHKIT_INVALID) {
+    uint3 idx = vload3(t, indices);
+    v[0] = vload3(idx.x, positions);
+    v[1] = vload3(idx.y, positions);
+    v[2] = vload3(idx.z, positions);
+  }
+#if TRIANGLE_PACK > 1
+  __global float* pack = out + (i / TRIANGLE_PACK) * (10 * TRIANGLE_PACK);
+  uint lane = i % TRIANGLE_PACK;
+  for (int k = 0; k < 3; ++k) {
+    pack[(3 * k) * TRIANGLE_PACK + lane] = v[k].x;
+    pack[(3 * k + 1) * TRIANGLE_PACK + lane] = v[k].y;
+    pack[(3 * k + 2) * TRIANGLE_PACK + lane] = v[k].z;
+  }
+  pack[9 * TRIANGLE_PACK + lane] = as_float(t);
+#else
+  __global float4* tris = (__global float4*)out;
+  tris[3 * i] = (float4)(v[0], as_float(t));
+  tris[3 * i + 1] = (float4)(v[1], 0.0f);
+  tris[3 * i + 2] = (float4)(v[2], 0.0f);
+#endif
+}
 
 __kernel void interior_flags(__global const BvhNode* nodes, uint n, __global uint* flags) {
   uint i = get_global_id(0);
   if (i < n) flags[i] = (nodes[i].right & BVHKIT_LEAF_BIT) ? 0u : 1u;
 }
 
-/* new_index: exclusive scan of interior_flags (the root, node 0, stays 0). */
+/* new_index: exclusive scan of interior_flags (the root, node 0, stays 0); pack_of: each leaf's first pack. */
 __kernel void traversal_nodes(__global const BvhNode* nodes, uint n, __global const uint* new_index,
-                              __global TraversalNode* out) {
+                              __global const uint* pack_of, __global TraversalNode* out) {
   uint i = get_global_id(0);
   if (i >= n || (nodes[i].right & BVHKIT_LEAF_BIT)) return;
   TraversalNode t;
@@ -20,22 +74,10 @@ __kernel void traversal_nodes(__global const BvhNode* nodes, uint n, __global co
       t.bounds[k][1][c] = child->hi[k];
     }
     bool leaf = (child->right & BVHKIT_LEAF_BIT) != 0;
-    t.child[c] = leaf ? child->left : new_index[c ? nodes[i].right : nodes[i].left];
+    t.child[c] = leaf ? pack_of[child->left] : new_index[c ? nodes[i].right : nodes[i].left];
     t.count[c] = leaf ? (child->right & ~BVHKIT_LEAF_BIT) : 0u;
   }
   out[new_index[i]] = t;
-}
-
-/* tris[3*i + k] = vertex k of the triangle of reference i; the first vertex's w holds the triangle id. */
-__kernel void gather_triangles(__global const uint* refs, uint ref_count, __global const float* positions,
-                               __global const uint* indices, __global float4* tris) {
-  uint i = get_global_id(0);
-  if (i >= ref_count) return;
-  uint t = refs[i];
-  uint3 idx = vload3(t, indices);
-  tris[3 * i] = (float4)(vload3(idx.x, positions), as_float(t));
-  tris[3 * i + 1] = (float4)(vload3(idx.y, positions), 0.0f);
-  tris[3 * i + 2] = (float4)(vload3(idx.z, positions), 0.0f);
 }
 
 /* ---- Wide layouts (compile with -DWIDTH=4 or 8), from a WideBvh: children of interior node p are the
@@ -50,22 +92,22 @@ typedef WideNode8 WideNode;
 
 /* Slots of the children of every interior node p: 8 wide, by octant (slot bit k set: the child's centre
  * lies toward +axis k from p's centre), assigned greedily, the best remaining (child, slot) pair first;
- * 4 wide, in child order. slot_of[child] = its slot; leaf_refs[p] = references of p's leaf children
+ * 4 wide, in child order. slot_of[child] = its slot; leaf_packs[p] = the packs of p's leaf children
  * (0 for leaves). */
-__kernel void wide_slots(__global const BvhNode* nodes, uint n, __global uint* slot_of, __global uint* leaf_refs) {
+__kernel void wide_slots(__global const BvhNode* nodes, uint n, __global uint* slot_of, __global uint* leaf_packs) {
   uint p = get_global_id(0);
   if (p >= n) return;
   BvhNode parent = nodes[p];
   if (is_leaf(parent)) {
-    leaf_refs[p] = 0;
+    leaf_packs[p] = 0;
     return;
   }
-  uint nc = parent.right, refs = 0;
+  uint nc = parent.right, packs = 0;
   for (uint c = 0; c < nc; ++c) {
     BvhNode child = nodes[parent.left + c];
-    refs += is_leaf(child) ? leaf_count(child) : 0u;
+    packs += is_leaf(child) ? pack_count(leaf_count(child)) : 0u;
   }
-  leaf_refs[p] = refs;
+  leaf_packs[p] = packs;
   if (WIDTH != 8) {
     for (uint c = 0; c < nc; ++c) slot_of[parent.left + c] = c;
     return;
@@ -100,9 +142,9 @@ __kernel void wide_slots(__global const BvhNode* nodes, uint n, __global uint* s
 }
 
 /* Full-precision wide nodes: interior node p goes to new_index[p] (the scan of interior_flags); empty slots
- * get an empty box and BVHKIT_INVALID. */
+ * get an empty box and BVHKIT_INVALID; a leaf child's index is its first pack (pack_of). */
 __kernel void wide_nodes(__global const BvhNode* nodes, uint n, __global const uint* new_index,
-                         __global const uint* slot_of, __global WideNode* out) {
+                         __global const uint* slot_of, __global const uint* pack_of, __global WideNode* out) {
   uint p = get_global_id(0);
   if (p >= n || is_leaf(nodes[p])) return;
   BvhNode parent = nodes[p];
@@ -123,7 +165,7 @@ __kernel void wide_nodes(__global const BvhNode* nodes, uint n, __global const u
       w.hi[k][s] = child.hi[k];
     }
     bool leaf = is_leaf(child);
-    w.child[s] = leaf ? child.left : new_index[i];
+    w.child[s] = leaf ? pack_of[child.left] : new_index[i];
     w.count[s] = leaf ? leaf_count(child) : 0u;
   }
   out[new_index[p]] = w;
@@ -154,12 +196,12 @@ __kernel void compressed_index(__global const BvhNode* nodes, uint n, __global c
 /* plane = origin + scale * q, exactly as traversal decodes it (no fused multiply-add, see types.h). */
 inline float decode_plane(float origin, float scale, uint q) { return origin + scale * (float)q; }
 
-/* The compressed node of interior node p at new_index[p], and the triangle order of its leaf children:
- * triangle_of[triangle_base[p] + j] = the reference position of its j-th leaf triangle in slot order. */
+/* The compressed node of interior node p at new_index[p], and the lanes of its leaf children's packs, leaf
+ * by leaf in slot order from pack triangle_base[p] (the scan of wide_slots' leaf_packs). */
 __kernel void compressed_nodes(__global const BvhNode* nodes, uint n, __global const uint* new_index,
                                __global const uint* interior_index, __global const uint* slot_of,
                                __global const uint* triangle_base, __global CompressedNode* out,
-                               __global uint* triangle_of) {
+                               __global uint* lane_ref) {
   uint p = get_global_id(0);
   if (p >= n || is_leaf(nodes[p])) return;
   BvhNode parent = nodes[p];
@@ -212,20 +254,16 @@ __kernel void compressed_nodes(__global const BvhNode* nodes, uint n, __global c
   for (uint a = 0; a < 6; ++a)
     for (uint s = 0; s < 8; ++s) c.q[2 * a + s / 4] |= (uint)q[a][s] << (8 * (s % 4));
   out[new_index[p]] = c;
-  uint at = triangle_base[p];
+  uint at = triangle_base[p] * TRIANGLE_PACK;
   for (uint s = 0; s < 8; ++s)
     for (uint ci = 0; ci < parent.right; ++ci) {
       uint i = parent.left + ci;
       BvhNode child = nodes[i];
       if (slot_of[i] != s || !is_leaf(child)) continue;
-      for (uint r = 0; r < leaf_count(child); ++r) triangle_of[at++] = child.left + r;
+      uint count = leaf_count(child);
+      for (uint r = 0; r < pack_count(count) * TRIANGLE_PACK; ++r) lane_ref[at++] = r < count ? child.left + r : BVHKIT_INVALID;
     }
 }
 #endif
 
-/* out[i] = refs[order[i]]: the references in the compressed layout's triangle order. */
-__kernel void reorder_refs(__global const uint* refs, __global const uint* order, uint count, __global uint* out) {
-  uint i = get_global_id(0);
-  if (i < count) out[i] = refs[order[i]];
-}
 #endif

@@ -27,6 +27,8 @@ WideBvh collapse(Context& ctx, const Bvh2& bvh, const CollapseOptions& options, 
   std::uint32_t max_leaf = options.max_leaf_size ? options.max_leaf_size : bvh.params.max_leaf_size;
   if (max_leaf < 1 || max_leaf > 32)
     throw Error("collapse: max_leaf_size must be in 1..32, got " + std::to_string(max_leaf));
+  if (options.leaf_cost_multiple < 1 || options.leaf_cost_multiple > 32)
+    throw Error("collapse: leaf_cost_multiple must be in 1..32, got " + std::to_string(options.leaf_cost_multiple));
 
   WideBvh out;
   out.width = w;
@@ -48,7 +50,7 @@ WideBvh collapse(Context& ctx, const Bvh2& bvh, const CollapseOptions& options, 
   auto& impl = ctx.impl();
   const char* src = "collapse/collapse.cl";
   std::string defines = "-DWIDTH=" + std::to_string(w) + " -DMAX_LEAF=" + std::to_string(max_leaf) +
-                        " -DROUND_LEAF=" + std::to_string(options.round_leaf_cost);
+                        " -DLEAF_COST_MULTIPLE=" + std::to_string(options.leaf_cost_multiple);
   bool flat_root;
   float inv_root_area = relative_area_base(bvh.nodes.download_one(0), flat_root);
   cl_uint flat = flat_root;

@@ -16,7 +16,7 @@ struct Tracer::State {
   Buffer<WideNode4> wide4;              // Layout::Wide, 4 wide
   Buffer<WideNode8> wide8;              // Layout::Wide, 8 wide
   Buffer<CompressedNode> compressed;    // Layout::Compressed
-  Buffer<cl_float4> triangles;  // 3 per reference, in the layout's triangle order
+  Buffer<cl_float4> triangles;  // the leaves' triangles: 3 float4 per lane (pack 1) or packs (see intersect.h)
   std::uint32_t root_leaf_count = 0;
   bool empty = false;
   cl_float4 scene_lo{}, scene_hi{};  // the root's box: the frame of the reordering keys
@@ -30,6 +30,7 @@ struct Tracer::State {
     ctx = &c;
     options = o;
     options.layout = l;
+    if (l == TraceOptions::Layout::Nodes) options.triangle_pack = 1;  // the builders' nodes index references
     width = w;
     triangle_count = triangles;
     next_ray = Buffer<std::uint32_t>(c, 1);
@@ -66,7 +67,8 @@ static std::string defines(const TraceOptions& o, std::uint32_t width, Query q) 
   return "-DLAYOUT=" + std::to_string(layout_number(o.layout)) + " -DWIDTH=" + std::to_string(width) +
          " -DANY_HIT=" + std::to_string(q == Query::Any) + " -DORDERED=" + std::to_string(o.nearest_first) +
          " -DRAYS_PER_ITEM=" + std::to_string(o.rays_per_item) + " -DPERSISTENT=" + std::to_string(o.persistent) +
-         " -DSTACK_SIZE=" + std::to_string(o.stack_size);
+         " -DSTACK_SIZE=" + std::to_string(o.stack_size) + " -DTRIANGLE_PACK=" + std::to_string(o.triangle_pack) +
+         (o.profile == TraceOptions::Profile::Off ? "" : " -DPROFILE=" + std::to_string(int(o.profile)));
 }
 
 std::string describe(const TraceOptions& o, std::uint32_t width) { return defines(o, width, Query::Closest); }
@@ -96,16 +98,44 @@ void check_options(const TraceOptions& options, std::uint32_t tree_triangles, co
     throw Error("trace: local_size must be in 1..1024, got " + std::to_string(options.local_size));
   if (options.stack_size < 8 || options.stack_size > 1024)
     throw Error("trace: stack_size must be in 8..1024, got " + std::to_string(options.stack_size));
+  if (options.triangle_pack != 1 && options.triangle_pack != 4 && options.triangle_pack != 8)
+    throw Error("trace: triangle_pack must be 1, 4 or 8, got " + std::to_string(options.triangle_pack));
   if (tree_triangles != mesh.triangle_count)
     throw Error("trace: the BVH was built for " + std::to_string(tree_triangles) + " triangles, the mesh has " +
                 std::to_string(mesh.triangle_count));
 }
 
-void gather(Context& ctx, const Buffer<std::uint32_t>& refs, const DeviceMesh& mesh, Buffer<cl_float4>& triangles) {
-  std::uint32_t n = std::uint32_t(refs.size());
-  triangles = Buffer<cl_float4>(ctx, 3 * std::size_t(n));
-  detail::launch(ctx, ctx.impl().kernel("trace/traversal_layout.cl", "gather_triangles"), n, 64, refs, n,
-                 mesh.positions, mesh.indices, triangles);
+// The program of the layout kernels: the tree's width (wide trees) and the pack width.
+std::string layout_defines(std::uint32_t width, std::uint32_t pack) {
+  return (width > 2 ? "-DWIDTH=" + std::to_string(width) + " " : "") + "-DTRIANGLE_PACK=" + std::to_string(pack);
+}
+
+// The leaves of a tree's BvhNodes in packs: each leaf's first pack (pack_of, indexed by the leaf's first
+// reference position) and the lanes (lane_ref); with pack 1 both are the identity.
+struct LeafPacks {
+  Buffer<std::uint32_t> pack_of, lane_ref;
+};
+LeafPacks leaf_packs(Context& ctx, const Buffer<BvhNode>& nodes, std::uint32_t refs, const std::string& defines,
+                     std::uint32_t pack) {
+  const char* src = "trace/traversal_layout.cl";
+  std::uint32_t n = std::uint32_t(nodes.size());
+  Buffer<std::uint32_t> packs_at(ctx, refs);
+  packs_at.fill_zero();
+  detail::launch(ctx, ctx.impl().kernel(src, "leaf_pack_counts", defines), n, 64, nodes, n, packs_at);
+  LeafPacks lp{Buffer<std::uint32_t>(ctx, refs), {}};
+  std::uint32_t packs = detail::exclusive_scan(ctx, packs_at, refs, lp.pack_of);
+  lp.lane_ref = Buffer<std::uint32_t>(ctx, std::size_t(packs) * pack);
+  detail::launch(ctx, ctx.impl().kernel(src, "leaf_lanes", defines), n, 64, nodes, n, lp.pack_of, lp.lane_ref);
+  return lp;
+}
+
+// The leaf triangles lane by lane (lane_ref: reference positions, BVHKIT_INVALID for padding).
+void gather(Context& ctx, const Buffer<std::uint32_t>& refs, const Buffer<std::uint32_t>& lane_ref,
+            const DeviceMesh& mesh, const std::string& defines, std::uint32_t pack, Buffer<cl_float4>& triangles) {
+  std::uint32_t lanes = std::uint32_t(lane_ref.size());
+  triangles = Buffer<cl_float4>(ctx, pack == 1 ? 3 * std::size_t(lanes) : std::size_t(lanes) * 10 / 4);
+  detail::launch(ctx, ctx.impl().kernel("trace/traversal_layout.cl", "gather_leaves", defines), lanes, 64, refs,
+                 lane_ref, lanes, mesh.positions, mesh.indices, triangles);
 }
 }  // namespace
 
@@ -118,26 +148,28 @@ Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Trac
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
   if (!s.start(ctx, options, layout, 2, bvh.nodes.size(), bvh.triangle_count)) return;
-  std::uint32_t n = std::uint32_t(bvh.nodes.size());
+  std::uint32_t n = std::uint32_t(bvh.nodes.size()), pack = s.options.triangle_pack;
   auto& impl = ctx.impl();
   const char* src = "trace/traversal_layout.cl";
-  gather(ctx, bvh.refs, mesh, s.triangles);
+  std::string defs = layout_defines(2, pack);
+  LeafPacks lp = leaf_packs(ctx, bvh.nodes, std::uint32_t(bvh.refs.size()), defs, pack);
+  gather(ctx, bvh.refs, lp.lane_ref, mesh, defs, pack, s.triangles);
   BvhNode root = bvh.nodes.download_one(0);
   s.set_scene_box(root);
   if (is_leaf(root)) {
     s.root_leaf_count = leaf_count(root);
     return;
   }
-  if (layout == TraceOptions::Layout::Nodes) {
+  if (layout == TraceOptions::Layout::Nodes) {  // pack 1: leaves index the triangles as the references
     s.nodes = Buffer<BvhNode>(ctx, n);
     s.nodes.copy_from(bvh.nodes);
     return;
   }
   Buffer<std::uint32_t> flags(ctx, n), new_index(ctx, n);
-  detail::launch(ctx, impl.kernel(src, "interior_flags"), n, 64, bvh.nodes, n, flags);
+  detail::launch(ctx, impl.kernel(src, "interior_flags", defs), n, 64, bvh.nodes, n, flags);
   std::uint32_t interior = detail::exclusive_scan(ctx, flags, n, new_index);
   s.pairs = Buffer<TraversalNode>(ctx, interior);
-  detail::launch(ctx, impl.kernel(src, "traversal_nodes"), n, 64, bvh.nodes, n, new_index, s.pairs);
+  detail::launch(ctx, impl.kernel(src, "traversal_nodes", defs), n, 64, bvh.nodes, n, new_index, lp.pack_of, s.pairs);
 }
 
 Tracer::Tracer(Context& ctx, const WideBvh& bvh, const DeviceMesh& mesh, const TraceOptions& options)
@@ -155,44 +187,44 @@ Tracer::Tracer(Context& ctx, const WideBvh& bvh, const DeviceMesh& mesh, const T
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
   if (!s.start(ctx, options, layout, bvh.width, bvh.nodes.size(), bvh.triangle_count)) return;
-  std::uint32_t n = std::uint32_t(bvh.nodes.size());
+  std::uint32_t n = std::uint32_t(bvh.nodes.size()), refs = std::uint32_t(bvh.refs.size()), pack = s.options.triangle_pack;
   auto& impl = ctx.impl();
   const char* src = "trace/traversal_layout.cl";
-  std::string width = "-DWIDTH=" + std::to_string(bvh.width);
+  std::string defs = layout_defines(bvh.width, pack);
   BvhNode root = bvh.nodes.download_one(0);
   s.set_scene_box(root);
   if (is_leaf(root)) {
-    gather(ctx, bvh.refs, mesh, s.triangles);
+    gather(ctx, bvh.refs, leaf_packs(ctx, bvh.nodes, refs, defs, pack).lane_ref, mesh, defs, pack, s.triangles);
     s.root_leaf_count = leaf_count(root);
     return;
   }
-  Buffer<std::uint32_t> flags(ctx, n), interior_index(ctx, n), slot_of(ctx, n), leaf_refs(ctx, n);
-  detail::launch(ctx, impl.kernel(src, "interior_flags"), n, 64, bvh.nodes, n, flags);
+  Buffer<std::uint32_t> flags(ctx, n), interior_index(ctx, n), slot_of(ctx, n), node_packs(ctx, n);
+  detail::launch(ctx, impl.kernel(src, "interior_flags", defs), n, 64, bvh.nodes, n, flags);
   std::uint32_t interior = detail::exclusive_scan(ctx, flags, n, interior_index);
-  detail::launch(ctx, impl.kernel(src, "wide_slots", width), n, 64, bvh.nodes, n, slot_of, leaf_refs);
+  detail::launch(ctx, impl.kernel(src, "wide_slots", defs), n, 64, bvh.nodes, n, slot_of, node_packs);
   if (layout == TraceOptions::Layout::Wide) {
-    gather(ctx, bvh.refs, mesh, s.triangles);
-    auto& k = impl.kernel(src, "wide_nodes", width);
+    LeafPacks lp = leaf_packs(ctx, bvh.nodes, refs, defs, pack);
+    gather(ctx, bvh.refs, lp.lane_ref, mesh, defs, pack, s.triangles);
+    auto& k = impl.kernel(src, "wide_nodes", defs);
     if (bvh.width == 4) {
       s.wide4 = Buffer<WideNode4>(ctx, interior);
-      detail::launch(ctx, k, n, 64, bvh.nodes, n, interior_index, slot_of, s.wide4);
+      detail::launch(ctx, k, n, 64, bvh.nodes, n, interior_index, slot_of, lp.pack_of, s.wide4);
     } else {
       s.wide8 = Buffer<WideNode8>(ctx, interior);
-      detail::launch(ctx, k, n, 64, bvh.nodes, n, interior_index, slot_of, s.wide8);
+      detail::launch(ctx, k, n, 64, bvh.nodes, n, interior_index, slot_of, lp.pack_of, s.wide8);
     }
     return;
   }
-  // Compressed: interior children renumbered in slot order, leaf triangles re-laid out in slot order.
-  std::uint32_t refs = std::uint32_t(bvh.refs.size());
-  Buffer<std::uint32_t> new_index(ctx, n), triangle_base(ctx, n), triangle_of(ctx, refs), ordered_refs(ctx, refs);
-  detail::launch(ctx, impl.kernel(src, "compressed_index", width), n, 64, bvh.nodes, n, interior_index, slot_of,
+  // Compressed: interior children renumbered in slot order, leaf packs laid out in slot order.
+  Buffer<std::uint32_t> new_index(ctx, n), triangle_base(ctx, n);
+  detail::launch(ctx, impl.kernel(src, "compressed_index", defs), n, 64, bvh.nodes, n, interior_index, slot_of,
                  new_index);
-  detail::exclusive_scan(ctx, leaf_refs, n, triangle_base);
+  std::uint32_t packs = detail::exclusive_scan(ctx, node_packs, n, triangle_base);
+  Buffer<std::uint32_t> lane_ref(ctx, std::size_t(packs) * pack);
   s.compressed = Buffer<CompressedNode>(ctx, interior);
-  detail::launch(ctx, impl.kernel(src, "compressed_nodes", width), n, 64, bvh.nodes, n, new_index, interior_index,
-                 slot_of, triangle_base, s.compressed, triangle_of);
-  detail::launch(ctx, impl.kernel(src, "reorder_refs", width), refs, 64, bvh.refs, triangle_of, refs, ordered_refs);
-  gather(ctx, ordered_refs, mesh, s.triangles);
+  detail::launch(ctx, impl.kernel(src, "compressed_nodes", defs), n, 64, bvh.nodes, n, new_index, interior_index,
+                 slot_of, triangle_base, s.compressed, lane_ref);
+  gather(ctx, bvh.refs, lane_ref, mesh, defs, pack, s.triangles);
 }
 
 Tracer::~Tracer() = default;

@@ -634,7 +634,7 @@ float node_area(const BvhNode& n) { return box_area(n.lo, n.hi); }
 struct CollapseDp {
   const HostBvh& bvh;
   std::uint32_t width, max_leaf;
-  bool round;
+  std::uint32_t multiple;
   float inv_root = 1;
   bool flat = false;
   std::vector<std::vector<float>> cost;  // cost[node][j - 1]
@@ -643,7 +643,7 @@ struct CollapseDp {
   float area(std::uint32_t i) const { return flat ? 1.0f : node_area(bvh.nodes[i]) * inv_root; }
   float leaf(std::uint32_t i) const {
     if (size[i] > max_leaf) return INFINITY;
-    std::uint32_t counted = round ? (size[i] + width - 1) / width * width : size[i];
+    std::uint32_t counted = (size[i] + multiple - 1) / multiple * multiple;
     return bvh.params.cost.ci * area(i) * float(counted);
   }
   float split(std::uint32_t l, std::uint32_t r, std::uint32_t j) const {
@@ -670,8 +670,8 @@ struct CollapseDp {
 };
 }  // namespace
 
-float collapse_dp_cost(const HostBvh& binary, std::uint32_t width, std::uint32_t max_leaf, bool round_leaf_cost) {
-  CollapseDp dp{binary, width, max_leaf, round_leaf_cost};
+float collapse_dp_cost(const HostBvh& binary, std::uint32_t width, std::uint32_t max_leaf, std::uint32_t leaf_cost_multiple) {
+  CollapseDp dp{binary, width, max_leaf, leaf_cost_multiple};
   float a = node_area(binary.nodes[0]);
   dp.flat = !(a > 0.0f) || !std::isfinite(a);
   dp.inv_root = dp.flat ? 1.0f : 1.0f / a;

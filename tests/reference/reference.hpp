@@ -108,7 +108,7 @@ void atrbvh_pass(RawTree& tree, std::uint32_t gamma, std::uint32_t treelet, floa
 
 /// The optimal collapse's DP (Ylitie et al. 2017) recursively on the host, in the same float arithmetic as
 /// kernels/collapse/collapse.cl: the cost of the binary tree's root as the wide root (a leaf or interior).
-float collapse_dp_cost(const HostBvh& binary, std::uint32_t width, std::uint32_t max_leaf, bool round_leaf_cost);
+float collapse_dp_cost(const HostBvh& binary, std::uint32_t width, std::uint32_t max_leaf, std::uint32_t leaf_cost_multiple);
 /// The optimal collapse's cost by exhaustive search, independent of the DP: every wide node takes every set
 /// of at most `width` descendants that cuts its subtree, every child is a leaf (when small enough) or a wide
 /// node, in double precision. Exponential: for trees of a few dozen nodes.

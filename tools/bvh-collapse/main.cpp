@@ -27,7 +27,10 @@ int main(int argc, char** argv) {
            [&](const std::string& v) { layout_arg = v; });
   p.option("--leaf-size", "N", "most references per wide leaf, 1..32 (default: the binary tree's)",
            [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
-  p.flag("--round-leaf-cost", "count leaf triangles rounded up to a multiple of the width in the DP", options.round_leaf_cost);
+  bool round_to_width = false;
+  p.flag("--round-leaf-cost", "count leaf triangles rounded up to a multiple of the width in the DP", round_to_width);
+  p.option("--round-leaf-to", "N", "count leaf triangles rounded up to a multiple of N in the DP (4: the tracer's\n"
+           "default triangle pack; default 1, no rounding)", [&](const std::string& v) { options.leaf_cost_multiple = std::uint32_t(cli::to_uint(v)); });
   p.option("--scene", "SCENE", "also validate the wide tree against this scene's mesh", [&](const std::string& v) { scene_arg = v; });
   p.option("--repeat", "N", "collapse N times and report the median time (default 1)",
            [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
@@ -38,6 +41,7 @@ int main(int argc, char** argv) {
   options.compressed = layout_arg == "compressed";
   if (options.width != 4 && options.width != 8) p.fail("--width must be 4 or 8");
   if (options.compressed && options.width != 8) p.fail("--layout compressed needs --width 8");
+  if (round_to_width) options.leaf_cost_multiple = options.width;
 
   try {
     cli::progress("loading " + in_path);
@@ -76,7 +80,7 @@ int main(int argc, char** argv) {
       j.begin_object();
       j.field("input", in_path).field("method", binary.params.method).field("width", options.width);
       j.field("layout", layout_arg).field("max_leaf_size", out.params.max_leaf_size);
-      j.field("round_leaf_cost", options.round_leaf_cost).field("device", ctx.device_name());
+      j.field("leaf_cost_multiple", options.leaf_cost_multiple).field("device", ctx.device_name());
       j.field("collapse_ms", ms).field("repeat", repeat).field("levels", stats.levels);
       j.field("sah_cost_binary", cost_before).field("sah_cost", cost_after).field("dp_cost", stats.dp_cost);
       j.field("nodes_binary", before.nodes).field("nodes", after.nodes).field("interior", after.interior);
@@ -89,7 +93,7 @@ int main(int argc, char** argv) {
       std::printf("input      %s (%s, %zu nodes, depth %u)\n", in_path.c_str(), binary.params.method.c_str(), before.nodes,
                   before.max_depth);
       std::printf("collapse   %u wide, layout %s, leaves of at most %u%s\n", options.width, layout_arg.c_str(),
-                  out.params.max_leaf_size, options.round_leaf_cost ? ", leaf cost rounded" : "");
+                  out.params.max_leaf_size, options.leaf_cost_multiple > 1 ? (", leaf cost rounded to multiples of " + std::to_string(options.leaf_cost_multiple)).c_str() : "");
       std::printf("device     %s\n", ctx.device_name().c_str());
       std::printf("time       %.2f ms (median of %u; tree on the device to wide tree on the device, %u levels)\n", ms,
                   repeat, stats.levels);

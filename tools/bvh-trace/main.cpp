@@ -32,7 +32,25 @@ struct RaySet {
   double embree_ms = 0, embree_robust_ms = 0;
   embree::Agreement vs_embree;
   double reorder_ms[3] = {0, 0, 0};  // --reorder-sweep: off, on, auto
+  // --profile: the fastest time of each TraceOptions::Profile variant, and of a 64-ray set-up-only launch
+  double profile_ms[4] = {0, 0, 0, 0}, launch_ms = 0;
 };
+
+// Where the time of a trace goes, from the profiling variants' times (see TraceOptions::Profile): the time
+// a repeated part adds is that part's share; set-up and launch are a run without traversal.
+struct Shares {
+  double leaves, nodes, setup, launch, rest;
+};
+Shares profile_shares(const RaySet& s) {
+  double t = s.profile_ms[0];
+  Shares sh;
+  sh.leaves = (s.profile_ms[1] - t) / t;
+  sh.nodes = (s.profile_ms[2] - t) / t;
+  sh.launch = std::min(s.launch_ms, s.profile_ms[3]) / t;
+  sh.setup = s.profile_ms[3] / t - sh.launch;
+  sh.rest = 1 - sh.leaves - sh.nodes - sh.setup - sh.launch;
+  return sh;
+}
 
 void write_exr(const std::string& path, const std::vector<Ray>& rays, const std::vector<Hit>& hits,
                const Scene& scene, std::uint32_t width, std::uint32_t height) {
@@ -139,6 +157,7 @@ int main(int argc, char** argv) {
   p.option("--layout", "L", "traversal layout: auto (pairs for binary trees; wide, or compressed when the .bvh file\n"
            "says so, for wide ones), pairs, nodes, wide, compressed (8 wide)", [&](const std::string& v) { layout_arg = v; });
   p.option("--rays-per-item", "N", "rays per work-item traced in lockstep, 1..8 (default 2)", [&](const std::string& v) { topt.rays_per_item = unsigned(cli::to_uint(v)); });
+  p.option("--triangle-pack", "1|4|8", "leaf triangles per SIMD pack (default 4)", [&](const std::string& v) { topt.triangle_pack = unsigned(cli::to_uint(v)); });
   p.option("--local-size", "N", "work-group size (default 32)", [&](const std::string& v) { topt.local_size = unsigned(cli::to_uint(v)); });
   p.flag("--unordered", "visit the left child first instead of the nearer one", unordered);
   p.flag("--persistent", "finished rays' slots fetch the next ray from a global counter", persistent);
@@ -156,6 +175,9 @@ int main(int argc, char** argv) {
   p.option("--reorder", "off|on|auto", "sort rays by origin and end point before tracing (sort timed with the trace;\n"
            "auto: large incoherent batches in scenes of 250k+ triangles, see README; default off, auto with -m auto)", [&](const std::string& v) { reorder_arg = v; });
   p.flag("--reorder-sweep", "also trace every set with reordering off, on and auto, and report each", reorder_sweep);
+  bool profile = false;
+  p.flag("--profile", "where the trace time goes: leaf tests, node tests, ray set-up, launch and the rest (stack,\n"
+         "control, memory waits), from profiling variants of the kernel timed in turn", profile);
   p.flag("--sweep", "trace every traversal variant (widths 2, 4, 8 and every layout) on the same rays, compare speeds", sweep);
   p.flag("--json", "print one JSON object instead of text", json);
   p.parse(argc, argv);
@@ -402,6 +424,31 @@ int main(int argc, char** argv) {
           }
       }
     }
+    if (profile) {  // the variants interleaved, run by run, so the machine's drift hits all alike
+      const TraceOptions::Profile variants[4] = {TraceOptions::Profile::Off, TraceOptions::Profile::RepeatLeaves,
+                                                 TraceOptions::Profile::RepeatNodes, TraceOptions::Profile::SetupOnly};
+      std::vector<Tracer> tracers;
+      for (auto v : variants) {
+        TraceOptions o = topt;
+        o.profile = v;
+        tracers.push_back(make_tracer(tree_width, o));
+      }
+      for (auto& s : sets) {
+        if (s.rays.empty()) continue;
+        cli::progress("profile: " + s.name);
+        Query q = s.any_hit ? Query::Any : Query::Closest;
+        std::vector<Ray> few(s.rays.begin(), s.rays.begin() + std::min<std::size_t>(64, s.rays.size()));
+        for (double& ms : s.profile_ms) ms = INFINITY;
+        s.launch_ms = INFINITY;
+        for (unsigned r = 0; r < std::max(repeat, 3u); ++r) {
+          for (int v = 0; v < 4; ++v) {
+            RaySet copy{s.name, s.rays, s.any_hit};
+            s.profile_ms[v] = std::min(s.profile_ms[v], cli::fastest_trace(ctx, tracers[v], copy.rays, q, 1).ms);
+          }
+          s.launch_ms = std::min(s.launch_ms, cli::fastest_trace(ctx, tracers[3], few, q, 1).ms);
+        }
+      }
+    }
     bool disagree = false;
     if (vs_embree) {
       cli::progress("building the Embree scenes");
@@ -455,6 +502,16 @@ int main(int argc, char** argv) {
                                    " local " + std::to_string(ls);
                 variants.push_back({name, shape.width, o, {}});
               }
+      for (Shape shape : shapes)  // the other triangle packs at the default settings
+        for (unsigned pack : {1u, 4u, 8u}) {
+          if (pack == topt.triangle_pack || shape.layout == TraceOptions::Layout::Nodes) continue;
+          TraceOptions o = topt;
+          o.layout = shape.layout;
+          o.triangle_pack = pack;
+          variants.push_back({std::to_string(shape.width) + "-wide " + layout_name(shape.layout) + " triangle pack " +
+                                  std::to_string(pack) + " (other options default)",
+                              shape.width, o, {}});
+        }
       for (auto& v : variants) {
         cli::progress("sweep: " + v.name);
         Tracer t = make_tracer(v.width, v.options);
@@ -490,6 +547,12 @@ int main(int argc, char** argv) {
         if (reorder_sweep)
           for (int m = 0; m < 3; ++m)
             j.field(std::string("reorder_") + reorder_names[m] + "_mrays_s", mrays(s.rays.size(), s.reorder_ms[m]));
+        if (profile) {
+          Shares sh = profile_shares(s);
+          j.key("profile").begin_object().field("trace_ms", s.profile_ms[0]).field("leaf_tests", sh.leaves);
+          j.field("node_tests", sh.nodes).field("ray_setup", sh.setup).field("launch", sh.launch).field("rest", sh.rest);
+          j.end_object();
+        }
         if (vs_embree) {
           j.field("embree_mrays_s", mrays(s.rays.size(), s.embree_ms));
           j.field("embree_robust_mrays_s", mrays(s.rays.size(), s.embree_robust_ms));
@@ -540,6 +603,17 @@ int main(int argc, char** argv) {
           std::printf("  %-36s %9.2f %9.2f %9.2f %8.3f\n", s.name.c_str(), mrays(s.rays.size(), s.reorder_ms[0]),
                       mrays(s.rays.size(), s.reorder_ms[1]), mrays(s.rays.size(), s.reorder_ms[2]),
                       s.reorder_ms[1] > 0 ? s.reorder_ms[0] / s.reorder_ms[1] : 0.0);
+      }
+      if (profile) {
+        std::printf("\nprofile (share of the trace time)  trace ms  leaf tests  node tests  ray set-up  launch    rest\n");
+        for (auto& s : sets) {
+          if (s.rays.empty()) continue;
+          Shares sh = profile_shares(s);
+          std::printf("  %-30s %10.2f %10.0f%% %10.0f%% %10.0f%% %6.0f%% %6.0f%%\n", s.name.c_str(), s.profile_ms[0],
+                      100 * sh.leaves, 100 * sh.nodes, 100 * sh.setup, 100 * sh.launch, 100 * sh.rest);
+        }
+        std::printf("(leaf and node tests: the time their repetition adds, on data already in cache, so memory waits\n"
+                    " count in the rest, with the stack and control)\n");
       }
       if (vs_embree)
         std::printf("(ratio = bvhkit speed / Embree speed, same rays, same run; Mrays/s of the fastest of %u runs;\n"
