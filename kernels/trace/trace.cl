@@ -269,10 +269,12 @@ BVHKIT_INLINE void child_planes(__global const Node* n, int k, const int* rows, 
   *near = vloadW(0, planes + rows[k]);
   *far = vloadW(0, planes + rows[3 + k]);
 }
-/* Bit c set: slot c holds a leaf. (Empty slots have empty boxes, which no ray hits, so the interior
- * children hit are the hit slots that are not leaves.) */
-BVHKIT_INLINE uint leaf_slots(__global const Node* n) {
-  return lane_bits(vloadW(0, n->count) != (uintW)(0u));
+/* Bit c set: slot c holds a leaf (leaf_slots), an interior node (interior_slots). Empty slots are neither:
+ * a ray can pass an empty (inverted) box where rounding makes both its planes one distance (compressed
+ * boxes far from the origin), so hit slots are always masked by what they hold. */
+BVHKIT_INLINE uint leaf_slots(__global const Node* n) { return lane_bits(vloadW(0, n->count) != (uintW)(0u)); }
+BVHKIT_INLINE uint interior_slots(__global const Node* n, uint leaves) {
+  return lane_bits(vloadW(0, n->child) != (uintW)(BVHKIT_INVALID)) & ~leaves;
 }
 BVHKIT_INLINE uint child_index(__global const Node* n, int c) { return n->child[c]; }
 BVHKIT_INLINE uint child_count(__global const Node* n, int c) { return n->count[c]; }
@@ -288,6 +290,7 @@ BVHKIT_INLINE ulong count_bytes(__global const Node* n) { return (ulong)n->count
 BVHKIT_INLINE uint leaf_slots(__global const Node* n) {
   return lane_bits(convert_int8(vload8(0, (__global const uchar*)n->counts) != (uchar8)(0)));
 }
+BVHKIT_INLINE uint interior_slots(__global const Node* n, uint leaves) { return n->meta >> 24; }
 BVHKIT_INLINE uint child_count(__global const Node* n, int c) { return (uint)(count_bytes(n) >> (8 * c)) & 0xffu; }
 /* Interior children are contiguous in slot order, so are the leaves' triangles (or packs, each leaf
  * starting a new one): count what comes before. */
@@ -338,7 +341,8 @@ BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const
 #endif
   float entries[WIDTH];
   vstoreW(entry, 0, entries);
-  uint hits = lane_bits(islessequal(entry, exit)), leaves = hits & leaf_slots(n), interior = hits & ~leaves;
+  uint hits = lane_bits(islessequal(entry, exit)), leaf = leaf_slots(n);
+  uint leaves = hits & leaf, interior = hits & interior_slots(n, leaf);
   while (leaves) {
     uint c = lowest_bit(leaves);
 #if ORDERED && !ANY_HIT /* the nearest leaf first: its hit can rule out the farther ones */
