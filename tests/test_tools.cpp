@@ -2,6 +2,7 @@
 #include <sys/wait.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 
@@ -228,4 +229,36 @@ TEST(Tools, EveryMethodWithItsSettingsAndAProceduralScene) {
   EXPECT_NE(settings.out.find("treelet=7 iterations=3"), std::string::npos) << settings.out;
   EXPECT_EQ(run(bin + "/bvh-build grid:20 -m ploc --radius 0").code, 1);
   EXPECT_EQ(run(bin + "/bvh-build grid:0").code, 1);
+}
+
+TEST(Tools, TraceProfileAndTrianglePacks) {
+  Result r = run(bin + "/bvh-trace " + scene + " -b 8 --size 64x48 --camera 0 --rays primary,shadow --profile --repeat 1 --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  expect_keys(r.out, {"profile", "trace_ms", "leaf_tests", "node_tests", "ray_setup", "launch", "rest"});
+  Result text = run(bin + "/bvh-trace " + scene + " -b 8 --size 64x48 --camera 0 --rays primary --triangle-pack 8 --profile --repeat 1");
+  ASSERT_EQ(text.code, 0) << text.out;
+  EXPECT_NE(text.out.find("profile (share of the trace time)"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("-DTRIANGLE_PACK=8"), std::string::npos) << text.out;
+  Result bad = run(bin + "/bvh-trace " + scene + " --size 16x12 --triangle-pack 3");
+  EXPECT_EQ(bad.code, 1) << bad.out;
+  EXPECT_NE(bad.out.find("triangle_pack must be 1, 4 or 8"), std::string::npos) << bad.out;
+}
+
+TEST(Tools, CollapseRoundsLeafCostToAMultiple) {
+  std::string file = (std::filesystem::temp_directory_path() / ("bvhkit_round_leaf_" + std::to_string(::getpid()) + ".bvh")).string();
+  ASSERT_EQ(run(bin + "/bvh-build " + scene + " -m sbvh -o " + file).code, 0);
+  auto leaf_size = [](const std::string& json) {
+    std::size_t at = json.find("\"average_leaf_size\":");
+    return at == std::string::npos ? 0.0 : std::strtod(json.c_str() + at + 20, nullptr);
+  };
+  Result plain = run(bin + "/bvh-collapse " + file + " -b 8 --json");
+  Result four = run(bin + "/bvh-collapse " + file + " -b 8 --round-leaf-to 4 --json");
+  ASSERT_EQ(plain.code, 0) << plain.out;
+  ASSERT_EQ(four.code, 0) << four.out;
+  EXPECT_NE(four.out.find("\"leaf_cost_multiple\":4"), std::string::npos) << four.out;
+  EXPECT_GT(leaf_size(four.out), leaf_size(plain.out)) << "rounding the leaf cost up makes fuller leaves";
+  Result width = run(bin + "/bvh-collapse " + file + " -b 8 --round-leaf-cost --json");
+  EXPECT_NE(width.out.find("\"leaf_cost_multiple\":8"), std::string::npos) << width.out;
+  EXPECT_EQ(run(bin + "/bvh-collapse " + file + " -b 8 --round-leaf-to 0").code, 1);
+  std::filesystem::remove(file);
 }
