@@ -23,6 +23,7 @@ void check(cl_int code, const char* call);
 struct Kernel {
   cl_kernel handle = nullptr;
   cl_uint arg_count = 0;
+  std::size_t max_local = 0;  // CL_KERNEL_WORK_GROUP_SIZE
   std::string name;
 };
 
@@ -33,6 +34,8 @@ namespace bvhkit {
 struct Context::Impl {
   cl_platform_id platform = nullptr;
   cl_device_id device = nullptr;
+  DeviceInfo info;                 // asked once the device is chosen
+  std::string extensions;          // CL_DEVICE_EXTENSIONS, for the programs' extension checks
   cl_context context = nullptr;
   cl_command_queue queue = nullptr;
   double compile_ms = 0;
@@ -61,6 +64,11 @@ struct Context::Impl {
   detail::Kernel& kernel(const std::string& source, const std::string& kernel,
                          const std::string& defines = "");
   cl_program program(const std::string& source, const std::string& defines);
+  /// The largest local size up to `wanted` that the device allows for kernel `k` (its
+  /// CL_KERNEL_WORK_GROUP_SIZE), a power of two when `wanted` is one.
+  std::size_t local_size(const detail::Kernel& k, std::size_t wanted) const;
+  /// Fills info and extensions from the device (throws on a failed query).
+  void learn_device();
 };
 
 namespace detail {
@@ -99,6 +107,7 @@ void launch(Context& ctx, Kernel& k, std::size_t global, std::size_t local, cons
   cl_uint i = 0;
   (set_arg(k, i++, args), ...);
   if (global == 0) return;
+  local = ctx.impl().local_size(k, local);  // kernels that need an exact size ask local_size() first
   std::size_t g = round_up(global, local);
   check(clEnqueueNDRangeKernel(ctx.impl().queue, k.handle, 1, nullptr, &g, &local, 0, nullptr, nullptr),
         ("clEnqueueNDRangeKernel(" + k.name + ")").c_str());

@@ -67,6 +67,72 @@ std::string device_info(cl_device_id d, cl_device_info what) {
   return s;
 }
 
+std::string type_name(cl_device_type t) {
+  std::string s;
+  if (t & CL_DEVICE_TYPE_CPU) s += " CPU";
+  if (t & CL_DEVICE_TYPE_GPU) s += " GPU";
+  if (t & CL_DEVICE_TYPE_ACCELERATOR) s += " accelerator";
+  return s.empty() ? "other" : s.substr(1);
+}
+
+template <class T>
+T device_value(cl_device_id d, cl_device_info what, const char* name) {
+  T v{};
+  check(clGetDeviceInfo(d, what, sizeof v, &v, nullptr), (std::string("clGetDeviceInfo(") + name + ")").c_str());
+  return v;
+}
+
+bool has_extension(const std::string& list, const std::string& ext) {
+  std::istringstream in(list);
+  for (std::string e; in >> e;)
+    if (e == ext) return true;
+  return false;
+}
+
+// The facts of one device (BVHKIT_HANDOFF, when set, overrides the handoff rule).
+DeviceInfo describe(cl_platform_id p, cl_device_id d, std::string* extensions_out) {
+  DeviceInfo info;
+  info.platform = platform_info(p, CL_PLATFORM_NAME);
+  info.name = device_info(d, CL_DEVICE_NAME);
+  info.version = device_info(d, CL_DEVICE_VERSION);
+  cl_device_type type = device_value<cl_device_type>(d, CL_DEVICE_TYPE, "CL_DEVICE_TYPE");
+  info.type = type_name(type);
+  info.global_memory = device_value<cl_ulong>(d, CL_DEVICE_GLOBAL_MEM_SIZE, "CL_DEVICE_GLOBAL_MEM_SIZE");
+  info.max_allocation = device_value<cl_ulong>(d, CL_DEVICE_MAX_MEM_ALLOC_SIZE, "CL_DEVICE_MAX_MEM_ALLOC_SIZE");
+  info.local_memory = device_value<cl_ulong>(d, CL_DEVICE_LOCAL_MEM_SIZE, "CL_DEVICE_LOCAL_MEM_SIZE");
+  info.compute_units = device_value<cl_uint>(d, CL_DEVICE_MAX_COMPUTE_UNITS, "CL_DEVICE_MAX_COMPUTE_UNITS");
+  info.max_work_group_size = device_value<std::size_t>(d, CL_DEVICE_MAX_WORK_GROUP_SIZE, "CL_DEVICE_MAX_WORK_GROUP_SIZE");
+  std::string ext = device_info(d, CL_DEVICE_EXTENSIONS);
+  info.fp64 = has_extension(ext, "cl_khr_fp64");
+  info.int64_atomics = has_extension(ext, "cl_khr_int64_base_atomics") && has_extension(ext, "cl_khr_int64_extended_atomics");
+  info.atomic_handoff = type != CL_DEVICE_TYPE_CPU;
+  if (const char* h = std::getenv("BVHKIT_HANDOFF")) {
+    std::string v = h;
+    if (v == "atomic") info.atomic_handoff = true;
+    else if (v == "fenced") info.atomic_handoff = false;
+    else if (!v.empty()) throw Error("BVHKIT_HANDOFF='" + v + "': use atomic or fenced");
+  }
+  info.selector = info.platform + "/" + info.name;
+  if (extensions_out) *extensions_out = ext;
+  return info;
+}
+
+std::vector<std::pair<cl_platform_id, cl_device_id>> all_devices() {
+  std::vector<std::pair<cl_platform_id, cl_device_id>> out;
+  cl_uint np = 0;
+  if (clGetPlatformIDs(0, nullptr, &np) != CL_SUCCESS || np == 0) return out;
+  std::vector<cl_platform_id> platforms(np);
+  check(clGetPlatformIDs(np, platforms.data(), nullptr), "clGetPlatformIDs");
+  for (cl_platform_id p : platforms) {
+    cl_uint nd = 0;
+    if (clGetDeviceIDs(p, CL_DEVICE_TYPE_ALL, 0, nullptr, &nd) != CL_SUCCESS || nd == 0) continue;
+    std::vector<cl_device_id> devices(nd);
+    check(clGetDeviceIDs(p, CL_DEVICE_TYPE_ALL, nd, devices.data(), nullptr), "clGetDeviceIDs");
+    for (cl_device_id d : devices) out.emplace_back(p, d);
+  }
+  return out;
+}
+
 const char* find_source(const std::string& name) {
   for (int i = 0; i < kernel_source_count; ++i)
     if (name == kernel_sources[i].name) return kernel_sources[i].text;
@@ -99,15 +165,18 @@ using detail::check;
 
 Context::Context() : Context(std::getenv("BVHKIT_DEVICE") ? std::getenv("BVHKIT_DEVICE") : "") {}
 
+std::vector<DeviceInfo> list_devices() {
+  std::vector<DeviceInfo> out;
+  for (auto [p, d] : detail::all_devices()) out.push_back(detail::describe(p, d, nullptr));
+  return out;
+}
+
 Context::Context(const std::string& selector) : impl_(std::make_unique<Impl>()) {
   cl_uint np = 0;
   cl_int rc = clGetPlatformIDs(0, nullptr, &np);
   if (rc != CL_SUCCESS || np == 0)
     throw Error("no OpenCL platform found (is pocl-opencl-icd installed?): clGetPlatformIDs returned " +
                 std::string(detail::cl_error_name(rc)));
-  std::vector<cl_platform_id> platforms(np);
-  check(clGetPlatformIDs(np, platforms.data(), nullptr), "clGetPlatformIDs");
-
   std::string want_platform = detail::lower(selector), want_device;
   if (auto slash = want_platform.find('/'); slash != std::string::npos) {
     want_device = want_platform.substr(slash + 1);
@@ -116,41 +185,35 @@ Context::Context(const std::string& selector) : impl_(std::make_unique<Impl>()) 
   std::string seen;
   cl_platform_id fallback_p = nullptr;
   cl_device_id fallback_d = nullptr;
-  for (cl_platform_id p : platforms) {
-    std::string pname = detail::platform_info(p, CL_PLATFORM_NAME);
-    cl_uint nd = 0;
-    if (clGetDeviceIDs(p, CL_DEVICE_TYPE_ALL, 0, nullptr, &nd) != CL_SUCCESS || nd == 0) continue;
-    std::vector<cl_device_id> devices(nd);
-    check(clGetDeviceIDs(p, CL_DEVICE_TYPE_ALL, nd, devices.data(), nullptr), "clGetDeviceIDs");
-    for (cl_device_id d : devices) {
-      std::string dname = detail::device_info(d, CL_DEVICE_NAME);
-      seen += "\n  " + pname + " / " + dname;
-      bool match;
-      if (selector.empty()) {
-        cl_device_type type = 0;
-        clGetDeviceInfo(d, CL_DEVICE_TYPE, sizeof(type), &type, nullptr);
-        match = detail::lower(pname).find("portable computing language") != std::string::npos &&
-                (type & CL_DEVICE_TYPE_CPU);
-      } else {
-        match = detail::lower(pname).find(want_platform) != std::string::npos &&
-                detail::lower(dname).find(want_device) != std::string::npos;
-      }
-      if (match && !impl_->device) {
-        impl_->platform = p;
-        impl_->device = d;
-      }
-      if (!fallback_d) {
-        fallback_p = p;
-        fallback_d = d;
-      }
+  for (auto [p, d] : detail::all_devices()) {
+    std::string pname = detail::platform_info(p, CL_PLATFORM_NAME), dname = detail::device_info(d, CL_DEVICE_NAME);
+    seen += "\n  " + pname + " / " + dname;
+    bool match;
+    if (selector.empty()) {
+      cl_device_type type = 0;
+      clGetDeviceInfo(d, CL_DEVICE_TYPE, sizeof(type), &type, nullptr);
+      match = detail::lower(pname).find("portable computing language") != std::string::npos &&
+              (type & CL_DEVICE_TYPE_CPU);
+    } else {
+      match = detail::lower(pname).find(want_platform) != std::string::npos &&
+              detail::lower(dname).find(want_device) != std::string::npos;
+    }
+    if (match && !impl_->device) {
+      impl_->platform = p;
+      impl_->device = d;
+    }
+    if (!fallback_d) {
+      fallback_p = p;
+      fallback_d = d;
     }
   }
   if (!impl_->device) {
-    if (!selector.empty()) throw Error("no OpenCL device matches BVHKIT_DEVICE='" + selector + "'; found:" + seen);
+    if (!selector.empty()) throw Error("no OpenCL device matches '" + selector + "'; found:" + seen);
     if (!fallback_d) throw Error("no OpenCL device found");
     impl_->platform = fallback_p;
     impl_->device = fallback_d;
   }
+  impl_->learn_device();
   cl_context_properties props[] = {CL_CONTEXT_PLATFORM, (cl_context_properties)impl_->platform, 0};
   impl_->context = clCreateContext(props, 1, &impl_->device, nullptr, nullptr, &rc);
   check(rc, "clCreateContext");
@@ -166,6 +229,7 @@ Context::Context(_cl_context* context, _cl_command_queue* queue) : impl_(std::ma
     throw Error("Context: bvhkit needs an in-order command queue (its stages depend on each other)");
   check(clGetCommandQueueInfo(queue, CL_QUEUE_DEVICE, sizeof impl_->device, &impl_->device, nullptr), "clGetCommandQueueInfo");
   check(clGetDeviceInfo(impl_->device, CL_DEVICE_PLATFORM, sizeof impl_->platform, &impl_->platform, nullptr), "clGetDeviceInfo");
+  impl_->learn_device();
   check(clRetainContext(context), "clRetainContext");
   impl_->context = context;
   check(clRetainCommandQueue(queue), "clRetainCommandQueue");
@@ -187,8 +251,17 @@ Context::MemoryUse Context::memory_use() const {
 }
 void Context::reset_peak_memory() { impl_->peak_in_use = impl_->in_use; }
 
-std::string Context::device_name() const { return detail::device_info(impl_->device, CL_DEVICE_NAME); }
-std::string Context::platform_name() const { return detail::platform_info(impl_->platform, CL_PLATFORM_NAME); }
+std::string Context::device_name() const { return impl_->info.name; }
+std::string Context::platform_name() const { return impl_->info.platform; }
+const DeviceInfo& Context::device() const { return impl_->info; }
+
+void Context::Impl::learn_device() { info = detail::describe(platform, device, &extensions); }
+
+std::size_t Context::Impl::local_size(const detail::Kernel& k, std::size_t wanted) const {
+  std::size_t limit = std::min(k.max_local, info.max_work_group_size), size = wanted;
+  while (size > limit) size = size % 2 == 0 ? size / 2 : limit;
+  return std::max<std::size_t>(size, 1);
+}
 double Context::compile_ms() const { return impl_->compile_ms; }
 void Context::finish() { check(clFinish(impl_->queue), "clFinish"); }
 
@@ -204,7 +277,18 @@ cl_program Context::Impl::program(const std::string& source, const std::string& 
   check(rc, "clCreateProgramWithSource");
   // The one set of build options: OpenCL C 1.2, strict IEEE arithmetic (the watertight and conservative
   // tests rely on it), plus the per-variant defines the caller asks for.
-  std::string options = "-cl-std=CL1.2 " + defines;
+  // Each `#pragma OPENCL EXTENSION X : enable` of the program is a need: a device without X is an error
+  // that names it, before the compiler is asked.
+  for (std::size_t at = text.find("#pragma OPENCL EXTENSION "); at != std::string::npos;
+       at = text.find("#pragma OPENCL EXTENSION ", at + 1)) {
+    std::size_t begin = at + 25, end = text.find_first_of(" :\n", begin);
+    std::string ext = text.substr(begin, end - begin);
+    if (!detail::has_extension(extensions, ext))
+      throw Error("kernel " + source + " needs the OpenCL extension " + ext + ", which the device '" + info.name +
+                  "' (" + info.platform + ") does not have");
+  }
+  std::string options = "-cl-std=CL1.2 -DBVHKIT_ATOMIC_HANDOFF=" + std::string(info.atomic_handoff ? "1 " : "0 ") +
+                        defines;
   auto t0 = std::chrono::steady_clock::now();
   rc = clBuildProgram(p, 1, &device, options.c_str(), nullptr, nullptr);
   compile_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -232,6 +316,9 @@ detail::Kernel& Context::Impl::kernel(const std::string& source, const std::stri
   check(rc, ("clCreateKernel(" + name + ")").c_str());
   check(clGetKernelInfo(k.handle, CL_KERNEL_NUM_ARGS, sizeof(cl_uint), &k.arg_count, nullptr),
         "clGetKernelInfo");
+  check(clGetKernelWorkGroupInfo(k.handle, device, CL_KERNEL_WORK_GROUP_SIZE, sizeof k.max_local, &k.max_local,
+                                 nullptr),
+        ("clGetKernelWorkGroupInfo(" + name + ", CL_KERNEL_WORK_GROUP_SIZE)").c_str());
   k.name = name;
   return kernels[key] = k;
 }

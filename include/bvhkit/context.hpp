@@ -14,6 +14,25 @@ namespace bvhkit {
 
 class Context;
 
+/// An OpenCL device as bvhkit sees it: what it asks of every device (queried, never assumed).
+struct DeviceInfo {
+  std::string platform, name;
+  std::string type;     ///< "CPU", "GPU", "accelerator" or a list of them ("CPU GPU accelerator" for Oclgrind)
+  std::string version;  ///< CL_DEVICE_VERSION, e.g. "OpenCL 1.2 PoCL ..."
+  std::uint64_t global_memory = 0, max_allocation = 0, local_memory = 0;  ///< bytes
+  std::uint32_t compute_units = 0;
+  std::size_t max_work_group_size = 0;
+  bool fp64 = false;           ///< cl_khr_fp64: the exact triangle test's double path (tracing needs it)
+  bool int64_atomics = false;  ///< cl_khr_int64_base_atomics + _extended_atomics (SAH, SBVH, PRBVH need them)
+  /// Words one work-item hands to another inside a launch go through atomics: on every device but a plain
+  /// CPU (coherent caches, where fences suffice). BVHKIT_HANDOFF=atomic|fenced overrides it.
+  bool atomic_handoff = false;
+  std::string selector;  ///< a BVHKIT_DEVICE / --device value that selects this device ("platform/device")
+};
+
+/// Every OpenCL device of every platform, in the order Context's selectors search them.
+std::vector<DeviceInfo> list_devices();
+
 /// An OpenCL device buffer of `bytes` bytes, given back when it goes out of scope (move-only). Its memory
 /// comes from the Context's pool of released buffers when one fits, since touching fresh memory costs
 /// more than most kernels. It keeps a pointer to its Context: the Context must outlive it.
@@ -121,6 +140,8 @@ class Context {
   /// Names of the chosen OpenCL device and its platform.
   std::string device_name() const;
   std::string platform_name() const;
+  /// The chosen device's facts (asked once, when the Context is made).
+  const DeviceInfo& device() const;
   /// Milliseconds spent in clBuildProgram by this Context so far.
   double compile_ms() const;
   /// Waits for all work queued on this context.

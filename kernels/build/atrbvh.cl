@@ -11,7 +11,12 @@
 #include "build/leaf_cost.h"
 
 inline bool is_raw_leaf(__global const BvhNode* nodes, uint i) { return (nodes[i].right & BVHKIT_LEAF_BIT) != 0; }
-inline float node_area(__global const BvhNode* nodes, uint i) { return box_area(node_lo(nodes + i), node_hi(nodes + i)); }
+
+/* Inside a pass, nodes below the climb were written by other work-items: read through shared/handoff.h. A
+ * node's area, or -1 for a raw leaf, which cannot expand. */
+inline float expandable_area(__global BvhNode* nodes, uint i) {
+  return (handoff_right(nodes + i) & BVHKIT_LEAF_BIT) ? -1.0f : box_area(handoff_lo(nodes + i), handoff_hi(nodes + i));
+}
 
 /* Restructures the treelet under node `root` (finished: box, size and cost current). */
 inline void restructure(__global BvhNode* nodes, __global uint* parents, uint root, LeafCost c,
@@ -21,9 +26,9 @@ inline void restructure(__global BvhNode* nodes, __global uint* parents, uint ro
   float area[TREELET];  /* a leaf's area, or -1 when it is a raw leaf and cannot expand */
   int leaves = 2, interiors = 1;
   interior[0] = root;
-  leaf[0] = nodes[root].left;
-  leaf[1] = nodes[root].right;
-  for (int k = 0; k < 2; ++k) area[k] = is_raw_leaf(nodes, leaf[k]) ? -1.0f : node_area(nodes, leaf[k]);
+  leaf[0] = handoff_left(nodes + root);
+  leaf[1] = handoff_right(nodes + root);
+  for (int k = 0; k < 2; ++k) area[k] = expandable_area(nodes, leaf[k]);
   while (leaves < TREELET) {
     int widest = -1;
     float widest_area = -1.0f;
@@ -35,10 +40,10 @@ inline void restructure(__global BvhNode* nodes, __global uint* parents, uint ro
     if (widest < 0) break;
     uint x = leaf[widest];
     interior[interiors++] = x;
-    leaf[widest] = nodes[x].left;
-    leaf[leaves] = nodes[x].right;
-    area[widest] = is_raw_leaf(nodes, leaf[widest]) ? -1.0f : node_area(nodes, leaf[widest]);
-    area[leaves] = is_raw_leaf(nodes, leaf[leaves]) ? -1.0f : node_area(nodes, leaf[leaves]);
+    leaf[widest] = handoff_left(nodes + x);
+    leaf[leaves] = handoff_right(nodes + x);
+    area[widest] = expandable_area(nodes, leaf[widest]);
+    area[leaves] = expandable_area(nodes, leaf[leaves]);
     ++leaves;
   }
   if (leaves < 3) return;  /* two leaves have one topology */
@@ -49,10 +54,10 @@ inline void restructure(__global BvhNode* nodes, __global uint* parents, uint ro
   float cost[TREELET], dist[TREELET * TREELET];
   for (int k = 0; k < leaves; ++k) {
     id[k] = leaf[k];
-    lo[k] = node_lo(nodes + leaf[k]);
-    hi[k] = node_hi(nodes + leaf[k]);
-    size[k] = c.sizes[leaf[k]];
-    cost[k] = c.costs[leaf[k]];
+    lo[k] = handoff_lo(nodes + leaf[k]);
+    hi[k] = handoff_hi(nodes + leaf[k]);
+    size[k] = handoff_load(c.sizes + leaf[k]);
+    cost[k] = handoff_loadf(c.costs + leaf[k]);
   }
   for (int a = 0; a < leaves; ++a)
     for (int b = a + 1; b < leaves; ++b) dist[a * TREELET + b] = box_area(fmin(lo[a], lo[b]), fmax(hi[a], hi[b]));
@@ -100,18 +105,18 @@ inline void restructure(__global BvhNode* nodes, __global uint* parents, uint ro
         dist[min(k, x) * TREELET + max(k, x)] = box_area(fmin(lo[k], lo[x]), fmax(hi[k], hi[x]));
       }
   }
-  if (!(new_cost[0] < c.costs[root])) return;
+  if (!(new_cost[0] < handoff_loadf(c.costs + root))) return;
   atomic_inc(changed);
   for (int slot = 0; slot < leaves - 1; ++slot) {
     uint p = interior[slot];
-    nodes[p].left = new_left[slot];
-    nodes[p].right = new_right[slot];
-    parents[new_left[slot]] = p;
-    parents[new_right[slot]] = p;
-    set_node_box(nodes + p, new_lo[slot], new_hi[slot]);
-    c.sizes[p] = new_size[slot];
-    c.costs[p] = new_cost[slot];
-    c.flags[p] = new_flag[slot];
+    handoff_store(&nodes[p].left, new_left[slot]);
+    handoff_store(&nodes[p].right, new_right[slot]);
+    handoff_store(parents + new_left[slot], p);
+    handoff_store(parents + new_right[slot], p);
+    handoff_set_box(nodes + p, new_lo[slot], new_hi[slot]);
+    handoff_store(c.sizes + p, new_size[slot]);
+    handoff_storef(c.costs + p, new_cost[slot]);
+    handoff_store(c.flags + p, new_flag[slot]);
   }
 }
 
@@ -141,13 +146,12 @@ __kernel void atrbvh_pass(__global BvhNode* nodes, __global uint* parents, uint 
   uint p = get_global_id(0);
   if (p >= node_count || starts[p] == 0) return;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
-  if (starts[p] == 2 && atomic_inc(&counters[p]) == 0) return;
+  if (starts[p] == 2 && !second_to_arrive(&counters[p])) return;
   for (;;) {
     finish_interior(nodes, p, c);
     restructure(nodes, parents, p, c, changed);
-    p = parents[p];
+    p = handoff_load(parents + p);
     if (p == BVHKIT_INVALID) return;
-    mem_fence(CLK_GLOBAL_MEM_FENCE);  /* our subtree is complete before the sibling sees the count */
-    if (atomic_inc(&counters[p]) == 0) return;
+    if (!second_to_arrive(&counters[p])) return;  /* our subtree is complete before the sibling goes on */
   }
 }

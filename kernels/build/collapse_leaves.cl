@@ -31,8 +31,7 @@ __kernel void bottom_up(__global BvhNode* nodes, __global const uint* parents, _
   }
   finish_leaf(nodes, node, lo, hi, count, c);
   for (uint p = parents[node]; p != BVHKIT_INVALID; p = parents[p]) {
-    mem_fence(CLK_GLOBAL_MEM_FENCE);  /* our results are visible before the sibling sees the count */
-    if (atomic_inc(&counters[p]) == 0) return;
+    if (!second_to_arrive(&counters[p])) return;  /* our results are visible to the sibling */
     finish_interior(nodes, p, c);
   }
 }

@@ -147,8 +147,7 @@ __kernel void top_bottom_up(__global const uint* cl_root, uint clusters, __globa
   if (c >= clusters) return;
   LeafCost lc = {sizes, costs, flags, ct, ci, max_leaf};
   for (uint p = parents[cl_root[c]]; p != BVHKIT_INVALID; p = parents[p]) {
-    mem_fence(CLK_GLOBAL_MEM_FENCE);
-    if (atomic_inc(&counters[p]) == 0) return;
+    if (!second_to_arrive(&counters[p])) return;
     finish_interior(nodes, p, lc);
   }
 }

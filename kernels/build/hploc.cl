@@ -63,38 +63,37 @@ void hploc(__global const ulong* keys, uint n, __global const uint* refs, __glob
   nodes[node].left = i;
   nodes[node].right = BVHKIT_LEAF_BIT | 1u;
   finish_leaf(nodes, node, lo, hi, 1u, c);
-  c_lo[i] = (float4)(lo.xyz, costs[node]);
-  c_hi[i] = (float4)(hi.xyz, as_float(1u));
-  c_id[i] = (uint2)(node, i);
+  handoff_store4(c_lo + i, (float4)(lo.xyz, costs[node]));
+  handoff_store4(c_hi + i, (float4)(hi.xyz, as_float(1u)));
+  handoff_store2(c_id + i, (uint2)(node, i));
   if (n == 1) {
     finish_root(root, parents, node);
     return;
   }
   uint l = i, r = i, count = 1;
   for (;;) {
-    counts[l] = count;
-    mem_fence(CLK_GLOBAL_MEM_FENCE);  /* our clusters and count are visible before the sibling sees the exchange */
-    uint split, other;
+    handoff_store(counts + l, count);
+    uint split, other;  /* our clusters and count are visible to the sibling that goes on */
     if (parent_is_right_split(keys, n, l, r)) {
       split = r;
-      other = atomic_xchg(&ends[split], l);
+      other = handoff_exchange(&ends[split], l);
       if (other == BVHKIT_INVALID) return;
       r = other;
     } else {
       split = l - 1;
-      other = atomic_xchg(&ends[split], r);
+      other = handoff_exchange(&ends[split], r);
       if (other == BVHKIT_INVALID) return;
       l = other;
     }
     /* [l, r] splits into [l, split] and [split+1, r]: both children's clusters, in order */
-    uint left = counts[l], right = counts[split + 1];
+    uint left = handoff_load(counts + l), right = handoff_load(counts + split + 1);
     for (uint k = 0; k < left; ++k) {
-      stage_box(rows, ROW, PAD + k, c_lo[l + k], c_hi[l + k]);
-      ids[k] = c_id[l + k];
+      stage_box(rows, ROW, PAD + k, handoff_load4(c_lo + l + k), handoff_load4(c_hi + l + k));
+      ids[k] = handoff_load2(c_id + l + k);
     }
     for (uint k = 0; k < right; ++k) {
-      stage_box(rows, ROW, PAD + left + k, c_lo[split + 1 + k], c_hi[split + 1 + k]);
-      ids[left + k] = c_id[split + 1 + k];
+      stage_box(rows, ROW, PAD + left + k, handoff_load4(c_lo + split + 1 + k), handoff_load4(c_hi + split + 1 + k));
+      ids[left + k] = handoff_load2(c_id + split + 1 + k);
     }
     count = left + right;
     bool at_root = l == 0 && r == n - 1;
@@ -105,9 +104,9 @@ void hploc(__global const ulong* keys, uint n, __global const uint* refs, __glob
       return;
     }
     for (uint k = 0; k < count; ++k) {
-      c_lo[l + k] = row_lo(rows, ROW, PAD + k);
-      c_hi[l + k] = row_hi(rows, ROW, PAD + k);
-      c_id[l + k] = ids[k];
+      handoff_store4(c_lo + l + k, row_lo(rows, ROW, PAD + k));
+      handoff_store4(c_hi + l + k, row_hi(rows, ROW, PAD + k));
+      handoff_store2(c_id + l + k, ids[k]);
     }
   }
 }

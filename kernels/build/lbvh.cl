@@ -90,26 +90,24 @@ __kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global c
   if (i >= n) return;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
   uint node = n - 1 + i;
-  nodes[node].left = i;
-  nodes[node].right = BVHKIT_LEAF_BIT | 1u;
+  handoff_store(&nodes[node].left, i);
+  handoff_store(&nodes[node].right, BVHKIT_LEAF_BIT | 1u);
   finish_leaf(nodes, node, sorted_lo[i], sorted_hi[i], 1u, c);
   uint l = i, r = i;
   while (l != 0 || r != n - 1) {
     uint parent, other;
     if (parent_is_right_split(keys, n, l, r)) {
       parent = r;
-      nodes[parent].left = node;
+      handoff_store(&nodes[parent].left, node);
       parents[node] = parent;
-      mem_fence(CLK_GLOBAL_MEM_FENCE);  /* our node is complete before the sibling can see the exchange */
-      other = atomic_xchg(&ends[parent], l);
+      other = handoff_exchange(&ends[parent], l);  /* our node is complete before the sibling sees it */
       if (other == BVHKIT_INVALID) return;
       r = other;
     } else {
       parent = l - 1;
-      nodes[parent].right = node;
+      handoff_store(&nodes[parent].right, node);
       parents[node] = parent;
-      mem_fence(CLK_GLOBAL_MEM_FENCE);
-      other = atomic_xchg(&ends[parent], r);
+      other = handoff_exchange(&ends[parent], r);
       if (other == BVHKIT_INVALID) return;
       l = other;
     }

@@ -1,8 +1,11 @@
 /* The leaf collapse's bottom-up rule (see collapse_leaves.cl), shared with builders that fuse it into
  * their own bottom-up pass. Per node: its box, its reference count (sizes), the cost of the cheaper choice
- * (costs, in area units) and whether its subtree may become one leaf (flags). */
+ * (costs, in area units) and whether its subtree may become one leaf (flags). The passes hand these to
+ * each other's work-items, so they move through shared/handoff.h. */
 #ifndef BVHKIT_LEAF_COST_H
 #define BVHKIT_LEAF_COST_H
+
+#include "shared/handoff.h"
 
 typedef struct LeafCost {
   __global uint* sizes;
@@ -14,10 +17,10 @@ typedef struct LeafCost {
 
 /* A raw leaf of `count` references with box (lo, hi): it stays a leaf. */
 inline void finish_leaf(__global BvhNode* nodes, uint node, float4 lo, float4 hi, uint count, LeafCost c) {
-  set_node_box(nodes + node, lo, hi);
-  c.sizes[node] = count;
-  c.costs[node] = c.ci * (float)count * box_area(lo, hi);
-  c.flags[node] = count <= c.max_leaf ? 1u : 0u;
+  handoff_set_box(nodes + node, lo, hi);
+  handoff_store(c.sizes + node, count);
+  handoff_storef(c.costs + node, c.ci * (float)count * box_area(lo, hi));
+  handoff_store(c.flags + node, count <= c.max_leaf ? 1u : 0u);
 }
 
 /* The rule for an interior node of box area `area`, `size` references and children costing `children`
@@ -32,14 +35,15 @@ inline float interior_cost(float area, uint size, float children, LeafCost c, ui
 /* An interior node whose children are finished, from their stored boxes, sizes and costs. */
 inline void finish_interior(__global BvhNode* nodes, uint node, LeafCost c) {
   __global BvhNode* n = nodes + node;
-  uint a = n->left, b = n->right;
-  float4 lo = fmin(node_lo(nodes + a), node_lo(nodes + b));
-  float4 hi = fmax(node_hi(nodes + a), node_hi(nodes + b));
-  set_node_box(n, lo, hi);
-  uint size = c.sizes[a] + c.sizes[b], may_be_leaf;
-  c.costs[node] = interior_cost(box_area(lo, hi), size, c.costs[a] + c.costs[b], c, &may_be_leaf);
-  c.sizes[node] = size;
-  c.flags[node] = may_be_leaf;
+  uint a = handoff_left(n), b = handoff_right(n);
+  float4 lo = fmin(handoff_lo(nodes + a), handoff_lo(nodes + b));
+  float4 hi = fmax(handoff_hi(nodes + a), handoff_hi(nodes + b));
+  handoff_set_box(n, lo, hi);
+  uint size = handoff_load(c.sizes + a) + handoff_load(c.sizes + b), may_be_leaf;
+  float children = handoff_loadf(c.costs + a) + handoff_loadf(c.costs + b);
+  handoff_storef(c.costs + node, interior_cost(box_area(lo, hi), size, children, c, &may_be_leaf));
+  handoff_store(c.sizes + node, size);
+  handoff_store(c.flags + node, may_be_leaf);
 }
 
 #endif

@@ -8,8 +8,11 @@
  * tau = T ln u (u uniform in (0, 1], seeded per iteration and candidate) and takes its best move if the gain
  * beats tau, so a move that raises the area by d is accepted with probability min(e^(-d/T), 1); the search
  * prunes against tau, which is the stochastic pruning. */
+#pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
+#pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable /* 64-bit atom_min/atom_max */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
+#include "shared/handoff.h"
 
 #define SEARCH_STACK 64
 
@@ -185,13 +188,9 @@ __kernel void refit(__global BvhNode* nodes, __global const uint* parents, __glo
   uint l = get_global_id(0);
   if (l >= leaf_count) return;
   for (uint p = parents[leaves[l]]; p != BVHKIT_INVALID; p = parents[p]) {
-    mem_fence(CLK_GLOBAL_MEM_FENCE);
-    if (atomic_inc(&arrivals[p]) == 0) return;
-    BvhNode a = nodes[nodes[p].left], b = nodes[nodes[p].right];
-    for (int k = 0; k < 3; ++k) {
-      nodes[p].lo[k] = fmin(a.lo[k], b.lo[k]);
-      nodes[p].hi[k] = fmax(a.hi[k], b.hi[k]);
-    }
+    if (!second_to_arrive(&arrivals[p])) return;
+    __global BvhNode *a = nodes + nodes[p].left, *b = nodes + nodes[p].right;
+    handoff_set_box(nodes + p, fmin(handoff_lo(a), handoff_lo(b)), fmax(handoff_hi(a), handoff_hi(b)));
   }
 }
 

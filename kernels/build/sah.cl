@@ -9,6 +9,8 @@
  * work-item, a serial pass over the chunks' carries, and a final pass (the fast form on PoCL).
  * The node splitting [s, e) before position m is node m-1 (unique, as in Karras' numbering); leaf p is
  * node n-1+p. */
+#pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
+#pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable /* 64-bit atom_min/atom_max */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "build/attach.h"

@@ -20,6 +20,8 @@
  * leaf p is node R-1+p, R references), from the first position of its right child, which travels with
  * that segment's start ("tag"). Box unions shared by several work-items are kept as order-preserving
  * integer keys, merged with atomic_min/atomic_max (exact, so the build is deterministic). */
+#pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
+#pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable /* 64-bit atom_min/atom_max */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "shared/clip.h"

@@ -11,6 +11,7 @@
  * Options: WIDTH (4 or 8), MAX_LEAF, LEAF_COST_MULTIPLE (count leaf triangles rounded up to a multiple of it). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
+#include "shared/handoff.h"
 
 #ifndef WIDTH
 #define WIDTH 8
@@ -34,12 +35,20 @@ inline float leaf_cost(float area, uint size, float ci) {
   return ci * area * (float)counted;
 }
 
-/* split(n, j) and its best i (the first one on ties), from the children's cost rows. */
-inline float best_split(__global const float* cost, uint left, uint right, uint j, uint* best_i) {
+/* The cost rows of a node's two children (in the dp pass, written by other work-items). */
+inline void child_rows(__global float* cost, uint left, uint right, float* l, float* r) {
+  for (uint j = 0; j < WIDTH; ++j) {
+    l[j] = handoff_loadf(cost + left * WIDTH + j);
+    r[j] = handoff_loadf(cost + right * WIDTH + j);
+  }
+}
+
+/* split(n, j) and its best i (the first one on ties), from the children's cost rows l and r. */
+inline float best_split(const float* l, const float* r, uint j, uint* best_i) {
   float best = INFINITY;
   *best_i = 1;
   for (uint i = 1; i < j; ++i) {
-    float c = cost[left * WIDTH + i - 1] + cost[right * WIDTH + j - i - 1];
+    float c = l[i - 1] + r[j - i - 1];
     if (c < best) {
       best = c;
       *best_i = i;
@@ -76,29 +85,29 @@ __kernel void dp(__global const BvhNode* nodes, uint n, __global const uint* par
   BvhNode leaf = nodes[i];
   if (!is_leaf(leaf)) return;
   uint size = leaf_count(leaf);
-  sizes[i] = size;
   float c = leaf_cost(relative_area(leaf, inv_root_area, flat), size, ci);
-  for (uint j = 0; j < WIDTH; ++j) cost[i * WIDTH + j] = c;
+  handoff_store(sizes + i, size);
+  for (uint j = 0; j < WIDTH; ++j) handoff_storef(cost + i * WIDTH + j, c);
   decisions[i] = DECISION_LEAF;
   for (uint p = parent[i]; p != BVHKIT_INVALID; p = parent[p]) {
-    mem_fence(CLK_GLOBAL_MEM_FENCE); /* our row is visible before the sibling sees the count */
-    if (atomic_inc(&arrivals[p]) == 0) return;
+    if (!second_to_arrive(&arrivals[p])) return; /* our row is visible to the sibling */
     BvhNode node = nodes[p];
-    uint total = sizes[node.left] + sizes[node.right];
-    sizes[p] = total;
-    float area = relative_area(node, inv_root_area, flat), splits[WIDTH + 1];
+    uint total = handoff_load(sizes + node.left) + handoff_load(sizes + node.right);
+    handoff_store(sizes + p, total);
+    float area = relative_area(node, inv_root_area, flat), splits[WIDTH + 1], l[WIDTH], r[WIDTH];
     uint shares[WIDTH + 1];
-    for (uint j = 2; j <= WIDTH; ++j) splits[j] = best_split(cost, node.left, node.right, j, &shares[j]);
+    child_rows(cost, node.left, node.right, l, r);
+    for (uint j = 2; j <= WIDTH; ++j) splits[j] = best_split(l, r, j, &shares[j]);
     float leaf_c = leaf_cost(area, total, ci), interior_c = ct * area + splits[WIDTH];
     float row = leaf_c <= interior_c ? leaf_c : interior_c;
     uint decision = (leaf_c <= interior_c ? DECISION_LEAF : 0u) | shares[WIDTH] << 1;
-    cost[p * WIDTH] = row;
+    handoff_storef(cost + p * WIDTH, row);
     for (uint j = 2; j <= WIDTH; ++j) {
       if (splits[j] < row) { /* ties keep fewer slots */
         row = splits[j];
         decision |= shares[j] << (4 + 3 * (j - 2));
       }
-      cost[p * WIDTH + j - 1] = row;
+      handoff_storef(cost + p * WIDTH + j - 1, row);
     }
     decisions[p] = decision;
   }
@@ -176,7 +185,7 @@ inline bool place(__global const BvhNode* nodes, __global const uint* refs, __gl
 
 /* The wide root (one work-item), and the DP's cost of the tree: the root's leaf or interior cost. */
 __kernel void emit_root(__global const BvhNode* nodes, __global const uint* refs, __global const uint* sizes,
-                        __global const float* cost, __global const uint* decisions, float ct, float ci,
+                        __global float* cost, __global const uint* decisions, float ct, float ci,
                         float inv_root_area, uint flat,
                         __global BvhNode* wide, __global uint* source, __global uint* ref_base,
                         __global uint* wide_refs, __global float* root_cost) {
@@ -187,7 +196,9 @@ __kernel void emit_root(__global const BvhNode* nodes, __global const uint* refs
     root_cost[0] = leaf_cost(area, sizes[0], ci);
   } else {
     uint unused;
-    root_cost[0] = ct * area + best_split(cost, root.left, root.right, WIDTH, &unused);
+    float l[WIDTH], r[WIDTH];
+    child_rows(cost, root.left, root.right, l, r);
+    root_cost[0] = ct * area + best_split(l, r, WIDTH, &unused);
   }
 }
 

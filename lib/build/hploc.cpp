@@ -7,7 +7,20 @@
 namespace bvhkit::detail {
 
 namespace {
-constexpr std::uint32_t group = 64;
+// Work-items per group: 64, or fewer where the device's work-group or local-memory limits ask for it (each
+// work-item has its own slice of local memory, so the tree does not depend on it).
+std::uint32_t hploc_group(Context& ctx, std::uint32_t max_clusters, std::uint32_t max_radius) {
+  const DeviceInfo& d = ctx.device();
+  const std::uint64_t list = 2 * max_clusters, row = list + 2 * (max_radius + 8);
+  const std::uint64_t bytes = 32 * row + 12 * list;  // rows, ids, neighbours of one work-item (hploc.cl)
+  std::uint32_t group = 64;
+  while (group > 1 && (group > d.max_work_group_size || group * bytes > d.local_memory)) group /= 2;
+  if (bytes > d.local_memory)
+    throw Error("h-ploc with --max-clusters " + std::to_string(max_clusters) + " needs " + std::to_string(bytes) +
+                " bytes of local memory per work-item; the device '" + d.name + "' has " +
+                std::to_string(d.local_memory));
+  return group;
+}
 }  // namespace
 
 RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
@@ -20,6 +33,7 @@ RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options,
 void hploc_clusters(Context& ctx, const Buffer<std::uint64_t>& keys, std::uint32_t n, const BuildOptions& options,
                     RawTree& t, PhaseTimer& timer) {
   const HplocOptions& ho = options.hploc;
+  const std::uint32_t group = hploc_group(ctx, ho.max_clusters, power_of_two_at_least(ho.radius));
   const std::string defines = "-DHGROUP=" + std::to_string(group) + " -DMAX_CLUSTERS=" +
                               std::to_string(ho.max_clusters) +
                               " -DMAX_RADIUS=" + std::to_string(power_of_two_at_least(ho.radius));

@@ -13,16 +13,34 @@
 namespace bvhkit::detail {
 
 namespace {
-constexpr std::uint32_t group = 512, tail_group = 256;
-constexpr std::uint32_t tail_bytes_per_cluster = 84;  // two copies of (box, cost, size, node, rep) and a neighbour
+// Local memory of ploc_step and ploc_tail (ploc.cl) for a group of `group` work-items (tail clusters) and
+// neighbour search up to `max_radius`: staged rows and ids with halo and padding, neighbours, scan.
+std::uint64_t step_bytes(std::uint64_t group, std::uint64_t max_radius) {
+  const std::uint64_t stage = group + 4 * max_radius + 16;
+  return 40 * stage + 4 * (group + 2 * max_radius) + 4 * group + 4;
+}
+std::uint64_t tail_bytes(std::uint64_t tail, std::uint64_t tail_group, std::uint64_t max_radius) {
+  return 84 * tail + 128 * (max_radius + 8) + 4 * tail_group + 4;
+}
 
-// The tail the device can hold: local memory for 84 bytes a cluster, less 32 KiB for the rest.
-std::uint32_t tail_limit(Context& ctx, std::uint32_t wanted) {
-  cl_ulong local_bytes = 0;
-  check(clGetDeviceInfo(ctx.impl().device, CL_DEVICE_LOCAL_MEM_SIZE, sizeof local_bytes, &local_bytes, nullptr),
-        "clGetDeviceInfo(CL_DEVICE_LOCAL_MEM_SIZE)");
-  cl_ulong fits = local_bytes > 32768 ? (local_bytes - 32768) / tail_bytes_per_cluster : 0;
-  return std::uint32_t(std::min<cl_ulong>(wanted, fits));
+// ploc_step's group: 512 work-items, or fewer where the device's limits ask (the tree does not depend on it).
+std::uint32_t step_group(const DeviceInfo& d, std::uint32_t max_radius) {
+  std::uint32_t group = 512;
+  while (group > 32 && (group > d.max_work_group_size || step_bytes(group, max_radius) > d.local_memory)) group /= 2;
+  if (group > d.max_work_group_size || step_bytes(group, max_radius) > d.local_memory)
+    throw Error("ploc with a search radius up to " + std::to_string(max_radius) + " needs " +
+                std::to_string(step_bytes(group, max_radius)) + " bytes of local memory and " +
+                std::to_string(group) + " work-items per group; the device '" + d.name + "' has " +
+                std::to_string(d.local_memory) + " bytes and " + std::to_string(d.max_work_group_size) +
+                " (try a smaller --radius or --fixed-radius)");
+  return group;
+}
+
+// The tail the device can hold in local memory (0: no tail kernel, the iterations go on to the root).
+std::uint32_t tail_limit(const DeviceInfo& d, std::uint32_t wanted, std::uint32_t tail_group, std::uint32_t max_radius) {
+  std::uint32_t tail = wanted;
+  while (tail > 1 && tail_bytes(tail, tail_group, max_radius) > d.local_memory) tail /= 2;
+  return tail > 1 ? tail : 0;
 }
 }  // namespace
 
@@ -37,9 +55,13 @@ void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, R
   const PlocOptions& po = options.ploc;
 
   const cl_int radius = cl_int(po.radius), max_radius = po.adaptive ? std::min(4 * radius, 256) : radius;
-  const std::uint32_t tail = po.tail > 1 ? tail_limit(ctx, po.tail) : 0;
+  const std::uint32_t staged_radius = power_of_two_at_least(std::uint32_t(max_radius));
+  const DeviceInfo& device = ctx.device();
+  const std::uint32_t group = step_group(device, staged_radius);
+  const std::uint32_t tail_group = std::uint32_t(std::min<std::size_t>(256, device.max_work_group_size));
+  const std::uint32_t tail = po.tail > 1 ? tail_limit(device, po.tail, tail_group, staged_radius) : 0;
   const std::string defines = "-DGROUP=" + std::to_string(group) + " -DMAX_RADIUS=" +
-                              std::to_string(power_of_two_at_least(std::uint32_t(max_radius))) +
+                              std::to_string(staged_radius) +
                               " -DTAIL=" + std::to_string(std::max(tail, 1u)) +
                               " -DTAIL_GROUP=" + std::to_string(tail_group);
   const char* src = "build/ploc.cl";
