@@ -287,8 +287,9 @@ cl_program Context::Impl::program(const std::string& source, const std::string& 
       throw Error("kernel " + source + " needs the OpenCL extension " + ext + ", which the device '" + info.name +
                   "' (" + info.platform + ") does not have");
   }
-  std::string options = "-cl-std=CL1.2 -DBVHKIT_ATOMIC_HANDOFF=" + std::string(info.atomic_handoff ? "1 " : "0 ") +
-                        defines;
+  // Every program also learns the device's handoff rule (shared/handoff.h) and whether it is a plain CPU.
+  std::string options = "-cl-std=CL1.2 -DBVHKIT_ATOMIC_HANDOFF=" + std::string(info.atomic_handoff ? "1" : "0") +
+                        " -DBVHKIT_CPU_DEVICE=" + (info.type == "CPU" ? "1 " : "0 ") + defines;
   auto t0 = std::chrono::steady_clock::now();
   rc = clBuildProgram(p, 1, &device, options.c_str(), nullptr, nullptr);
   compile_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();

@@ -22,6 +22,15 @@ bvhkit_test(stress_tests test_stress.cpp)
 target_compile_definitions(tool_tests PRIVATE BVHKIT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
 add_dependencies(tool_tests bvh-build bvh-collapse bvh-trace bvh-report)
 
+# Portability: every method, collapse, traversal layout, reordering and a tiny render under Oclgrind (memory,
+# race and API checks, GPU-like limits), compared with PoCL's results byte for byte (tests/portability).
+add_executable(portability_run portability/portability_run.cpp)
+target_link_libraries(portability_run PRIVATE bvhkit bvhkit_scenes)
+find_program(BVHKIT_OCLGRIND oclgrind)
+add_test(NAME portability COMMAND ${CMAKE_COMMAND} -DRUN=$<TARGET_FILE:portability_run> -DOCLGRIND=${BVHKIT_OCLGRIND}
+         -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/portability -P ${CMAKE_CURRENT_SOURCE_DIR}/portability/portability.cmake)
+set_tests_properties(portability PROPERTIES LABELS portability)
+
 # The README's API example: compiled, run, and checked to be the README's text.
 add_executable(readme_example readme_example.cpp)
 target_link_libraries(readme_example PRIVATE bvhkit)

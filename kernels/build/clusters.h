@@ -48,8 +48,9 @@ __attribute__((always_inline)) inline uint16 candidate_keys(__local const float*
   float16 area = dx * dy + dy * dz + dz * dx;
   /* of the two pairs at distance |k|, (p-|k|, p) comes first when the parity of its lower position (that
    * of j for both) is not above p's */
-  int16 left_first = (j & 1) <= (p & 1);
-  int16 side = select(left_first & 1, ~left_first & 1, k < 0);
+  /* side = left_first (j even or p odd), flipped for k < 0; in bit arithmetic, since Oclgrind 21.10
+   * misinterprets the optimised compare-and-select form */
+  int16 side = (~(j & ~p) ^ as_int16(as_uint16(k) >> 31)) & 1;
   uint16 key = (as_uint16(area) & ~0x3ffu) | as_uint16(as_int16(abs(k)) << 1 | side);
   int16 valid = (k != 0) & (k >= -radius) & (k <= radius) & (j >= 0) & (j < count);
   return select((uint16)(UINT_MAX), key, as_uint16(valid));

@@ -106,19 +106,20 @@ BVHKIT_INLINE void child_of(const Visit* v, int c, uint* index, uint* count) {
 BVHKIT_INLINE float2 child_entries(const Visit* v, const PreparedRay* r, float tmax) { return pair_entry(v, r, tmax); }
 #else
 typedef __global const Node* Visit; /* wide nodes are read in place: copying 80-256 bytes per visit costs more */
-/* ...but every slot's node is prefetched first, so that the slots' fetches overlap as the pairs' copies do
- * (clang's prefetch instruction where the compiler has it, as PoCL's does; else OpenCL's prefetch()). */
-#ifdef __has_builtin
+/* ...but on CPU devices every slot's node is prefetched first, so that the slots' fetches overlap as the
+ * pairs' copies do (clang's prefetch instruction where the compiler has it, as PoCL's does; else OpenCL's
+ * prefetch()). GPUs hide the latency with other work-items, and simulators may not know the instruction. */
+#if BVHKIT_CPU_DEVICE && defined(__has_builtin)
 #if __has_builtin(__builtin_prefetch)
 #define BVHKIT_PREFETCH_BUILTIN 1
 #endif
 #endif
 BVHKIT_INLINE Visit load_visit(__global const Node* nodes, uint node) {
-#ifdef BVHKIT_PREFETCH_BUILTIN
+#if defined(BVHKIT_PREFETCH_BUILTIN)
   __global const char* at = (__global const char*)(nodes + node);
 #pragma unroll
   for (uint line = 0; line < sizeof(Node); line += 64) __builtin_prefetch(at + line);
-#else
+#elif BVHKIT_CPU_DEVICE
   prefetch((__global const uchar*)(nodes + node), sizeof(Node));
 #endif
   return nodes + node;

@@ -90,6 +90,8 @@ int main(int argc, char** argv) {
   p.flag("--profile", "time each build phase (waits after each)", profile);
   p.flag("--vs-embree", "also time Embree's rtcCommitScene (low, medium, high) and score its rtcBuildBVH trees", vs_embree);
   p.flag("--json", "print one JSON object instead of text", json);
+  std::string device_spec;
+  cli::device_options(p, device_spec);
   p.parse(argc, argv);
 
   try {
@@ -112,7 +114,7 @@ int main(int argc, char** argv) {
       options.auto_rays = render_ray_budget(render) * double(std::max<std::size_t>(1, scene.cameras.size()));
     }
 
-    Context ctx;
+    Context ctx(cli::device_selector(device_spec));
     warm_up(ctx, options);
     double compile_ms = ctx.compile_ms();
     std::vector<double> times;

@@ -36,6 +36,8 @@ int main(int argc, char** argv) {
            [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
   p.option("-o,--output", "OUT.bvh", "write the wide BVH to a file", [&](const std::string& v) { out_path = v; });
   p.flag("--json", "print one JSON object instead of text", json);
+  std::string device_spec;
+  cli::device_options(p, device_spec);
   p.parse(argc, argv);
   if (layout_arg != "wide" && layout_arg != "compressed") p.fail("--layout must be wide or compressed");
   options.compressed = layout_arg == "compressed";
@@ -47,7 +49,7 @@ int main(int argc, char** argv) {
     cli::progress("loading " + in_path);
     HostBvh binary = load_bvh(in_path);
     if (binary.width != 2) throw Error(in_path + ": already " + std::to_string(binary.width) + " wide");
-    Context ctx;
+    Context ctx(cli::device_selector(device_spec));
     Bvh2 device = Bvh2::from_host(ctx, binary);
     collapse(ctx, device, options);  // compiles the kernels: not timed
     std::vector<double> times;

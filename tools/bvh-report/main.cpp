@@ -242,6 +242,8 @@ int main(int argc, char** argv) {
            [&](const std::string& v) { render_options.samples = unsigned(cli::to_uint(v)); });
   p.option("--out", "DIR", "output folder (default bvh-report)", [&](const std::string& v) { out_dir = v; });
   p.flag("--quick", "two small scenes at 128x96, one repeat (for CI)", quick);
+  std::string device_spec;
+  cli::device_options(p, device_spec);
   p.parse(argc, argv);
 
   try {
@@ -276,7 +278,7 @@ int main(int argc, char** argv) {
     fs::create_directories(out_dir);
 
     const double started_ms = cli::now_ms();
-    Context ctx;
+    Context ctx(cli::device_selector(device_spec));
     embree::Device dev;
     std::vector<report::Cell> cells;
     std::vector<TraceResult> traces;

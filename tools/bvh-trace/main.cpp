@@ -180,6 +180,8 @@ int main(int argc, char** argv) {
          "control, memory waits), from profiling variants of the kernel timed in turn", profile);
   p.flag("--sweep", "trace every traversal variant (widths 2, 4, 8 and every layout) on the same rays, compare speeds", sweep);
   p.flag("--json", "print one JSON object instead of text", json);
+  std::string device_spec;
+  cli::device_options(p, device_spec);
   p.parse(argc, argv);
   try {
     topt.layout = parse_layout(layout_arg);
@@ -207,7 +209,7 @@ int main(int argc, char** argv) {
     std::string path = cli::resolve_scene(scene_arg);
     cli::progress("loading " + path);
     Scene scene = load_scene(path, LoadOptions{!exr_path.empty() || render_mode});
-    Context ctx;
+    Context ctx(cli::device_selector(device_spec));
     DeviceMesh dmesh(ctx, scene.mesh);
     auto selected_cameras = [&] {
       if (scene.cameras.empty()) throw Error(path + ": the scene has no camera");

@@ -4,11 +4,38 @@
 
 #include <fstream>
 
+#include "bvhkit/context.hpp"
 #include "bvhkit/error.hpp"
 #include "bvhkit/scene.hpp"
 #include "procedural.hpp"
 
 namespace bvhkit::cli {
+
+void device_options(Parser& p, std::string& spec) {
+  p.option("--device", "SPEC", "OpenCL device: \"platform substring\" or \"platform/device\", case-insensitive\n"
+           "(default $BVHKIT_DEVICE, else the PoCL CPU device; see --list-devices)", [&spec](const std::string& v) { spec = v; });
+  p.action("--list-devices", "list the OpenCL devices with what bvhkit uses of them, and exit", [] {
+    std::vector<DeviceInfo> devices = list_devices();
+    if (devices.empty()) std::printf("no OpenCL device found (is pocl-opencl-icd installed?)\n");
+    for (std::size_t i = 0; i < devices.size(); ++i) {
+      const DeviceInfo& d = devices[i];
+      std::printf("%zu  --device \"%s\"\n", i, d.selector.c_str());
+      std::printf("   type %s, %s, %u compute units\n", d.type.c_str(), d.version.c_str(), d.compute_units);
+      std::printf("   memory %.0f MiB (%.0f MiB per buffer), local memory %.0f KiB, work-groups up to %zu\n",
+                  double(d.global_memory) / 1048576.0, double(d.max_allocation) / 1048576.0,
+                  double(d.local_memory) / 1024.0, d.max_work_group_size);
+      std::printf("   cl_khr_fp64 %s (tracing), 64-bit atomics %s (sah, sbvh, prbvh), handoffs %s\n",
+                  d.fp64 ? "yes" : "NO", d.int64_atomics ? "yes" : "NO", d.atomic_handoff ? "atomic" : "fenced");
+    }
+    std::exit(ok);
+  });
+}
+
+std::string device_selector(const std::string& spec) {
+  if (!spec.empty()) return spec;
+  const char* env = std::getenv("BVHKIT_DEVICE");
+  return env ? env : "";
+}
 
 void progress(const std::string& what) {
   if (isatty(2)) std::fprintf(stderr, "%s\n", what.c_str());

@@ -28,6 +28,10 @@ class Parser {
     options_.push_back({names, arg, help, std::move(set), true});
   }
   void positional(const std::string& name, std::string& target) { positionals_.push_back({name, &target}); }
+  /// A flag that acts at once when parsed (e.g. prints a list and exits).
+  void action(const std::string& names, const std::string& help, std::function<void()> act) {
+    options_.push_back({names, "", help, [act](const std::string&) { act(); }, false});
+  }
 
   /// Parses argv; prints help and exits 0 on --help; prints the problem and exits 2 on a usage error.
   void parse(int argc, char** argv) {
@@ -103,6 +107,11 @@ class Parser {
   std::vector<Option> options_;
   std::vector<Positional> positionals_;
 };
+
+/// Every tool's device options: --device SPEC (into `spec`) and --list-devices (prints them, exits 0).
+void device_options(Parser& p, std::string& spec);
+/// The selector a tool's Context uses: --device's SPEC, else $BVHKIT_DEVICE, else "" (the default rule).
+std::string device_selector(const std::string& spec);
 
 /// A progress line on stderr, only when a person watches it (a terminal).
 void progress(const std::string& what);
