@@ -4,6 +4,7 @@
 #include <utility>
 
 #include "bvhkit/error.hpp"
+#include "bvhkit/validate.hpp"
 
 namespace bvhkit {
 
@@ -33,9 +34,17 @@ Tree upload(Context& ctx, const HostBvh& host) {
 
 HostBvh Bvh2::to_host() const { return download(*this, 2, false); }
 
+namespace {
+// No kernel ever sees a tree that could make it loop or read out of bounds (a cycle, a shared child, ...).
+void refuse_bad_structure(const char* who, const HostBvh& host) {
+  if (Validation v = validate_structure(host); !v) throw Error(std::string(who) + ": invalid tree: " + v.error);
+}
+}  // namespace
+
 Bvh2 Bvh2::from_host(Context& ctx, const HostBvh& host) {
   if (host.width != 2)
     throw Error("Bvh2::from_host: a tree of width " + std::to_string(host.width) + " is not binary (use WideBvh)");
+  refuse_bad_structure("Bvh2::from_host", host);
   return upload<Bvh2>(ctx, host);
 }
 
@@ -44,6 +53,7 @@ HostBvh WideBvh::to_host() const { return download(*this, width, compressed); }
 WideBvh WideBvh::from_host(Context& ctx, const HostBvh& host) {
   if (host.width != 4 && host.width != 8)
     throw Error("WideBvh::from_host: a tree of width " + std::to_string(host.width) + " (4 or 8 expected)");
+  refuse_bad_structure("WideBvh::from_host", host);
   WideBvh b = upload<WideBvh>(ctx, host);
   b.width = host.width;
   b.compressed = host.compressed;

@@ -7,11 +7,17 @@
 //   BvhNode nodes[node_count]; u32 refs[ref_count]; u64 checksum (FNV-1a of every byte before it).
 #include "bvhkit/io.hpp"
 
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <iterator>
 
 #include "bvhkit/error.hpp"
+#include "bvhkit/validate.hpp"
 #include "bvhkit/version.hpp"
 
 namespace bvhkit {
@@ -58,12 +64,34 @@ std::string read_file(const std::string& path) {
 }
 
 void write_file(const std::string& path, const void* data, std::size_t bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) throw Error(path + ": cannot open for writing");
-  out.write(static_cast<const char*>(data), std::streamsize(bytes));
-  if (!out) throw Error(path + ": write failed");
+  replace_file(path, std::string(static_cast<const char*>(data), bytes));
 }
 }  // namespace
+
+void replace_file_with(const std::string& path, const std::function<void(const std::string&)>& write) {
+  static std::atomic<unsigned> counter{0};
+  const std::string temporary = path + ".tmp-" + std::to_string(getpid()) + "-" + std::to_string(counter++);
+  try {
+    write(temporary);
+    if (std::rename(temporary.c_str(), path.c_str()) != 0)
+      throw Error(path + ": cannot replace the file: " + std::strerror(errno));
+  } catch (...) {
+    std::remove(temporary.c_str());
+    throw;
+  }
+}
+
+void replace_file(const std::string& path, const std::string& bytes) {
+  replace_file_with(path, [&](const std::string& temporary) {
+    std::FILE* f = std::fopen(temporary.c_str(), "wb");
+    if (!f) throw Error(path + ": cannot open for writing: " + std::strerror(errno));
+    bool ok = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size() && std::fflush(f) == 0 &&
+              fsync(fileno(f)) == 0;
+    int error = errno;
+    ok = std::fclose(f) == 0 && ok;
+    if (!ok) throw Error(path + ": write failed: " + std::strerror(error ? error : errno));
+  });
+}
 
 namespace {
 void write_bvh(const std::string& path, const HostBvh& bvh, std::uint64_t hash) {
@@ -192,6 +220,8 @@ HostBvh parse_bvh(const std::string& bytes, const std::string& path, const Mesh*
   }
   for (std::uint32_t t : bvh.refs)
     if (t >= bvh.triangle_count) r.fail("reference to triangle " + std::to_string(t) + ", out of range");
+  // A valid checksum only guards against accidents: a file from elsewhere gets the whole structure checked.
+  if (Validation v = validate_structure(bvh); !v) r.fail("invalid tree: " + v.error);
   if (mesh) {
     if (mesh->triangle_count() != bvh.triangle_count)
       r.fail("built for " + std::to_string(bvh.triangle_count) + " triangles, the scene has " +

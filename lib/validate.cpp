@@ -18,11 +18,12 @@ bool contains(const BvhNode& outer, const BvhNode& inner) {
 }
 }  // namespace
 
-Validation validate(const HostBvh& bvh, const Mesh& mesh, const ValidateOptions& options) {
+// One pass from the root over the whole tree; with a mesh, leaf boxes are checked against its triangles.
+Validation check_tree(const HostBvh& bvh, const Mesh* mesh, const ValidateOptions& options) {
   if (bvh.width != 2 && bvh.width != 4 && bvh.width != 8)
     return fail("width " + std::to_string(bvh.width) + " (2, 4 or 8 expected)");
   if (bvh.compressed && bvh.width != 8) return fail("the compressed layout needs width 8, not " + std::to_string(bvh.width));
-  const std::size_t nt = mesh.triangle_count();
+  const std::size_t nt = mesh ? mesh->triangle_count() : bvh.triangle_count;
   if (bvh.triangle_count != nt)
     return fail("triangle count: the BVH was built for " + std::to_string(bvh.triangle_count) +
                 " triangles, the mesh has " + std::to_string(nt));
@@ -65,17 +66,19 @@ Validation validate(const HostBvh& bvh, const Mesh& mesh, const ValidateOptions&
       return fail("leaf " + node_name(i) + " references slots past the end of the reference array");
     leaf_refs += count;
     for (std::uint32_t r = n.left; r < n.left + count; ++r) {
-      if (ref_owner[r]++) return fail("reference slot " + std::to_string(r) + " belongs to more than one leaf");
+      if (ref_owner[r]++)
+        return fail("leaf " + node_name(i) + " shares reference slot " + std::to_string(r) + " with another leaf");
       std::uint32_t t = bvh.refs[r];
       if (t >= nt) return fail("leaf " + node_name(i) + " references triangle " + std::to_string(t) + ", out of range");
       ++referenced[t];
+      if (!mesh) continue;
       BvhNode tri;
       for (int k = 0; k < 3; ++k) {
         tri.lo[k] = INFINITY;
         tri.hi[k] = -INFINITY;
       }
       for (int v = 0; v < 3; ++v) {
-        const float* p = &mesh.positions[3 * std::size_t(mesh.indices[3 * std::size_t(t) + v])];
+        const float* p = &mesh->positions[3 * std::size_t(mesh->indices[3 * std::size_t(t) + v])];
         for (int k = 0; k < 3; ++k) {
           tri.lo[k] = std::min(tri.lo[k], p[k]);
           tri.hi[k] = std::max(tri.hi[k], p[k]);
@@ -101,6 +104,16 @@ Validation validate(const HostBvh& bvh, const Mesh& mesh, const ValidateOptions&
       return fail("triangle " + std::to_string(t) + " is referenced " + std::to_string(referenced[t]) + " times");
   }
   return {};
+}
+
+Validation validate(const HostBvh& bvh, const Mesh& mesh, const ValidateOptions& options) {
+  return check_tree(bvh, &mesh, options);
+}
+
+Validation validate_structure(const HostBvh& bvh) {
+  ValidateOptions options;
+  options.allow_duplicate_references = bvh.refs.size() != bvh.triangle_count;  // spatial splits
+  return check_tree(bvh, nullptr, options);
 }
 
 }  // namespace bvhkit

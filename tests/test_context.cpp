@@ -19,6 +19,23 @@ TEST(Context, SelectorNamingNoDeviceListsTheDevices) {
   EXPECT_NO_THROW(Context c("portable/"));
 }
 
+TEST(Context, DeviceFactsAreQueriedAndListed) {
+  const DeviceInfo& d = test::context().device();
+  EXPECT_EQ(d.type, "CPU");                // PoCL's CPU device
+  EXPECT_FALSE(d.atomic_handoff);           // coherent caches: fenced handoffs (unless BVHKIT_HANDOFF says)
+  EXPECT_GE(d.local_memory, 32u * 1024u);   // the OpenCL 1.2 minimum
+  EXPECT_GE(d.max_work_group_size, 256u);
+  EXPECT_TRUE(d.fp64);
+  EXPECT_TRUE(d.int64_atomics);
+  EXPECT_NE(d.version.find("OpenCL"), std::string::npos) << d.version;
+  std::vector<DeviceInfo> all = list_devices();
+  bool listed = false;
+  for (const DeviceInfo& x : all) listed |= x.selector == d.selector;
+  EXPECT_TRUE(listed) << d.selector;
+  Context same(d.selector);  // each listed selector selects its device
+  EXPECT_EQ(same.device().name, d.name);
+}
+
 TEST(Context, ProgramErrorsNameTheCallAndCarryTheBuildLog) {
   auto& impl = test::context().impl();
   std::string missing = error_of([&] { impl.kernel("build/nothing.cl", "k"); });

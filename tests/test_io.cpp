@@ -148,3 +148,61 @@ TEST_F(BvhFile, RejectsOtherGeometry) {
   EXPECT_NE(load_error(path, &smaller).find("triangles"), std::string::npos);
   EXPECT_THROW(save_bvh(path, bvh, smaller), Error);
 }
+
+// Files with a valid checksum and every index in range but a broken structure (made by hand or by another
+// program) are refused by load_bvh and by Bvh2::from_host, naming the node, before any kernel sees them.
+TEST_F(BvhFile, RejectsBrokenStructures) {
+  std::vector<std::uint32_t> interior;
+  for (std::uint32_t i = 0; i < bvh.nodes.size(); ++i)
+    if (!is_leaf(bvh.nodes[i])) interior.push_back(i);
+  ASSERT_GE(interior.size(), 3u);
+  const std::uint32_t a = interior[1], b = interior[2];
+  auto expect_refused = [&](HostBvh broken, const std::string& what) {
+    save_bvh(path, broken, mesh);
+    std::string e = load_error(path);
+    EXPECT_NE(e.find("invalid tree"), std::string::npos) << what << ": " << e;
+    EXPECT_NE(e.find("node "), std::string::npos) << what << ": " << e;
+    EXPECT_THROW(Bvh2::from_host(test::context(), broken), Error) << what;
+  };
+  HostBvh self = bvh;  // a node that is its own child
+  self.nodes[a].left = a;
+  expect_refused(self, "self loop");
+  HostBvh cycle = bvh;  // a cycle back to the root
+  cycle.nodes[a].right = 0;
+  expect_refused(cycle, "cycle to the root");
+  HostBvh shared = bvh;  // a child shared by two parents
+  shared.nodes[b].left = shared.nodes[a].left;
+  expect_refused(shared, "shared child");
+  HostBvh outside = bvh;  // a child box reaching outside its parent's
+  outside.nodes[outside.nodes[a].left].hi[0] = outside.nodes[a].hi[0] + 1.0f;
+  expect_refused(outside, "child outside its parent");
+  HostBvh overlap = bvh;  // two leaves sharing reference slots
+  std::vector<std::uint32_t> leaves;
+  for (std::uint32_t i = 0; i < overlap.nodes.size(); ++i)
+    if (is_leaf(overlap.nodes[i])) leaves.push_back(i);
+  overlap.nodes[leaves[1]].left = overlap.nodes[leaves[0]].left;
+  expect_refused(overlap, "overlapping leaves");
+  EXPECT_TRUE(validate_structure(bvh)) << validate_structure(bvh).error;
+}
+
+// A failed write keeps the earlier file and leaves no temporary file behind.
+TEST_F(BvhFile, FailedWritesKeepTheEarlierFile) {
+  const std::string before = read_all(path);
+  const fs::path missing_dir = fs::temp_directory_path() / "bvhkit_no_such_dir" / "x.bvh";
+  EXPECT_THROW(save_bvh(missing_dir.string(), bvh, mesh), Error);
+  std::string e;
+  try {
+    replace_file_with(path, [](const std::string& temporary) {
+      std::ofstream(temporary) << "partial";
+      throw Error("simulated failure");
+    });
+  } catch (const Error& err) {
+    e = err.what();
+  }
+  EXPECT_EQ(e, "simulated failure");
+  EXPECT_EQ(read_all(path), before);
+  for (const auto& f : fs::directory_iterator(fs::path(path).parent_path()))
+    EXPECT_EQ(f.path().string().find(path + ".tmp"), std::string::npos) << f.path();
+  replace_file(path, "new");
+  EXPECT_EQ(read_all(path), "new");
+}

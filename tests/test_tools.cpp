@@ -64,6 +64,53 @@ TEST(Tools, HelpVersionAndUsageErrors) {
   EXPECT_NE(missing.out.find("/nonexistent/in.bvh: cannot open"), std::string::npos) << missing.out;
 }
 
+TEST(Tools, DeviceOptions) {
+  for (const char* tool : {"bvh-build", "bvh-collapse", "bvh-trace", "bvh-report"}) {
+    Result list = run(bin + "/" + tool + " --list-devices");
+    EXPECT_EQ(list.code, 0) << tool;
+    EXPECT_NE(list.out.find("--device \"Portable Computing Language/"), std::string::npos) << tool << list.out;
+    EXPECT_NE(list.out.find("local memory"), std::string::npos) << list.out;
+  }
+  Result none = run(bin + "/bvh-build grid:2 --device 'no such platform'");
+  EXPECT_EQ(none.code, 1);
+  EXPECT_NE(none.out.find("no OpenCL device matches 'no such platform'"), std::string::npos) << none.out;
+  Result pocl = run(bin + "/bvh-build grid:2 --device portable --json");
+  EXPECT_EQ(pocl.code, 0) << pocl.out;
+}
+
+TEST(Tools, FailedWritesKeepTheEarlierFileAndInvalidInputIsRefused) {
+  const std::string dir = ::testing::TempDir(), out = dir + "bvhkit_atomic_" + std::to_string(::getpid()) + ".bvh";
+  ASSERT_EQ(run(bin + "/bvh-build grid:2 -o " + out).code, 0);
+  std::ifstream first(out, std::ios::binary);
+  const std::string before((std::istreambuf_iterator<char>(first)), {});
+  ASSERT_GT(before.size(), 100u);
+  // 4 MB files at most: room for PoCL's kernel cache, not for crytek_sponza's 9 MB tree
+  Result limited = run("ulimit -f 8000 && " + bin + "/bvh-build " + bvhkit::scene_dir() + "/crytek_sponza.glb -o " + out);
+  EXPECT_EQ(limited.code, 1) << limited.out;
+  EXPECT_NE(limited.out.find("write failed"), std::string::npos) << limited.out;
+  std::ifstream after_file(out, std::ios::binary);
+  EXPECT_EQ(std::string((std::istreambuf_iterator<char>(after_file)), {}), before) << "the earlier file changed";
+  Result left = run("ls " + out + ".tmp* 2>/dev/null | wc -l");
+  EXPECT_EQ(left.out, "0\n") << "temporary files left behind";
+  Result unwritable = run(bin + "/bvh-build grid:2 -o /nonexistent_dir/x.bvh");
+  EXPECT_EQ(unwritable.code, 1) << unwritable.out;
+  EXPECT_NE(unwritable.out.find("/nonexistent_dir/x.bvh"), std::string::npos) << unwritable.out;
+  std::remove(out.c_str());
+}
+
+// -m auto decides from deterministic quantities: two processes give the same tree byte for byte.
+TEST(Tools, AutoIsDeterministicAcrossProcesses) {
+  const std::string stem = ::testing::TempDir() + "bvhkit_auto_" + std::to_string(::getpid());
+  const std::string sibenik = bvhkit::scene_dir() + "/sibenik.glb";
+  for (int k = 0; k < 2; ++k) {
+    Result r = run(bin + "/bvh-build " + sibenik + " -m auto --rays 1e9 -o " + stem + std::to_string(k) + ".bvh");
+    ASSERT_EQ(r.code, 0) << r.out;
+  }
+  EXPECT_EQ(run("cmp " + stem + "0.bvh " + stem + "1.bvh").code, 0) << "two runs of -m auto gave different trees";
+  std::remove((stem + "0.bvh").c_str());
+  std::remove((stem + "1.bvh").c_str());
+}
+
 TEST(Tools, RenderWritesAnExrPerCamera) {
   namespace fs = std::filesystem;
   std::string stem = (fs::temp_directory_path() / ("bvhkit_render_" + std::to_string(::getpid()))).string();

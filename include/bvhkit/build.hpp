@@ -93,6 +93,10 @@ struct PrbvhOptions {
   /// proportional to the SAH cost); gains count as faded when one is below the iteration's own time, so
   /// the search stops once more iterations cost more than they can save. 0 (default): only `threshold`.
   double workload_trace_ms = 0;
+  /// The iteration's time in that comparison: a fixed model, `iteration_us_per_triangle` microseconds per
+  /// triangle (default 0.3, measured on PoCL on 2 cores: 0.26-0.32 on stanford_bunny, sibenik and
+  /// crytek_sponza), not the wall clock, so that the stop and the tree are the same in every run.
+  double iteration_us_per_triangle = 0.3;
   /// Simulated annealing (PRBVH^A): a move that raises the interior area by d is accepted with probability
   /// min(e^(-d/T), 1), T(i) = max(0, -sin(2 pi i / frequency)) * tmax * A(root) * (iterations - i) /
   /// iterations; it runs all `iterations` and returns the best tree seen.

@@ -22,4 +22,11 @@ struct Validation {
 /// once unless duplicates are allowed), reference ids in range, counts consistent.
 Validation validate(const HostBvh& bvh, const Mesh& mesh, const ValidateOptions& options = {});
 
+/// The same checks without the mesh (all but leaf boxes against triangles), in one O(n) pass: every node
+/// reachable exactly once from the root (no cycle, no shared child), child boxes inside their parent's,
+/// leaves that fit the reference array without sharing slots, references in range and, unless the tree
+/// has more references than triangles (spatial splits), each triangle exactly once. load_bvh and
+/// Bvh2/WideBvh::from_host refuse a tree that fails it.
+Validation validate_structure(const HostBvh& bvh);
+
 }  // namespace bvhkit

@@ -119,8 +119,10 @@ void ploc_step(uint n, int base_radius, int max_radius, __global const uint* in_
   for (int q = lid; q < GROUP + 2 * radius; q += GROUP)
     nn[q] = nearest(rows, STAGE, q + reach, base - radius + q, radius, count);
   barrier(CLK_LOCAL_MEM_FENCE);
+  /* j is within radius of i, so its entry is staged; the clamp keeps even a wrong j inside the array (the
+   * rule for masked and speculative reads: no access outside an array, whatever the value) */
   int i = base + lid, j = nn[lid + radius];
-  int mutual = i < count && j != i && nn[j - base + radius] == i;
+  int mutual = i < count && j != i && nn[clamp(j - base + radius, 0, GROUP + 2 * radius - 1)] == i;
   int survives = i < count && !(mutual && j < i);
   survive_before[lid] = survives;
   barrier(CLK_LOCAL_MEM_FENCE);

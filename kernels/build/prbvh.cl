@@ -156,20 +156,31 @@ __kernel void lock_moves(__global const BvhNode* nodes, __global const uint* par
 #undef LOCK
 }
 
-/* A move that holds all its locks relinks: P leaves (S takes its place under G), then P becomes the parent
- * of X and N in X's place. applied[0] counts the moves. */
-__kernel void apply_moves(__global BvhNode* nodes, __global uint* parents, uint first, uint stride, uint candidates,
-                          __global const float* gains, __global const uint* targets, __global const uint* tops,
-                          __global const ulong* locks, __global uint* applied) {
+/* Which moves hold all their locks: owned[k] = 1. Only reads, so that no relink can change the chains of
+ * parents another move's check walks (apply_moves runs after it, in the next launch). */
+__kernel void own_moves(__global const BvhNode* nodes, __global const uint* parents, uint first, uint stride,
+                        uint candidates, __global const float* gains, __global const uint* targets,
+                        __global const uint* tops, __global const ulong* locks, __global uint* owned) {
   uint k = get_global_id(0);
-  if (k >= candidates || targets[k] == BVHKIT_INVALID) return;
-  uint nn = first + k * stride, target = targets[k], top = tops[k];
-  ulong key = move_key(gains[k], k);
-  bool owns = true;
+  if (k >= candidates) return;
+  bool owns = targets[k] != BVHKIT_INVALID;
+  if (owns) {
+    uint nn = first + k * stride, target = targets[k], top = tops[k];
+    ulong key = move_key(gains[k], k);
 #define CHECK(x) owns &= locks[x] == key
-  FOR_EACH_LOCKED(CHECK)
+    FOR_EACH_LOCKED(CHECK)
 #undef CHECK
-  if (!owns) return;
+  }
+  owned[k] = owns;
+}
+
+/* A move that holds all its locks relinks: P leaves (S takes its place under G), then P becomes the parent
+ * of X and N in X's place; it reads and writes only nodes it has locked. applied[0] counts the moves. */
+__kernel void apply_moves(__global BvhNode* nodes, __global uint* parents, uint first, uint stride, uint candidates,
+                          __global const uint* targets, __global const uint* owned, __global uint* applied) {
+  uint k = get_global_id(0);
+  if (k >= candidates || !owned[k]) return;
+  uint nn = first + k * stride, target = targets[k];
   uint p = parents[nn], s = sibling_of(nodes, p, nn), g = parents[p];
   if (nodes[g].left == p) nodes[g].left = s; else nodes[g].right = s;
   parents[s] = g;

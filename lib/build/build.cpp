@@ -106,6 +106,8 @@ static void check_options(const BuildOptions& o) {
     throw Error("build: prbvh.threshold must be finite and not negative");
   if (!(o.prbvh.workload_trace_ms >= 0) || !std::isfinite(o.prbvh.workload_trace_ms))
     throw Error("build: prbvh.workload_trace_ms must be finite and not negative");
+  if (!(o.prbvh.iteration_us_per_triangle > 0) || !std::isfinite(o.prbvh.iteration_us_per_triangle))
+    throw Error("build: prbvh.iteration_us_per_triangle must be finite and positive");
   if (o.sbvh.bins < 2 || o.sbvh.bins > 256)
     throw Error("build: sbvh.bins must be in 2..256, got " + std::to_string(o.sbvh.bins));
   if (!(o.sbvh.alpha >= 0) || !std::isfinite(o.sbvh.alpha)) throw Error("build: sbvh.alpha must be finite and not negative");

@@ -38,6 +38,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
   Buffer<float> gains(ctx, n), sums(ctx, 2 * std::size_t(chunks));
   Buffer<std::uint32_t> targets(ctx, n), tops(ctx, n), applied(ctx, 1), arrivals(ctx, n);
   Buffer<std::uint64_t> locks(ctx, n);
+  Buffer<std::uint32_t> owned(ctx, n);
   Buffer<BvhNode> best_nodes(ctx, n);
   Buffer<std::uint32_t> best_parents(ctx, n);
 
@@ -56,11 +57,11 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
   const float min_gain = float(root_area * 1e-7);
   std::uint32_t stride = std::max(1u, o.stride), iterations = 0;
   auto& lock = impl.kernel(src, "lock_moves");
+  auto& own = impl.kernel(src, "own_moves");
   auto& apply = impl.kernel(src, "apply_moves");
   auto& refit = impl.kernel(src, "refit");
   std::string stop = o.anneal ? "annealing schedule" : "iterations";
   for (; iterations < o.iterations; ++iterations) {
-    const auto started = std::chrono::steady_clock::now();
     std::uint32_t first = iterations % stride, candidates = (n - first + stride - 1) / stride;
     // Annealing: T(i) = max(0, -sin(2 pi i / f)) * Tmax * (I - i) / I, Tmax relative to the root's area.
     const double phase = -std::sin(2 * 3.14159265358979 * iterations / std::max(1u, o.frequency));
@@ -72,8 +73,8 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
     locks.fill_zero();
     applied.fill_zero();
     launch(ctx, lock, candidates, 64, t.nodes, t.parents, first, stride, candidates, gains, targets, tops, locks);
-    launch(ctx, apply, candidates, 64, t.nodes, t.parents, first, stride, candidates, gains, targets, tops, locks,
-           applied);
+    launch(ctx, own, candidates, 64, t.nodes, t.parents, first, stride, candidates, gains, targets, tops, locks, owned);
+    launch(ctx, apply, candidates, 64, t.nodes, t.parents, first, stride, candidates, targets, owned, applied);
     arrivals.fill_zero();
     launch(ctx, refit, t.leaf_count, 64, t.nodes, t.parents, t.leaves, t.leaf_count, arrivals);
     const double now = cost();
@@ -87,7 +88,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
     const bool moved = applied.download_one(0) != 0;
     // Faded: no move, or (with a workload) less trace time saved than the iteration took, or else a
     // relative drop below the threshold.
-    const double took_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started).count();
+    const double took_ms = o.iteration_us_per_triangle * 1e-3 * double(n);  // the model, not the clock: deterministic
     const bool by_gain = o.workload_trace_ms > 0;
     const bool faded = !moved || (by_gain ? o.workload_trace_ms * (previous - now) / start < took_ms
                                           : (previous - now) < o.threshold * previous);

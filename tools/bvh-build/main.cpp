@@ -160,7 +160,7 @@ int main(int argc, char** argv) {
     Validation valid = validate(host, scene.mesh, validation);
     double cost = sah_cost(host, options.cost);
     BvhStats shape = statistics(host);
-    if (!out_path.empty()) save_bvh(out_path, host, scene.mesh);
+    if (!out_path.empty() && valid.ok) save_bvh(out_path, host, scene.mesh);  // an invalid tree is never written
 
     std::vector<EmbreeRow> embree_rows;
     for (int q = 0; vs_embree && q < 3; ++q) {

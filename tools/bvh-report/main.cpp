@@ -140,7 +140,7 @@ void write_svg(const fs::path& file, const std::string& title, const std::vector
   x1 = std::max(x1, x0 + 1e-3);
   y1 = std::max(y1, y0 + 1e-3);
   const double w = 560, h = 360, m = 60;
-  std::ofstream out(file);
+  cli::FileOutput out(file.string());
   out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << w + 2 * m << "' height='" << h + 2 * m
       << "' font-family='sans-serif' font-size='11'>\n<rect width='100%' height='100%' fill='white'/>\n"
       << "<text x='" << m << "' y='20' font-size='13'>" << title << "</text>\n"
@@ -161,6 +161,7 @@ void write_svg(const fs::path& file, const std::string& title, const std::vector
         << "'/><text x='" << x + 6 << "' y='" << y - 4 << "'>" << p.label << "</text>\n";
   }
   out << "</svg>\n";
+  out.commit();
 }
 
 // Grouped bars: one group per category, one bar per series (values[series][category]; 0 or missing: none).
@@ -173,7 +174,7 @@ void write_bars(const fs::path& file, const std::string& title, const std::strin
     for (double x : v) top = std::max(top, x);
   top = top > 0 ? top * 1.1 : 1;
   const double m = 60, h = 300, group = 12.0 * (series.size() + 1), w = std::max(300.0, group * categories.size());
-  std::ofstream out(file);
+  cli::FileOutput out(file.string());
   out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << w + 2 * m << "' height='" << h + 2 * m + 90
       << "' font-family='sans-serif' font-size='10'>\n<rect width='100%' height='100%' fill='white'/>\n"
       << "<text x='" << m << "' y='20' font-size='13'>" << title << "</text>\n"
@@ -201,6 +202,7 @@ void write_bars(const fs::path& file, const std::string& title, const std::strin
         << "</text>\n";
   }
   out << "</svg>\n";
+  out.commit();
 }
 
 }  // namespace
@@ -461,26 +463,26 @@ int main(int argc, char** argv) {
 
     // CSV files: every raw measurement.
     {
-      std::ofstream b(fs::path(out_dir) / "builds.csv");
+      cli::FileOutput b((fs::path(out_dir) / "builds.csv").string());
       b << "scene,method,layout,build_ms,collapse_ms,sah_cost,trace_ms_all_rays,rays,render_mrays_s,"
            "render_reordered_mrays_s\n";
       for (const auto& c : cells)
         b << c.scene << ',' << c.method << ',' << c.layout << ',' << c.build_ms << ',' << c.collapse_ms << ','
           << c.cost << ',' << c.trace_ms << ',' << c.rays << ',' << c.render_mrays << ',' << c.render_mrays_reordered << '\n';
-      std::ofstream t(fs::path(out_dir) / "traces.csv");
+      cli::FileOutput t((fs::path(out_dir) / "traces.csv").string());
       t << "scene,method,layout,ray_type,reorder,rays,trace_ms,mrays_s,mismatches,ours_wrong,embree_wrong,on_edge,"
            "max_rel_t_error\n";
       for (const auto& r : traces)
         t << r.scene << ',' << r.method << ',' << r.layout << ',' << r.type << ',' << r.reorder << ',' << r.rays << ',' << r.ms << ',' << r.mrays << ','
           << r.agreement.mismatches() << ',' << r.agreement.ours_wrong << ',' << r.agreement.reference_wrong << ','
           << r.agreement.on_edge << ',' << r.agreement.max_rel_t << '\n';
-      std::ofstream a(fs::path(out_dir) / "auto.csv");
+      cli::FileOutput a((fs::path(out_dir) / "auto.csv").string());
       a << "scene,rays,enclosure,auto_choice,auto_time_to_image_ms,best_fixed,best_time_to_image_ms,"
            "head_to_head_auto_ms,head_to_head_best,head_to_head_best_ms\n";
       for (const auto& r : auto_rows)
         a << r.scene << ',' << r.rays << ',' << r.enclosure << ',' << r.choice << ',' << r.auto_ms << ',' << r.best << ','
           << r.best_ms << ',' << r.rematch_auto_ms << ',' << r.rematch_best << ',' << r.rematch_best_ms << '\n';
-      std::ofstream e(fs::path(out_dir) / "embree.csv");
+      cli::FileOutput e((fs::path(out_dir) / "embree.csv").string());
       e << "scene,kind,name,value\n";
       for (const auto& x : embree_builds)
         e << x.scene << ",build," << x.quality << "_commit_ms," << x.commit_ms << '\n'
@@ -490,17 +492,18 @@ int main(int argc, char** argv) {
           << scene << ",trace," << s.type << "_robust_mrays_s," << s.embree_robust_mrays << '\n';
       struct utsname u;
       uname(&u);
-      std::ofstream m(fs::path(out_dir) / "machine.txt");
+      cli::FileOutput m((fs::path(out_dir) / "machine.txt").string());
       m << "cpu: " << cpu_name() << "\nkernel: " << u.sysname << ' ' << u.release << "\nopencl device: "
         << ctx.device_name() << "\nopencl platform: " << ctx.platform_name() << "\nembree: " << RTC_VERSION_MAJOR << '.'
         << RTC_VERSION_MINOR << '.' << RTC_VERSION_PATCH << "\nbvhkit: " << version_string << " (commit " << source_commit() << ")\nrepeat: " << repeat
         << "\nimage: " << width << 'x' << height << " per camera\npath tracer: camera 0 at " << render_options.width << 'x'
         << render_options.height << ", " << render_options.samples << " spp, " << render_options.bounces << " bounces, "
         << render_options.shadow_rays << " shadow ray per vertex\n";
+      for (cli::FileOutput* f : {&b, &t, &a, &e, &m}) f->commit();
     }
 
     // index.md: the comparison's tables, per-scene tables and plots.
-    std::ofstream md(fs::path(out_dir) / "index.md");
+    cli::FileOutput md((fs::path(out_dir) / "index.md").string());
     std::string command;
     for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(argv[i]);
     md << "# bvh-report\n\nCommand: `" << command << "` (" << fmt("%.0f", (cli::now_ms() - started_ms) / 60e3)
@@ -645,6 +648,7 @@ int main(int argc, char** argv) {
                  labels, {"shadow", "diffuse", "path tracer"}, gain, 1.0);
       md << "\n![" << scene_id << " speed](" << bars << ")\n\n![" << scene_id << " reordering](" << gains << ")\n";
     }
+    md.commit();
     std::printf("report written to %s/index.md (%zu builds, %zu traces)\n", out_dir.c_str(), cells.size(), traces.size());
     if (invalid) std::fprintf(stderr, "bvh-report: a tree failed validation\n");
     if (wrong) std::fprintf(stderr, "bvh-report: exact arithmetic shows one of our hits wrong\n");

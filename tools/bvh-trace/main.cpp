@@ -77,9 +77,13 @@ void write_exr(const std::string& path, const std::vector<Ray>& rays, const std:
     pixels[i] = Imf::Rgba(rgb[0], rgb[1], rgb[2], 1.0f);
   }
   try {
-    Imf::RgbaOutputFile file(path.c_str(), int(width), int(height), Imf::WRITE_RGBA);
-    file.setFrameBuffer(pixels.data(), 1, width);
-    file.writePixels(int(height));
+    replace_file_with(path, [&](const std::string& temporary) {
+      Imf::RgbaOutputFile file(temporary.c_str(), int(width), int(height), Imf::WRITE_RGBA);
+      file.setFrameBuffer(pixels.data(), 1, width);
+      file.writePixels(int(height));
+    });
+  } catch (const Error&) {
+    throw;
   } catch (const std::exception& e) {
     throw Error(path + ": cannot write the EXR image: " + e.what());
   }
@@ -88,10 +92,11 @@ void write_exr(const std::string& path, const std::vector<Ray>& rays, const std:
 // A render as OpenEXR: linear RGB, half floats (RgbaOutputFile) or 32-bit floats.
 void write_render(const std::string& path, const Image& image, bool full_float) {
   try {
+    replace_file_with(path, [&](const std::string& temporary) {
     if (full_float) {
       Imf::Header header(int(image.width), int(image.height));
       for (const char* c : {"R", "G", "B"}) header.channels().insert(c, Imf::Channel(Imf::FLOAT));
-      Imf::OutputFile file(path.c_str(), header);
+      Imf::OutputFile file(temporary.c_str(), header);
       Imf::FrameBuffer fb;
       const char* names[3] = {"R", "G", "B"};
       for (int k = 0; k < 3; ++k)
@@ -103,10 +108,13 @@ void write_render(const std::string& path, const Image& image, bool full_float) 
       std::vector<Imf::Rgba> pixels(std::size_t(image.width) * image.height);
       for (std::size_t i = 0; i < pixels.size(); ++i)
         pixels[i] = Imf::Rgba(image.rgb[3 * i], image.rgb[3 * i + 1], image.rgb[3 * i + 2], 1.0f);
-      Imf::RgbaOutputFile file(path.c_str(), int(image.width), int(image.height), Imf::WRITE_RGB);
+      Imf::RgbaOutputFile file(temporary.c_str(), int(image.width), int(image.height), Imf::WRITE_RGB);
       file.setFrameBuffer(pixels.data(), 1, image.width);
       file.writePixels(int(image.height));
     }
+    });
+  } catch (const Error&) {
+    throw;
   } catch (const std::exception& e) {
     throw Error(path + ": cannot write the EXR image: " + e.what());
   }

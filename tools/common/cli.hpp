@@ -1,11 +1,14 @@
 #pragma once
 // A small argument parser shared by the tools: options declared once give parsing, checking and --help.
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 
+#include "bvhkit/io.hpp"
 #include "bvhkit/scene.hpp"
 #include <vector>
 
@@ -35,6 +38,8 @@ class Parser {
 
   /// Parses argv; prints help and exits 0 on --help; prints the problem and exits 2 on a usage error.
   void parse(int argc, char** argv) {
+    // Past a file-size limit a write fails (and is reported, the earlier file kept) instead of killing us.
+    std::signal(SIGXFSZ, SIG_IGN);
     std::size_t next_positional = 0;
     for (int i = 1; i < argc; ++i) {
       std::string a = argv[i];
@@ -112,6 +117,17 @@ class Parser {
 void device_options(Parser& p, std::string& spec);
 /// The selector a tool's Context uses: --device's SPEC, else $BVHKIT_DEVICE, else "" (the default rule).
 std::string device_selector(const std::string& spec);
+
+/// Text output for a file, written atomically by commit() (bvhkit::replace_file): a failed write leaves
+/// the earlier file as it was.
+class FileOutput : public std::ostringstream {
+ public:
+  explicit FileOutput(std::string path) : path_(std::move(path)) {}
+  void commit() { replace_file(path_, str()); }
+
+ private:
+  std::string path_;
+};
 
 /// A progress line on stderr, only when a person watches it (a terminal).
 void progress(const std::string& what);
