@@ -51,6 +51,11 @@ struct Context::Impl {
   std::size_t in_use = 0, peak_in_use = 0;  // bytes of live buffers (pooled ones not counted)
   std::string purpose;                      // what is being allocated for, named in allocation errors
 
+  Impl() = default;
+  ~Impl();  // releases every OpenCL object this Context holds
+  Impl(const Impl&) = delete;
+  Impl& operator=(const Impl&) = delete;
+
   /// A buffer of at least `bytes` (its capacity returned): a pooled one that fits without wasting more than
   /// half of it, else a new one.
   cl_mem acquire(std::size_t bytes, std::size_t& capacity);

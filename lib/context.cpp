@@ -49,20 +49,21 @@ std::string lower(std::string s) {
   return s;
 }
 
+// String queries; a failed query is an Error naming it.
 std::string platform_info(cl_platform_id p, cl_platform_info what) {
   std::size_t n = 0;
-  clGetPlatformInfo(p, what, 0, nullptr, &n);
+  check(clGetPlatformInfo(p, what, 0, nullptr, &n), "clGetPlatformInfo");
   std::string s(n, '\0');
-  clGetPlatformInfo(p, what, n, s.data(), nullptr);
+  check(clGetPlatformInfo(p, what, n, s.data(), nullptr), "clGetPlatformInfo");
   while (!s.empty() && s.back() == '\0') s.pop_back();
   return s;
 }
 
 std::string device_info(cl_device_id d, cl_device_info what) {
   std::size_t n = 0;
-  clGetDeviceInfo(d, what, 0, nullptr, &n);
+  check(clGetDeviceInfo(d, what, 0, nullptr, &n), "clGetDeviceInfo");
   std::string s(n, '\0');
-  clGetDeviceInfo(d, what, n, s.data(), nullptr);
+  check(clGetDeviceInfo(d, what, n, s.data(), nullptr), "clGetDeviceInfo");
   while (!s.empty() && s.back() == '\0') s.pop_back();
   return s;
 }
@@ -191,7 +192,7 @@ Context::Context(const std::string& selector) : impl_(std::make_unique<Impl>()) 
     bool match;
     if (selector.empty()) {
       cl_device_type type = 0;
-      clGetDeviceInfo(d, CL_DEVICE_TYPE, sizeof(type), &type, nullptr);
+      check(clGetDeviceInfo(d, CL_DEVICE_TYPE, sizeof(type), &type, nullptr), "clGetDeviceInfo(CL_DEVICE_TYPE)");
       match = detail::lower(pname).find("portable computing language") != std::string::npos &&
               (type & CL_DEVICE_TYPE_CPU);
     } else {
@@ -236,15 +237,18 @@ Context::Context(_cl_context* context, _cl_command_queue* queue) : impl_(std::ma
   impl_->queue = queue;
 }
 
-Context::~Context() {
-  if (!impl_) return;
-  if (impl_->queue) clFinish(impl_->queue);
-  for (auto& b : impl_->pool) clReleaseMemObject(b.mem);
-  for (auto& [key, k] : impl_->kernels) clReleaseKernel(k.handle);
-  for (auto& [key, p] : impl_->programs) clReleaseProgram(p);
-  if (impl_->queue) clReleaseCommandQueue(impl_->queue);
-  if (impl_->context) clReleaseContext(impl_->context);
+// The OpenCL objects are released by Impl, so that a constructor that throws half-way (the context made,
+// the queue refused) leaks nothing: the finished members are destroyed even though ~Context never runs.
+Context::Impl::~Impl() {
+  if (queue) clFinish(queue);
+  for (auto& b : pool) clReleaseMemObject(b.mem);
+  for (auto& [key, k] : kernels) clReleaseKernel(k.handle);
+  for (auto& [key, p] : programs) clReleaseProgram(p);
+  if (queue) clReleaseCommandQueue(queue);
+  if (context) clReleaseContext(context);
 }
+
+Context::~Context() = default;
 
 Context::MemoryUse Context::memory_use() const {
   return {impl_->in_use, impl_->peak_in_use, impl_->pool_bytes};
@@ -336,11 +340,8 @@ void throw_buffer_size_error(const char* what, std::size_t count, std::size_t ca
 // kernels that fill it), and larger buffers than it allows are refused before the driver is asked.
 void Context::Impl::learn_memory_limits() {
   if (pool_limit != 0) return;
-  cl_ulong global = 0, largest = 0;
-  clGetDeviceInfo(device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof global, &global, nullptr);
-  clGetDeviceInfo(device, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof largest, &largest, nullptr);
-  pool_limit = std::max<std::size_t>(std::size_t(global / 4), std::size_t(256) << 20);
-  max_alloc = std::size_t(largest);
+  pool_limit = std::max<std::size_t>(std::size_t(info.global_memory / 4), std::size_t(256) << 20);
+  max_alloc = std::size_t(info.max_allocation);
 }
 
 cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {

@@ -62,6 +62,9 @@ Validation check_tree(const HostBvh& bvh, const Mesh* mesh, const ValidateOption
     }
     std::uint32_t count = leaf_count(n);
     if (count == 0) return fail("leaf " + node_name(i) + " is empty");
+    if (bvh.compressed && count > 255)  // CompressedNode counts a leaf's triangles in one byte
+      return fail("leaf " + node_name(i) + " holds " + std::to_string(count) +
+                  " references; the compressed layout holds at most 255");
     if (std::size_t(n.left) + count > bvh.refs.size())
       return fail("leaf " + node_name(i) + " references slots past the end of the reference array");
     leaf_refs += count;

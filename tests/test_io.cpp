@@ -206,3 +206,18 @@ TEST_F(BvhFile, FailedWritesKeepTheEarlierFile) {
   replace_file(path, "new");
   EXPECT_EQ(read_all(path), "new");
 }
+
+TEST_F(BvhFile, CompressedLeavesHoldAtMost255References) {
+  CollapseOptions o;
+  o.compressed = true;
+  HostBvh wide = collapse(test::context(), Bvh2::from_host(test::context(), bvh), o).to_host();
+  EXPECT_TRUE(validate_structure(wide)) << validate_structure(wide).error;
+  for (BvhNode& n : wide.nodes)
+    if (is_leaf(n)) {
+      n.right = BVHKIT_LEAF_BIT | 256u;
+      break;
+    }
+  std::string e = validate_structure(wide).error;
+  EXPECT_NE(e.find("the compressed layout holds at most 255"), std::string::npos) << e;
+  EXPECT_THROW(WideBvh::from_host(test::context(), wide), Error);
+}

@@ -81,7 +81,7 @@ INSTANTIATE_TEST_SUITE_P(All, SceneAndMethod,
 TEST_P(SharedScene, SahEqualsHostReference) {
   const auto& info = scenes::shared_scenes[GetParam()];
   const Mesh& mesh = test::shared_mesh(info.file);
-  if (mesh.triangle_count() > 1500000) GTEST_SKIP() << "the host reference on 2.4M triangles is left out for time";
+  if (mesh.triangle_count() > 1500000) GTEST_SKIP() << info.file << ": the host reference on 2.4M triangles is left out for time";
   Context& ctx = test::context();
   DeviceMesh dmesh(ctx, mesh);
   detail::PhaseTimer timer(ctx, nullptr, false);
@@ -100,7 +100,7 @@ TEST_P(SharedScene, SahEqualsHostReference) {
 TEST_P(SharedScene, SbvhNearHostReferenceAndNotAboveSah) {
   const auto& info = scenes::shared_scenes[GetParam()];
   const Mesh& mesh = test::shared_mesh(info.file);
-  if (mesh.triangle_count() > 300000) GTEST_SKIP() << "the host reference on 1M+ triangles is left out for time";
+  if (mesh.triangle_count() > 300000) GTEST_SKIP() << info.file << ": the host reference on 1M+ triangles is left out for time";
   BuildOptions o;
   o.method = Method::Sbvh;
   HostBvh bvh = test::build_host(mesh, o);
@@ -121,7 +121,7 @@ TEST_P(SharedScene, SbvhNearHostReferenceAndNotAboveSah) {
 TEST_P(SharedScene, EmbreeMediumAndHighTreesAreValidAndBetter) {
   const auto& info = scenes::shared_scenes[GetParam()];
   const Mesh& mesh = test::shared_mesh(info.file);
-  if (mesh.triangle_count() > 1500000) GTEST_SKIP() << "HIGH on 2.4M triangles is left to bvh-build --vs-embree";
+  if (mesh.triangle_count() > 1500000) GTEST_SKIP() << info.file << ": HIGH on 2.4M triangles is left to bvh-build --vs-embree";
   HostBvh low = embree::build_bvh(test::embree_device(), mesh, embree::Quality::Low, 8, CostModel{});
   HostBvh medium = embree::build_bvh(test::embree_device(), mesh, embree::Quality::Medium, 8, CostModel{});
   HostBvh high = embree::build_bvh(test::embree_device(), mesh, embree::Quality::High, 8, CostModel{});

@@ -34,6 +34,16 @@ void expect_keys(const std::string& json, std::initializer_list<const char*> key
   for (const char* k : keys) EXPECT_NE(json.find(std::string("\"") + k + "\":"), std::string::npos) << "no key " << k << " in " << json;
 }
 
+/// Every ray type's "mismatches" and "ours_wrong" in bvh-trace's JSON are 0, and there are `types` of them.
+void expect_no_mismatches(const std::string& json, std::size_t types = 3) {
+  for (const char* key : {"\"mismatches\":", "\"ours_wrong\":"}) {
+    std::size_t seen = 0;
+    for (std::size_t at = json.find(key); at != std::string::npos; at = json.find(key, at + 1), ++seen)
+      EXPECT_EQ(json.substr(at + std::strlen(key), 2).substr(0, 1), "0") << key << " at " << at << " in " << json;
+    EXPECT_EQ(seen, types) << key << " in " << json;
+  }
+}
+
 }  // namespace
 
 TEST(Tools, HelpVersionAndUsageErrors) {
@@ -52,6 +62,9 @@ TEST(Tools, HelpVersionAndUsageErrors) {
   }
   EXPECT_EQ(run(bin + "/bvh-build " + scene + " --leaf-size 0").code, 1);
   EXPECT_EQ(run(bin + "/bvh-build " + scene + " --leaf-size x").code, 2);
+  Result wide = run(bin + "/bvh-build " + scene + " --leaf-size 4294967304");  // 2^32 + 8: not truncated to 8
+  EXPECT_EQ(wide.code, 2) << wide.out;
+  EXPECT_NE(wide.out.find("out of range"), std::string::npos) << wide.out;
   EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m nope").code, 1);
   EXPECT_EQ(run(bin + "/bvh-collapse --help").code, 0);
   EXPECT_EQ(run(bin + "/bvh-collapse").code, 2);
@@ -210,7 +223,7 @@ TEST(Tools, CollapseAndTraceEveryWidthAndLayout) {
     ASSERT_EQ(t.code, 0) << args << ": " << t.out;
     EXPECT_NE(t.out.find(args.find("compressed") != std::string::npos ? "\"layout\":\"compressed\"" : "\"layout\":\"wide\""),
               std::string::npos) << t.out;
-    EXPECT_NE(t.out.find("\"mismatches\":0"), std::string::npos) << t.out;
+    expect_no_mismatches(t.out);
     Result again = run(bin + "/bvh-collapse " + stem + "w.bvh -b 8");
     EXPECT_EQ(again.code, 1);
     EXPECT_NE(again.out.find("already"), std::string::npos) << again.out;
@@ -233,7 +246,7 @@ TEST(Tools, BuildJsonFileAndTraceFromIt) {
   ASSERT_EQ(t.code, 0) << t.out;
   for (const char* type : {"\"primary\":", "\"shadow\":", "\"diffuse\":"}) EXPECT_NE(t.out.find(type), std::string::npos);
   expect_keys(t.out, {"rays", "trace_ms", "mrays_s", "embree_mrays_s", "embree_robust_mrays_s", "mismatches"});
-  EXPECT_NE(t.out.find("\"mismatches\":0"), std::string::npos) << t.out;
+  expect_no_mismatches(t.out);
   std::filesystem::remove(out);
 }
 

@@ -46,7 +46,7 @@ class TraceScene : public ::testing::TestWithParam<int> {};
 
 TEST_P(TraceScene, HitsAgreeWithEmbreeRobust) {
   const auto& info = scenes::shared_scenes[GetParam()];
-  if (info.triangles > 1500000) GTEST_SKIP() << "the 2.4M-triangle grid is covered by bvh-trace --vs-embree";
+  if (info.triangles > 1500000) GTEST_SKIP() << info.file << ": the 2.4M-triangle grid is covered by bvh-trace --vs-embree";
   Scene scene = load_scene(scene_dir() + "/" + info.file, LoadOptions{false});
   Context& ctx = test::context();
   DeviceMesh mesh(ctx, scene.mesh);

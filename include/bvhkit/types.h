@@ -17,6 +17,10 @@ typedef std::uint32_t uint;
 /* "No node / no triangle": a parent of the root, the id of a miss. */
 #define BVHKIT_INVALID 0xFFFFFFFFu
 
+/* A SIMD leaf pack of P triangles (TraceOptions::triangle_pack): BVHKIT_PACK_ROWS rows of P floats, the
+ * nine vertex coordinates (row 3 * vertex + axis) and the reference ids (row 9, as uint bits). */
+#define BVHKIT_PACK_ROWS 10
+
 /* A binary BVH node (32 bytes). Interior: left and right are node indices. Leaf: left is the first
  * index into the reference array, right is BVHKIT_LEAF_BIT | count. The root is node 0. */
 typedef struct BvhNode {

@@ -25,7 +25,8 @@ Validation validate(const HostBvh& bvh, const Mesh& mesh, const ValidateOptions&
 /// The same checks without the mesh (all but leaf boxes against triangles), in one O(n) pass: every node
 /// reachable exactly once from the root (no cycle, no shared child), child boxes inside their parent's,
 /// leaves that fit the reference array without sharing slots, references in range and, unless the tree
-/// has more references than triangles (spatial splits), each triangle exactly once. load_bvh and
+/// has more references than triangles (spatial splits), each triangle exactly once; leaves of at most 255
+/// references in a tree meant for the compressed layout (its nodes count them in a byte). load_bvh and
 /// Bvh2/WideBvh::from_host refuse a tree that fails it.
 Validation validate_structure(const HostBvh& bvh);
 

@@ -191,7 +191,7 @@ typedef int8 intP;
 #define vloadP vload8
 #define vstoreP vstore8
 #endif
-#define BVHKIT_PACK_FLOATS (10 * TRIANGLE_PACK)
+#define BVHKIT_PACK_FLOATS (BVHKIT_PACK_ROWS * TRIANGLE_PACK)
 
 typedef struct ShearedP {
   floatP x, y, err;

@@ -357,8 +357,10 @@ BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const
   while (leaves) {
     uint c = lowest_bit(leaves);
 #if ORDERED && !ANY_HIT /* the nearest leaf first: its hit can rule out the farther ones */
-    for (uint rest = leaves & (leaves - 1u); rest; rest &= rest - 1u)
-      if (entries[lowest_bit(rest)] < entries[c]) c = lowest_bit(rest);
+    for (uint rest = leaves & (leaves - 1u); rest; rest &= rest - 1u) {
+      uint r = lowest_bit(rest);
+      if (entries[r] < entries[c]) c = r;
+    }
 #endif
     leaves &= ~(1u << c);
     if (entries[c] <= s->t && intersect_leaf(s, tris, child_index(n, c), child_count(n, c))) return false;

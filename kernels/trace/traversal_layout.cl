@@ -40,7 +40,7 @@ __kernel void gather_leaves(__global const uint* refs, __global const uint* lane
     v[2] = vload3(idx.z, positions);
   }
 #if TRIANGLE_PACK > 1
-  __global float* pack = out + (i / TRIANGLE_PACK) * (10 * TRIANGLE_PACK);
+  __global float* pack = out + (i / TRIANGLE_PACK) * (BVHKIT_PACK_ROWS * TRIANGLE_PACK);
   uint lane = i % TRIANGLE_PACK;
   for (int k = 0; k < 3; ++k) {
     pack[(3 * k) * TRIANGLE_PACK + lane] = v[k].x;

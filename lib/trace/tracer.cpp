@@ -133,7 +133,7 @@ LeafPacks leaf_packs(Context& ctx, const Buffer<BvhNode>& nodes, std::uint32_t r
 void gather(Context& ctx, const Buffer<std::uint32_t>& refs, const Buffer<std::uint32_t>& lane_ref,
             const DeviceMesh& mesh, const std::string& defines, std::uint32_t pack, Buffer<cl_float4>& triangles) {
   std::uint32_t lanes = std::uint32_t(lane_ref.size());
-  triangles = Buffer<cl_float4>(ctx, pack == 1 ? 3 * std::size_t(lanes) : std::size_t(lanes) * 10 / 4);
+  triangles = Buffer<cl_float4>(ctx, pack == 1 ? 3 * std::size_t(lanes) : std::size_t(lanes) * BVHKIT_PACK_ROWS / 4);
   detail::launch(ctx, ctx.impl().kernel("trace/traversal_layout.cl", "gather_leaves", defines), lanes, 64, refs,
                  lane_ref, lanes, mesh.positions, mesh.indices, triangles);
 }
