@@ -411,6 +411,46 @@ TEST(Variants, TreeDeeperThanTheStackIsAnError) {
   EXPECT_EQ(ok.trace(rays)[0].t, 1.0f);
 }
 
+// Defence in depth behind the structure checks of loaded trees: a device tree with a cycle (node 1's right
+// child set to the root, so a ray through triangle 0 goes round root -> 1 -> root with nothing to push) is
+// an error from the traversal in both binary layouts and from the collapse, not a hang.
+TEST(Variants, CycleInADeviceTreeIsAnErrorNotAHang) {
+  Mesh m;
+  for (int t = 0; t < 4; ++t) {  // four unit triangles in a row along x, 2 apart
+    std::uint32_t b = std::uint32_t(m.vertex_count());
+    float x = 2.0f * float(t);
+    m.positions.insert(m.positions.end(), {x, 0, 0, x + 1, 0, 0, x, 1, 0});
+    m.indices.insert(m.indices.end(), {b, b + 1, b + 2});
+  }
+  HostBvh h;
+  h.triangle_count = 4;
+  h.refs = {0, 1, 2, 3};
+  h.nodes.resize(7);
+  auto set = [&](std::uint32_t i, float x0, float x1, std::uint32_t left, std::uint32_t right) {
+    h.nodes[i] = BvhNode{{x0, 0, 0}, left, {x1, 1, 0}, right};
+  };
+  set(0, 0, 7, 1, 2);
+  set(1, 0, 3, 3, 4);
+  set(2, 4, 7, 5, 6);
+  for (std::uint32_t t = 0; t < 4; ++t) set(3 + t, 2.0f * float(t), 2.0f * float(t) + 1, t, BVHKIT_LEAF_BIT | 1);
+  ASSERT_TRUE(validate(h, m)) << validate(h, m).error;
+  Context& ctx = test::context();
+  DeviceMesh mesh(ctx, m);
+  std::vector<Ray> rays = {Ray{{0.25f, 0.25f, 1}, 0, {0, 0, -1}, INFINITY}};
+  Bvh2 bvh = Bvh2::from_host(ctx, h);
+  EXPECT_EQ(Tracer(ctx, bvh, mesh).trace(rays)[0].id, 0u);  // the sound tree
+  h.nodes[1].right = 0;
+  bvh.nodes.upload(h.nodes);
+  for (TraceOptions::Layout layout : {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes}) {
+    TraceOptions o;
+    o.layout = layout;
+    Tracer tracer(ctx, bvh, mesh, o);
+    EXPECT_NE(test::error_of([&] { tracer.trace(rays); }).find("visited more nodes than the tree has"), std::string::npos)
+        << layout_name(layout);
+  }
+  EXPECT_NE(test::error_of([&] { collapse(ctx, bvh); }).find("structure is broken"), std::string::npos);
+}
+
 TEST(Variants, InvalidOptionsAreErrors) {
   Context& ctx = test::context();
   Mesh m = scenes::grid(2);

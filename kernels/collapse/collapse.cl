@@ -64,14 +64,15 @@ inline float best_split(const float* l, const float* r, uint j, uint* best_i) {
 inline uint interior_split(uint d) { return (d >> 1) & 7u; }
 inline uint slots_split(uint d, uint j) { return (d >> (4 + 3 * (j - 2))) & 7u; }
 
+/* parent[] is filled with BVHKIT_INVALID first: the root, and any node no child link reaches, has none.
+ * Links out of range are skipped (the host's root check refuses such a tree). */
 __kernel void parents(__global const BvhNode* nodes, uint n, __global uint* parent) {
   uint i = get_global_id(0);
   if (i >= n) return;
-  if (i == 0) parent[0] = BVHKIT_INVALID;
   BvhNode node = nodes[i];
   if (!is_leaf(node)) {
-    parent[node.left] = i;
-    parent[node.right] = i;
+    if (node.left < n) parent[node.left] = i;
+    if (node.right < n) parent[node.right] = i;
   }
 }
 
@@ -167,7 +168,7 @@ inline bool place(__global const BvhNode* nodes, __global const uint* refs, __gl
       BvhNode s = nodes[stack[--sp]];
       if (is_leaf(s)) {
         for (uint r = 0; r < leaf_count(s); ++r) wide_refs[put++] = refs[s.left + r];
-      } else {
+      } else if (sp + 2 <= MAX_LEAF) { /* always in a sound tree (the host checked the DP's root) */
         stack[sp++] = s.right;
         stack[sp++] = s.left;
       }

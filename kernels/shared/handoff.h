@@ -66,10 +66,11 @@ inline uint handoff_left(__global BvhNode* n) { return handoff_load(&n->left); }
 inline uint handoff_right(__global BvhNode* n) { return handoff_load(&n->right); }
 
 /* Arrival at a node through its counter (zeroed): true for the second child to arrive, which then sees
- * everything the first one wrote before its own arrival. */
+ * everything the first one wrote before its own arrival. A third arrival (a node reached twice: a broken
+ * tree) stops as well, so a climb passes each node at most once and ends within the node count. */
 inline bool second_to_arrive(__global uint* counter) {
   write_mem_fence(CLK_GLOBAL_MEM_FENCE);
-  if (atomic_inc(counter) == 0) return false;
+  if (atomic_inc(counter) != 1u) return false;
   read_mem_fence(CLK_GLOBAL_MEM_FENCE);
   return true;
 }

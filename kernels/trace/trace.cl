@@ -10,7 +10,7 @@
  *   RAYS_PER_ITEM   rays traced in lockstep by one work-item: independent fetches overlap in the memory
  *                   system (PoCL runs each work-item as scalar code)
  *   PERSISTENT      1: a finished ray's slot takes the next ray from a global counter; 0: fixed batches
- *   STACK_SIZE      traversal stack entries per ray; a deeper tree sets the overflow flag
+ *   STACK_SIZE      traversal stack entries per ray; a deeper tree sets bit 0 of the overflow flags
  *   TRIANGLE_PACK   1: leaf triangles one by one, tris[3*i .. 3*i+2] = the vertices of leaf triangle i (in leaf
  *                   order), v0.w = the triangle id; 4 or 8: leaf triangles in packs of that many, structure
  *                   of arrays (see intersect.h), one vector test per pack; each leaf starts a new pack
@@ -133,6 +133,7 @@ typedef struct Slot {
   uint index; /* the ray's index, BVHKIT_INVALID for an empty slot */
   uint node;  /* the interior node to visit next */
   uint sp;    /* stack depth; BVHKIT_INVALID: the ray is finished */
+  uint visits; /* interior nodes visited: a tree visits each at most once, so more means a broken tree */
   float t, u, v;
   uint id;
 #if LAYOUT >= 2
@@ -184,6 +185,7 @@ BVHKIT_INLINE void start_ray(Slot* s, __global const Ray* rays, uint index) {
   s->u = s->v = 0.0f;
   s->sp = ray_is_valid(r) ? 0u : BVHKIT_INVALID; /* an invalid ray is finished before it starts: a miss */
   s->node = 0;
+  s->visits = 0;
   s->ray = prepare_ray(r);
   s->t = r.tmax;
 #if LAYOUT >= 2
@@ -201,10 +203,19 @@ BVHKIT_INLINE void start_ray(Slot* s, __global const Ray* rays, uint index) {
 #endif
 }
 
+/* Defence in depth: a loaded tree is checked for structure before it is uploaded, but a node visited more
+ * often than the tree has nodes (a cycle) ends the ray and sets bit 1 of the overflow flags. */
+BVHKIT_INLINE bool within_visit_limit(Slot* s, uint visit_limit, __global uint* overflow) {
+  if (++s->visits <= visit_limit) return true;
+  atomic_or(overflow, 2u);
+  return false;
+}
+
 #if LAYOUT < 2
 /* One visit of the node loaded into `visit`; false when the ray is finished. */
-BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const LeafData* tris, __global uint* overflow) {
-  if (s->sp == BVHKIT_INVALID) return false;
+BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const LeafData* tris, uint visit_limit,
+                        __global uint* overflow) {
+  if (s->sp == BVHKIT_INVALID || !within_visit_limit(s, visit_limit, overflow)) return false;
   uint index0, index1, count0, count1;
   child_of(visit, 0, &index0, &count0);
   child_of(visit, 1, &index1, &count1);
@@ -340,8 +351,9 @@ BVHKIT_INLINE uint lowest_bit(uint bits) { return 31u - clz(bits & (0u - bits));
 
 /* One visit of a wide node: leaf children hit are intersected at once, interior children hit are pushed so
  * that the nearest (ORDERED) or the first in the ray's octant order is popped first. */
-BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const LeafData* tris, __global uint* overflow) {
-  if (s->sp == BVHKIT_INVALID) return false;
+BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const LeafData* tris, uint visit_limit,
+                        __global uint* overflow) {
+  if (s->sp == BVHKIT_INVALID || !within_visit_limit(s, visit_limit, overflow)) return false;
   __global const Node* n = *visit;
   floatW entry, exit;
   child_slabs(n, &s->ray, s->rows, s->t, &entry, &exit);
@@ -416,10 +428,11 @@ BVHKIT_INLINE void finish_ray(const Slot* s, __global Hit* hits) {
 }
 
 /* root_leaf_count > 0: the whole tree is one leaf of that many triangles (no interior node to visit).
- * next_ray: the persistent mode's counter, starting at get_global_size(0) * RAYS_PER_ITEM. */
+ * next_ray: the persistent mode's counter, starting at get_global_size(0) * RAYS_PER_ITEM. visit_limit: the
+ * number of nodes; overflow: bit 0 the stack overflowed, bit 1 a ray visited more nodes than the tree has. */
 __kernel void trace(__global const Node* nodes, __global const LeafData* tris, uint root_leaf_count,
                     __global const Ray* rays, uint ray_count, __global Hit* hits, __global uint* next_ray,
-                    __global uint* overflow) {
+                    uint visit_limit, __global uint* overflow) {
   Slot slot[RAYS_PER_ITEM];
   uint stack[RAYS_PER_ITEM][STACK_SIZE];
   uint first = get_global_id(0) * RAYS_PER_ITEM;
@@ -447,7 +460,7 @@ __kernel void trace(__global const Node* nodes, __global const LeafData* tris, u
 #pragma unroll
     for (int r = 0; r < RAYS_PER_ITEM; ++r) {
       if (slot[r].index == BVHKIT_INVALID) continue;
-      if (!step(&slot[r], stack[r], &visit[r], tris, overflow)) {
+      if (!step(&slot[r], stack[r], &visit[r], tris, visit_limit, overflow)) {
         finish_ray(&slot[r], hits);
         slot[r].index = BVHKIT_INVALID;
 #if PERSISTENT

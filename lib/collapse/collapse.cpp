@@ -52,7 +52,8 @@ WideBvh collapse(Context& ctx, const Bvh2& bvh, const CollapseOptions& options, 
   std::string defines = "-DWIDTH=" + std::to_string(w) + " -DMAX_LEAF=" + std::to_string(max_leaf) +
                         " -DLEAF_COST_MULTIPLE=" + std::to_string(options.leaf_cost_multiple);
   bool flat_root;
-  float inv_root_area = relative_area_base(bvh.nodes.download_one(0), flat_root);
+  const BvhNode root = bvh.nodes.download_one(0);
+  float inv_root_area = relative_area_base(root, flat_root);
   cl_uint flat = flat_root;
   const float ct = bvh.params.cost.ct, ci = bvh.params.cost.ci;
 
@@ -60,9 +61,15 @@ WideBvh collapse(Context& ctx, const Bvh2& bvh, const CollapseOptions& options, 
   Buffer<float> cost(ctx, std::size_t(n) * w);
   Buffer<std::uint32_t> decisions(ctx, n);
   arrivals.fill_zero();
+  parent.fill_words(BVHKIT_INVALID);
   detail::launch(ctx, impl.kernel(src, "parents", defines), n, 64, bvh.nodes, n, parent);
   detail::launch(ctx, impl.kernel(src, "dp", defines), n, 64, bvh.nodes, n, parent, arrivals, sizes, cost, decisions,
                  ct, ci, inv_root_area, flat);
+  // A sound tree's DP reaches the root once from each child, over every reference. Trees loaded from files
+  // are checked for structure before upload; this catches a broken device tree before anything loops on it.
+  if (!is_leaf(root) && (arrivals.download_one(0) != 2 || sizes.download_one(0) != refs))
+    throw Error("collapse: the binary tree's structure is broken (its nodes do not form one tree over its " +
+                std::to_string(refs) + " references)");
 
   // A wide tree has at most one node per binary node (each wide node stands for a distinct binary one).
   Buffer<BvhNode> wide(ctx, n);

@@ -21,7 +21,7 @@ struct Tracer::State {
   bool empty = false;
   cl_float4 scene_lo{}, scene_hi{};  // the root's box: the frame of the reordering keys
   std::uint32_t triangle_count = 0;
-  Buffer<std::uint32_t> next_ray, overflow;  // the persistent mode's ray counter; the stack overflow flag
+  Buffer<std::uint32_t> next_ray, overflow;  // the persistent mode's ray counter; the overflow flags (trace.cl)
   ReorderCounts reorder_counts;
 
   /// The set-up every tree shares; false for a tree without nodes (every ray misses).
@@ -50,6 +50,16 @@ struct Tracer::State {
       case TraceOptions::Layout::Nodes: return nodes.raw();
       case TraceOptions::Layout::Wide: return width == 4 ? wide4.raw() : wide8.raw();
       default: return compressed.raw();
+    }
+  }
+  /// The nodes of the traversal layout: no ray of a sound tree visits more.
+  std::uint32_t traversal_node_count() const {
+    if (root_leaf_count) return 0;
+    switch (options.layout) {
+      case TraceOptions::Layout::Pairs: return std::uint32_t(pairs.size());
+      case TraceOptions::Layout::Nodes: return std::uint32_t(nodes.size());
+      case TraceOptions::Layout::Wide: return std::uint32_t(width == 4 ? wide4.size() : wide8.size());
+      default: return std::uint32_t(compressed.size());
     }
   }
 };
@@ -254,7 +264,7 @@ void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std:
     s.overflow.fill_zero();
     auto& k = s.ctx->impl().kernel("trace/trace.cl", "trace", defines(o, s.width, query));
     detail::launch(*s.ctx, k, items, o.local_size, s.traversal_nodes(), s.triangles, s.root_leaf_count, in, count,
-                   out, s.next_ray, s.overflow);
+                   out, s.next_ray, s.traversal_node_count(), s.overflow);
   };
   Context& ctx = *s.ctx;
   auto& impl = ctx.impl();
@@ -288,7 +298,11 @@ void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std:
   } else {
     traverse(rays, hits);
   }
-  if (s.overflow.download_one(0))
+  std::uint32_t overflow = s.overflow.download_one(0);
+  if (overflow & 2u)
+    throw Error("trace: a ray visited more nodes than the tree has (" + std::to_string(s.traversal_node_count()) +
+                "): the tree's structure is broken");
+  if (overflow & 1u)
     throw Error("trace: the BVH is deeper than the traversal stack (" + std::to_string(o.stack_size) +
                 " entries): raise TraceOptions::stack_size");
 }
