@@ -61,6 +61,18 @@ inline HostBvh build_host(const Mesh& mesh, const BuildOptions& options = {}) {
   return build(context(), mesh, options).to_host();
 }
 
+/// Long thin diagonal triangles crossing each other: where spatial splits pay off (SBVH tests).
+inline Mesh crossing_slivers(int count) {
+  Mesh m;
+  for (int i = 0; i < count; ++i) {
+    float x = float(i % 20), y = float(i / 20), z = float(i % 7) * 0.1f;
+    std::uint32_t b = std::uint32_t(m.vertex_count());
+    m.positions.insert(m.positions.end(), {x, y, z, x + 15, y + 12, z + 0.05f, x + 0.1f, y, z + 0.3f});
+    m.indices.insert(m.indices.end(), {b, b + 1, b + 2});
+  }
+  return m;
+}
+
 /// The top-down builders' stage-test mesh: `size` random triangles, from 100 on with a tenth as many identical
 /// ones (equal costs: the balanced split must win) and a flat grid (flat boxes) mixed in.
 inline Mesh sweep_test_mesh(std::uint32_t size) {

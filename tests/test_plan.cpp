@@ -1,5 +1,7 @@
 // The adaptive pipeline: the enclosure on meshes whose solid angles are known, the model's choices at the
 // extremes of the workload and inside or outside, Method::Auto end to end, and bad input.
+#include <set>
+
 #include "common.hpp"
 
 using namespace bvhkit;
@@ -55,12 +57,32 @@ TEST(Plan, FewRaysTakeTheFastestBuildManyTheFastestTree) {
   EXPECT_EQ(many.choice().name, fastest_trace->name);
   EXPECT_NE(few.choice().name, many.choice().name);
   for (const Plan* p : {&few, &many}) {
-    for (const PlanCandidate& c : p->candidates) {
-      EXPECT_GE(c.total_ms(), p->choice().total_ms()) << c.name;
-      EXPECT_NE(p->explanation().find(c.name), std::string::npos) << c.name;
-    }
+    for (const PlanCandidate& c : p->candidates) EXPECT_NE(p->explanation().find(c.name), std::string::npos) << c.name;
     EXPECT_NE(p->explanation().find("<- chosen"), std::string::npos);
   }
+  // The model checked from its parts, not from its own choice: build estimates do not depend on the rays,
+  // trace estimates are proportional to them, and at every workload in between the choice is the candidate
+  // with the least build + rays x (trace time of one ray) as this test adds them up.
+  ASSERT_EQ(few.candidates.size(), many.candidates.size());
+  for (std::size_t i = 0; i < few.candidates.size(); ++i) {
+    const PlanCandidate &a = few.candidates[i], &b = many.candidates[i];
+    ASSERT_EQ(a.name + a.layout(), b.name + b.layout());
+    EXPECT_EQ(a.build_ms, b.build_ms) << a.name << " " << a.layout();
+    EXPECT_GT(a.trace_ms, 0.0) << a.name << " " << a.layout();
+    EXPECT_NEAR(b.trace_ms / a.trace_ms, 1e15, 1e6) << a.name << " " << a.layout();
+  }
+  std::set<std::string> chosen;
+  for (double rays : {1e2, 1e4, 1e6, 1e8, 1e10, 1e12}) {
+    std::size_t least = 0;
+    for (std::size_t i = 1; i < few.candidates.size(); ++i) {
+      auto total = [&](const PlanCandidate& c) { return c.build_ms + rays * c.trace_ms; };
+      if (total(few.candidates[i]) < total(few.candidates[least])) least = i;
+    }
+    const PlanCandidate& c = plan_pipeline(m, rays).choice();
+    EXPECT_EQ(c.name + " " + c.layout(), few.candidates[least].name + " " + few.candidates[least].layout()) << rays << " rays";
+    chosen.insert(c.name + " " + c.layout());
+  }
+  EXPECT_GE(chosen.size(), 3u);  // the choice moves along the workload
   // Every builder at every width and layout is weighed; the layouts are named as bvh-report names them.
   for (const char* layout : {"bvh2", "bvh4", "bvh8", "cbvh8"})
     EXPECT_EQ(std::count_if(few.candidates.begin(), few.candidates.end(),

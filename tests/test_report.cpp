@@ -1,4 +1,5 @@
 // bvh-report: its arithmetic on hand-made numbers, and a --quick run as CI runs it.
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -119,16 +120,35 @@ TEST(Report, QuickRunHasARowForEveryCell) {
   std::vector<std::string> autos = lines("auto.csv");
   ASSERT_EQ(autos.size(), 1u + 2 * 3);
   EXPECT_NE(autos[0].find("head_to_head_best_ms"), std::string::npos) << autos[0];
+  // Each row's best fixed pipeline and both times to image, recomputed here from builds.csv (time to image =
+  // build + rays x trace time per ray), so a wrong best or a wrong time fails; auto's time adds the planner's.
+  auto split = [](const std::string& line) {
+    std::vector<std::string> f;
+    std::stringstream row(line);
+    for (std::string x; std::getline(row, x, ',');) f.push_back(x);
+    return f;
+  };
   for (std::size_t i = 1; i < autos.size(); ++i) {
-    std::vector<double> ms;  // the five times: auto and best from the cells, auto and best head to head
-    std::stringstream row(autos[i]);
-    int column = 0;
-    for (std::string f; std::getline(row, f, ','); ++column)
-      if (column == 4 || column == 6 || column == 7 || column == 9) ms.push_back(std::stod(f));
-    ASSERT_EQ(ms.size(), 4u) << autos[i];
-    for (double t : ms) EXPECT_GT(t, 0.0) << autos[i];
-    EXPECT_GE(ms[0] * 1.0001, ms[1]) << "the best of the cells is no slower than auto's: " << autos[i];
-    EXPECT_GE(ms[2] * 1.0001, ms[3]) << "the best head to head is no slower than auto's: " << autos[i];
+    std::vector<std::string> a = split(autos[i]);
+    ASSERT_EQ(a.size(), 10u) << autos[i];
+    const double rays = std::stod(a[1]);
+    std::string best;
+    double best_ms = INFINITY, chosen_ms = NAN;
+    for (std::size_t j = 1; j < builds.size(); ++j) {
+      std::vector<std::string> b = split(builds[j]);
+      if (b[0] != a[0]) continue;
+      std::string label = b[2] == "bvh2" ? b[1] : b[1] + " " + b[2];
+      double ms = std::stod(b[3]) + rays * std::stod(b[6]) / std::stod(b[7]);
+      if (ms < best_ms) best = label, best_ms = ms;
+      if (label == a[3]) chosen_ms = ms;
+    }
+    EXPECT_EQ(a[5], best) << autos[i];
+    EXPECT_NEAR(std::stod(a[6]), best_ms, 1e-4 * best_ms) << autos[i];
+    ASSERT_FALSE(std::isnan(chosen_ms)) << "auto's choice has no cell: " << autos[i];
+    EXPECT_GE(std::stod(a[4]), chosen_ms * (1 - 1e-4)) << autos[i];
+    EXPECT_LE(std::stod(a[4]), chosen_ms * (1 + 1e-4) + 1000) << "more than a second of planning: " << autos[i];
+    for (int column : {7, 9}) EXPECT_GT(std::stod(a[column]), 0.0) << autos[i];
+    EXPECT_FALSE(a[8].empty()) << autos[i];
   }
   // every build row has the path tracer's speed, reordering off and on (the last two columns)
   for (std::size_t i = 1; i < builds.size(); ++i) {

@@ -1,5 +1,8 @@
 // The SBVH builder on the device against the plain recursive host reference (reference::sbvh), and the
 // host reference itself against the full-sweep SAH and Embree HIGH. (Shared scenes: test_scenes.cpp.)
+#include <random>
+
+#include "../kernels/shared/clip.h"
 #include "../lib/build/raw_tree.hpp"
 #include "common.hpp"
 #include "embree_reference.hpp"
@@ -8,18 +11,6 @@
 using namespace bvhkit;
 
 namespace {
-// Long thin diagonal triangles crossing each other: where spatial splits pay off.
-Mesh crossing_slivers(int count) {
-  Mesh m;
-  for (int i = 0; i < count; ++i) {
-    float x = float(i % 20), y = float(i / 20), z = float(i % 7) * 0.1f;
-    std::uint32_t b = std::uint32_t(m.vertex_count());
-    m.positions.insert(m.positions.end(), {x, y, z, x + 15, y + 12, z + 0.05f, x + 0.1f, y, z + 0.3f});
-    m.indices.insert(m.indices.end(), {b, b + 1, b + 2});
-  }
-  return m;
-}
-
 struct DeviceSbvh {
   detail::RawTree raw;
   BuildStats stats;
@@ -48,6 +39,68 @@ DeviceSbvh device_sbvh(const Mesh& mesh, const SbvhOptions& sbvh = {}) {
   return d;
 }
 }  // namespace
+
+// The clipper (kernels/shared/clip.h, shared by the kernels and the host reference) against the exact part:
+// on 200,000 slab clips of slivers at scales 1 to 1e6 and up to 2e6 from the origin, each part's box holds the
+// box of the exact part (computed in long double) and is at most 1e-5 of the triangle's size larger.
+TEST(SbvhStages, ClippedPartsHoldTheExactPart) {
+  using real = long double;
+  auto exact_box = [](const float* v, int axis, float lo, float hi, real* blo, real* bhi) {
+    bool any = false;
+    for (int k = 0; k < 3; ++k) blo[k] = INFINITY, bhi[k] = -INFINITY;
+    auto grow = [&](const real* p) {
+      any = true;
+      for (int k = 0; k < 3; ++k) blo[k] = std::min(blo[k], p[k]), bhi[k] = std::max(bhi[k], p[k]);
+    };
+    for (int i = 0; i < 3; ++i) {  // the vertices inside, and each edge's crossings of the planes
+      const float *a = v + 3 * i, *b = v + 3 * ((i + 1) % 3);
+      if (a[axis] >= lo && a[axis] <= hi) {
+        real p[3] = {a[0], a[1], a[2]};
+        grow(p);
+      }
+      for (float plane : {lo, hi}) {
+        if (!((a[axis] < plane && plane < b[axis]) || (b[axis] < plane && plane < a[axis]))) continue;
+        real t = (real(plane) - a[axis]) / (real(b[axis]) - a[axis]), p[3];
+        for (int k = 0; k < 3; ++k) p[k] = real(a[k]) + t * (real(b[k]) - a[k]);
+        p[axis] = plane;
+        grow(p);
+      }
+    }
+    return any;
+  };
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(-1, 1), f(0, 1);
+  std::size_t clips = 0;
+  for (int c = 0; c < 100000; ++c) {
+    float scale = std::pow(10.0f, float(c % 7)), offset = float(c % 3) * 1e6f, v[9], box_lo[3], box_hi[3];
+    for (int k = 0; k < 3; ++k) {
+      v[k] = offset + scale * u(rng);
+      v[3 + k] = v[k] + scale * u(rng);
+      v[6 + k] = v[3 + k] + scale * 1e-4f * u(rng);  // a sliver
+      box_lo[k] = std::min({v[k], v[3 + k], v[6 + k]});
+      box_hi[k] = std::max({v[k], v[3 + k], v[6 + k]});
+    }
+    int axis = int(rng() % 3);
+    float plane = box_lo[axis] + f(rng) * (box_hi[axis] - box_lo[axis]);
+    for (int side = 0; side < 2; ++side) {
+      float lo = side ? plane : -INFINITY, hi = side ? INFINITY : plane, out_lo[3], out_hi[3];
+      real exact_lo[3], exact_hi[3];
+      bool part = clip_triangle(v, axis, lo, hi, box_lo, box_hi, out_lo, out_hi) != 0;
+      ASSERT_EQ(part, exact_box(v, axis, lo, hi, exact_lo, exact_hi)) << "clip " << c;
+      if (!part) continue;
+      ++clips;
+      for (int k = 0; k < 3; ++k) {
+        real noise = 1e-13L * (std::fabs(exact_lo[k]) + std::fabs(exact_hi[k]));  // long double's own rounding
+        ASSERT_LE(out_lo[k], exact_lo[k] + noise) << "clip " << c << " axis " << k;
+        ASSERT_GE(out_hi[k], exact_hi[k] - noise) << "clip " << c << " axis " << k;
+        real loose = 1e-5L * (scale + std::fabs(exact_lo[k]));
+        ASSERT_GE(out_lo[k], exact_lo[k] - loose) << "clip " << c << " axis " << k;
+        ASSERT_LE(out_hi[k], exact_hi[k] + loose) << "clip " << c << " axis " << k;
+      }
+    }
+  }
+  EXPECT_GT(clips, 190000u);
+}
 
 // With spatial splits off (max_depth 0, or an alpha no overlap reaches) the levels, the final numbering
 // and the small segments' finish give the full-sweep SAH's raw tree, node for node.
@@ -82,7 +135,7 @@ TEST(SbvhStages, WithoutSpatialSplitsIsTheFullSweepSah) {
 // reference's (the device decides each straddler against the split's boxes at once and keeps clipped
 // parts in their parent's order, the reference does both one by one).
 TEST(SbvhStages, SpatialSplitsNearHostReference) {
-  Mesh slivers = crossing_slivers(400), random = scenes::random_triangles(5000, 0.2f, 3);
+  Mesh slivers = test::crossing_slivers(400), random = scenes::random_triangles(5000, 0.2f, 3);
   Mesh far = slivers;
   scenes::transform(far, 1.0f, 3.0e6f, -1.0e6f, 2.5e6f);
   for (const Mesh* mesh : {&slivers, &random, &far}) {
@@ -151,7 +204,7 @@ TEST(SbvhStages, BoundSkipsBinningOnSmallTriangles) {
 // The host SBVH that the device SBVH is held to: valid with duplicated references, never above the
 // full-sweep SAH's cost, and near Embree HIGH's clipped-split tree.
 TEST(SbvhReference, ValidNotAboveSahNearEmbreeHigh) {
-  Mesh thin = crossing_slivers(400);
+  Mesh thin = test::crossing_slivers(400);
   for (const Mesh* mesh : std::vector<const Mesh*>{&thin, &test::shared_mesh("stanford_bunny.glb")}) {
     reference::SbvhTree s = reference::sbvh(*mesh);
     ValidateOptions dup;

@@ -94,7 +94,8 @@ TEST_P(SharedScene, SahEqualsHostReference) {
   EXPECT_EQ(differing, 0u) << info.file;
 }
 
-// The device's SBVH on real geometry: within 1 % of the recursive host reference's cost (same bins,
+// The device's SBVH on real geometry: within 0.15 % of the recursive host reference's cost, as the README
+// claims (measured: -0.12 % on crytek_sponza, at most 0.05 % on the others; same bins,
 // alpha and depth limit), never above the full-sweep SAH's, and next to Embree HIGH's clipped-split tree
 // (recorded; the goal, at or below it on the interiors, is bvh-build --vs-embree's to show).
 TEST_P(SharedScene, SbvhNearHostReferenceAndNotAboveSah) {
@@ -108,7 +109,7 @@ TEST_P(SharedScene, SbvhNearHostReferenceAndNotAboveSah) {
   double cost = sah_cost(bvh), sah = sah_cost(test::build_host(mesh, o));
   reference::SbvhTree s = reference::sbvh(mesh, o.sbvh.bins, o.sbvh.alpha, o.sbvh.max_depth);
   double expected = reference::collapsed_cost(s);
-  EXPECT_NEAR(cost, expected, 0.01 * expected) << info.file;
+  EXPECT_NEAR(cost, expected, 0.0015 * expected) << info.file;
   EXPECT_LE(cost, sah * 1.0001) << info.file << ": SBVH " << cost << " vs SAH " << sah;
   HostBvh high = embree::build_bvh(test::embree_device(), mesh, embree::Quality::High, 8, CostModel{});
   RecordProperty("sbvh_cost", std::to_string(cost));

@@ -1,10 +1,14 @@
 // Traversal: hits against Embree (RTC_SCENE_FLAG_ROBUST) on every shared scene, watertightness, the
 // numerical corner cases, invalid rays, and every traversal variant agreeing with the default.
+#include <array>
 #include <cstring>
 #include <random>
+#include <set>
+#include <tuple>
 
 #include "common.hpp"
 #include "embree_trace.hpp"
+#include "reference/reference.hpp"
 
 using namespace bvhkit;
 
@@ -128,6 +132,82 @@ void expect_watertight_sphere(float cx, float cy, float cz) {
 
 TEST(Watertight, ClosedSphereAtOrigin) { expect_watertight_sphere(0, 0, 0); }
 TEST(Watertight, ClosedSphereFarFromOrigin) { expect_watertight_sphere(148376.0f, 1234.0f, -223423.0f); }
+
+// Rays aimed at the spatial-split planes where they cut slivers: for every plane that clipped a reference
+// (from the host reference's clipped boxes, the kernels' own clipper), points along the cut, seen from
+// several directions. Every traversal of the device SBVH finds the nearest triangle that exact arithmetic
+// finds among all triangles (rays within 1e-4 of an edge, or at two triangles' crossing, are left out).
+TEST(Watertight, RaysAtSpatialSplitPlanesThroughSlivers) {
+  Mesh m = test::crossing_slivers(400);
+  reference::SbvhTree s = reference::sbvh(m);
+  ASSERT_GT(s.spatial_splits, 0u);
+  auto boxes = reference::triangle_boxes(m);
+  auto vertex = [&](std::uint32_t t, int j, int k) { return (long double)m.positions[3 * m.indices[3 * t + j] + k]; };
+  std::vector<Ray> rays;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> tilt(-0.5f, 0.5f);
+  std::set<std::tuple<std::uint32_t, int, float>> cuts;
+  for (std::size_t p = 0; p < s.raw.refs.size(); ++p) {
+    std::uint32_t t = s.raw.refs[p];
+    for (int a = 0; a < 3; ++a) {
+      if (s.ref_boxes[p].lo[a] > boxes[t].lo[a]) cuts.insert({t, a, s.ref_boxes[p].lo[a]});
+      if (s.ref_boxes[p].hi[a] < boxes[t].hi[a]) cuts.insert({t, a, s.ref_boxes[p].hi[a]});
+    }
+  }
+  for (const auto& [t, a, plane] : cuts) {
+    std::vector<std::array<long double, 3>> ends;  // where the triangle's edges cross the plane
+    for (int j = 0; j < 3; ++j) {
+      long double pa = vertex(t, j, a), pb = vertex(t, (j + 1) % 3, a);
+      if (!((pa < plane && plane < pb) || (pb < plane && plane < pa))) continue;
+      long double f = (plane - pa) / (pb - pa);
+      std::array<long double, 3> x;
+      for (int k = 0; k < 3; ++k) x[k] = vertex(t, j, k) + f * (vertex(t, (j + 1) % 3, k) - vertex(t, j, k));
+      ends.push_back(x);
+    }
+    if (ends.size() != 2) continue;
+    for (long double along : {0.02L, 0.5L, 0.98L})
+      for (int view = 0; view < 3; ++view) {
+        float target[3], dir[3] = {tilt(rng), tilt(rng), -1.0f};  // from above the layer of slivers
+        for (int k = 0; k < 3; ++k) target[k] = float(ends[0][k] + along * (ends[1][k] - ends[0][k]));
+        rays.push_back(Ray{{target[0] - 3 * dir[0], target[1] - 3 * dir[1], target[2] - 3 * dir[2]}, 0, {dir[0], dir[1], dir[2]}, INFINITY});
+      }
+  }
+  ASSERT_GT(rays.size(), 1000u);
+  // The nearest exact hit of each ray among all triangles; BVHKIT_INVALID where the verdict is too close.
+  std::vector<std::uint32_t> expected(rays.size(), BVHKIT_INVALID);
+  std::size_t judged = 0;
+  for (std::size_t i = 0; i < rays.size(); ++i) {
+    double best = INFINITY, second = INFINITY, margin = 0;
+    std::uint32_t id = BVHKIT_INVALID;
+    for (std::uint32_t t = 0; t < m.triangle_count(); ++t) {
+      embree::ExactHit h = embree::exact_intersection(m, rays[i], t);
+      if (!h.hit && (h.margin < -1e-4 || h.t < 0)) continue;  // near misses count: too close to judge
+      if (h.t < best) {
+        second = best;
+        best = h.t, id = h.hit ? t : BVHKIT_INVALID, margin = h.margin;
+      } else {
+        second = std::min(second, h.t);
+      }
+    }
+    if (id == BVHKIT_INVALID || margin < 1e-4 || second - best < 1e-6 * best) continue;
+    expected[i] = id;
+    ++judged;
+  }
+  EXPECT_GT(judged, rays.size() / 2);
+  Context& ctx = test::context();
+  DeviceMesh mesh(ctx, m);
+  BuildOptions o;
+  o.method = Method::Sbvh;
+  Bvh2 bvh = build(ctx, mesh, o);
+  for (const auto& traversal : test::every_traversal()) {
+    Tracer tracer = test::make_tracer(ctx, bvh, mesh, traversal);
+    std::vector<Hit> hits = tracer.trace(rays);
+    std::size_t wrong = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) wrong += expected[i] != BVHKIT_INVALID && hits[i].id != expected[i];
+    EXPECT_EQ(wrong, 0u) << traversal.name << ": of " << judged << " rays judged";
+  }
+  std::printf("%zu cuts of slivers by split planes, %zu rays, %zu judged\n", cuts.size(), rays.size(), judged);
+}
 
 TEST(Watertight, RaysThroughSharedVerticesAndEdges) {
   for (const auto& t : test::every_traversal()) {
@@ -281,6 +361,23 @@ TEST(Exact, ArbiterJudgesDisagreements) {
   EXPECT_EQ(a.reference_wrong, 1u);  // the reference missed a real hit
   EXPECT_EQ(a.ours_wrong, 1u);       // we missed it
   EXPECT_EQ(a.ties, 1u);             // same t, another triangle: not judged
+  // Far from the origin two float implementations may differ by |origin|/|dir| x 1e-5 (14 units here), but
+  // our distances are held to the exact one: 10 % off is wrong, even where the reference is off as much.
+  Mesh far = grid;
+  scenes::transform(far, 1.0f, 1e6f, 0, 1e6f);
+  Ray far_down{{1e6f + 1.25f, 1, 1e6f + 2.4f}, 0, {0, -1, 0}, INFINITY};
+  Hit exact{1.0f, BVHKIT_INVALID, 0, 0};
+  for (std::uint32_t t = 0; t < far.triangle_count(); ++t)
+    if (embree::exact_intersection(far, far_down, t).hit) exact.id = t;
+  ASSERT_NE(exact.id, BVHKIT_INVALID);
+  ASSERT_DOUBLE_EQ(embree::exact_intersection(far, far_down, exact.id).t, 1.0);
+  Hit off = exact;
+  off.t = 1.1f;
+  auto f = agree(far, {far_down, far_down}, {exact, off}, {off, off}, false);
+  EXPECT_EQ(f.mismatches(), 0u);  // within the float comparison's tolerance
+  EXPECT_EQ(f.ours_inexact, 1u);
+  EXPECT_EQ(f.ours_wrong, 1u);
+  EXPECT_NEAR(f.max_exact_rel_t, 0.1, 1e-6);
 }
 
 TEST(Variants, EveryVariantGivesTheDefaultsHits) {

@@ -570,7 +570,7 @@ int main(int argc, char** argv) {
           j.field("mismatches", s.vs_embree.mismatches()).field("id_ties", s.vs_embree.ties);
           j.field("ours_wrong", s.vs_embree.ours_wrong).field("embree_wrong", s.vs_embree.reference_wrong);
           j.field("on_edge", s.vs_embree.on_edge);
-          j.field("max_rel_t_error", s.vs_embree.max_rel_t);
+          j.field("max_rel_t_error", s.vs_embree.max_rel_t).field("max_exact_rel_t_error", s.vs_embree.max_exact_rel_t);
         }
         j.end_object();
       }

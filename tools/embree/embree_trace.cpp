@@ -40,6 +40,7 @@ ExactHit exact_intersection(const Mesh& mesh, const Ray& r, std::uint32_t triang
   real p[3] = {d[1] * e2[2] - d[2] * e2[1], d[2] * e2[0] - d[0] * e2[2], d[0] * e2[1] - d[1] * e2[0]};
   real det = e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2];
   ExactHit h;
+  h.scale = double(std::sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]) / std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]));
   if (det == 0) return h;
   real q[3] = {s[1] * e1[2] - s[2] * e1[1], s[2] * e1[0] - s[0] * e1[2], s[0] * e1[1] - s[1] * e1[0]};
   real u = (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]) / det;
@@ -58,8 +59,9 @@ constexpr double edge_noise = 1e-5;
 
 enum class Verdict { Ours, Reference, Edge };
 
-// Which side is right about ray r: the nearest hit that exact arithmetic confirms.
-Verdict judge(const Mesh& mesh, const Ray& r, const Hit& ours, const Hit& ref, bool any_hit) {
+// Which side is right about ray r: the nearest hit that exact arithmetic confirms, at the distance it gives
+// (within `tolerance`; occlusion reports no distance to check).
+Verdict judge(const Mesh& mesh, const Ray& r, const Hit& ours, const Hit& ref, bool any_hit, double tolerance) {
   bool h1 = ours.id != BVHKIT_INVALID, h2 = ref.id != BVHKIT_INVALID;
   // Embree's occlusion test names no occluder unless asked to (id 0 is then ambiguous): such a disagreement
   // cannot show us right.
@@ -68,7 +70,8 @@ Verdict judge(const Mesh& mesh, const Ray& r, const Hit& ours, const Hit& ref, b
   ExactHit e1 = h1 ? exact_intersection(mesh, r, ours.id) : ExactHit{};
   ExactHit e2 = ref_named ? exact_intersection(mesh, r, ref.id) : ExactHit{};
   bool near_edge = (h1 && std::fabs(e1.margin) < edge_noise) || (ref_named && std::fabs(e2.margin) < edge_noise);
-  bool ours_valid = h1 && e1.hit, ref_valid = ref_named && e2.hit;
+  bool ours_valid = h1 && e1.hit && (any_hit || e1.accurate(ours.t, tolerance));
+  bool ref_valid = ref_named && e2.hit && (any_hit || e2.accurate(ref.t, tolerance));
   bool ours_right, ref_right;
   if (!h1) {  // we missed: right unless the reference's hit is real
     ours_right = !ref_valid;
@@ -91,7 +94,13 @@ Agreement agree(const Mesh& mesh, const std::vector<Ray>& rays, const std::vecto
   a.rays = rays.size();
   for (std::size_t i = 0; i < rays.size(); ++i) {
     bool h1 = ours[i].id != BVHKIT_INVALID, h2 = reference[i].id != BVHKIT_INVALID;
-    bool disagree = h1 != h2;
+    bool disagree = h1 != h2, inexact = false;
+    if (h1 && !any_hit) {  // our distance against the exact one, wherever we hit
+      ExactHit e = exact_intersection(mesh, rays[i], ours[i].id);
+      a.max_exact_rel_t = std::max(a.max_exact_rel_t, std::fabs(double(ours[i].t) - e.t) / std::max(std::fabs(e.t), 1e-3 * e.scale));
+      inexact = !e.accurate(ours[i].t, tolerance);
+      a.ours_inexact += inexact;
+    }
     if (!disagree && h1 && !any_hit) {
       double e = relative_t_error(rays[i], ours[i].t, reference[i].t);
       a.max_rel_t = std::max(a.max_rel_t, e);
@@ -100,9 +109,16 @@ Agreement agree(const Mesh& mesh, const std::vector<Ray>& rays, const std::vecto
       else if (ours[i].id != reference[i].id)
         ++a.ties;
     }
-    if (!disagree) continue;
+    if (!disagree) {
+      a.ours_wrong += inexact;
+      continue;
+    }
     ++(h1 != h2 ? a.hit_miss : a.far_t);
-    switch (judge(mesh, rays[i], ours[i], reference[i], any_hit)) {
+    if (inexact) {  // whoever is right about the triangle, our distance is wrong
+      ++a.ours_wrong;
+      continue;
+    }
+    switch (judge(mesh, rays[i], ours[i], reference[i], any_hit, tolerance)) {
       case Verdict::Ours: ++a.reference_wrong; break;
       case Verdict::Reference: ++a.ours_wrong; break;
       case Verdict::Edge: ++a.on_edge; break;

@@ -2,6 +2,8 @@
 // Embree 3 traversal as the reference for hits and speed: rtcIntersect1 / rtcOccluded1 on all cores.
 #include <embree3/rtcore.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -36,8 +38,9 @@ class Scene {
 /// bvhkit's definition of an invalid ray (types.h), for references that need it on the host.
 bool ray_is_valid(const Ray& r);
 
-/// |t1 − t2| relative to the larger of t and |origin|/|dir|: a hit distance is only as precise as the
-/// coordinates it is computed from (a hit near a far origin carries the origin's rounding).
+/// |t1 − t2| relative to the larger of t and |origin|/|dir|: how far two float implementations may differ,
+/// since a distance computed in float is only as precise as the coordinates it starts from (a hit near a
+/// far origin carries the origin's rounding). Our own distances are held to the exact one (ExactHit::accurate).
 double relative_t_error(const Ray& r, float t1, float t2);
 
 /// The ray's intersection with one triangle in extended precision (long double: products of floats are
@@ -46,6 +49,12 @@ double relative_t_error(const Ray& r, float t1, float t2);
 struct ExactHit {
   bool hit = false;
   double t = 0, margin = -1;
+  double scale = 0;  ///< |origin − the triangle's first vertex| / |dir|: the local length scale, in units of t
+  /// Whether a reported distance is the exact one within `tolerance`, relative to t (and to a thousandth
+  /// of the local scale for hits next to the origin): not to the origin's distance from (0, 0, 0).
+  bool accurate(float reported, double tolerance) const {
+    return std::fabs(double(reported) - t) <= tolerance * std::max(std::fabs(t), 1e-3 * scale);
+  }
 };
 ExactHit exact_intersection(const Mesh& mesh, const Ray& ray, std::uint32_t triangle);
 
@@ -57,7 +66,9 @@ struct Agreement {
   std::size_t far_t = 0;     ///< both hit, at distances differing by more than `tolerance` (relative_t_error)
   std::size_t ties = 0;      ///< both hit at the same distance, on different triangles (shared edges, coplanar)
   double max_rel_t = 0;      ///< the largest relative_t_error of rays that both hit
-  std::size_t ours_wrong = 0;       ///< disagreements where exact arithmetic sides with the reference
+  double max_exact_rel_t = 0;  ///< the largest error of our closest-hit distances against the exact ones
+  std::size_t ours_inexact = 0;     ///< our closest hits whose distance is not the exact one (counted in ours_wrong)
+  std::size_t ours_wrong = 0;       ///< rays where exact arithmetic sides with the reference, or our distance is inexact
   std::size_t reference_wrong = 0;  ///< disagreements where exact arithmetic sides with us
   std::size_t on_edge = 0;          ///< disagreements decided by a hit within float noise of an edge
   std::size_t mismatches() const { return hit_miss + far_t; }
