@@ -47,7 +47,7 @@ struct Context::Impl {
   };
   std::vector<Pooled> pool;  // released buffers, oldest first
   std::size_t pool_bytes = 0;
-  std::size_t pool_limit = 0, max_alloc = 0;  // set by learn_memory_limits() on first use
+  std::size_t pool_limit = 0, max_alloc = 0;  // from the device's memory sizes (learn_device)
   std::size_t in_use = 0, peak_in_use = 0;  // bytes of live buffers (pooled ones not counted)
   std::string purpose;                      // what is being allocated for, named in allocation errors
 
@@ -59,8 +59,6 @@ struct Context::Impl {
   /// A buffer of at least `bytes` (its capacity returned): a pooled one that fits without wasting more than
   /// half of it, else a new one.
   cl_mem acquire(std::size_t bytes, std::size_t& capacity);
-  /// Reads the device's memory sizes into pool_limit and max_alloc, once.
-  void learn_memory_limits();
   /// Takes a buffer back into the pool, releasing the oldest ones beyond the pool's limit.
   void release(cl_mem mem, std::size_t capacity);
 

@@ -106,7 +106,8 @@ DeviceInfo describe(cl_platform_id p, cl_device_id d, std::string* extensions_ou
   std::string ext = device_info(d, CL_DEVICE_EXTENSIONS);
   info.fp64 = has_extension(ext, "cl_khr_fp64");
   info.int64_atomics = has_extension(ext, "cl_khr_int64_base_atomics") && has_extension(ext, "cl_khr_int64_extended_atomics");
-  info.atomic_handoff = type != CL_DEVICE_TYPE_CPU;
+  info.plain_cpu = type == CL_DEVICE_TYPE_CPU;
+  info.atomic_handoff = !info.plain_cpu;
   if (const char* h = std::getenv("BVHKIT_HANDOFF")) {
     std::string v = h;
     if (v == "atomic") info.atomic_handoff = true;
@@ -164,7 +165,7 @@ void expand(const std::string& name, std::set<std::string>& seen, std::string& o
 
 using detail::check;
 
-Context::Context() : Context(std::getenv("BVHKIT_DEVICE") ? std::getenv("BVHKIT_DEVICE") : "") {}
+Context::Context() : Context(std::string()) {}
 
 std::vector<DeviceInfo> list_devices() {
   std::vector<DeviceInfo> out;
@@ -172,7 +173,9 @@ std::vector<DeviceInfo> list_devices() {
   return out;
 }
 
-Context::Context(const std::string& selector) : impl_(std::make_unique<Impl>()) {
+Context::Context(const std::string& spec) : impl_(std::make_unique<Impl>()) {
+  const char* env = std::getenv("BVHKIT_DEVICE");
+  const std::string selector = !spec.empty() ? spec : env ? env : "";
   cl_uint np = 0;
   cl_int rc = clGetPlatformIDs(0, nullptr, &np);
   if (rc != CL_SUCCESS || np == 0)
@@ -184,36 +187,22 @@ Context::Context(const std::string& selector) : impl_(std::make_unique<Impl>()) 
     want_platform = want_platform.substr(0, slash);
   }
   std::string seen;
-  cl_platform_id fallback_p = nullptr;
-  cl_device_id fallback_d = nullptr;
+  bool found = false;
   for (auto [p, d] : detail::all_devices()) {
-    std::string pname = detail::platform_info(p, CL_PLATFORM_NAME), dname = detail::device_info(d, CL_DEVICE_NAME);
-    seen += "\n  " + pname + " / " + dname;
-    bool match;
-    if (selector.empty()) {
-      cl_device_type type = 0;
-      check(clGetDeviceInfo(d, CL_DEVICE_TYPE, sizeof(type), &type, nullptr), "clGetDeviceInfo(CL_DEVICE_TYPE)");
-      match = detail::lower(pname).find("portable computing language") != std::string::npos &&
-              (type & CL_DEVICE_TYPE_CPU);
-    } else {
-      match = detail::lower(pname).find(want_platform) != std::string::npos &&
-              detail::lower(dname).find(want_device) != std::string::npos;
-    }
-    if (match && !impl_->device) {
+    DeviceInfo info = detail::describe(p, d, nullptr);
+    seen += "\n  " + info.platform + " / " + info.name;
+    const std::string platform = detail::lower(info.platform), name = detail::lower(info.name);
+    bool match = selector.empty() ? platform.find("portable computing language") != std::string::npos && info.plain_cpu
+                                  : platform.find(want_platform) != std::string::npos &&
+                                        name.find(want_device) != std::string::npos;
+    if (!found && (match || !impl_->device)) {  // the first match, else (the default rule) the first device
       impl_->platform = p;
       impl_->device = d;
-    }
-    if (!fallback_d) {
-      fallback_p = p;
-      fallback_d = d;
+      found = match;
     }
   }
-  if (!impl_->device) {
-    if (!selector.empty()) throw Error("no OpenCL device matches '" + selector + "'; found:" + seen);
-    if (!fallback_d) throw Error("no OpenCL device found");
-    impl_->platform = fallback_p;
-    impl_->device = fallback_d;
-  }
+  if (!found && !selector.empty()) throw Error("no OpenCL device matches '" + selector + "'; found:" + seen);
+  if (!impl_->device) throw Error("no OpenCL device found");
   impl_->learn_device();
   cl_context_properties props[] = {CL_CONTEXT_PLATFORM, (cl_context_properties)impl_->platform, 0};
   impl_->context = clCreateContext(props, 1, &impl_->device, nullptr, nullptr, &rc);
@@ -259,7 +248,14 @@ std::string Context::device_name() const { return impl_->info.name; }
 std::string Context::platform_name() const { return impl_->info.platform; }
 const DeviceInfo& Context::device() const { return impl_->info; }
 
-void Context::Impl::learn_device() { info = detail::describe(platform, device, &extensions); }
+// The device's facts, asked once. The pool keeps up to a quarter of its memory (enough that repeated builds
+// of a 2.4M-triangle scene reuse all their buffers: a fresh page costs more than the kernels that fill it),
+// and larger buffers than it allows are refused before the driver is asked.
+void Context::Impl::learn_device() {
+  info = detail::describe(platform, device, &extensions);
+  pool_limit = std::max<std::size_t>(std::size_t(info.global_memory / 4), std::size_t(256) << 20);
+  max_alloc = std::size_t(info.max_allocation);
+}
 
 std::size_t Context::Impl::local_size(const detail::Kernel& k, std::size_t wanted) const {
   std::size_t limit = std::min(k.max_local, info.max_work_group_size), size = wanted;
@@ -293,7 +289,7 @@ cl_program Context::Impl::program(const std::string& source, const std::string& 
   }
   // Every program also learns the device's handoff rule (shared/handoff.h) and whether it is a plain CPU.
   std::string options = "-cl-std=CL1.2 -DBVHKIT_ATOMIC_HANDOFF=" + std::string(info.atomic_handoff ? "1" : "0") +
-                        " -DBVHKIT_CPU_DEVICE=" + (info.type == "CPU" ? "1 " : "0 ") + defines;
+                        " -DBVHKIT_CPU_DEVICE=" + (info.plain_cpu ? "1 " : "0 ") + defines;
   auto t0 = std::chrono::steady_clock::now();
   rc = clBuildProgram(p, 1, &device, options.c_str(), nullptr, nullptr);
   compile_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -335,15 +331,6 @@ void throw_buffer_size_error(const char* what, std::size_t count, std::size_t ca
               std::to_string(capacity));
 }
 
-// The device's memory facts, asked once: the pool keeps up to a quarter of its memory (enough that
-// repeated builds of a 2.4M-triangle scene reuse all their buffers: a fresh page costs more than the
-// kernels that fill it), and larger buffers than it allows are refused before the driver is asked.
-void Context::Impl::learn_memory_limits() {
-  if (pool_limit != 0) return;
-  pool_limit = std::max<std::size_t>(std::size_t(info.global_memory / 4), std::size_t(256) << 20);
-  max_alloc = std::size_t(info.max_allocation);
-}
-
 cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
   std::size_t best = pool.size();
   for (std::size_t i = 0; i < pool.size(); ++i)
@@ -358,7 +345,6 @@ cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
     pool.erase(pool.begin() + std::ptrdiff_t(best));
   } else {
     capacity = std::max<std::size_t>(bytes, 64);  // a zero-sized OpenCL buffer is invalid
-    learn_memory_limits();
     cl_int rc = CL_INVALID_BUFFER_SIZE;
     if (max_alloc == 0 || capacity <= max_alloc) m = clCreateBuffer(context, CL_MEM_READ_WRITE, capacity, nullptr, &rc);
     if (rc != CL_SUCCESS)
@@ -374,7 +360,6 @@ cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
 
 void Context::Impl::release(cl_mem mem, std::size_t capacity) {
   in_use -= capacity;
-  learn_memory_limits();
   pool.push_back({mem, capacity});
   pool_bytes += capacity;
   while (pool_bytes > pool_limit) {

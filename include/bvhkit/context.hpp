@@ -27,6 +27,7 @@ struct DeviceInfo {
   /// Words one work-item hands to another inside a launch go through atomics: on every device but a plain
   /// CPU (coherent caches, where fences suffice). BVHKIT_HANDOFF=atomic|fenced overrides it.
   bool atomic_handoff = false;
+  bool plain_cpu = false;  ///< CL_DEVICE_TYPE is exactly CPU (not a simulator claiming every type, as Oclgrind)
   std::string selector;  ///< a BVHKIT_DEVICE / --device value that selects this device ("platform/device")
 };
 
@@ -128,7 +129,7 @@ class Context {
   /// "platform substring/device substring", case-insensitive), else the first PoCL CPU device, else the
   /// first device found. Throws Error when there is none.
   Context();
-  /// Chooses the device by the same kind of selector as BVHKIT_DEVICE ("" = the default rule).
+  /// Chooses the device by the same kind of selector as BVHKIT_DEVICE; "" does what Context() does.
   explicit Context(const std::string& selector);
   /// Interop: works in the caller's OpenCL context on its in-order queue (both retained while the Context
   /// lives), so buffers can be shared with the caller's own kernels. Throws Error for an out-of-order queue.

@@ -114,7 +114,7 @@ int main(int argc, char** argv) {
       options.auto_rays = render_ray_budget(render) * double(std::max<std::size_t>(1, scene.cameras.size()));
     }
 
-    Context ctx(cli::device_selector(device_spec));
+    Context ctx(device_spec);
     warm_up(ctx, options);
     double compile_ms = ctx.compile_ms();
     std::vector<double> times;

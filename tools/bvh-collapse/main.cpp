@@ -49,7 +49,7 @@ int main(int argc, char** argv) {
     cli::progress("loading " + in_path);
     HostBvh binary = load_bvh(in_path);
     if (binary.width != 2) throw Error(in_path + ": already " + std::to_string(binary.width) + " wide");
-    Context ctx(cli::device_selector(device_spec));
+    Context ctx(device_spec);
     Bvh2 device = Bvh2::from_host(ctx, binary);
     collapse(ctx, device, options);  // compiles the kernels: not timed
     std::vector<double> times;

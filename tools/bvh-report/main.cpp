@@ -280,7 +280,7 @@ int main(int argc, char** argv) {
     fs::create_directories(out_dir);
 
     const double started_ms = cli::now_ms();
-    Context ctx(cli::device_selector(device_spec));
+    Context ctx(device_spec);
     embree::Device dev;
     std::vector<report::Cell> cells;
     std::vector<TraceResult> traces;

@@ -217,7 +217,7 @@ int main(int argc, char** argv) {
     std::string path = cli::resolve_scene(scene_arg);
     cli::progress("loading " + path);
     Scene scene = load_scene(path, LoadOptions{!exr_path.empty() || render_mode});
-    Context ctx(cli::device_selector(device_spec));
+    Context ctx(device_spec);
     DeviceMesh dmesh(ctx, scene.mesh);
     auto selected_cameras = [&] {
       if (scene.cameras.empty()) throw Error(path + ": the scene has no camera");

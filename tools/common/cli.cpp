@@ -31,12 +31,6 @@ void device_options(Parser& p, std::string& spec) {
   });
 }
 
-std::string device_selector(const std::string& spec) {
-  if (!spec.empty()) return spec;
-  const char* env = std::getenv("BVHKIT_DEVICE");
-  return env ? env : "";
-}
-
 void progress(const std::string& what) {
   if (isatty(2)) std::fprintf(stderr, "%s\n", what.c_str());
 }

@@ -113,10 +113,9 @@ class Parser {
   std::vector<Positional> positionals_;
 };
 
-/// Every tool's device options: --device SPEC (into `spec`) and --list-devices (prints them, exits 0).
+/// Every tool's device options: --device SPEC (into `spec`, for Context(spec): "" is $BVHKIT_DEVICE, then
+/// the default rule) and --list-devices (prints them, exits 0).
 void device_options(Parser& p, std::string& spec);
-/// The selector a tool's Context uses: --device's SPEC, else $BVHKIT_DEVICE, else "" (the default rule).
-std::string device_selector(const std::string& spec);
 
 /// Text output for a file, written atomically by commit() (bvhkit::replace_file): a failed write leaves
 /// the earlier file as it was.
