@@ -13,7 +13,7 @@ function(bvhkit_test name)
   add_test(NAME ${name} COMMAND ${name} --gtest_brief=1)
 endfunction()
 
-bvhkit_test(unit_tests test_context.cpp test_primitives.cpp test_lbvh_stages.cpp test_clustering_stages.cpp test_atrbvh_stages.cpp test_sah_stages.cpp test_sbvh_stages.cpp test_prbvh_stages.cpp test_plan.cpp test_builders.cpp test_collapse.cpp test_scene.cpp test_io.cpp)
+bvhkit_test(unit_tests test_context.cpp test_primitives.cpp test_lbvh_stages.cpp test_clustering_stages.cpp test_atrbvh_stages.cpp test_sah_stages.cpp test_sbvh_stages.cpp test_prbvh_stages.cpp test_plan.cpp test_builders.cpp test_collapse.cpp test_scene.cpp test_conformance.cpp test_io.cpp)
 bvhkit_test(scene_tests test_scenes.cpp)
 bvhkit_test(trace_tests test_trace.cpp test_render.cpp)
 bvhkit_test(tool_tests test_tools.cpp test_report.cpp)
@@ -47,7 +47,8 @@ add_test(NAME installed_consumer COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_
 set(BVHKIT_FUZZ_SECONDS 20 CACHE STRING "Seconds each fuzz target runs in the test suite")
 add_test(NAME fuzz COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/fuzz
          -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/fuzz -DVERSION_INCLUDE=${PROJECT_BINARY_DIR}/include
-         -DSECONDS=${BVHKIT_FUZZ_SECONDS} -P ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run.cmake)
+         -DSECONDS=${BVHKIT_FUZZ_SECONDS} -DCONFORMANCE_DIR=${BVHKIT_SCENE_DIR}/../conformance/gltf
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run.cmake)
 
 # The host code and its unit tests under AddressSanitizer + UndefinedBehaviorSanitizer (a second build).
 if(NOT BVHKIT_SANITIZE)

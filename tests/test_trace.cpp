@@ -388,24 +388,31 @@ TEST(Variants, EveryVariantGivesTheDefaultsHits) {
   for (int i = 0; i < 40000; ++i) rays.push_back(Ray{{0.05f * g(rng), 0.1f + 0.05f * g(rng), 0.05f * g(rng)}, 0, {g(rng), g(rng), g(rng)}, INFINITY});
   auto expect = trace_mesh(mesh, rays);
   auto expect_any = trace_mesh(mesh, rays, Query::Any);
+  // Each combination is a compilation (two with any hit), so not all 12 per layout: the binary layouts take
+  // 6 that hold every pair of option values (ordering x rays per item, rays per item x persistence, ordering
+  // x persistence); the wide layouts share the binary layouts' ray loop and take 2 (every value of each).
+  struct Combination {
+    bool ordered;
+    unsigned rpi;
+    bool persistent;
+  };
+  const std::vector<Combination> pairwise = {{true, 1, true},  {false, 1, false}, {true, 3, false},
+                                             {false, 3, true}, {true, 8, true},   {false, 8, false}};
+  const std::vector<Combination> wide = {{true, 3, false}, {false, 8, true}};
   for (const auto& t : test::every_traversal())
-    for (bool ordered : {true, false})
-      for (unsigned rpi : {1u, 3u, 8u})
-        for (bool persistent : {true, false}) {
-          // wide layouts share the binary layouts' ray loop: fewer combinations (each is a compilation)
-          if (t.width > 2 && (rpi == 1 || persistent != (rpi == 8))) continue;
-          TraceOptions o;
-          o.nearest_first = ordered;
-          o.rays_per_item = rpi;
-          o.persistent = persistent;
-          o.local_size = rpi == 3 ? 7 : 32;
-          auto got = trace_mesh(mesh, rays, Query::Closest, o, t);
-          auto got_any = trace_mesh(mesh, rays, Query::Any, o, t);
-          for (std::size_t i = 0; i < rays.size(); ++i) {
-            ASSERT_EQ(got[i].t, expect[i].t) << t.name << " " << describe(o) << " ray " << i;
-            ASSERT_EQ(got_any[i].id == BVHKIT_INVALID, expect_any[i].id == BVHKIT_INVALID) << t.name << " " << describe(o);
-          }
-        }
+    for (const auto& [ordered, rpi, persistent] : t.width > 2 ? wide : pairwise) {
+      TraceOptions o;
+      o.nearest_first = ordered;
+      o.rays_per_item = rpi;
+      o.persistent = persistent;
+      o.local_size = rpi == 3 ? 7 : 32;
+      auto got = trace_mesh(mesh, rays, Query::Closest, o, t);
+      auto got_any = trace_mesh(mesh, rays, Query::Any, o, t);
+      for (std::size_t i = 0; i < rays.size(); ++i) {
+        ASSERT_EQ(got[i].t, expect[i].t) << t.name << " " << describe(o) << " ray " << i;
+        ASSERT_EQ(got_any[i].id == BVHKIT_INVALID, expect_any[i].id == BVHKIT_INVALID) << t.name << " " << describe(o);
+      }
+    }
 }
 
 TEST(Variants, ReorderingChangesNoHit) {

@@ -55,9 +55,13 @@ struct LoadSkips {
   std::uint32_t materials = 0;  ///< materials not read (LoadOptions::materials off)
 };
 
-/// A glTF scene flattened to world space. Triangle ids follow the flattening order: the default scene's
-/// root nodes in order, each node's mesh primitives before its children (depth first), triangles in
-/// index order.
+/// A glTF scene flattened to world space, as the glTF 2.0 specification poses it: node matrix, else T * R * S
+/// with the rotation normalised; morph targets at their default weights (the node's over the mesh's);
+/// skinned meshes posed by their joints' node transforms; sparse accessors, KHR_mesh_quantization's
+/// integer and normalised positions, EXT_mesh_gpu_instancing. Triangle ids follow the flattening order:
+/// the default scene's root nodes in order, each node's triangles before its children's (depth first):
+/// with EXT_mesh_gpu_instancing, every primitive of instance 0, then of instance 1, ...; within a
+/// primitive, index order (strips and fans as the specification unrolls them).
 struct Scene {
   Mesh mesh;
   std::vector<std::uint32_t> material_ids;  ///< per triangle; empty when materials were not loaded
@@ -72,7 +76,8 @@ struct LoadOptions {
 };
 
 /// Loads a glTF 2.0 file (.gltf with external or embedded buffers, or .glb). Images are never decoded.
-/// Throws Error naming the file and the problem for anything malformed or unsupported.
+/// Throws Error naming the file and the problem for anything malformed or unsupported; a required extension
+/// bvhkit does not implement (KHR_draco_mesh_compression, EXT_meshopt_compression, ...) is named.
 Scene load_scene(const std::string& path, const LoadOptions& options = {});
 /// The same from bytes in memory: binary glTF (.glb) when they start with "glTF", else glTF JSON whose
 /// external files are looked up in `base_dir`. `name` is used in error messages.

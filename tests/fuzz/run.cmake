@@ -15,6 +15,17 @@ foreach(target gltf bvh rays)
   set(corpus ${WORK_DIR}/corpus_${target})
   file(REMOVE_RECURSE ${corpus})
   file(COPY ${SOURCE_DIR}/corpus/${target}/ DESTINATION ${corpus})
+  # The glTF target also starts from the conformance set's small self-contained files (sparse accessors,
+  # morph targets, skins, quantized positions, strips and fans), read in place, not copied into the repo.
+  if(target STREQUAL "gltf" AND CONFORMANCE_DIR AND IS_DIRECTORY ${CONFORMANCE_DIR})
+    file(GLOB seeds ${CONFORMANCE_DIR}/*.gltf ${CONFORMANCE_DIR}/derived/*.gltf)
+    foreach(seed ${seeds})
+      file(SIZE ${seed} size)
+      if(size LESS 16384)
+        file(COPY ${seed} DESTINATION ${corpus})
+      endif()
+    endforeach()
+  endif()
   execute_process(COMMAND ${WORK_DIR}/fuzz_${target} -max_total_time=${SECONDS} -timeout=10 -rss_limit_mb=2048
                           -artifact_prefix=${WORK_DIR}/crash_${target}_ ${corpus}
                   WORKING_DIRECTORY ${WORK_DIR} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
