@@ -21,6 +21,7 @@ set(BVHKIT_SCENE_DIR "${CMAKE_SOURCE_DIR}/../shared/scenes" CACHE PATH
 find_package(OpenCL REQUIRED)
 find_package(glm REQUIRED)
 find_package(TinyGLTF REQUIRED)
+find_package(tinyobjloader REQUIRED)
 find_package(OpenEXR REQUIRED)
 find_package(embree 3 REQUIRED)
 

@@ -17,7 +17,7 @@ add_custom_target(bvhkit_source_commit
   COMMENT "Recording the source commit")
 
 add_library(bvhkit STATIC
-  context.cpp scene.cpp mesh_buffer.cpp bvh.cpp bvh_stats.cpp cost.cpp validate.cpp io.cpp plan.cpp
+  context.cpp scene.cpp gltf.cpp obj.cpp ply.cpp mesh_buffer.cpp bvh.cpp bvh_stats.cpp cost.cpp validate.cpp io.cpp plan.cpp
   primitives/scan.cpp primitives/radix_sort.cpp
   build/build.cpp build/prbvh.cpp build/lbvh.cpp build/hlbvh.cpp build/atrbvh.cpp build/ploc.cpp build/hploc.cpp build/sah.cpp build/sbvh.cpp build/collapse_leaves.cpp
   collapse/collapse.cpp trace/tracer.cpp render/render.cpp rays.cpp
@@ -29,7 +29,7 @@ target_include_directories(bvhkit
          $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(bvhkit PRIVATE BVHKIT_DEFAULT_SCENE_DIR="${BVHKIT_SCENE_DIR}")
-target_link_libraries(bvhkit PUBLIC OpenCL::OpenCL PRIVATE glm::glm TinyGLTF::TinyGLTF)
+target_link_libraries(bvhkit PUBLIC OpenCL::OpenCL PRIVATE glm::glm TinyGLTF::TinyGLTF tinyobjloader::tinyobjloader)
 target_compile_options(bvhkit PRIVATE -Wall -Wextra)
 
 # Install: the static library (kernels embedded), the public headers and a CMake package, so that

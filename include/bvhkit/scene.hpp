@@ -55,7 +55,8 @@ struct LoadSkips {
   std::uint32_t materials = 0;  ///< materials not read (LoadOptions::materials off)
 };
 
-/// A glTF scene flattened to world space, as the glTF 2.0 specification poses it: node matrix, else T * R * S
+/// A scene flattened to world space. OBJ and PLY: faces in file order, polygons split as fans from their
+/// first vertex. glTF, as the glTF 2.0 specification poses it: node matrix, else T * R * S
 /// with the rotation normalised; morph targets at their default weights (the node's over the mesh's);
 /// skinned meshes posed by their joints' node transforms; sparse accessors, KHR_mesh_quantization's
 /// integer and normalised positions, EXT_mesh_gpu_instancing. Triangle ids follow the flattening order:
@@ -69,18 +70,26 @@ struct Scene {
   std::vector<Camera> cameras;
   std::vector<Light> lights;
   LoadSkips skipped;  ///< what loading it did not decode
+  /// The file had no camera (no light): the loader added its defaults (LoadOptions::default_views).
+  bool default_cameras = false, default_light = false;
 };
 
 struct LoadOptions {
   bool materials = true;  ///< per-triangle material ids and the material table (a BVH build needs neither)
+  /// A file without cameras gets three, framing the bounding sphere with a 45-degree field of view: from
+  /// +z, from the (+x, +y, +z) diagonal and from +y (up -z), y up as in glTF; a file without lights gets a
+  /// point light above the bounding box's centre, the sphere's radius higher than its top.
+  bool default_views = true;
 };
 
-/// Loads a glTF 2.0 file (.gltf with external or embedded buffers, or .glb). Images are never decoded.
+/// Loads a scene: glTF 2.0 (.gltf with external or embedded buffers, or .glb), Wavefront OBJ (.obj, with
+/// its .mtl materials' diffuse colours) or PLY (ascii, binary little or big endian). Images are never decoded.
 /// Throws Error naming the file and the problem for anything malformed or unsupported; a required extension
 /// bvhkit does not implement (KHR_draco_mesh_compression, EXT_meshopt_compression, ...) is named.
 Scene load_scene(const std::string& path, const LoadOptions& options = {});
-/// The same from bytes in memory: binary glTF (.glb) when they start with "glTF", else glTF JSON whose
-/// external files are looked up in `base_dir`. `name` is used in error messages.
+/// The same from bytes in memory: binary glTF when they start with "glTF", PLY when they start with "ply",
+/// OBJ when `name` ends in .obj, else glTF JSON; external files (buffers, .mtl) are looked up in `base_dir`.
+/// `name` is used in error messages.
 Scene load_scene_from_memory(const std::string& bytes, const std::string& name, const std::string& base_dir = "",
                              const LoadOptions& options = {});
 

@@ -327,9 +327,11 @@ int main(int argc, char** argv) {
       j.field("layout", layout_name(topt.layout)).field("reorder", reorder_arg).field("spp", ropt.samples);
       j.field("bounces", ropt.bounces).field("shadow_rays", ropt.shadow_rays).field("seed", ropt.seed);
       j.field("image", std::to_string(width) + "x" + std::to_string(height)).key("cameras").begin_array();
+      j.field("default_cameras", scene.default_cameras).field("default_light", scene.default_light);
       if (!json)
-        std::printf("scene     %s (%zu triangles)\nBVH       %s, %s layout, %u wide, reorder %s\n", path.c_str(),
-                    scene.mesh.triangle_count(), method.c_str(), layout_name(topt.layout), tree_width, reorder_arg.c_str());
+        std::printf("scene     %s (%zu triangles)\n%sBVH       %s, %s layout, %u wide, reorder %s\n", path.c_str(),
+                    scene.mesh.triangle_count(), cli::default_views_note(scene).c_str(), method.c_str(),
+                    layout_name(topt.layout), tree_width, reorder_arg.c_str());
       // With --reorder-sweep each camera renders with reordering off, on and auto (the images must be
       // identical: reordering changes no hit); otherwise with the --reorder mode only.
       std::vector<int> modes;
@@ -546,6 +548,7 @@ int main(int argc, char** argv) {
       cli::Json j;
       j.begin_object();
       j.field("scene", path).field("method", method).field("triangles", scene.mesh.triangle_count());
+      j.field("default_cameras", scene.default_cameras).field("default_light", scene.default_light);
       j.field("width", tree_width).field("layout", layout_name(topt.layout)).field("reorder", reorder_arg);
       j.field("device", ctx.device_name()).field("variant", describe(topt, tree_width)).field("repeat", repeat);
       j.field("reorder_batches_sorted", tracer.reorder_counts().sorted)
@@ -586,8 +589,9 @@ int main(int argc, char** argv) {
       j.end_object();
       std::printf("%s\n", j.str().c_str());
     } else {
-      std::printf("scene     %s (%zu triangles)\nBVH       %s\nlayout    %s, %u wide\ndevice    %s\nvariant   %s\n",
-                  path.c_str(), scene.mesh.triangle_count(), method.c_str(), layout_name(topt.layout), tree_width,
+      std::printf("scene     %s (%zu triangles)\n%sBVH       %s\nlayout    %s, %u wide\ndevice    %s\nvariant   %s\n",
+                  path.c_str(), scene.mesh.triangle_count(), cli::default_views_note(scene).c_str(), method.c_str(),
+                  layout_name(topt.layout), tree_width,
                   ctx.device_name().c_str(), describe(topt, tree_width).c_str());
       if (topt.reorder != TraceOptions::Reorder::Off)
         std::printf("reorder   %s: %llu trace calls sorted, %llu kept in order (repeats counted)\n", reorder_arg.c_str(),

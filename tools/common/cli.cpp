@@ -35,6 +35,13 @@ void progress(const std::string& what) {
   if (isatty(2)) std::fprintf(stderr, "%s\n", what.c_str());
 }
 
+std::string default_views_note(const Scene& scene) {
+  std::string note;
+  if (scene.default_cameras) note += "the file has no camera: 3 default views framing its bounding box";
+  if (scene.default_light) note += std::string(note.empty() ? "the file" : ";") + " has no light: a default one above it";
+  return note.empty() ? note : "views     " + note + " (README, Scene input)\n";
+}
+
 std::string resolve_scene(const std::string& arg) {
   if (std::ifstream(arg)) return arg;
   std::string dir = scene_dir();

@@ -147,8 +147,11 @@ inline float to_float(const std::string& s) {
   return v;
 }
 
+/// A line for the human output when the loader supplied default views (Scene::default_cameras and
+/// default_light), else "".
+std::string default_views_note(const Scene& scene);
 /// Resolves a scene argument: an existing path as given, else a name in bvhkit::scene_dir()
-/// ("crytek_sponza" or "crytek_sponza.glb").
+/// ("crytek_sponza" or "crytek_sponza.glb"). glTF, OBJ and PLY files alike (load_scene).
 std::string resolve_scene(const std::string& arg);
 
 /// A scene argument of the form "grid:N" is a procedural flat N x N grid of quads (2 N^2 triangles, for
