@@ -23,6 +23,7 @@ find_package(glm REQUIRED)
 find_package(TinyGLTF REQUIRED)
 find_package(tinyobjloader REQUIRED)
 find_package(OpenEXR REQUIRED)
+find_package(PNG REQUIRED)
 find_package(embree 3 REQUIRED)
 
 add_subdirectory(lib)

@@ -144,6 +144,34 @@ TEST(Tools, RenderWritesAnExrPerCamera) {
   EXPECT_EQ(run(bin + "/bvh-trace " + scene + " --render --size 16x12").code, 2) << "no -o";
 }
 
+// -o X.png wherever -o X.exr: the shaded hits and a render, as 8-bit RGB PNGs of the asked size (the
+// signature and the IHDR chunk read back), on an OBJ scene without cameras (its default views).
+TEST(Tools, PngPreviewsOfHitsAndRenders) {
+  namespace fs = std::filesystem;
+  const std::string stem = (fs::temp_directory_path() / ("bvhkit_png_" + std::to_string(::getpid()))).string();
+  std::ofstream(stem + ".obj") << "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 0.5 1\nf 1 2 3 4\nf 1 2 5\nf 2 3 5\n";
+  auto png_size = [](const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::string b((std::istreambuf_iterator<char>(in)), {});
+    if (b.size() < 26 || b.compare(0, 8, "\x89PNG\r\n\x1a\n") != 0 || b.compare(12, 4, "IHDR") != 0) return std::string("not a PNG");
+    auto be32 = [&](std::size_t at) {
+      return (std::uint32_t(std::uint8_t(b[at])) << 24) | (std::uint32_t(std::uint8_t(b[at + 1])) << 16) |
+             (std::uint32_t(std::uint8_t(b[at + 2])) << 8) | std::uint32_t(std::uint8_t(b[at + 3]));
+    };
+    return std::to_string(be32(16)) + "x" + std::to_string(be32(20)) + " depth " + std::to_string(int(b[24])) +
+           " colour " + std::to_string(int(b[25]));
+  };
+  Result hits = run(bin + "/bvh-trace " + stem + ".obj --size 40x30 --camera 0 -o " + stem + ".png");
+  ASSERT_EQ(hits.code, 0) << hits.out;
+  EXPECT_NE(hits.out.find("views     the file has no camera"), std::string::npos) << hits.out;
+  EXPECT_EQ(png_size(stem + ".png"), "40x30 depth 8 colour 2");
+  Result render = run(bin + "/bvh-trace " + stem + ".obj --render --spp 1 --size 24x16 --camera 1 -o " + stem + "_r.PNG");
+  ASSERT_EQ(render.code, 0) << render.out;
+  EXPECT_EQ(png_size(stem + "_r.PNG"), "24x16 depth 8 colour 2");
+  EXPECT_EQ(run(bin + "/bvh-trace " + stem + ".obj --size 8x8 -o /nonexistent_dir/x.png").code, 1);
+  for (const char* f : {".obj", ".png", "_r.PNG"}) fs::remove(stem + f);
+}
+
 TEST(Tools, TraceWithReordering) {
   Result r = run(bin + "/bvh-trace " + scene + " -b 8 --size 64x48 --reorder on --reorder-sweep --repeat 1 --json");
   ASSERT_EQ(r.code, 0) << r.out;

@@ -9,8 +9,8 @@ target_include_directories(bvhkit_embree PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/embr
 add_executable(bvh-build bvh-build/main.cpp)
 target_link_libraries(bvh-build PRIVATE bvhkit_cli bvhkit_embree)
 
-add_executable(bvh-trace bvh-trace/main.cpp)
-target_link_libraries(bvh-trace PRIVATE bvhkit_cli bvhkit_embree OpenEXR::OpenEXR)
+add_executable(bvh-trace bvh-trace/main.cpp bvh-trace/image.cpp)
+target_link_libraries(bvh-trace PRIVATE bvhkit_cli bvhkit_embree OpenEXR::OpenEXR PNG::PNG)
 
 # The comparison as one command; its arithmetic in a library of its own so the tests can check it.
 add_library(bvhkit_report STATIC bvh-report/report.cpp)

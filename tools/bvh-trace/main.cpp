@@ -1,9 +1,5 @@
 // bvh-trace: traces the comparison's rays (camera, shadow, diffuse) or rays from a file through a BVH on
 // the OpenCL device, optionally next to Embree on the same rays.
-#include <ImfChannelList.h>
-#include <ImfFrameBuffer.h>
-#include <ImfOutputFile.h>
-#include <ImfRgbaFile.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -18,6 +14,7 @@
 #include "../common/timing.hpp"
 #include "bvhkit/bvhkit.hpp"
 #include "embree_trace.hpp"
+#include "image.hpp"
 
 using namespace bvhkit;
 
@@ -52,75 +49,36 @@ Shares profile_shares(const RaySet& s) {
   return sh;
 }
 
-void write_exr(const std::string& path, const std::vector<Ray>& rays, const std::vector<Hit>& hits,
-               const Scene& scene, std::uint32_t width, std::uint32_t height) {
-  std::vector<Imf::Rgba> pixels(std::size_t(width) * height);
-  for (std::size_t i = 0; i < pixels.size() && i < hits.size(); ++i) {
-    float rgb[3] = {0, 0, 0};
+// The primary hits shaded by the cosine between ray and surface normal times the base colour (grey
+// without materials): a quick look at what was traced.
+Image shade_hits(const std::vector<Ray>& rays, const std::vector<Hit>& hits, const Scene& scene, std::uint32_t width,
+                 std::uint32_t height) {
+  Image image;
+  image.width = width;
+  image.height = height;
+  image.rgb.assign(3 * std::size_t(width) * height, 0.0f);
+  for (std::size_t i = 0; i < std::size_t(width) * height && i < hits.size(); ++i) {
     const Hit& h = hits[i];
-    if (h.id != BVHKIT_INVALID) {
-      const float* v[3];
-      for (int k = 0; k < 3; ++k) v[k] = &scene.mesh.positions[3 * std::size_t(scene.mesh.indices[3 * std::size_t(h.id) + k])];
-      float e1[3], e2[3], n[3];
-      for (int k = 0; k < 3; ++k) e1[k] = v[1][k] - v[0][k], e2[k] = v[2][k] - v[0][k];
-      n[0] = e1[1] * e2[2] - e1[2] * e2[1];
-      n[1] = e1[2] * e2[0] - e1[0] * e2[2];
-      n[2] = e1[0] * e2[1] - e1[1] * e2[0];
-      float ln = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-      const float* d = rays[i].dir;
-      float ld = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-      float shade = ln > 0 ? std::fabs(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) / (ln * ld) : 0;
-      std::array<float, 3> base{0.8f, 0.8f, 0.8f};
-      if (!scene.material_ids.empty()) base = scene.materials[scene.material_ids[h.id]].base_color;
-      for (int k = 0; k < 3; ++k) rgb[k] = base[k] * shade;
-    }
-    pixels[i] = Imf::Rgba(rgb[0], rgb[1], rgb[2], 1.0f);
+    if (h.id == BVHKIT_INVALID) continue;
+    const float* v[3];
+    for (int k = 0; k < 3; ++k) v[k] = &scene.mesh.positions[3 * std::size_t(scene.mesh.indices[3 * std::size_t(h.id) + k])];
+    float e1[3], e2[3], n[3];
+    for (int k = 0; k < 3; ++k) e1[k] = v[1][k] - v[0][k], e2[k] = v[2][k] - v[0][k];
+    n[0] = e1[1] * e2[2] - e1[2] * e2[1];
+    n[1] = e1[2] * e2[0] - e1[0] * e2[2];
+    n[2] = e1[0] * e2[1] - e1[1] * e2[0];
+    float ln = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    const float* d = rays[i].dir;
+    float ld = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    float shade = ln > 0 ? std::fabs(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) / (ln * ld) : 0;
+    std::array<float, 3> base{0.8f, 0.8f, 0.8f};
+    if (!scene.material_ids.empty()) base = scene.materials[scene.material_ids[h.id]].base_color;
+    for (int k = 0; k < 3; ++k) image.rgb[3 * i + k] = base[k] * shade;
   }
-  try {
-    replace_file_with(path, [&](const std::string& temporary) {
-      Imf::RgbaOutputFile file(temporary.c_str(), int(width), int(height), Imf::WRITE_RGBA);
-      file.setFrameBuffer(pixels.data(), 1, width);
-      file.writePixels(int(height));
-    });
-  } catch (const Error&) {
-    throw;
-  } catch (const std::exception& e) {
-    throw Error(path + ": cannot write the EXR image: " + e.what());
-  }
+  return image;
 }
 
-// A render as OpenEXR: linear RGB, half floats (RgbaOutputFile) or 32-bit floats.
-void write_render(const std::string& path, const Image& image, bool full_float) {
-  try {
-    replace_file_with(path, [&](const std::string& temporary) {
-    if (full_float) {
-      Imf::Header header(int(image.width), int(image.height));
-      for (const char* c : {"R", "G", "B"}) header.channels().insert(c, Imf::Channel(Imf::FLOAT));
-      Imf::OutputFile file(temporary.c_str(), header);
-      Imf::FrameBuffer fb;
-      const char* names[3] = {"R", "G", "B"};
-      for (int k = 0; k < 3; ++k)
-        fb.insert(names[k], Imf::Slice(Imf::FLOAT, (char*)(image.rgb.data() + k), 3 * sizeof(float),
-                                       3 * sizeof(float) * image.width));
-      file.setFrameBuffer(fb);
-      file.writePixels(int(image.height));
-    } else {
-      std::vector<Imf::Rgba> pixels(std::size_t(image.width) * image.height);
-      for (std::size_t i = 0; i < pixels.size(); ++i)
-        pixels[i] = Imf::Rgba(image.rgb[3 * i], image.rgb[3 * i + 1], image.rgb[3 * i + 2], 1.0f);
-      Imf::RgbaOutputFile file(temporary.c_str(), int(image.width), int(image.height), Imf::WRITE_RGB);
-      file.setFrameBuffer(pixels.data(), 1, image.width);
-      file.writePixels(int(image.height));
-    }
-    });
-  } catch (const Error&) {
-    throw;
-  } catch (const std::exception& e) {
-    throw Error(path + ": cannot write the EXR image: " + e.what());
-  }
-}
-
-// OUT.exr for one camera; OUT_cam<k>.exr for each of several.
+// OUT.exr (or .png) for one camera; OUT_cam<k>.exr for each of several.
 std::string camera_file(const std::string& path, std::size_t camera, std::size_t cameras) {
   if (cameras == 1) return path;
   std::size_t dot = path.rfind('.');
@@ -133,14 +91,14 @@ std::string camera_file(const std::string& path, std::size_t camera, std::size_t
 
 int main(int argc, char** argv) {
   std::string scene_arg, bvh_path, method_arg = "lbvh", camera_arg = "all", size_arg = "1024x768";
-  std::string types_arg = "primary,shadow,diffuse", exr_path, rays_in, hits_out, layout_arg = "auto";
+  std::string types_arg = "primary,shadow,diffuse", image_path, rays_in, hits_out, layout_arg = "auto";
   std::uint32_t tree_width = 0;  // 0: not given (2, or Method::Auto's choice)
   bool vs_embree = false, json = false, any_hit = false, sweep = false, unordered = false, persistent = false;
   unsigned repeat = 3;
   TraceOptions topt;
   cli::Parser p(
       "bvh-trace SCENE [--bvh FILE.bvh | -m METHOD [-b 2|4|8]] [--layout L] [--camera all|0|1|2] [--size WxH]\n"
-      "                 [--rays primary,shadow,diffuse] [--vs-embree] [--json] [-o OUT.exr]\n"
+      "                 [--rays primary,shadow,diffuse] [--vs-embree] [--json] [-o OUT.exr|OUT.png]\n"
       "                 [--rays-in FILE [--any-hit] [--hits-out FILE]] [--sweep]",
       "Traces rays through a BVH of SCENE on the OpenCL device (binary, or collapsed to 4 or 8 wide, in any traversal\n"
       "layout): the scene cameras' primary rays, shadow rays\n"
@@ -158,7 +116,7 @@ int main(int argc, char** argv) {
   p.option("--rays-in", "FILE", "trace the rays of this file instead", [&](const std::string& v) { rays_in = v; });
   p.flag("--any-hit", "with --rays-in: occlusion queries instead of closest hits", any_hit);
   p.option("--hits-out", "FILE", "with --rays-in: write one record per ray (float t, uint32 id, float u, float v)", [&](const std::string& v) { hits_out = v; });
-  p.option("-o,--output", "OUT.exr", "write the shaded primary hits of the first camera as OpenEXR", [&](const std::string& v) { exr_path = v; });
+  p.option("-o,--output", "OUT.exr|OUT.png", "write the shaded primary hits of the first camera: OpenEXR (linear), or PNG (sRGB) for .png", [&](const std::string& v) { image_path = v; });
   p.flag("--vs-embree", "trace the same rays with Embree (default flags, and RTC_SCENE_FLAG_ROBUST), compare", vs_embree);
   p.option("--repeat", "N", "trace each set N times, report the fastest (default 3)", [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
   p.option("-b,--width", "2|4|8", "collapse the built BVH to this width first (optimal collapse; default 2)", [&](const std::string& v) { tree_width = std::uint32_t(cli::to_uint(v)); });
@@ -171,7 +129,7 @@ int main(int argc, char** argv) {
   p.flag("--persistent", "finished rays' slots fetch the next ray from a global counter", persistent);
   bool render_mode = false, exr_float = false;
   RenderOptions ropt;
-  p.flag("--render", "path-trace the scene (wavefront, next-event estimation) and write -o OUT.exr", render_mode);
+  p.flag("--render", "path-trace the scene (wavefront, next-event estimation) and write -o OUT.exr (linear) or OUT.png (tone-mapped x/(1+x), sRGB)", render_mode);
   p.option("--spp", "N", "--render: samples per pixel (default 32)", [&](const std::string& v) { ropt.samples = unsigned(cli::to_uint(v)); });
   p.option("--bounces", "N", "--render: path vertices with next-event estimation (default 8)", [&](const std::string& v) { ropt.bounces = unsigned(cli::to_uint(v)); });
   p.option("--shadow-rays", "N", "--render: shadow rays per vertex (default 2)", [&](const std::string& v) { ropt.shadow_rays = unsigned(cli::to_uint(v)); });
@@ -216,7 +174,7 @@ int main(int argc, char** argv) {
   try {
     std::string path = cli::resolve_scene(scene_arg);
     cli::progress("loading " + path);
-    Scene scene = load_scene(path, LoadOptions{!exr_path.empty() || render_mode});
+    Scene scene = load_scene(path, LoadOptions{!image_path.empty() || render_mode});
     Context ctx(device_spec);
     DeviceMesh dmesh(ctx, scene.mesh);
     auto selected_cameras = [&] {
@@ -317,7 +275,7 @@ int main(int argc, char** argv) {
     };
     auto mrays = [](double n, double ms) { return ms > 0 ? n / ms / 1e3 : 0.0; };
     if (render_mode) {
-      if (exr_path.empty()) p.fail("--render needs -o OUT.exr");
+      if (image_path.empty()) p.fail("--render needs -o OUT.exr or -o OUT.png");
       ropt.width = width;
       ropt.height = height;
       std::vector<std::size_t> cams = selected_cameras();
@@ -344,7 +302,7 @@ int main(int argc, char** argv) {
         mode_tracers.push_back(std::move(tracer));
       }
       for (std::size_t c : cams) {
-        std::string file = camera_file(exr_path, c, cams.size());
+        std::string file = camera_file(image_path, c, cams.size());
         j.begin_object().field("camera", c).field("file", file).key("runs").begin_array();
         Image first;
         for (std::size_t mi = 0; mi < modes.size(); ++mi) {
@@ -361,7 +319,7 @@ int main(int argc, char** argv) {
           std::size_t bad = 0;
           for (float v : image.rgb) bad += !std::isfinite(v);
           if (mi == 0) {
-            write_render(file, image, exr_float);
+            cli::write_image(file, image, true, exr_float);
             first = image;
           } else if (image.rgb != first.rgb) {
             throw Error("camera " + std::to_string(c) + ": reordering " + reorder_names[modes[mi]] +
@@ -535,9 +493,9 @@ int main(int argc, char** argv) {
       }
     }
 
-    if (!exr_path.empty() && !primary.empty()) {
+    if (!image_path.empty() && !primary.empty()) {
       std::vector<Hit> first(sets[0].name == "primary" ? sets[0].hits : tracer.trace(primary));
-      write_exr(exr_path, primary, first, scene, width, height);
+      cli::write_image(image_path, shade_hits(primary, first, scene, width, height), false);
     }
     if (!hits_out.empty()) {
       if (rays_in.empty()) p.fail("--hits-out needs --rays-in");
@@ -643,7 +601,7 @@ int main(int argc, char** argv) {
           std::printf("\n");
         }
       }
-      if (!exr_path.empty()) std::printf("written   %s\n", exr_path.c_str());
+      if (!image_path.empty()) std::printf("written   %s\n", image_path.c_str());
     }
     return disagree ? cli::failure : cli::ok;
   } catch (const std::exception& e) {
