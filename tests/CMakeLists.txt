@@ -19,7 +19,7 @@ bvhkit_test(trace_tests test_trace.cpp test_render.cpp)
 bvhkit_test(tool_tests test_tools.cpp test_report.cpp)
 target_link_libraries(tool_tests PRIVATE bvhkit_report)
 bvhkit_test(stress_tests test_stress.cpp)
-target_compile_definitions(tool_tests PRIVATE BVHKIT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+target_compile_definitions(tool_tests PRIVATE BVHKIT_BIN_DIR="$<TARGET_FILE_DIR:bvh-build>")
 add_dependencies(tool_tests bvh-build bvh-collapse bvh-trace bvh-report)
 
 # Portability: every method, collapse, traversal layout, reordering and a tiny render under Oclgrind (memory,
@@ -41,6 +41,14 @@ add_test(NAME readme_example_in_readme COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${P
 add_test(NAME installed_consumer COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR}
          -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer
          -DSCENE=${BVHKIT_SCENE_DIR}/stanford_bunny.glb -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
+
+# bvhkit inside another project (add_subdirectory, configured only), and the library linked into a shared
+# library (position-independent code).
+add_test(NAME subproject COMMAND ${CMAKE_COMMAND} -S ${CMAKE_CURRENT_SOURCE_DIR}/subproject
+         -B ${CMAKE_CURRENT_BINARY_DIR}/subproject -DBVHKIT_SOURCE=${PROJECT_SOURCE_DIR}
+         -DBVHKIT_SCENE_DIR=${BVHKIT_SCENE_DIR})
+add_library(bvhkit_shared_check SHARED consumer/shared_check.cpp)
+target_link_libraries(bvhkit_shared_check PRIVATE bvhkit)
 
 # The fuzz targets (clang, libFuzzer, ASan, UBSan) for the glTF loader, the .bvh reader and the ray file
 # reader: built separately and run for a bounded time on their seed corpus.

@@ -21,3 +21,6 @@ target_link_libraries(bvh-report PRIVATE bvhkit_cli bvhkit_embree bvhkit_report)
 
 add_executable(bvh-collapse bvh-collapse/main.cpp)
 target_link_libraries(bvh-collapse PRIVATE bvhkit_cli)
+
+# cmake --install puts the four tools next to the library (bin/), the kernels embedded in them.
+install(TARGETS bvh-build bvh-trace bvh-collapse bvh-report RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
