@@ -76,6 +76,11 @@ TEST(Report, VariantsAndReorderingGain) {
   EXPECT_EQ(diffuse.count("ploc bvh8"), 0u);
 }
 
+TEST(Report, SvgTextIsEscaped) {
+  EXPECT_EQ(report::xml_escape("a<b & \"c\" 'd'>"), "a&lt;b &amp; &quot;c&quot; &apos;d&apos;&gt;");
+  EXPECT_EQ(report::xml_escape("prbvh_s bvh8"), "prbvh_s bvh8");
+}
+
 TEST(Report, QuickRunHasARowForEveryCell) {
   namespace fs = std::filesystem;
   const std::string tool = std::string(BVHKIT_BIN_DIR) + "/bvh-report";
@@ -150,9 +155,11 @@ TEST(Report, QuickRunHasARowForEveryCell) {
     for (int column : {7, 9}) EXPECT_GT(std::stod(a[column]), 0.0) << autos[i];
     EXPECT_FALSE(a[8].empty()) << autos[i];
   }
-  // every build row has the path tracer's speed, reordering off and on (the last two columns)
+  // every build row has the path tracer's speed, reordering off and on (the last two columns); counts
+  // are integers and nothing is cut to 6 digits
   for (std::size_t i = 1; i < builds.size(); ++i) {
     std::string row = builds[i];
+    EXPECT_EQ(row.find("e+"), std::string::npos) << row;
     std::size_t last = row.rfind(','), before = row.rfind(',', last - 1);
     EXPECT_GT(std::stod(row.substr(before + 1, last - before - 1)), 0.0) << row;
     EXPECT_GT(std::stod(row.substr(last + 1)), 0.0) << row;

@@ -77,6 +77,25 @@ TEST(Tools, HelpVersionAndUsageErrors) {
   EXPECT_NE(missing.out.find("/nonexistent/in.bvh: cannot open"), std::string::npos) << missing.out;
 }
 
+// --opt=value as well as --opt value, --version with the source commit, and the version and commit at the
+// head of every JSON output.
+TEST(Tools, CliConventions) {
+  for (const char* tool : {"bvh-build", "bvh-collapse", "bvh-trace", "bvh-report"}) {
+    Result v = run(bin + "/" + tool + " --version");
+    EXPECT_EQ(v.code, 0) << tool;
+    EXPECT_NE(v.out.find(std::string("(bvhkit ") + bvhkit::version_string + ", commit "), std::string::npos) << v.out;
+  }
+  Result eq = run(bin + "/bvh-build grid:2 --leaf-size=4 --json");
+  ASSERT_EQ(eq.code, 0) << eq.out;
+  EXPECT_EQ(eq.out.rfind("{\"bvhkit_version\":\"" + std::string(bvhkit::version_string) + "\",\"source_commit\":\"", 0), 0u) << eq.out;
+  EXPECT_NE(eq.out.find("\"max_leaf_size\":4"), std::string::npos) << eq.out;
+  EXPECT_EQ(run(bin + "/bvh-build grid:2 --json=yes").code, 2);         // a flag takes no value
+  EXPECT_EQ(run(bin + "/bvh-build grid:2 --leaf-size=x").code, 2);      // a bad value, as with a space
+  Result trace = run(bin + "/bvh-trace " + scene + " --size=16x12 --camera=0 --json");
+  EXPECT_EQ(trace.code, 0) << trace.out;
+  EXPECT_EQ(trace.out.rfind("{\"bvhkit_version\"", 0), 0u) << trace.out;
+}
+
 TEST(Tools, DeviceOptions) {
   for (const char* tool : {"bvh-build", "bvh-collapse", "bvh-trace", "bvh-report"}) {
     Result list = run(bin + "/" + tool + " --list-devices");

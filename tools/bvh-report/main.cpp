@@ -143,7 +143,7 @@ void write_svg(const fs::path& file, const std::string& title, const std::vector
   cli::FileOutput out(file.string());
   out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << w + 2 * m << "' height='" << h + 2 * m
       << "' font-family='sans-serif' font-size='11'>\n<rect width='100%' height='100%' fill='white'/>\n"
-      << "<text x='" << m << "' y='20' font-size='13'>" << title << "</text>\n"
+      << "<text x='" << m << "' y='20' font-size='13'>" << report::xml_escape(title) << "</text>\n"
       << "<line x1='" << m << "' y1='" << m + h << "' x2='" << m + w << "' y2='" << m + h << "' stroke='black'/>\n"
       << "<line x1='" << m << "' y1='" << m << "' x2='" << m << "' y2='" << m + h << "' stroke='black'/>\n"
       << "<text x='" << m + w / 2 << "' y='" << h + 2 * m - 15 << "'>build time (ms, log scale)</text>\n"
@@ -158,7 +158,7 @@ void write_svg(const fs::path& file, const std::string& title, const std::vector
   for (const auto& p : pts) {
     double x = m + (std::log10(p.x) - x0) / (x1 - x0) * w, y = m + h - (p.y - y0) / (y1 - y0) * h;
     out << "<circle cx='" << x << "' cy='" << y << "' r='4' fill='" << (p.reference ? "gray" : "steelblue")
-        << "'/><text x='" << x + 6 << "' y='" << y - 4 << "'>" << p.label << "</text>\n";
+        << "'/><text x='" << x + 6 << "' y='" << y - 4 << "'>" << report::xml_escape(p.label) << "</text>\n";
   }
   out << "</svg>\n";
   out.commit();
@@ -177,8 +177,8 @@ void write_bars(const fs::path& file, const std::string& title, const std::strin
   cli::FileOutput out(file.string());
   out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << w + 2 * m << "' height='" << h + 2 * m + 90
       << "' font-family='sans-serif' font-size='10'>\n<rect width='100%' height='100%' fill='white'/>\n"
-      << "<text x='" << m << "' y='20' font-size='13'>" << title << "</text>\n"
-      << "<text x='5' y='" << m - 10 << "'>" << y_label << "</text>\n"
+      << "<text x='" << m << "' y='20' font-size='13'>" << report::xml_escape(title) << "</text>\n"
+      << "<text x='5' y='" << m - 10 << "'>" << report::xml_escape(y_label) << "</text>\n"
       << "<text x='5' y='" << m + 4 << "'>" << fmt("%.2f", top) << "</text><text x='5' y='" << m + h << "'>0</text>\n"
       << "<line x1='" << m << "' y1='" << m + h << "' x2='" << m + w << "' y2='" << m + h << "' stroke='black'/>\n";
   if (reference_line > 0) {
@@ -187,7 +187,7 @@ void write_bars(const fs::path& file, const std::string& title, const std::strin
   }
   for (std::size_t k = 0; k < series.size(); ++k)
     out << "<rect x='" << m + w - 110 << "' y='" << 30 + 14 * k << "' width='10' height='10' fill='" << colours[k % 4]
-        << "'/><text x='" << m + w - 95 << "' y='" << 39 + 14 * k << "'>" << series[k] << "</text>\n";
+        << "'/><text x='" << m + w - 95 << "' y='" << 39 + 14 * k << "'>" << report::xml_escape(series[k]) << "</text>\n";
   for (std::size_t c = 0; c < categories.size(); ++c) {
     double x0 = m + c * group;
     for (std::size_t k = 0; k < series.size(); ++k) {
@@ -195,10 +195,10 @@ void write_bars(const fs::path& file, const std::string& title, const std::strin
       if (!(v > 0)) continue;
       double bh = v / top * h;
       out << "<rect x='" << x0 + 12 * k + 6 << "' y='" << m + h - bh << "' width='11' height='" << bh << "' fill='"
-          << colours[k % 4] << "'><title>" << categories[c] << " " << series[k] << ": " << fmt("%.3g", v)
+          << colours[k % 4] << "'><title>" << report::xml_escape(categories[c]) << " " << series[k] << ": " << fmt("%.3g", v)
           << "</title></rect>\n";
     }
-    out << "<text transform='translate(" << x0 + group / 2 << "," << m + h + 8 << ") rotate(60)'>" << categories[c]
+    out << "<text transform='translate(" << x0 + group / 2 << "," << m + h + 8 << ") rotate(60)'>" << report::xml_escape(categories[c])
         << "</text>\n";
   }
   out << "</svg>\n";
@@ -464,12 +464,14 @@ int main(int argc, char** argv) {
     // CSV files: every raw measurement.
     {
       cli::FileOutput b((fs::path(out_dir) / "builds.csv").string());
+      b.precision(17);  // raw data: every digit a double holds, counts as integers
       b << "scene,method,layout,build_ms,collapse_ms,sah_cost,trace_ms_all_rays,rays,render_mrays_s,"
            "render_reordered_mrays_s\n";
       for (const auto& c : cells)
         b << c.scene << ',' << c.method << ',' << c.layout << ',' << c.build_ms << ',' << c.collapse_ms << ','
           << c.cost << ',' << c.trace_ms << ',' << c.rays << ',' << c.render_mrays << ',' << c.render_mrays_reordered << '\n';
       cli::FileOutput t((fs::path(out_dir) / "traces.csv").string());
+      t.precision(17);  // raw data: every digit a double holds, counts as integers
       t << "scene,method,layout,ray_type,reorder,rays,trace_ms,mrays_s,mismatches,ours_wrong,embree_wrong,on_edge,"
            "max_rel_t_error\n";
       for (const auto& r : traces)
@@ -477,12 +479,14 @@ int main(int argc, char** argv) {
           << r.agreement.mismatches() << ',' << r.agreement.ours_wrong << ',' << r.agreement.reference_wrong << ','
           << r.agreement.on_edge << ',' << r.agreement.max_rel_t << '\n';
       cli::FileOutput a((fs::path(out_dir) / "auto.csv").string());
+      a.precision(17);  // raw data: every digit a double holds, counts as integers
       a << "scene,rays,enclosure,auto_choice,auto_time_to_image_ms,best_fixed,best_time_to_image_ms,"
            "head_to_head_auto_ms,head_to_head_best,head_to_head_best_ms\n";
       for (const auto& r : auto_rows)
         a << r.scene << ',' << r.rays << ',' << r.enclosure << ',' << r.choice << ',' << r.auto_ms << ',' << r.best << ','
           << r.best_ms << ',' << r.rematch_auto_ms << ',' << r.rematch_best << ',' << r.rematch_best_ms << '\n';
       cli::FileOutput e((fs::path(out_dir) / "embree.csv").string());
+      e.precision(17);  // raw data: every digit a double holds, counts as integers
       e << "scene,kind,name,value\n";
       for (const auto& x : embree_builds)
         e << x.scene << ",build," << x.quality << "_commit_ms," << x.commit_ms << '\n'

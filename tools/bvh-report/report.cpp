@@ -76,6 +76,21 @@ std::map<std::string, double> average_reordering_gain(const std::vector<Cell>& c
   return out;
 }
 
+std::string xml_escape(const std::string& text) {
+  std::string out;
+  for (char c : text) {
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      case '\'': out += "&apos;"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
 double time_to_image_ms(const Cell& cell, double rays) {
   return cell.build_ms + (cell.rays > 0 ? rays * cell.trace_ms / cell.rays : 0);
 }

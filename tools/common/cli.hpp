@@ -48,14 +48,21 @@ class Parser {
         std::exit(ok);
       }
       if (a == "--version") {
-        std::printf("%s (bvhkit %s)\n", usage_.substr(0, usage_.find(' ')).c_str(), version_string);
+        std::printf("%s (bvhkit %s, commit %s)\n", usage_.substr(0, usage_.find(' ')).c_str(), version_string, source_commit());
         std::exit(ok);
       }
       if (a.size() > 1 && a[0] == '-') {
+        // --opt=value as well as --opt value
+        std::size_t eq = a.rfind("--", 0) == 0 ? a.find('=') : std::string::npos;
+        std::string value;
+        if (eq != std::string::npos) {
+          value = a.substr(eq + 1);
+          a = a.substr(0, eq);
+        }
         const Option* o = find(a);
         if (!o) fail("unknown option '" + a + "'");
-        std::string value;
-        if (o->takes_value) {
+        if (!o->takes_value && eq != std::string::npos) fail("option " + a + " takes no value");
+        if (o->takes_value && eq == std::string::npos) {
           if (i + 1 >= argc) fail("option " + a + " needs a value (" + o->arg + ")");
           value = argv[++i];
         }

@@ -4,6 +4,8 @@
 #include <cstdio>
 #include <string>
 
+#include "bvhkit/version.hpp"
+
 namespace bvhkit::cli {
 
 class Json {
@@ -29,10 +31,24 @@ class Json {
   Json& value(int v) { return raw(std::to_string(v)); }
   template <class T>
   Json& field(const std::string& k, const T& v) { return key(k).value(v); }
-  Json& begin_object() { return open('{'); }
-  Json& end_object() { return close('}'); }
-  Json& begin_array() { return open('['); }
-  Json& end_array() { return close(']'); }
+  /// The outermost object starts with the version and source commit of the bvhkit that wrote it.
+  Json& begin_object() {
+    open('{');
+    if (depth_++ == 0) field("bvhkit_version", version_string).field("source_commit", source_commit());
+    return *this;
+  }
+  Json& end_object() {
+    --depth_;
+    return close('}');
+  }
+  Json& begin_array() {
+    ++depth_;
+    return open('[');
+  }
+  Json& end_array() {
+    --depth_;
+    return close(']');
+  }
   const std::string& str() const { return text_; }
 
  private:
@@ -68,6 +84,7 @@ class Json {
   }
   std::string text_;
   bool fresh_ = true;
+  int depth_ = 0;
 };
 
 }  // namespace bvhkit::cli
