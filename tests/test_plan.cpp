@@ -78,7 +78,8 @@ TEST(Plan, FewRaysTakeTheFastestBuildManyTheFastestTree) {
       auto total = [&](const PlanCandidate& c) { return c.build_ms + rays * c.trace_ms; };
       if (total(few.candidates[i]) < total(few.candidates[least])) least = i;
     }
-    const PlanCandidate& c = plan_pipeline(m, rays).choice();
+    const Plan plan = plan_pipeline(m, rays);
+    const PlanCandidate& c = plan.choice();
     EXPECT_EQ(c.name + " " + c.layout(), few.candidates[least].name + " " + few.candidates[least].layout()) << rays << " rays";
     chosen.insert(c.name + " " + c.layout());
   }

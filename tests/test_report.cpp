@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "common.hpp"
+#include "plots.hpp"
 #include "report.hpp"
 
 using namespace bvhkit;
@@ -76,6 +77,37 @@ TEST(Report, VariantsAndReorderingGain) {
   EXPECT_EQ(diffuse.count("ploc bvh8"), 0u);
 }
 
+// The plots' axes and labels: round ticks that cover the data, labels that overlap nothing and stay on
+// the canvas where there is room.
+TEST(Report, PlotTicksAndLabels) {
+  auto expect_ticks = [](const std::vector<double>& got, const std::vector<double>& want) {
+    ASSERT_EQ(got.size(), want.size());
+    for (std::size_t i = 0; i < got.size(); ++i) EXPECT_NEAR(got[i], want[i], 1e-9 * std::max(1.0, std::fabs(want[i])));
+  };
+  expect_ticks(report::nice_ticks(0, 9.13, 6), {0, 2, 4, 6, 8, 10});
+  expect_ticks(report::nice_ticks(156.4, 288.4, 8), {140, 160, 180, 200, 220, 240, 260, 280, 300});
+  expect_ticks(report::nice_ticks(0.8, 1.32, 5), {0.8, 1.0, 1.2, 1.4});
+  expect_ticks(report::log_ticks(3, 2000), {10, 100, 1000});
+  expect_ticks(report::log_ticks(3, 90), {5, 10, 20, 50});
+  // a point at the top-left corner and three crowding the right edge: every label on the canvas, none
+  // overlapping another
+  std::vector<std::pair<double, double>> pts = {{20, 5}, {500, 100}, {560, 100}, {590, 130}};
+  std::vector<std::string> labels = {"lbvh", "prbvh", "prbvh_s", "prbvh_a"};
+  auto at = report::place_labels(pts, labels, 600, 200);
+  ASSERT_EQ(at.size(), 4u);
+  for (std::size_t i = 0; i < at.size(); ++i) {
+    double w = 6.2 * labels[i].size();
+    EXPECT_GE(at[i].first, 0) << labels[i];
+    EXPECT_LE(at[i].first + w, 600) << labels[i];
+    for (std::size_t j = 0; j < i; ++j) {
+      double wj = 6.2 * labels[j].size();
+      bool apart = at[i].first >= at[j].first + wj || at[j].first >= at[i].first + w ||
+                   at[i].second - 11 >= at[j].second + 2 || at[j].second - 11 >= at[i].second + 2;
+      EXPECT_TRUE(apart) << labels[i] << " overlaps " << labels[j];
+    }
+  }
+}
+
 TEST(Report, SvgTextIsEscaped) {
   EXPECT_EQ(report::xml_escape("a<b & \"c\" 'd'>"), "a&lt;b &amp; &quot;c&quot; &apos;d&apos;&gt;");
   EXPECT_EQ(report::xml_escape("prbvh_s bvh8"), "prbvh_s bvh8");
@@ -121,6 +153,17 @@ TEST(Report, QuickRunHasARowForEveryCell) {
         for (const char* type : {"shadow", "diffuse"}) EXPECT_EQ(rows(key + type + ",on,"), 1) << key << type;
       }
   for (const char* f : {"speed_sibenik.svg", "reordering_sibenik.svg"}) EXPECT_TRUE(fs::exists(out / f)) << f;
+  // the plots drawn again from the CSV files alone: the same files, the bars in one panel per layout
+  const std::string speed_before = [&] {
+    std::ifstream in(out / "speed_sibenik.svg");
+    return std::string((std::istreambuf_iterator<char>(in)), {});
+  }();
+  fs::remove(out / "speed_sibenik.svg");
+  ASSERT_EQ(std::system((tool + " --replot " + out.string() + " > /dev/null 2>&1").c_str()), 0);
+  std::ifstream replotted(out / "speed_sibenik.svg");
+  const std::string speed_after((std::istreambuf_iterator<char>(replotted)), {});
+  for (const char* layout : {">bvh2<", ">bvh4<", ">bvh8<", ">cbvh8<"}) EXPECT_NE(speed_after.find(layout), std::string::npos) << layout;
+  EXPECT_EQ(speed_after.size(), speed_before.size()) << "the replot differs from the run's own plot";
   // auto's choice against the best fixed one, from the cells and head to head
   std::vector<std::string> autos = lines("auto.csv");
   ASSERT_EQ(autos.size(), 1u + 2 * 3);

@@ -13,9 +13,9 @@ add_executable(bvh-trace bvh-trace/main.cpp bvh-trace/image.cpp)
 target_link_libraries(bvh-trace PRIVATE bvhkit_cli bvhkit_embree OpenEXR::OpenEXR PNG::PNG)
 
 # The comparison as one command; its arithmetic in a library of its own so the tests can check it.
-add_library(bvhkit_report STATIC bvh-report/report.cpp)
+add_library(bvhkit_report STATIC bvh-report/report.cpp bvh-report/plots.cpp)
 target_include_directories(bvhkit_report PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/bvh-report)
-target_link_libraries(bvhkit_report PUBLIC bvhkit)
+target_link_libraries(bvhkit_report PUBLIC bvhkit bvhkit_cli)
 add_executable(bvh-report bvh-report/main.cpp)
 target_link_libraries(bvh-report PRIVATE bvhkit_cli bvhkit_embree bvhkit_report)
 

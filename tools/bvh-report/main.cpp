@@ -17,6 +17,7 @@
 #include "../embree/embree_trace.hpp"
 #include "bvhkit/bvhkit.hpp"
 #include "procedural.hpp"
+#include "plots.hpp"
 #include "report.hpp"
 
 using namespace bvhkit;
@@ -113,98 +114,6 @@ void rematch(Context& ctx, const DeviceMesh& mesh, const std::vector<RaySet>& se
   }
 }
 
-struct EmbreeBuild {
-  std::string scene, quality;
-  double commit_ms, cost;
-};
-
-// A scatter of SAH cost against build time (log scale), one labelled point per method.
-void write_svg(const fs::path& file, const std::string& title, const std::vector<report::Cell>& cells,
-               const std::vector<EmbreeBuild>& embree) {
-  struct Point {
-    std::string label;
-    double x, y;
-    bool reference;
-  };
-  std::vector<Point> pts;
-  for (const auto& c : cells)
-    if (c.layout == "bvh2") pts.push_back({c.method, c.build_ms, c.cost, false});  // builders, binary trees
-  for (const auto& e : embree) pts.push_back({"embree " + e.quality, e.commit_ms, e.cost, true});
-  double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
-  for (const auto& p : pts) {
-    x0 = std::min(x0, std::log10(p.x));
-    x1 = std::max(x1, std::log10(p.x));
-    y0 = std::min(y0, p.y);
-    y1 = std::max(y1, p.y);
-  }
-  x1 = std::max(x1, x0 + 1e-3);
-  y1 = std::max(y1, y0 + 1e-3);
-  const double w = 560, h = 360, m = 60;
-  cli::FileOutput out(file.string());
-  out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << w + 2 * m << "' height='" << h + 2 * m
-      << "' font-family='sans-serif' font-size='11'>\n<rect width='100%' height='100%' fill='white'/>\n"
-      << "<text x='" << m << "' y='20' font-size='13'>" << report::xml_escape(title) << "</text>\n"
-      << "<line x1='" << m << "' y1='" << m + h << "' x2='" << m + w << "' y2='" << m + h << "' stroke='black'/>\n"
-      << "<line x1='" << m << "' y1='" << m << "' x2='" << m << "' y2='" << m + h << "' stroke='black'/>\n"
-      << "<text x='" << m + w / 2 << "' y='" << h + 2 * m - 15 << "'>build time (ms, log scale)</text>\n"
-      << "<text x='10' y='" << m - 10 << "'>SAH cost</text>\n";
-  for (double e = std::floor(x0); e <= std::ceil(x1); e += 1) {
-    double x = m + (e - x0) / (x1 - x0) * w;
-    if (x >= m && x <= m + w)
-      out << "<text x='" << x << "' y='" << m + h + 15 << "'>" << fmt("%g", std::pow(10, e)) << "</text>\n";
-  }
-  out << "<text x='5' y='" << m + h << "'>" << fmt("%.1f", y0) << "</text><text x='5' y='" << m + 10 << "'>"
-      << fmt("%.1f", y1) << "</text>\n";
-  for (const auto& p : pts) {
-    double x = m + (std::log10(p.x) - x0) / (x1 - x0) * w, y = m + h - (p.y - y0) / (y1 - y0) * h;
-    out << "<circle cx='" << x << "' cy='" << y << "' r='4' fill='" << (p.reference ? "gray" : "steelblue")
-        << "'/><text x='" << x + 6 << "' y='" << y - 4 << "'>" << report::xml_escape(p.label) << "</text>\n";
-  }
-  out << "</svg>\n";
-  out.commit();
-}
-
-// Grouped bars: one group per category, one bar per series (values[series][category]; 0 or missing: none).
-void write_bars(const fs::path& file, const std::string& title, const std::string& y_label,
-                const std::vector<std::string>& categories, const std::vector<std::string>& series,
-                const std::vector<std::vector<double>>& values, double reference_line = 0) {
-  static const char* colours[] = {"steelblue", "darkorange", "seagreen", "firebrick"};
-  double top = reference_line;
-  for (const auto& v : values)
-    for (double x : v) top = std::max(top, x);
-  top = top > 0 ? top * 1.1 : 1;
-  const double m = 60, h = 300, group = 12.0 * (series.size() + 1), w = std::max(300.0, group * categories.size());
-  cli::FileOutput out(file.string());
-  out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << w + 2 * m << "' height='" << h + 2 * m + 90
-      << "' font-family='sans-serif' font-size='10'>\n<rect width='100%' height='100%' fill='white'/>\n"
-      << "<text x='" << m << "' y='20' font-size='13'>" << report::xml_escape(title) << "</text>\n"
-      << "<text x='5' y='" << m - 10 << "'>" << report::xml_escape(y_label) << "</text>\n"
-      << "<text x='5' y='" << m + 4 << "'>" << fmt("%.2f", top) << "</text><text x='5' y='" << m + h << "'>0</text>\n"
-      << "<line x1='" << m << "' y1='" << m + h << "' x2='" << m + w << "' y2='" << m + h << "' stroke='black'/>\n";
-  if (reference_line > 0) {
-    double y = m + h - reference_line / top * h;
-    out << "<line x1='" << m << "' y1='" << y << "' x2='" << m + w << "' y2='" << y << "' stroke='gray' stroke-dasharray='4'/>\n";
-  }
-  for (std::size_t k = 0; k < series.size(); ++k)
-    out << "<rect x='" << m + w - 110 << "' y='" << 30 + 14 * k << "' width='10' height='10' fill='" << colours[k % 4]
-        << "'/><text x='" << m + w - 95 << "' y='" << 39 + 14 * k << "'>" << report::xml_escape(series[k]) << "</text>\n";
-  for (std::size_t c = 0; c < categories.size(); ++c) {
-    double x0 = m + c * group;
-    for (std::size_t k = 0; k < series.size(); ++k) {
-      double v = c < values[k].size() ? values[k][c] : 0;
-      if (!(v > 0)) continue;
-      double bh = v / top * h;
-      out << "<rect x='" << x0 + 12 * k + 6 << "' y='" << m + h - bh << "' width='11' height='" << bh << "' fill='"
-          << colours[k % 4] << "'><title>" << report::xml_escape(categories[c]) << " " << series[k] << ": " << fmt("%.3g", v)
-          << "</title></rect>\n";
-    }
-    out << "<text transform='translate(" << x0 + group / 2 << "," << m + h + 8 << ") rotate(60)'>" << report::xml_escape(categories[c])
-        << "</text>\n";
-  }
-  out << "</svg>\n";
-  out.commit();
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -244,11 +153,33 @@ int main(int argc, char** argv) {
            [&](const std::string& v) { render_options.samples = unsigned(cli::to_uint(v)); });
   p.option("--out", "DIR", "output folder (default bvh-report)", [&](const std::string& v) { out_dir = v; });
   p.flag("--quick", "two small scenes at 128x96, one repeat (for CI)", quick);
+  std::string replot_dir;
+  p.option("--replot", "DIR", "draw the SVG plots of an earlier report in DIR again from its CSV files, measuring nothing",
+           [&](const std::string& v) { replot_dir = v; });
   std::string device_spec;
   cli::device_options(p, device_spec);
   p.parse(argc, argv);
 
   try {
+    if (!replot_dir.empty()) {
+      std::vector<report::Cell> cells;
+      std::vector<report::EmbreeBuild> embree_builds;
+      report::read_report(replot_dir, cells, embree_builds);
+      std::vector<std::string> scenes;
+      for (const auto& c : cells)
+        if (std::find(scenes.begin(), scenes.end(), c.scene) == scenes.end()) scenes.push_back(c.scene);
+      for (const std::string& scene_id : scenes) {
+        std::vector<report::Cell> sc;
+        std::vector<report::EmbreeBuild> eb;
+        for (const auto& c : cells)
+          if (c.scene == scene_id) sc.push_back(c);
+        for (const auto& e : embree_builds)
+          if (e.scene == scene_id) eb.push_back(e);
+        report::write_scene_plots(replot_dir, scene_id, sc, eb);
+      }
+      std::printf("plots of %zu scenes drawn again in %s\n", scenes.size(), replot_dir.c_str());
+      return cli::ok;
+    }
     unsigned width = 0, height = 0;
     if (std::sscanf(size_arg.c_str(), "%ux%u", &width, &height) != 2 || !width || !height)
       p.fail("bad --size '" + size_arg + "' (want WxH)");
@@ -284,7 +215,7 @@ int main(int argc, char** argv) {
     embree::Device dev;
     std::vector<report::Cell> cells;
     std::vector<TraceResult> traces;
-    std::vector<EmbreeBuild> embree_builds;
+    std::vector<report::EmbreeBuild> embree_builds;
     std::vector<std::pair<std::string, RaySet>> embree_traces;
     std::vector<std::string> scene_ids;
     std::vector<AutoRow> auto_rows;
@@ -579,7 +510,7 @@ int main(int argc, char** argv) {
       std::vector<report::Cell> sc;
       for (const auto& c : cells)
         if (c.scene == scene_id) sc.push_back(c);
-      std::vector<EmbreeBuild> eb;
+      std::vector<report::EmbreeBuild> eb;
       for (const auto& e : embree_builds)
         if (e.scene == scene_id) eb.push_back(e);
       double medium_ms = 0;
@@ -628,28 +559,10 @@ int main(int argc, char** argv) {
         if (s_id == scene_id)
           md << "\nEmbree " << s.type << " rays: " << fmt("%.2f", s.embree_mrays) << " Mrays/s (robust "
              << fmt("%.2f", s.embree_robust_mrays) << ").";
-      std::string svg = "cost_vs_build_time_" + scene_id + ".svg";
-      write_svg(fs::path(out_dir) / svg, scene_id + ": SAH cost against build time", sc, eb);
+      report::write_scene_plots(out_dir, scene_id, sc, eb);
+      const std::string svg = "cost_vs_build_time_" + scene_id + ".svg", bars = "speed_" + scene_id + ".svg",
+                        gains = "reordering_" + scene_id + ".svg";
       md << "\n\n![" << scene_id << "](" << svg << ")\n";
-      // Speed per ray type, and what reordering gives, per method and layout.
-      std::vector<std::string> labels;
-      std::vector<std::vector<double>> speed(4), gain(3);
-      const char* types[] = {"primary", "shadow", "diffuse"};
-      for (const auto& c : sc) {
-        labels.push_back(report::label(c));
-        for (int k = 0; k < 3; ++k) speed[k].push_back(c.mrays.count(types[k]) ? c.mrays.at(types[k]) : 0);
-        for (int k = 0; k < 2; ++k) {
-          const char* t = types[k + 1];
-          gain[k].push_back(c.mrays_reordered.count(t) && c.mrays.count(t) ? c.mrays_reordered.at(t) / c.mrays.at(t) : 0);
-        }
-        speed[3].push_back(c.render_mrays);
-        gain[2].push_back(c.render_mrays > 0 ? c.render_mrays_reordered / c.render_mrays : 0);
-      }
-      std::string bars = "speed_" + scene_id + ".svg", gains = "reordering_" + scene_id + ".svg";
-      write_bars(fs::path(out_dir) / bars, scene_id + ": Mrays/s per ray type", "Mrays/s", labels,
-                 {"primary", "shadow", "diffuse", "path tracer"}, speed);
-      write_bars(fs::path(out_dir) / gains, scene_id + ": ray reordering, speed on / off (dashed: 1)", "speed-up",
-                 labels, {"shadow", "diffuse", "path tracer"}, gain, 1.0);
       md << "\n![" << scene_id << " speed](" << bars << ")\n\n![" << scene_id << " reordering](" << gains << ")\n";
     }
     md.commit();

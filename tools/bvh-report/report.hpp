@@ -53,9 +53,9 @@ std::map<std::string, double> average_relative(const std::vector<Cell>& cells, c
 /// good in both and better in one. y is the SAH cost unless given (e.g. the trace time of the workload).
 std::vector<std::string> pareto_front(const std::vector<Cell>& scene_cells, double (*y)(const Cell&) = nullptr);
 
-/// Build time plus the time to trace `rays` rays at the cell's measured rate (all ray types together), ms.
 /// Text for SVG and XML: & < > " ' as entities (scene names and labels come from files and options).
 std::string xml_escape(const std::string& text);
+/// Build time plus the time to trace `rays` rays at the cell's measured rate (all ray types together), ms.
 double time_to_image_ms(const Cell& cell, double rays);
 
 }  // namespace bvhkit::report
