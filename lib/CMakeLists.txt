@@ -20,7 +20,7 @@ add_library(bvhkit STATIC
   context.cpp scene.cpp gltf.cpp obj.cpp ply.cpp mesh_buffer.cpp bvh.cpp bvh_stats.cpp cost.cpp validate.cpp io.cpp plan.cpp
   primitives/scan.cpp primitives/radix_sort.cpp
   build/build.cpp build/prbvh.cpp build/lbvh.cpp build/hlbvh.cpp build/atrbvh.cpp build/ploc.cpp build/hploc.cpp build/sah.cpp build/sbvh.cpp build/collapse_leaves.cpp
-  collapse/collapse.cpp trace/tracer.cpp render/render.cpp rays.cpp
+  collapse/collapse.cpp refit/refit.cpp trace/tracer.cpp render/render.cpp rays.cpp
   ${BVHKIT_EMBEDDED} ${BVHKIT_COMMIT_SOURCE})
 add_dependencies(bvhkit bvhkit_source_commit)
 configure_file(${CMAKE_CURRENT_SOURCE_DIR}/version.hpp.in ${PROJECT_BINARY_DIR}/include/bvhkit/version.hpp @ONLY)

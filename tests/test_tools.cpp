@@ -96,6 +96,13 @@ TEST(Tools, CliConventions) {
   EXPECT_EQ(trace.out.rfind("{\"bvhkit_version\"", 0), 0u) << trace.out;
 }
 
+TEST(Tools, RefitTestAgainstARebuild) {
+  Result r = run(bin + "/bvh-build " + scene + " -m ploc --refit-test --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  expect_keys(r.out, {"refit", "refit_ms", "rebuild_ms", "rebuilt_sah_cost"});
+  EXPECT_NE(r.out.find("\"valid\":true}"), std::string::npos) << r.out;  // the refitted tree's
+}
+
 TEST(Tools, DeviceOptions) {
   for (const char* tool : {"bvh-build", "bvh-collapse", "bvh-trace", "bvh-report"}) {
     Result list = run(bin + "/" + tool + " --list-devices");

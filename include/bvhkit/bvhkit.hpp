@@ -10,6 +10,7 @@
 #include "bvhkit/mesh_buffer.hpp"
 #include "bvhkit/plan.hpp"
 #include "bvhkit/rays.hpp"
+#include "bvhkit/refit.hpp"
 #include "bvhkit/render.hpp"
 #include "bvhkit/scene.hpp"
 #include "bvhkit/trace.hpp"

@@ -65,15 +65,17 @@ inline void handoff_set_box(__global BvhNode* n, float4 lo, float4 hi) {
 inline uint handoff_left(__global BvhNode* n) { return handoff_load(&n->left); }
 inline uint handoff_right(__global BvhNode* n) { return handoff_load(&n->right); }
 
-/* Arrival at a node through its counter (zeroed): true for the second child to arrive, which then sees
- * everything the first one wrote before its own arrival. A third arrival (a node reached twice: a broken
- * tree) stops as well, so a climb passes each node at most once and ends within the node count. */
-inline bool second_to_arrive(__global uint* counter) {
+/* Arrival at a node of `children` children through its counter (zeroed): true for the last child to arrive,
+ * which then sees everything the others wrote before their own arrival. An arrival past the last (a node
+ * reached twice: a broken tree) stops as well, so a climb passes each node at most once and ends within
+ * the node count. */
+inline bool last_to_arrive(__global uint* counter, uint children) {
   write_mem_fence(CLK_GLOBAL_MEM_FENCE);
-  if (atomic_inc(counter) != 1u) return false;
+  if (atomic_inc(counter) != children - 1u) return false;
   read_mem_fence(CLK_GLOBAL_MEM_FENCE);
   return true;
 }
+inline bool second_to_arrive(__global uint* counter) { return last_to_arrive(counter, 2u); }
 
 /* Arrival through an exchange slot (BVHKIT_INVALID at first): leaves `mine` for the other child and
  * returns what it left, or BVHKIT_INVALID for the first to arrive. */

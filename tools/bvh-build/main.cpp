@@ -10,6 +10,7 @@
 #include "../common/json.hpp"
 #include "../common/timing.hpp"
 #include "../embree/embree_reference.hpp"
+#include "procedural.hpp"
 #include "bvhkit/bvhkit.hpp"
 
 using namespace bvhkit;
@@ -21,12 +22,33 @@ struct EmbreeRow {
   double commit_ms, fastest_commit_ms, sah_cost;
 };
 
+// --refit-test's motion: the mesh twisted about the vertical axis through its centre, by up to 0.3 radians
+// at the top (as an animated object bends), so every vertex but those at the bottom moves.
+Mesh twisted(const Mesh& m) {
+  float lo[3], hi[3];
+  scenes::bounds(m, lo, hi);
+  const double cx = 0.5 * (lo[0] + hi[0]), cz = 0.5 * (lo[2] + hi[2]), height = std::max(hi[1] - lo[1], 1e-30f);
+  Mesh out = m;
+  for (std::size_t v = 0; v < out.vertex_count(); ++v) {
+    float* p = &out.positions[3 * v];
+    double a = 0.3 * (p[1] - lo[1]) / height, x = p[0] - cx, z = p[2] - cz;
+    p[0] = float(cx + std::cos(a) * x - std::sin(a) * z);
+    p[2] = float(cz + std::sin(a) * x + std::cos(a) * z);
+  }
+  return out;
+}
+
+struct RefitTest {
+  double refit_ms = 0, rebuild_ms = 0, refit_cost = 0, rebuilt_cost = 0;
+  bool valid = false;
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
   std::string scene_arg, out_path, method_arg = "lbvh";
   BuildOptions options;
-  bool json = false, vs_embree = false, profile = false;
+  bool json = false, vs_embree = false, profile = false, refit_test = false;
   unsigned repeat = 1;
   cli::Parser p("bvh-build SCENE [-m METHOD] [--leaf-size N] [--ct X --ci Y] [-o OUT.bvh] [--json] [--vs-embree]",
                 "Builds a binary BVH of SCENE (a .gltf/.glb path, a name in the shared scene folder, or grid:N for a\n"
@@ -90,6 +112,8 @@ int main(int argc, char** argv) {
   p.flag("--profile", "time each build phase (waits after each)", profile);
   p.flag("--vs-embree", "also time Embree's rtcCommitScene (low, medium, high) and score its rtcBuildBVH trees", vs_embree);
   p.flag("--json", "print one JSON object instead of text", json);
+  p.flag("--refit-test", "also refit the tree to the mesh twisted about its vertical axis: refit time (the moved\n"
+         "vertices' upload included) and SAH cost against a rebuild's", refit_test);
   std::string device_spec;
   cli::device_options(p, device_spec);
   p.parse(argc, argv);
@@ -162,6 +186,29 @@ int main(int argc, char** argv) {
     BvhStats shape = statistics(host);
     if (!out_path.empty() && valid.ok) save_bvh(out_path, host, scene.mesh);  // an invalid tree is never written
 
+    RefitTest refit_figures;
+    if (refit_test) {
+      cli::progress("refit test");
+      const Mesh moved = twisted(scene.mesh);
+      std::vector<double> refits;
+      Bvh2 refitted;
+      for (unsigned r = 0; r < std::max(repeat, 3u); ++r) {
+        refitted = Bvh2::from_host(ctx, host);
+        ctx.finish();
+        const double t0 = cli::now_ms();
+        refit(ctx, refitted, moved);
+        ctx.finish();
+        refits.push_back(cli::now_ms() - t0);
+      }
+      refit_figures.refit_ms = cli::median(refits);
+      HostBvh after = refitted.to_host();
+      refit_figures.valid = validate(after, moved, validation).ok;
+      refit_figures.refit_cost = sah_cost(after, options.cost);
+      BuildStats rebuilt;
+      refit_figures.rebuilt_cost = sah_cost(build(ctx, moved, options, &rebuilt).to_host(), options.cost);
+      refit_figures.rebuild_ms = rebuilt.build_ms;
+    }
+
     std::vector<EmbreeRow> embree_rows;
     for (int q = 0; vs_embree && q < 3; ++q) {
       HostBvh tree = embree::build_bvh(*embree_device, scene.mesh, qualities[q], options.max_leaf_size, options.cost);
@@ -195,6 +242,10 @@ int main(int argc, char** argv) {
       j.field("ct", double(options.cost.ct)).field("ci", double(options.cost.ci)).field("max_leaf_size", options.max_leaf_size);
       j.field("nodes", shape.nodes).field("leaves", shape.leaves).field("average_leaf_size", shape.average_leaf_size);
       j.field("max_depth", shape.max_depth).field("valid", valid.ok);
+      if (refit_test)
+        j.key("refit").begin_object().field("refit_ms", refit_figures.refit_ms).field("rebuild_ms", refit_figures.rebuild_ms)
+            .field("sah_cost", refit_figures.refit_cost).field("rebuilt_sah_cost", refit_figures.rebuilt_cost)
+            .field("valid", refit_figures.valid).end_object();
       if (!valid.ok) j.field("validation_error", valid.error);
       j.field("device", ctx.device_name());
       if (profile) {
@@ -249,6 +300,11 @@ int main(int argc, char** argv) {
       std::printf("nodes          %zu (%zu leaves, %.2f references per leaf, depth %u)\n", shape.nodes, shape.leaves,
                   shape.average_leaf_size, shape.max_depth);
       std::printf("valid          %s\n", valid.ok ? "yes" : ("NO: " + valid.error).c_str());
+      if (refit_test)
+        std::printf("refit          %.2f ms to the twisted mesh (median, its upload included; a rebuild %.2f ms: %.1fx),\n"
+                    "               SAH cost %.3f (rebuilt %.3f), %s\n",
+                    refit_figures.refit_ms, refit_figures.rebuild_ms, refit_figures.rebuild_ms / refit_figures.refit_ms,
+                    refit_figures.refit_cost, refit_figures.rebuilt_cost, refit_figures.valid ? "valid" : "NOT VALID");
       if (!phases.empty()) std::printf("phases (fastest of %u builds, waiting after each phase)\n", repeat);
       for (auto& [name, ms] : phases) std::printf("  %-44s %8.2f ms\n", name.c_str(), ms);
       if (vs_embree) {
@@ -260,7 +316,7 @@ int main(int argc, char** argv) {
       }
       if (!out_path.empty()) std::printf("written        %s\n", out_path.c_str());
     }
-    return valid.ok ? cli::ok : cli::failure;
+    return valid.ok && (!refit_test || refit_figures.valid) ? cli::ok : cli::failure;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bvh-build: %s\n", e.what());
     return cli::failure;
