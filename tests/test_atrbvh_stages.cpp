@@ -1,6 +1,6 @@
 // ATRBVH's restructuring passes on the device against the plain host reference (reference::atrbvh_pass),
 // pass by pass on the same LBVH: the same nodes, boxes, sizes and costs, bit for bit.
-#include "../lib/build/raw_tree.hpp"
+#include "../lib/builders/raw_tree.hpp"
 #include "common.hpp"
 #include "reference/reference.hpp"
 

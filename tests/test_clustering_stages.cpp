@@ -1,7 +1,7 @@
 // The agglomerative builders' clustering on the device against the plain host references: PLOC
 // (reference::ploc) for every radius, adaptive or not, with and without the one-work-group tail, and
 // H-PLOC (reference::hploc) for several radii and list sizes. The same tree, node for node.
-#include "../lib/build/raw_tree.hpp"
+#include "../lib/builders/raw_tree.hpp"
 #include "common.hpp"
 #include "reference/reference.hpp"
 

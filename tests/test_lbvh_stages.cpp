@@ -2,8 +2,8 @@
 #include <algorithm>
 #include <numeric>
 
-#include "../lib/build/raw_tree.hpp"
-#include "../lib/primitives/primitives.hpp"
+#include "../lib/builders/raw_tree.hpp"
+#include "../lib/parallel/parallel.hpp"
 #include "common.hpp"
 #include "reference/reference.hpp"
 

@@ -3,7 +3,7 @@
 // promises (never above the start, the best tree seen returned, the same tree every run).
 #include <functional>
 
-#include "../lib/build/raw_tree.hpp"
+#include "../lib/builders/raw_tree.hpp"
 #include "common.hpp"
 
 using namespace bvhkit;

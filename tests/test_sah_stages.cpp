@@ -1,6 +1,6 @@
 // The full-sweep SAH builder on the device against the plain recursive host reference
 // (reference::full_sweep_sah): the same tree, node for node, and the same reference order.
-#include "../lib/build/raw_tree.hpp"
+#include "../lib/builders/raw_tree.hpp"
 #include "common.hpp"
 #include "reference/reference.hpp"
 

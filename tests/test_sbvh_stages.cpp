@@ -3,7 +3,7 @@
 #include <random>
 
 #include "../kernels/shared/clip.h"
-#include "../lib/build/raw_tree.hpp"
+#include "../lib/builders/raw_tree.hpp"
 #include "common.hpp"
 #include "embree_reference.hpp"
 #include "reference/reference.hpp"

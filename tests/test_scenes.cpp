@@ -2,7 +2,7 @@
 // HIGH with triangle-clipping spatial splits), scored by bvhkit's own cost function.
 #include "common.hpp"
 #include "embree_reference.hpp"
-#include "../lib/build/raw_tree.hpp"
+#include "../lib/builders/raw_tree.hpp"
 #include "reference/reference.hpp"
 
 #include <map>

@@ -4,7 +4,7 @@
 #include <cmath>
 
 #include "../cl.hpp"
-#include "../primitives/primitives.hpp"
+#include "../parallel/parallel.hpp"
 #include "bvhkit/rays.hpp"
 
 namespace bvhkit {

@@ -3,7 +3,7 @@
 #include <cmath>
 
 #include "../cl.hpp"
-#include "../primitives/primitives.hpp"
+#include "../parallel/parallel.hpp"
 
 namespace bvhkit {
 

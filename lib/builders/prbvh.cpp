@@ -4,7 +4,7 @@
 #include <vector>
 
 #include "../cl.hpp"
-#include "../primitives/primitives.hpp"
+#include "../parallel/parallel.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {
@@ -12,7 +12,7 @@ namespace bvhkit::detail {
 void prbvh_find_moves(Context& ctx, RawTree& t, std::uint32_t first, std::uint32_t stride, std::uint32_t candidates,
                       float min_gain, float temperature, std::uint32_t seed, std::uint32_t iteration,
                       Buffer<float>& gains, Buffer<std::uint32_t>& targets, Buffer<std::uint32_t>& tops) {
-  launch(ctx, ctx.impl().kernel("build/prbvh.cl", "find_moves"), candidates, 64, t.nodes, t.parents, t.root,
+  launch(ctx, ctx.impl().kernel("builders/prbvh.cl", "find_moves"), candidates, 64, t.nodes, t.parents, t.root,
          t.node_count, first, stride, candidates, min_gain, temperature, seed, iteration, gains, targets, tops);
 }
 
@@ -20,7 +20,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
   const PrbvhOptions& o = options.prbvh;
   bottom_up(ctx, t, options, timer);  // the boxes the search needs
   auto& impl = ctx.impl();
-  const char* src = "build/prbvh.cl";
+  const char* src = "builders/prbvh.cl";
   BvhNode root = t.nodes.download_one(t.root.download_one(0));
   double root_area = 0;
   {

@@ -1,4 +1,4 @@
-// PLOC in the PLOC++ form (kernels/build/ploc.cl): the host only enqueues iterations, two kernels each. It
+// PLOC in the PLOC++ form (kernels/builders/ploc.cl): the host only enqueues iterations, two kernels each. It
 // sizes each one by the cluster count of the iteration before last, read back without draining the queue,
 // so the device never waits for the host; the kernels read the exact count from the device.
 #include <algorithm>
@@ -7,7 +7,7 @@
 #include <string>
 
 #include "../cl.hpp"
-#include "../primitives/primitives.hpp"
+#include "../parallel/parallel.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {
@@ -64,7 +64,7 @@ void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, R
                               std::to_string(staged_radius) +
                               " -DTAIL=" + std::to_string(std::max(tail, 1u)) +
                               " -DTAIL_GROUP=" + std::to_string(tail_group);
-  const char* src = "build/ploc.cl";
+  const char* src = "builders/ploc.cl";
   auto& impl = ctx.impl();
   const CostModel& cost = options.cost;
   const std::uint32_t leaf = options.max_leaf_size;

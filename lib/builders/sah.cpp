@@ -1,9 +1,9 @@
-// Full-sweep SAH (kernels/build/sah.cl): three centroid orders, then one level of nodes per round of
+// Full-sweep SAH (kernels/builders/sah.cl): three centroid orders, then one level of nodes per round of
 // launches until every segment holds one reference; the shared leaf collapse does the rest.
 #include <string>
 
 #include "../cl.hpp"
-#include "../primitives/primitives.hpp"
+#include "../parallel/parallel.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {
@@ -15,10 +15,10 @@ void centroid_orders(Context& ctx, const std::string& defines, const Buffer<cl_f
   Buffer<std::uint64_t> keys(ctx, n);
   Buffer<std::uint32_t> values(ctx, n);
   for (cl_int axis = 0; axis < 3; ++axis) {
-    launch(ctx, impl.kernel("build/sah.cl", "centroid_keys", defines), n, 64, prim_lo, prim_hi, n, axis, keys,
+    launch(ctx, impl.kernel("builders/sah.cl", "centroid_keys", defines), n, 64, prim_lo, prim_hi, n, axis, keys,
            values);
     radix_sort(ctx, keys, values, n, 32);
-    launch(ctx, impl.kernel("build/sah.cl", "store_order", defines), n, 64, values, n, std::uint32_t(axis), prim_lo,
+    launch(ctx, impl.kernel("builders/sah.cl", "store_order", defines), n, 64, values, n, std::uint32_t(axis), prim_lo,
            prim_hi, order, olo, ohi);
   }
 }
@@ -31,7 +31,7 @@ RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, P
   Buffer<cl_float4> bounds;
   triangle_boxes(ctx, mesh, t.prim_lo, t.prim_hi, bounds, t.input_errors);
   timer.mark("triangle boxes and bounds");
-  const char* src = "build/sah.cl";
+  const char* src = "builders/sah.cl";
   constexpr std::uint32_t small = 64;  // segments this small finish in one work-item (see sah.cl)
   const std::string defines = "-DSMALL=" + std::to_string(small);
   auto& impl = ctx.impl();

@@ -1,11 +1,11 @@
-// SBVH (kernels/build/sbvh.cl): the full-sweep SAH's centroid orders and sweeps (sah.cl), then one level of
+// SBVH (kernels/builders/sbvh.cl): the full-sweep SAH's centroid orders and sweeps (sah.cl), then one level of
 // nodes per round of launches, with spatial splits duplicating references, until every segment is small;
 // the final numbering, sah.cl's small-segment finish and the shared leaf collapse do the rest.
 #include <memory>
 #include <string>
 
 #include "../cl.hpp"
-#include "../primitives/primitives.hpp"
+#include "../parallel/parallel.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {
@@ -42,7 +42,7 @@ RawTree sbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, 
   Buffer<cl_float4> bounds;
   triangle_boxes(ctx, mesh, t.prim_lo, t.prim_hi, bounds, t.input_errors);
   timer.mark("triangle boxes and bounds");
-  const std::string sah_src = "build/sah.cl", src = "build/sbvh.cl";
+  const std::string sah_src = "builders/sah.cl", src = "builders/sbvh.cl";
   const std::string defines = "-DSMALL=" + std::to_string(small) + " -DBINS=" + std::to_string(options.sbvh.bins);
   const std::uint32_t bins = options.sbvh.bins;
   auto& impl = ctx.impl();

@@ -1,5 +1,5 @@
 #pragma once
-// Device primitives shared by the builders (kernels/primitives/).
+// Parallel primitives (scans, radix sort) shared by the builders, the collapse and the tracer (kernels/parallel/).
 #include <cstdint>
 
 #include "bvhkit/context.hpp"

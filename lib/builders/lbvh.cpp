@@ -1,10 +1,10 @@
 #include "../cl.hpp"
-#include "../primitives/primitives.hpp"
+#include "../parallel/parallel.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {
 
-static const char* source = "build/lbvh.cl";
+static const char* source = "builders/lbvh.cl";
 
 void triangle_boxes(Context& ctx, const DeviceMesh& mesh, Buffer<cl_float4>& prim_lo, Buffer<cl_float4>& prim_hi,
                     Buffer<cl_float4>& centre_bounds, Buffer<std::uint32_t>& flags) {

@@ -1,5 +1,5 @@
 #include "../cl.hpp"
-#include "../primitives/primitives.hpp"
+#include "../parallel/parallel.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {
@@ -8,7 +8,7 @@ void bottom_up(Context& ctx, RawTree& t, const BuildOptions& options, PhaseTimer
   if (t.bottom_up_done) return;
   auto& impl = ctx.impl();
   std::string defines = "-DMAX_LEAF=" + std::to_string(options.max_leaf_size);
-  const char* src = "build/collapse_leaves.cl";
+  const char* src = "builders/collapse_leaves.cl";
   std::uint32_t n = t.node_count;
   t.sizes = Buffer<std::uint32_t>(ctx, n);
   t.flags = Buffer<std::uint32_t>(ctx, n);
@@ -26,7 +26,7 @@ Bvh2 collapse_leaves(Context& ctx, RawTree& t, std::uint32_t triangle_count, con
                      PhaseTimer& timer) {
   auto& impl = ctx.impl();
   std::string defines = "-DMAX_LEAF=" + std::to_string(options.max_leaf_size);
-  const char* src = "build/collapse_leaves.cl";
+  const char* src = "builders/collapse_leaves.cl";
   std::uint32_t n = t.node_count;
   bottom_up(ctx, t, options, timer);
 

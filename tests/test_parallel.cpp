@@ -3,7 +3,7 @@
 #include <numeric>
 #include <random>
 
-#include "../lib/primitives/primitives.hpp"
+#include "../lib/parallel/parallel.hpp"
 #include "common.hpp"
 
 using namespace bvhkit;

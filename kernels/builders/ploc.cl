@@ -11,8 +11,8 @@
  * Compile-time: GROUP (ploc_step's local size), MAX_RADIUS, TAIL, TAIL_GROUP (ploc_tail's local size). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
-#include "build/leaf_cost.h"
-#include "build/clusters.h"
+#include "builders/leaf_cost.h"
+#include "builders/clusters.h"
 
 /* Local rows: the staged chunk with its halo, and the tail's clusters, each with the padding that
  * nearest() reads past the ends. */

@@ -1,9 +1,9 @@
-// HLBVH (kernels/build/hlbvh.cl): the LBVH, then its levels above the top-bit clusters rebuilt by binned
+// HLBVH (kernels/builders/hlbvh.cl): the LBVH, then its levels above the top-bit clusters rebuilt by binned
 // SAH, one level of tasks per launch, then their boxes and costs bottom-up.
 #include <string>
 
 #include "../cl.hpp"
-#include "../primitives/primitives.hpp"
+#include "../parallel/parallel.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {
@@ -19,7 +19,7 @@ void hlbvh_top(Context& ctx, const Buffer<std::uint64_t>& keys, std::uint32_t n,
                RawTree& t, PhaseTimer& timer) {
   if (n < 2) return;
 
-  const char* src = "build/hlbvh.cl";
+  const char* src = "builders/hlbvh.cl";
   const std::string defines = "-DTOP_BITS=" + std::to_string(options.hlbvh.top_bits);
   auto& impl = ctx.impl();
   Buffer<std::uint64_t> marks(ctx, n), scanned(ctx, n);

@@ -8,7 +8,7 @@
  * candidate, so the result does not depend on which work-item arrives first. Compile-time: TREELET. */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
-#include "build/leaf_cost.h"
+#include "builders/leaf_cost.h"
 
 inline bool is_raw_leaf(__global const BvhNode* nodes, uint i) { return (nodes[i].right & BVHKIT_LEAF_BIT) != 0; }
 

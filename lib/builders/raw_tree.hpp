@@ -88,26 +88,26 @@ Buffer<std::uint64_t> morton_order(Context& ctx, const DeviceMesh& mesh, RawTree
 RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer,
              Buffer<std::uint64_t>* keys = nullptr);
 
-/// PLOC (PLOC++ form) over the Morton order: see kernels/build/ploc.cl.
+/// PLOC (PLOC++ form) over the Morton order: see kernels/builders/ploc.cl.
 RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
 /// Its clustering stage over n references in the order of tree.refs (prim boxes set): fills the rest of the
 /// tree (leaf k = node n-1+k; a merge creates node (lowest leaf position of the higher cluster) - 1) and
 /// bottom_up_done.
 void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
 
-/// H-PLOC over the Morton order in one bottom-up pass: see kernels/build/hploc.cl.
+/// H-PLOC over the Morton order in one bottom-up pass: see kernels/builders/hploc.cl.
 RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
 /// Its clustering over n sorted keys (tree.refs and prim boxes set); numbering as in ploc_clusters.
 void hploc_clusters(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n,
                     const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
 
-/// HLBVH: the LBVH with its top levels rebuilt by binned SAH over clusters; see kernels/build/hlbvh.cl.
+/// HLBVH: the LBVH with its top levels rebuilt by binned SAH over clusters; see kernels/builders/hlbvh.cl.
 RawTree hlbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
 /// Its rebuild of the levels above the clusters, on the LBVH raw tree that hierarchy() made of these keys.
 void hlbvh_top(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
                RawTree& tree, PhaseTimer& timer);
 
-/// ATRBVH: the LBVH restructured by agglomerative treelets; see kernels/build/atrbvh.cl.
+/// ATRBVH: the LBVH restructured by agglomerative treelets; see kernels/builders/atrbvh.cl.
 RawTree atrbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
 /// Its restructuring passes on a raw tree of n single-reference leaves (nodes n-1+i) with costs set.
 void atrbvh_passes(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
@@ -119,10 +119,10 @@ void centroid_orders(Context& ctx, const std::string& defines, const Buffer<cl_f
                      const Buffer<cl_float4>& prim_hi, std::uint32_t n, Buffer<std::uint32_t>& order,
                      Buffer<cl_float4>& olo, Buffer<cl_float4>& ohi);
 
-/// Full-sweep SAH, breadth-first over all references at once: see kernels/build/sah.cl.
+/// Full-sweep SAH, breadth-first over all references at once: see kernels/builders/sah.cl.
 RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
 
-/// SBVH, breadth-first with spatial splits and duplicated references: see kernels/build/sbvh.cl. Leaves
+/// SBVH, breadth-first with spatial splits and duplicated references: see kernels/builders/sbvh.cl. Leaves
 /// hold single references, with boxes by reference position (boxes_by_reference); stats get the spatial
 /// splits and references.
 RawTree sbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer, BuildStats* stats);
@@ -141,7 +141,7 @@ void prbvh_find_moves(Context& ctx, RawTree& tree, std::uint32_t first, std::uin
 /// The leaf collapse's bottom-up pass alone (boxes, sizes, costs, decisions), unless already done.
 void bottom_up(Context& ctx, RawTree& tree, const BuildOptions& options, PhaseTimer& timer);
 
-/// The SAH leaf collapse shared by all builders; see kernels/build/collapse_leaves.cl.
+/// The SAH leaf collapse shared by all builders; see kernels/builders/collapse_leaves.cl.
 Bvh2 collapse_leaves(Context& ctx, RawTree& tree, std::uint32_t triangle_count, const BuildOptions& options,
                      PhaseTimer& timer);
 

@@ -5,7 +5,7 @@
  * after one scan of mark's output, emit (the compacted tree, root at 0, leaves' references contiguous). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
-#include "build/leaf_cost.h"
+#include "builders/leaf_cost.h"
 
 /* One work-item per raw leaf, climbing while it is the second child to arrive (the first one stops), so
  * each node is finished exactly once after both children. Builders that fuse this pass into their own

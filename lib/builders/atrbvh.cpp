@@ -1,4 +1,4 @@
-// ATRBVH (kernels/build/atrbvh.cl): the LBVH, then restructuring passes with a doubling threshold.
+// ATRBVH (kernels/builders/atrbvh.cl): the LBVH, then restructuring passes with a doubling threshold.
 #include <string>
 
 #include "../cl.hpp"
@@ -15,8 +15,8 @@ RawTree atrbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options
 void atrbvh_passes(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& t, PhaseTimer& timer) {
   const AtrbvhOptions& ao = options.atrbvh;
   const std::string defines = "-DTREELET=" + std::to_string(ao.treelet);
-  Kernel& starts_kernel = ctx.impl().kernel("build/atrbvh.cl", "atrbvh_starts", defines);
-  Kernel& pass = ctx.impl().kernel("build/atrbvh.cl", "atrbvh_pass", defines);
+  Kernel& starts_kernel = ctx.impl().kernel("builders/atrbvh.cl", "atrbvh_starts", defines);
+  Kernel& pass = ctx.impl().kernel("builders/atrbvh.cl", "atrbvh_pass", defines);
   Buffer<std::uint32_t> counters(ctx, t.node_count);
   Buffer<std::uint8_t> starts(ctx, t.node_count);
   const CostModel& cost = options.cost;

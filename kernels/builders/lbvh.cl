@@ -4,8 +4,8 @@
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "shared/morton.h"
-#include "build/leaf_cost.h"
-#include "build/radix_tree.h"
+#include "builders/leaf_cost.h"
+#include "builders/radix_tree.h"
 
 /* One work-item per contiguous chunk: writes each triangle's box and this chunk's bounds of box centres
  * (bounds[2c], bounds[2c+1]), and flags[c] = 1 for a non-finite vertex, 2 for an index out of range. */

@@ -13,12 +13,12 @@
 #pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable /* 64-bit atom_min/atom_max */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
-#include "build/attach.h"
+#include "builders/attach.h"
 
 #ifndef SMALL
 #define SMALL 32
 #endif
-#include "build/segments.h"
+#include "builders/segments.h"
 
 /* Centroid keys that sort as the floats do (-0 folded into +0, so the host's float order agrees). */
 __kernel void centroid_keys(__global const float4* prim_lo, __global const float4* prim_hi, uint n, int axis,

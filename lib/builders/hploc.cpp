@@ -1,4 +1,4 @@
-// H-PLOC (kernels/build/hploc.cl): one bottom-up pass over the Morton order, after the shared sort.
+// H-PLOC (kernels/builders/hploc.cl): one bottom-up pass over the Morton order, after the shared sort.
 #include <string>
 
 #include "../cl.hpp"
@@ -44,7 +44,7 @@ void hploc_clusters(Context& ctx, const Buffer<std::uint64_t>& keys, std::uint32
   Buffer<std::uint32_t> counts(ctx, n), ends(ctx, n > 1 ? n - 1 : 0);
   ends.fill_words(BVHKIT_INVALID);
   const CostModel& cost = options.cost;
-  launch(ctx, ctx.impl().kernel("build/hploc.cl", "hploc", defines), n, group, keys, n, t.refs, t.prim_lo, t.prim_hi,
+  launch(ctx, ctx.impl().kernel("builders/hploc.cl", "hploc", defines), n, group, keys, n, t.refs, t.prim_lo, t.prim_hi,
          lo, hi, id, counts, ends, t.nodes, t.parents, t.root, t.sizes, t.costs, t.flags, cost.ct, cost.ci,
          options.max_leaf_size, cl_int(ho.radius));
   timer.mark("h-ploc: bottom-up clustering");

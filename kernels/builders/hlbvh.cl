@@ -7,8 +7,8 @@
  * deterministic. Compile-time: TOP_BITS. */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
-#include "build/leaf_cost.h"
-#include "build/attach.h"
+#include "builders/leaf_cost.h"
+#include "builders/attach.h"
 
 #define TOP_SHIFT (60 - TOP_BITS)
 #define BINS 32 /* cells per axis, at most 2^5 for 15 bits */

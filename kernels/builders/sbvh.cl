@@ -25,12 +25,12 @@
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "shared/clip.h"
-#include "build/attach.h"
+#include "builders/attach.h"
 
 #ifndef SMALL
 #define SMALL 8
 #endif
-#include "build/segments.h"
+#include "builders/segments.h"
 #ifndef BINS
 #define BINS 128
 #endif

@@ -9,9 +9,9 @@
  * Compile-time: HGROUP (local size), MAX_CLUSTERS, MAX_RADIUS. */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
-#include "build/leaf_cost.h"
-#include "build/clusters.h"
-#include "build/radix_tree.h"
+#include "builders/leaf_cost.h"
+#include "builders/clusters.h"
+#include "builders/radix_tree.h"
 
 #define LIST (2 * MAX_CLUSTERS)
 #define PAD NEAREST_REACH(MAX_RADIUS)
