@@ -70,8 +70,16 @@ TEST_P(SceneAndMethod, ValidAndBelowLbvh) {
   RecordProperty("cost_over_embree_medium", std::to_string(cost / medium));
 }
 
+// Every registered method but LBVH (each scene's baseline, built in every test), from the registration table.
+std::vector<Method> methods_but_lbvh() {
+  std::vector<Method> out;
+  for (Method m : all_methods())
+    if (m != Method::Lbvh) out.push_back(m);
+  return out;
+}
+
 INSTANTIATE_TEST_SUITE_P(All, SceneAndMethod,
-                         ::testing::Combine(::testing::Range(0, scenes::shared_scene_count), ::testing::Values(Method::Hlbvh, Method::Atrbvh, Method::Ploc, Method::Hploc, Method::Sah, Method::Sbvh, Method::Prbvh)),
+                         ::testing::Combine(::testing::Range(0, scenes::shared_scene_count), ::testing::ValuesIn(methods_but_lbvh())),
                          [](const ::testing::TestParamInfo<std::tuple<int, Method>>& info) {
                            return test::scene_test_name({std::get<0>(info.param), info.index}) + "_" +
                                   method_name(std::get<1>(info.param));

@@ -108,10 +108,10 @@ struct PrbvhOptions {
   std::function<void(std::uint32_t iteration, double cost)> on_iteration;
 };
 
-/// "lbvh" → Method::Lbvh; throws Error naming the valid methods for anything else.
+/// "lbvh" → Method::Lbvh ("auto" → Method::Auto); throws Error naming the valid methods for anything else.
 Method parse_method(const std::string& name);
 std::string method_name(Method m);
-/// Every method, in the order of the enum.
+/// Every method but Auto, in the order of the registration table (lib/builders/methods.cpp).
 std::vector<Method> all_methods();
 
 struct BuildOptions {
@@ -138,6 +138,21 @@ struct BuildOptions {
 /// The parameters of the chosen method that shaped the tree, as "key=value ..." (empty for LBVH): printed
 /// by the tools and stored in .bvh files (BuildParams::settings).
 std::string method_settings(const BuildOptions& options);
+
+/// A command-line option of a method, for tools: its names ("--radius"), its argument ("R"; empty for a
+/// flag without a value), its help, and how it sets BuildOptions (throws Error for a bad value).
+struct MethodOption {
+  std::string names, arg, help;
+  void (*set)(BuildOptions& options, const std::string& value);
+};
+/// A method as the registration table (lib/builders/methods.cpp) describes it, with its tools' options.
+struct MethodInfo {
+  Method method;
+  std::string name, summary;
+  std::vector<MethodOption> options;
+};
+/// Every method, Auto last, in the table's order.
+std::vector<MethodInfo> method_info();
 
 struct BuildStats {
   /// Wall time from the call to the BVH ready on the device, kernel compilation excluded (see

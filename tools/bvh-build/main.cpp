@@ -56,56 +56,25 @@ int main(int argc, char** argv) {
                 "device and reports build time (mesh on the host to BVH on the device, compilation excluded), SAH\n"
                 "cost, and the tree's shape. Exit codes: 0 success, 1 failure (bad input, invalid tree), 2 usage.");
   p.positional("SCENE", scene_arg);
-  p.option("-m,--method", "METHOD", "build method: lbvh, hlbvh, atrbvh, ploc, hploc, sah, sbvh, prbvh, or auto (default lbvh)", [&](const std::string& v) { method_arg = v; });
+  std::string methods_help = "build method (default lbvh):";
+  for (const MethodInfo& m : method_info()) methods_help += "\n    " + m.name + std::string(8 - std::min<std::size_t>(7, m.name.size()), ' ') + m.summary;
+  p.option("-m,--method", "METHOD", methods_help, [&](const std::string& v) { method_arg = v; });
   p.option("--leaf-size", "N", "maximum references per leaf, 1..64 (default 8)",
            [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
   p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = cli::to_float(v); });
   p.option("--ci", "Y", "SAH intersection cost (default 2)", [&](const std::string& v) { options.cost.ci = cli::to_float(v); });
-  p.option("--top-bits", "B", "hlbvh: Morton bits that make a cluster, 6..15 (default 15)",
-           [&](const std::string& v) { options.hlbvh.top_bits = unsigned(cli::to_uint(v)); });
-  p.option("--treelet", "N", "atrbvh: leaves of a treelet, 3..16 (default 9)",
-           [&](const std::string& v) { options.atrbvh.treelet = unsigned(cli::to_uint(v)); });
-  p.option("--iterations", "N", "atrbvh: restructuring passes (default 20; those past the scene's size are skipped)",
-           [&](const std::string& v) { options.atrbvh.iterations = unsigned(cli::to_uint(v)); });
-  p.option("--radius", "R", "ploc: neighbours searched on each side, 1..256 (default 8)",
-           [&](const std::string& v) { options.ploc.radius = unsigned(cli::to_uint(v)); });
-  bool fixed_radius = false;
-  p.flag("--fixed-radius", "ploc: keep the radius (default: double it each time the clusters quarter, up to 4x)",
-         fixed_radius);
-  p.option("--tail", "N", "ploc: merge the last N clusters in one work-group, 0 = never (default 4096)",
-           [&](const std::string& v) { options.ploc.tail = unsigned(cli::to_uint(v)); });
-  p.option("--hploc-radius", "R", "hploc: neighbours searched on each side in a cluster list, 1..32 (default 8)",
-           [&](const std::string& v) { options.hploc.radius = unsigned(cli::to_uint(v)); });
-  p.option("--max-clusters", "N", "hploc: clusters a subtree hands up, 2..32 (default 16)",
-           [&](const std::string& v) { options.hploc.max_clusters = unsigned(cli::to_uint(v)); });
-  p.option("--bins", "K", "sbvh: spatial split bins per axis, 2..256 (default 128)",
-           [&](const std::string& v) { options.sbvh.bins = unsigned(cli::to_uint(v)); });
-  p.option("--alpha", "A", "sbvh: try spatial splits where object children overlap by > A * root area (default 1e-5)",
-           [&](const std::string& v) { options.sbvh.alpha = cli::to_float(v); });
-  p.option("--max-depth", "D", "sbvh: spatial splits only above depth D, 0 = none (default 48)",
-           [&](const std::string& v) { options.sbvh.max_depth = unsigned(cli::to_uint(v)); });
-  p.option("--rays", "N", "auto: the rays the tree is for, which the choice weighs against build time (default 1e8)",
-           [&](const std::string& v) { options.auto_rays = cli::to_float(v); });
+  // each method's own options, from the registration table
+  for (const MethodInfo& m : method_info())
+    for (const MethodOption& o : m.options) {
+      const std::string help = m.name + ": " + o.help;
+      if (o.arg.empty())
+        p.action(o.names, help, [&options, set = o.set] { set(options, ""); });
+      else
+        p.option(o.names, o.arg, help, [&options, set = o.set](const std::string& v) { set(options, v); });
+    }
   std::uint32_t spp = 0;
   p.option("--spp", "N", "auto: plan for a path-traced render of each camera at 1024x768, N samples per pixel\n"
            "(bvh-trace --render's other defaults; instead of --rays)", [&](const std::string& v) { spp = unsigned(cli::to_uint(v)); });
-  std::string base_arg = "lbvh";
-  p.option("--base", "METHOD", "prbvh: the builder whose tree is optimised (default lbvh)",
-           [&](const std::string& v) { base_arg = v; });
-  p.option("--prbvh-iterations", "N", "prbvh: iterations at most (default 200)",
-           [&](const std::string& v) { options.prbvh.iterations = unsigned(cli::to_uint(v)); });
-  p.option("--stride", "M", "prbvh: first candidate stride, halved as gains fade, 1..64 (default 16)",
-           [&](const std::string& v) { options.prbvh.stride = unsigned(cli::to_uint(v)); });
-  p.option("--threshold", "X", "prbvh: relative improvement under which gains count as faded (default 1e-3)",
-           [&](const std::string& v) { options.prbvh.threshold = cli::to_float(v); });
-  p.flag("--anneal", "prbvh: simulated annealing (PRBVH^A), all --prbvh-iterations, the best tree kept",
-         options.prbvh.anneal);
-  p.option("--tmax", "T", "prbvh --anneal: top temperature relative to the root's area (default 1e-3)",
-           [&](const std::string& v) { options.prbvh.tmax = cli::to_float(v); });
-  p.option("--freq", "F", "prbvh --anneal: iterations per temperature period (default 50)",
-           [&](const std::string& v) { options.prbvh.frequency = unsigned(cli::to_uint(v)); });
-  p.option("--seed", "S", "prbvh --anneal: random seed (default 1)",
-           [&](const std::string& v) { options.prbvh.seed = unsigned(cli::to_uint(v)); });
   p.option("-o,--output", "OUT.bvh", "write the BVH to a file", [&](const std::string& v) { out_path = v; });
   p.option("--repeat", "N", "build N times and report the median time (default 1)",
            [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
@@ -120,11 +89,9 @@ int main(int argc, char** argv) {
 
   try {
     options.method = parse_method(method_arg);
-    options.prbvh.base = parse_method(base_arg);
     options.prbvh.on_iteration = [](std::uint32_t i, double cost) {
       if (i % 10 == 0) cli::progress("prbvh iteration " + std::to_string(i) + ": raw-tree cost " + std::to_string(cost));
     };
-    options.ploc.adaptive = !fixed_radius;
     options.profile = profile;
     std::string path;
     cli::progress("loading " + scene_arg);

@@ -1,0 +1,211 @@
+// The one registration point of the build methods: each row holds a method's name, its one-line summary,
+// its settings string, its option checks, its raw-tree builder and the tools' options for it. all_methods,
+// parse_method, method_name, method_settings, build()'s checks and dispatch, bvh-build's options and help
+// and the scene tests all read this table. A new method is its host and kernel files, its options in
+// build.hpp and one row here (and, for -m auto, its row in plan.cpp's fitted model).
+#include <cmath>
+#include <cstdio>
+
+#include "../cl.hpp"
+#include "methods.hpp"
+#include "raw_tree.hpp"
+
+namespace bvhkit {
+
+namespace {
+
+unsigned to_unsigned(const std::string& s) {
+  std::size_t used = 0;
+  unsigned long v = 0;
+  try {
+    v = std::stoul(s, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != s.size() || s.empty() || s[0] == '-' || v > 0xFFFFFFFFul) throw Error("not an integer in 0..4294967295: " + s);
+  return unsigned(v);
+}
+float to_real(const std::string& s) {
+  std::size_t used = 0;
+  float v = 0;
+  try {
+    v = std::stof(s, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != s.size() || s.empty()) throw Error("not a number: " + s);
+  return v;
+}
+std::string g(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", v);
+  return b;
+}
+void in_range(unsigned v, unsigned lo, unsigned hi, const char* what) {
+  if (v < lo || v > hi)
+    throw Error(std::string("build: ") + what + " must be in " + std::to_string(lo) + ".." + std::to_string(hi) +
+                ", got " + std::to_string(v));
+}
+
+detail::RawTree prbvh_tree(Context& ctx, const DeviceMesh& mesh, const BuildOptions& o, detail::PhaseTimer& timer,
+                           BuildStats* stats) {
+  BuildOptions base = o;
+  base.method = o.prbvh.base;
+  detail::RawTree t = detail::method_row(base.method).raw_tree(ctx, mesh, base, timer, stats);
+  detail::prbvh(ctx, o, t, timer, stats);
+  return t;
+}
+
+std::vector<detail::MethodRow> make_table() {
+  using O = BuildOptions;
+  using S = const std::string&;
+  std::vector<detail::MethodRow> t;
+  t.push_back({Method::Lbvh, "lbvh", "Karras: Morton codes, radix sort, binary radix tree (fastest, lowest quality)",
+               [](const O&) { return std::string(); }, nullptr,
+               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::lbvh(c, m, o, tm); },
+               {}});
+  t.push_back({Method::Hlbvh, "hlbvh", "Garanzha et al.: LBVH below Morton-grid clusters, binned SAH above them",
+               [](const O& o) { return "top_bits=" + std::to_string(o.hlbvh.top_bits); },
+               [](const O& o) { in_range(o.hlbvh.top_bits, 6, 15, "hlbvh.top_bits"); },
+               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::hlbvh(c, m, o, tm); },
+               {{"--top-bits", "B", "Morton bits that make a cluster, 6..15 (default 15)", [](O& o, S v) { o.hlbvh.top_bits = to_unsigned(v); }}}});
+  t.push_back({Method::Atrbvh, "atrbvh", "Domingues & Pedrini: the LBVH optimised by agglomerative treelet restructuring",
+               [](const O& o) { return "treelet=" + std::to_string(o.atrbvh.treelet) + " iterations=" + std::to_string(o.atrbvh.iterations); },
+               [](const O& o) { in_range(o.atrbvh.treelet, 3, 16, "atrbvh.treelet"); },
+               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::atrbvh(c, m, o, tm); },
+               {{"--treelet", "N", "leaves of a treelet, 3..16 (default 9)", [](O& o, S v) { o.atrbvh.treelet = to_unsigned(v); }},
+                {"--iterations", "N", "restructuring passes (default 20; those past the scene's size are skipped)",
+                 [](O& o, S v) { o.atrbvh.iterations = to_unsigned(v); }}}});
+  t.push_back({Method::Ploc, "ploc", "Meister & Bittner: parallel locally-ordered clustering (PLOC++)",
+               [](const O& o) {
+                 return "radius=" + std::to_string(o.ploc.radius) + " adaptive=" + (o.ploc.adaptive ? "yes" : "no") +
+                        " tail=" + std::to_string(o.ploc.tail);
+               },
+               [](const O& o) { in_range(o.ploc.radius, 1, 256, "ploc.radius"); },
+               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::ploc(c, m, o, tm); },
+               {{"--radius", "R", "neighbours searched on each side, 1..256 (default 8)", [](O& o, S v) { o.ploc.radius = to_unsigned(v); }},
+                {"--fixed-radius", "", "keep the radius (default: double it each time the clusters quarter, up to 4x)",
+                 [](O& o, S) { o.ploc.adaptive = false; }},
+                {"--tail", "N", "merge the last N clusters in one work-group, 0 = never (default 4096)",
+                 [](O& o, S v) { o.ploc.tail = to_unsigned(v); }}}});
+  t.push_back({Method::Hploc, "hploc", "Benthin et al.: hierarchical PLOC in one bottom-up pass over the LBVH",
+               [](const O& o) { return "radius=" + std::to_string(o.hploc.radius) + " max_clusters=" + std::to_string(o.hploc.max_clusters); },
+               [](const O& o) {
+                 in_range(o.hploc.radius, 1, 32, "hploc.radius");
+                 in_range(o.hploc.max_clusters, 2, 32, "hploc.max_clusters");
+               },
+               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::hploc(c, m, o, tm); },
+               {{"--hploc-radius", "R", "neighbours searched on each side in a cluster list, 1..32 (default 8)",
+                 [](O& o, S v) { o.hploc.radius = to_unsigned(v); }},
+                {"--max-clusters", "N", "clusters a subtree hands up, 2..32 (default 16)", [](O& o, S v) { o.hploc.max_clusters = to_unsigned(v); }}}});
+  t.push_back({Method::Sah, "sah", "top-down full-sweep SAH, data-parallel per level",
+               [](const O&) { return std::string(); }, nullptr,
+               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::sah(c, m, o, tm); },
+               {}});
+  t.push_back({Method::Sbvh, "sbvh", "Stich et al.: the full-sweep SAH with spatial splits (references clipped)",
+               [](const O& o) {
+                 return "bins=" + std::to_string(o.sbvh.bins) + " alpha=" + g(o.sbvh.alpha) + " max_depth=" + std::to_string(o.sbvh.max_depth);
+               },
+               [](const O& o) {
+                 in_range(o.sbvh.bins, 2, 256, "sbvh.bins");
+                 if (!(o.sbvh.alpha >= 0) || !std::isfinite(o.sbvh.alpha)) throw Error("build: sbvh.alpha must be finite and not negative");
+               },
+               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats* st) { return detail::sbvh(c, m, o, tm, st); },
+               {{"--bins", "K", "spatial split bins per axis, 2..256 (default 128)", [](O& o, S v) { o.sbvh.bins = to_unsigned(v); }},
+                {"--alpha", "A", "try spatial splits where object children overlap by > A * root area (default 1e-5)",
+                 [](O& o, S v) { o.sbvh.alpha = to_real(v); }},
+                {"--max-depth", "D", "spatial splits only above depth D, 0 = none (default 48)", [](O& o, S v) { o.sbvh.max_depth = to_unsigned(v); }}}});
+  t.push_back({Method::Prbvh, "prbvh", "Meister & Bittner: insertion-based optimisation of any builder's tree",
+               [](const O& o) {
+                 BuildOptions base = o;
+                 base.method = o.prbvh.base;
+                 std::string inner = method_settings(base);
+                 std::string threshold = o.prbvh.workload_trace_ms > 0 ? "workload_trace_ms=" + g(o.prbvh.workload_trace_ms)
+                                                                        : "threshold=" + g(o.prbvh.threshold);
+                 return "base=" + method_name(o.prbvh.base) + (inner.empty() ? "" : " (" + inner + ")") +
+                        " iterations=" + std::to_string(o.prbvh.iterations) + " stride=" + std::to_string(o.prbvh.stride) + " " +
+                        threshold +
+                        (o.prbvh.anneal ? " anneal=yes tmax=" + std::to_string(o.prbvh.tmax) +
+                                              " frequency=" + std::to_string(o.prbvh.frequency) + " seed=" + std::to_string(o.prbvh.seed)
+                                        : "");
+               },
+               [](const O& o) {
+                 if (o.prbvh.base == Method::Prbvh || o.prbvh.base == Method::Auto)
+                   throw Error("build: prbvh.base must be a builder (not prbvh or auto)");
+                 in_range(o.prbvh.stride, 1, 64, "prbvh.stride");
+                 if (o.prbvh.anneal && (!(o.prbvh.tmax >= 0) || !std::isfinite(o.prbvh.tmax) || o.prbvh.frequency < 2 ||
+                                        o.prbvh.iterations < 1))
+                   throw Error("build: prbvh annealing needs tmax >= 0, frequency >= 2 and iterations >= 1");
+                 if (!(o.prbvh.threshold >= 0) || !std::isfinite(o.prbvh.threshold))
+                   throw Error("build: prbvh.threshold must be finite and not negative");
+                 if (!(o.prbvh.workload_trace_ms >= 0) || !std::isfinite(o.prbvh.workload_trace_ms))
+                   throw Error("build: prbvh.workload_trace_ms must be finite and not negative");
+                 if (!(o.prbvh.iteration_us_per_triangle > 0) || !std::isfinite(o.prbvh.iteration_us_per_triangle))
+                   throw Error("build: prbvh.iteration_us_per_triangle must be finite and positive");
+               },
+               prbvh_tree,
+               {{"--base", "METHOD", "the builder whose tree is optimised (default lbvh)", [](O& o, S v) { o.prbvh.base = parse_method(v); }},
+                {"--prbvh-iterations", "N", "iterations at most (default 200)", [](O& o, S v) { o.prbvh.iterations = to_unsigned(v); }},
+                {"--stride", "M", "first candidate stride, halved as gains fade, 1..64 (default 16)", [](O& o, S v) { o.prbvh.stride = to_unsigned(v); }},
+                {"--threshold", "X", "relative improvement under which gains count as faded (default 1e-3)",
+                 [](O& o, S v) { o.prbvh.threshold = to_real(v); }},
+                {"--anneal", "", "simulated annealing (PRBVH^A), all --prbvh-iterations, the best tree kept", [](O& o, S) { o.prbvh.anneal = true; }},
+                {"--tmax", "T", "--anneal: top temperature relative to the root's area (default 1e-3)", [](O& o, S v) { o.prbvh.tmax = to_real(v); }},
+                {"--freq", "F", "--anneal: iterations per temperature period (default 50)", [](O& o, S v) { o.prbvh.frequency = to_unsigned(v); }},
+                {"--seed", "S", "--anneal: random seed (default 1)", [](O& o, S v) { o.prbvh.seed = to_unsigned(v); }}}});
+  t.push_back({Method::Auto, "auto", "the adaptive pipeline: builder, optimiser, width and layout planned for the workload",
+               [](const O& o) { return "rays=" + g(o.auto_rays) + " viewpoints=" + std::to_string(o.auto_viewpoints.size()); },
+               [](const O& o) {
+                 if (o.method == Method::Auto && (!(o.auto_rays > 0) || !std::isfinite(o.auto_rays)))
+                   throw Error("build: auto_rays must be positive and finite");
+               },
+               nullptr,  // resolved by build() into a planned method
+               {{"--rays", "N", "the rays the tree is for, which the choice weighs against build time (default 1e8)",
+                 [](O& o, S v) { o.auto_rays = to_real(v); }}}});
+  return t;
+}
+
+}  // namespace
+
+const std::vector<detail::MethodRow>& detail::method_table() {
+  static const std::vector<MethodRow> table = make_table();
+  return table;
+}
+
+const detail::MethodRow& detail::method_row(Method m) {
+  for (const MethodRow& row : method_table())
+    if (row.method == m) return row;
+  throw Error("build: unknown method");
+}
+
+std::vector<Method> all_methods() {
+  std::vector<Method> out;
+  for (const auto& row : detail::method_table())
+    if (row.method != Method::Auto) out.push_back(row.method);
+  return out;
+}
+
+Method parse_method(const std::string& name) {
+  std::string valid;
+  for (const auto& row : detail::method_table()) {
+    if (name == row.name) return row.method;
+    valid += (valid.empty() ? "" : ", ") + std::string(row.name);
+  }
+  throw Error("unknown build method '" + name + "' (valid: " + valid + ")");
+}
+
+std::string method_name(Method m) {
+  for (const auto& row : detail::method_table())
+    if (row.method == m) return row.name;
+  return "unknown";
+}
+
+std::string method_settings(const BuildOptions& o) { return detail::method_row(o.method).settings(o); }
+
+std::vector<MethodInfo> method_info() {
+  std::vector<MethodInfo> out;
+  for (const auto& row : detail::method_table()) out.push_back({row.method, row.name, row.summary, row.options});
+  return out;
+}
+
+}  // namespace bvhkit
