@@ -1,4 +1,4 @@
-// portability_run OUT_DIR: every method, the wide collapses, every traversal layout (closest and any hit),
+// portability_run OUT_DIR: every method, the wide collapses, refits, every traversal layout (closest and any hit),
 // ray reordering and a tiny path-traced render on two small irregular meshes, each result written to
 // OUT_DIR as raw bytes. portability.cmake runs it on PoCL and under Oclgrind (which checks every access
 // and race) and compares the files: the same trees and hits on both.
@@ -89,6 +89,18 @@ int main(int argc, char** argv) {
             WideBvh wide = collapse(ctx, bvh, c);
             save_bvh(stem + ".w" + std::to_string(width) + (compressed ? "c" : "") + ".bvh", wide.to_host(), mesh);
           }
+        }
+        {  // refit, binary and 8 wide, to the mesh stretched and moved
+          Mesh moved = mesh;
+          for (std::size_t i = 0; i < moved.positions.size(); ++i) moved.positions[i] = moved.positions[i] * (1.25f + 0.25f * float(i % 3)) + 0.5f;
+          Bvh2 copy = Bvh2::from_host(ctx, host);
+          refit(ctx, copy, moved);
+          save_bvh(stem + ".refit.bvh", copy.to_host(), moved);
+          CollapseOptions c;
+          c.width = 8;
+          WideBvh wide = collapse(ctx, bvh, c);
+          refit(ctx, wide, moved);
+          save_bvh(stem + ".w8.refit.bvh", wide.to_host(), moved);
         }
         const TraceOptions::Layout layouts[] = {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes,
                                                 TraceOptions::Layout::Wide, TraceOptions::Layout::Compressed};
