@@ -65,7 +65,8 @@ TEST(Tools, HelpVersionAndUsageErrors) {
   Result wide = run(bin + "/bvh-build " + scene + " --leaf-size 4294967304");  // 2^32 + 8: not truncated to 8
   EXPECT_EQ(wide.code, 2) << wide.out;
   EXPECT_NE(wide.out.find("out of range"), std::string::npos) << wide.out;
-  EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m nope").code, 1);
+  EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m nope").code, 2);  // an unknown method is a usage error
+  EXPECT_EQ(run(bin + "/bvh-trace " + scene + " -m nope").code, 2);
   EXPECT_EQ(run(bin + "/bvh-collapse --help").code, 0);
   EXPECT_EQ(run(bin + "/bvh-collapse").code, 2);
   EXPECT_EQ(run(bin + "/bvh-collapse x.bvh -b 3").code, 2);
@@ -215,7 +216,7 @@ TEST(Tools, PrbvhReportsItsOptimizer) {
   EXPECT_EQ(text.code, 0) << text.out;
   EXPECT_NE(text.out.find("optimizer      20 iterations"), std::string::npos) << text.out;
   EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m prbvh --base prbvh").code, 1);
-  EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m prbvh --base nope").code, 1);
+  EXPECT_EQ(run(bin + "/bvh-build " + scene + " -m prbvh --base nope").code, 2);
 }
 
 TEST(Tools, SbvhReportsItsReferencesAndKeepsThemInTheFile) {

@@ -58,7 +58,10 @@ int main(int argc, char** argv) {
   p.positional("SCENE", scene_arg);
   std::string methods_help = "build method (default lbvh):";
   for (const MethodInfo& m : method_info()) methods_help += "\n    " + m.name + std::string(8 - std::min<std::size_t>(7, m.name.size()), ' ') + m.summary;
-  p.option("-m,--method", "METHOD", methods_help, [&](const std::string& v) { method_arg = v; });
+  p.option("-m,--method", "METHOD", methods_help, [&](const std::string& v) {
+    parse_method(v);  // an unknown name is a usage error, as an unknown --base is
+    method_arg = v;
+  });
   p.option("--leaf-size", "N", "maximum references per leaf, 1..64 (default 8)",
            [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
   p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = cli::to_float(v); });

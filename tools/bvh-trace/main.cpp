@@ -109,7 +109,11 @@ int main(int argc, char** argv) {
   p.positional("SCENE", scene_arg);
   p.option("--bvh", "FILE", "trace this .bvh file (built for SCENE) instead of building one", [&](const std::string& v) { bvh_path = v; });
   p.option("-m,--method", "METHOD", "build method when no --bvh is given (default lbvh; auto: chosen for the rays\n"
-           "this command traces, collapsed to the chosen width and layout unless -b or --layout says otherwise)", [&](const std::string& v) { method_arg = v; });
+           "this command traces, collapsed to the chosen width and layout unless -b or --layout says otherwise)",
+           [&](const std::string& v) {
+             parse_method(v);  // an unknown name is a usage error
+             method_arg = v;
+           });
   p.option("--camera", "all|0|1|2", "which of the scene's cameras (default all)", [&](const std::string& v) { camera_arg = v; });
   p.option("--size", "WxH", "image size per camera (default 1024x768)", [&](const std::string& v) { size_arg = v; });
   p.option("--rays", "LIST", "ray types to trace, comma-separated (default primary,shadow,diffuse)", [&](const std::string& v) { types_arg = v; });
