@@ -1,5 +1,7 @@
 #include "procedural.hpp"
 
+#include "bvhkit/error.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <random>
@@ -97,6 +99,30 @@ void transform(Mesh& m, float s, float dx, float dy, float dz) {
     m.positions[i + 1] = m.positions[i + 1] * s + dy;
     m.positions[i + 2] = m.positions[i + 2] * s + dz;
   }
+}
+
+Scene tile(const Scene& scene, std::uint32_t k) {
+  const std::uint64_t copies = std::uint64_t(k) * k;
+  if (k == 0) throw Error("tile: the copies per side must be at least 1");
+  if (copies * scene.mesh.triangle_count() > 0x7fffffffu || copies * scene.mesh.vertex_count() > 0x7fffffffu)
+    throw Error("tile: " + std::to_string(k) + " x " + std::to_string(k) + " copies of " +
+                std::to_string(scene.mesh.triangle_count()) + " triangles exceed 2^31 - 1 triangles or vertices");
+  float lo[3], hi[3];
+  bounds(scene.mesh, lo, hi);
+  const float dx = scene.mesh.positions.empty() ? 0 : hi[0] - lo[0], dz = scene.mesh.positions.empty() ? 0 : hi[2] - lo[2];
+  Scene out = scene;
+  out.mesh = Mesh{};
+  out.material_ids.clear();
+  out.mesh.positions.reserve(std::size_t(copies) * scene.mesh.positions.size());
+  out.mesh.indices.reserve(std::size_t(copies) * scene.mesh.indices.size());
+  for (std::uint32_t i = 0; i < k; ++i)
+    for (std::uint32_t j = 0; j < k; ++j) {
+      Mesh copy = scene.mesh;
+      transform(copy, 1.0f, float(i) * dx, 0.0f, float(j) * dz);
+      append(out.mesh, copy);
+      out.material_ids.insert(out.material_ids.end(), scene.material_ids.begin(), scene.material_ids.end());
+    }
+  return out;
 }
 
 }  // namespace bvhkit::scenes

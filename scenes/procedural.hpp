@@ -21,6 +21,12 @@ void bounds(const Mesh& m, float lo[3], float hi[3]);
 void append(Mesh& a, const Mesh& b);
 /// Scales every position by s, then translates by (dx, dy, dz).
 void transform(Mesh& m, float s, float dx, float dy, float dz);
+/// k x k copies of the scene on a grid in its ground plane (x and z, y up as in glTF), spaced by its
+/// bounding box's extent: copy (i, j) moved by (i dx, 0, j dz), copies in order i then j, each with the
+/// original's material ids; the cameras and lights stay the original's (they see copy (0, 0)). The shape
+/// of the study's sponza_grid scenes (tile:crytek_sponza:3). Throws Error when k is 0 or the copies would
+/// exceed 2^31 - 1 triangles or vertices.
+Scene tile(const Scene& scene, std::uint32_t k);
 
 /// The manifest of the shared scenes the tests and benchmarks use: file name and the triangle count
 /// the loader must produce after flattening.

@@ -104,6 +104,18 @@ TEST(Tools, RefitTestAgainstARebuild) {
   EXPECT_NE(r.out.find("\"valid\":true}"), std::string::npos) << r.out;  // the refitted tree's
 }
 
+// tile:NAME:K wherever a scene is taken: K x K copies (issue 24's study-size scenes).
+TEST(Tools, TiledScenes) {
+  Result r = run(bin + "/bvh-build tile:stanford_bunny:2 --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("\"triangles\":" + std::to_string(4 * 69451)), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"valid\":true"), std::string::npos) << r.out;
+  Result trace = run(bin + "/bvh-trace tile:stanford_bunny:2 --size 16x12 --camera 0 --json");
+  EXPECT_EQ(trace.code, 0) << trace.out;
+  EXPECT_EQ(run(bin + "/bvh-build tile:stanford_bunny:0").code, 1);
+  EXPECT_EQ(run(bin + "/bvh-build tile:stanford_bunny").code, 1);
+}
+
 TEST(Tools, DeviceOptions) {
   for (const char* tool : {"bvh-build", "bvh-collapse", "bvh-trace", "bvh-report"}) {
     Result list = run(bin + "/" + tool + " --list-devices");

@@ -93,6 +93,10 @@ Scene load_scene(const std::string& path, const LoadOptions& options = {});
 Scene load_scene_from_memory(const std::string& bytes, const std::string& name, const std::string& base_dir = "",
                              const LoadOptions& options = {});
 
+/// Adds the default cameras and light (LoadOptions::default_views) where the scene has none, and sets
+/// Scene::default_cameras / default_light; load_scene calls it for files, tools for procedural scenes.
+void add_default_views(Scene& scene);
+
 /// The folder of the shared scenes: $BVHKIT_SCENES if set, else the folder configured at build time.
 std::string scene_dir();
 

@@ -176,9 +176,9 @@ int main(int argc, char** argv) {
     p.fail("--size must be WxH, e.g. 1024x768");
 
   try {
-    std::string path = cli::resolve_scene(scene_arg);
-    cli::progress("loading " + path);
-    Scene scene = load_scene(path, LoadOptions{!image_path.empty() || render_mode});
+    std::string path;
+    cli::progress("loading " + scene_arg);
+    Scene scene = cli::load_scene_arg(scene_arg, path, LoadOptions{!image_path.empty() || render_mode});
     Context ctx(device_spec);
     DeviceMesh dmesh(ctx, scene.mesh);
     auto selected_cameras = [&] {

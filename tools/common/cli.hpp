@@ -162,7 +162,9 @@ std::string default_views_note(const Scene& scene);
 std::string resolve_scene(const std::string& arg);
 
 /// A scene argument of the form "grid:N" is a procedural flat N x N grid of quads (2 N^2 triangles, for
-/// scale tests such as 10M triangles: grid:2237); anything else is loaded as a file (resolve_scene).
-Scene load_scene_arg(const std::string& arg, std::string& name);
+/// scale tests such as 10M triangles: grid:2237); "tile:NAME:K" is K x K copies of scene NAME on a grid in
+/// its ground plane (scenes::tile; tile:crytek_sponza:3 has sponza_grid_3x3's shape); anything else is
+/// loaded as a file (resolve_scene). Materials only when `options` asks (the builders need none).
+Scene load_scene_arg(const std::string& arg, std::string& name, const LoadOptions& options = LoadOptions{false});
 
 }  // namespace bvhkit::cli
