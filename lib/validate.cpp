@@ -16,19 +16,53 @@ bool contains(const BvhNode& outer, const BvhNode& inner) {
     if (inner.lo[k] < outer.lo[k] || inner.hi[k] > outer.hi[k]) return false;
   return true;
 }
+
+// What the leaves are checked against: a mesh's triangles, the caller's boxes, or nothing.
+struct PrimitiveBounds {
+  const Mesh* mesh = nullptr;
+  const std::vector<Aabb>* boxes = nullptr;
+  bool known() const { return mesh || boxes; }
+  std::size_t count(std::size_t otherwise) const {
+    return mesh ? mesh->triangle_count() : boxes ? boxes->size() : otherwise;
+  }
+  const char* noun() const { return boxes ? "box" : "triangle"; }
+  BvhNode box(std::uint32_t t) const {
+    BvhNode b;
+    if (boxes) {
+      for (int k = 0; k < 3; ++k) {
+        b.lo[k] = (*boxes)[t].lo[k];
+        b.hi[k] = (*boxes)[t].hi[k];
+      }
+      return b;
+    }
+    for (int k = 0; k < 3; ++k) {
+      b.lo[k] = INFINITY;
+      b.hi[k] = -INFINITY;
+    }
+    for (int v = 0; v < 3; ++v) {
+      const float* p = &mesh->positions[3 * std::size_t(mesh->indices[3 * std::size_t(t) + v])];
+      for (int k = 0; k < 3; ++k) {
+        b.lo[k] = std::min(b.lo[k], p[k]);
+        b.hi[k] = std::max(b.hi[k], p[k]);
+      }
+    }
+    return b;
+  }
+};
 }  // namespace
 
-// One pass from the root over the whole tree; with a mesh, leaf boxes are checked against its triangles.
-Validation check_tree(const HostBvh& bvh, const Mesh* mesh, const ValidateOptions& options) {
+// One pass from the root over the whole tree; with primitives, leaf boxes are checked against theirs.
+static Validation check_tree(const HostBvh& bvh, const PrimitiveBounds& prims, const ValidateOptions& options) {
   if (bvh.width != 2 && bvh.width != 4 && bvh.width != 8)
     return fail("width " + std::to_string(bvh.width) + " (2, 4 or 8 expected)");
   if (bvh.compressed && bvh.width != 8) return fail("the compressed layout needs width 8, not " + std::to_string(bvh.width));
-  const std::size_t nt = mesh ? mesh->triangle_count() : bvh.triangle_count;
+  const std::size_t nt = prims.count(bvh.triangle_count);
+  const std::string noun = prims.noun();
   if (bvh.triangle_count != nt)
-    return fail("triangle count: the BVH was built for " + std::to_string(bvh.triangle_count) +
-                " triangles, the mesh has " + std::to_string(nt));
+    return fail(noun + " count: the BVH was built for " + std::to_string(bvh.triangle_count) + " " + noun +
+                "s, the input has " + std::to_string(nt));
   if (bvh.nodes.empty()) {
-    if (nt != 0) return fail("empty tree for a mesh of " + std::to_string(nt) + " triangles");
+    if (nt != 0) return fail("empty tree for " + std::to_string(nt) + " " + noun + "s");
     if (!bvh.refs.empty()) return fail("empty tree with references");
     return {};
   }
@@ -72,28 +106,17 @@ Validation check_tree(const HostBvh& bvh, const Mesh* mesh, const ValidateOption
       if (ref_owner[r]++)
         return fail("leaf " + node_name(i) + " shares reference slot " + std::to_string(r) + " with another leaf");
       std::uint32_t t = bvh.refs[r];
-      if (t >= nt) return fail("leaf " + node_name(i) + " references triangle " + std::to_string(t) + ", out of range");
+      if (t >= nt) return fail("leaf " + node_name(i) + " references " + noun + " " + std::to_string(t) + ", out of range");
       ++referenced[t];
-      if (!mesh) continue;
-      BvhNode tri;
-      for (int k = 0; k < 3; ++k) {
-        tri.lo[k] = INFINITY;
-        tri.hi[k] = -INFINITY;
-      }
-      for (int v = 0; v < 3; ++v) {
-        const float* p = &mesh->positions[3 * std::size_t(mesh->indices[3 * std::size_t(t) + v])];
-        for (int k = 0; k < 3; ++k) {
-          tri.lo[k] = std::min(tri.lo[k], p[k]);
-          tri.hi[k] = std::max(tri.hi[k], p[k]);
-        }
-      }
+      if (!prims.known()) continue;
+      const BvhNode tri = prims.box(t);
       bool ok = true;
       if (options.allow_duplicate_references) {  // a clipped part: the leaf box must overlap the triangle
         for (int k = 0; k < 3; ++k) ok = ok && n.lo[k] <= tri.hi[k] && tri.lo[k] <= n.hi[k];
       } else {
         ok = contains(n, tri);
       }
-      if (!ok) return fail("leaf " + node_name(i) + " box does not enclose triangle " + std::to_string(t));
+      if (!ok) return fail("leaf " + node_name(i) + " box does not enclose " + noun + " " + std::to_string(t));
     }
   }
   for (std::size_t i = 0; i < visited.size(); ++i)
@@ -102,21 +125,29 @@ Validation check_tree(const HostBvh& bvh, const Mesh* mesh, const ValidateOption
     return fail("leaves hold " + std::to_string(leaf_refs) + " references, the reference array has " +
                 std::to_string(bvh.refs.size()));
   for (std::size_t t = 0; t < nt; ++t) {
-    if (referenced[t] == 0) return fail("triangle " + std::to_string(t) + " is not referenced");
+    if (referenced[t] == 0) return fail(noun + " " + std::to_string(t) + " is not referenced");
     if (referenced[t] > 1 && !options.allow_duplicate_references)
-      return fail("triangle " + std::to_string(t) + " is referenced " + std::to_string(referenced[t]) + " times");
+      return fail(noun + " " + std::to_string(t) + " is referenced " + std::to_string(referenced[t]) + " times");
   }
   return {};
 }
 
 Validation validate(const HostBvh& bvh, const Mesh& mesh, const ValidateOptions& options) {
-  return check_tree(bvh, &mesh, options);
+  PrimitiveBounds prims;
+  prims.mesh = &mesh;
+  return check_tree(bvh, prims, options);
+}
+
+Validation validate(const HostBvh& bvh, const std::vector<Aabb>& boxes, const ValidateOptions& options) {
+  PrimitiveBounds prims;
+  prims.boxes = &boxes;
+  return check_tree(bvh, prims, options);
 }
 
 Validation validate_structure(const HostBvh& bvh) {
   ValidateOptions options;
   options.allow_duplicate_references = bvh.refs.size() != bvh.triangle_count;  // spatial splits
-  return check_tree(bvh, nullptr, options);
+  return check_tree(bvh, PrimitiveBounds{}, options);
 }
 
 }  // namespace bvhkit

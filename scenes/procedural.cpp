@@ -87,6 +87,21 @@ void bounds(const Mesh& m, float lo[3], float hi[3]) {
   }
 }
 
+std::vector<Aabb> triangle_aabbs(const Mesh& m) {
+  std::vector<Aabb> boxes(m.triangle_count());
+  for (std::size_t t = 0; t < boxes.size(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      boxes[t].lo[k] = INFINITY;
+      boxes[t].hi[k] = -INFINITY;
+      for (int v = 0; v < 3; ++v) {
+        float p = m.positions[3 * std::size_t(m.indices[3 * t + v]) + k];
+        boxes[t].lo[k] = std::min(boxes[t].lo[k], p);
+        boxes[t].hi[k] = std::max(boxes[t].hi[k], p);
+      }
+    }
+  return boxes;
+}
+
 void append(Mesh& a, const Mesh& b) {
   std::uint32_t base = std::uint32_t(a.vertex_count());
   a.positions.insert(a.positions.end(), b.positions.begin(), b.positions.end());

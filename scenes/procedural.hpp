@@ -3,6 +3,9 @@
 // scenes lack (identical, flat, tiny, far from the origin).
 #include <cstdint>
 
+#include <vector>
+
+#include "bvhkit/bvh.hpp"
 #include "bvhkit/scene.hpp"
 
 namespace bvhkit::scenes {
@@ -17,6 +20,8 @@ Mesh identical_triangles(std::uint32_t count);
 Mesh random_triangles(std::uint32_t count, float size, std::uint32_t seed = 1);
 /// The bounding box of the mesh's vertices (lo > hi for an empty mesh).
 void bounds(const Mesh& m, float lo[3], float hi[3]);
+/// Each triangle's bounding box, in triangle order (the input of build(boxes) that gives build(mesh)'s tree).
+std::vector<Aabb> triangle_aabbs(const Mesh& m);
 /// Appends b to a.
 void append(Mesh& a, const Mesh& b);
 /// Scales every position by s, then translates by (dx, dy, dz).

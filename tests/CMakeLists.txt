@@ -13,7 +13,7 @@ function(bvhkit_test name)
   add_test(NAME ${name} COMMAND ${name} --gtest_brief=1)
 endfunction()
 
-bvhkit_test(unit_tests test_context.cpp test_parallel.cpp test_lbvh_stages.cpp test_clustering_stages.cpp test_atrbvh_stages.cpp test_sah_stages.cpp test_sbvh_stages.cpp test_prbvh_stages.cpp test_plan.cpp test_builders.cpp test_collapse.cpp test_scene.cpp test_conformance.cpp test_formats.cpp test_refit.cpp test_io.cpp)
+bvhkit_test(unit_tests test_context.cpp test_algorithms.cpp test_lbvh_stages.cpp test_clustering_stages.cpp test_atrbvh_stages.cpp test_sah_stages.cpp test_sbvh_stages.cpp test_prbvh_stages.cpp test_plan.cpp test_builders.cpp test_collapse.cpp test_scene.cpp test_conformance.cpp test_formats.cpp test_refit.cpp test_boxes.cpp test_io.cpp)
 bvhkit_test(scene_tests test_scenes.cpp)
 bvhkit_test(trace_tests test_trace.cpp test_render.cpp)
 bvhkit_test(tool_tests test_tools.cpp test_report.cpp)

@@ -19,7 +19,8 @@ TEST(AtrbvhStages, PassesMatchHostReference) {
     o.atrbvh = {treelet, 3};
     detail::PhaseTimer timer(ctx, nullptr, false);
     detail::RawTree t;
-    Buffer<std::uint64_t> keys = detail::morton_order(ctx, dmesh, t, timer);
+    detail::Primitives in = detail::triangle_primitives(ctx, dmesh);
+    Buffer<std::uint64_t> keys = detail::morton_order(ctx, in, t, timer);
     detail::hierarchy(ctx, keys, n, o, t);
     reference::RawTree expected{t.nodes.download(), t.parents.download(), t.sizes.download(), t.flags.download(),
                                 t.costs.download(), t.root.download_one(0)};

@@ -67,7 +67,8 @@ void expect_ploc_matches_reference(const Case& c) {
   o.ploc = {c.radius, c.adaptive, c.tail};
   detail::PhaseTimer timer(ctx, nullptr, false);
   detail::RawTree t;
-  detail::morton_order(ctx, dmesh, t, timer);
+  detail::Primitives in = detail::triangle_primitives(ctx, dmesh);
+  detail::morton_order(ctx, in, t, timer);
   detail::ploc_clusters(ctx, dmesh.triangle_count, o, t, timer);
   expect_tree(t, dmesh.triangle_count,
               reference::ploc(sorted_boxes(mesh, t), c.radius, c.adaptive ? std::min(4 * c.radius, 256u) : c.radius));
@@ -83,7 +84,8 @@ void expect_hploc_matches_reference(std::uint32_t triangles, std::uint32_t radiu
   o.hploc = {radius, max_clusters};
   detail::PhaseTimer timer(ctx, nullptr, false);
   detail::RawTree t;
-  Buffer<std::uint64_t> keys = detail::morton_order(ctx, dmesh, t, timer);
+  detail::Primitives in = detail::triangle_primitives(ctx, dmesh);
+  Buffer<std::uint64_t> keys = detail::morton_order(ctx, in, t, timer);
   detail::hploc_clusters(ctx, keys, dmesh.triangle_count, o, t, timer);
   expect_tree(t, dmesh.triangle_count, reference::hploc(keys.download(), sorted_boxes(mesh, t), radius, max_clusters));
 }

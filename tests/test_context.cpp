@@ -40,18 +40,18 @@ TEST(Context, ProgramErrorsNameTheCallAndCarryTheBuildLog) {
   auto& impl = test::context().impl();
   std::string missing = error_of([&] { impl.kernel("builders/nothing.cl", "k"); });
   EXPECT_NE(missing.find("not embedded"), std::string::npos) << missing;
-  std::string broken = error_of([&] { impl.kernel("parallel/scan.cl", "scan_partials", "-Duint=)"); });
-  EXPECT_NE(broken.find("clBuildProgram(parallel/scan.cl -Duint=))"), std::string::npos) << broken;
+  std::string broken = error_of([&] { impl.kernel("algorithms/scan.cl", "scan_partials", "-Duint=)"); });
+  EXPECT_NE(broken.find("clBuildProgram(algorithms/scan.cl -Duint=))"), std::string::npos) << broken;
   EXPECT_NE(broken.find("CL_BUILD_PROGRAM_FAILURE"), std::string::npos) << broken;
   EXPECT_NE(broken.find("error"), std::string::npos) << "no build log in: " << broken;
-  std::string no_kernel = error_of([&] { impl.kernel("parallel/scan.cl", "no_such_kernel"); });
+  std::string no_kernel = error_of([&] { impl.kernel("algorithms/scan.cl", "no_such_kernel"); });
   EXPECT_NE(no_kernel.find("CL_INVALID_KERNEL_NAME"), std::string::npos) << no_kernel;
 }
 
 TEST(Context, LaunchesCheckTheArgumentCount) {
   Context& ctx = test::context();
   Buffer<std::uint32_t> b(ctx, 4);
-  auto& k = ctx.impl().kernel("parallel/scan.cl", "scan_partials");
+  auto& k = ctx.impl().kernel("algorithms/scan.cl", "scan_partials");
   std::string e = error_of([&] { detail::launch(ctx, k, 1, 1, b); });
   EXPECT_NE(e.find("takes 2 arguments, launch gave 1"), std::string::npos) << e;
   std::string size = error_of([&] { detail::launch(ctx, k, 1, 1, b, std::uint64_t(3)); });

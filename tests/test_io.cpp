@@ -221,3 +221,18 @@ TEST_F(BvhFile, CompressedLeavesHoldAtMost255References) {
   EXPECT_NE(e.find("the compressed layout holds at most 255"), std::string::npos) << e;
   EXPECT_THROW(WideBvh::from_host(test::context(), wide), Error);
 }
+
+// Option values: the whole text or a clear error, never a truncated or wrapped number.
+TEST(Parse, StrictNumbers) {
+  EXPECT_EQ(parse_uint32("0"), 0u);
+  EXPECT_EQ(parse_uint32("4294967295"), 4294967295u);
+  for (const char* bad : {"", "-1", "+1", " 1", "1 ", "12x", "0x10", "1.5"})
+    EXPECT_NE(test::error_of([&] { parse_uint32(bad); }).find("not a non-negative integer"), std::string::npos) << bad;
+  EXPECT_NE(test::error_of([&] { parse_uint32("4294967296"); }).find("out of range"), std::string::npos);
+  EXPECT_NE(test::error_of([&] { parse_uint32("99999999999999999999999"); }).find("out of range"), std::string::npos);
+  EXPECT_EQ(parse_float("1e-3"), 1e-3f);
+  EXPECT_EQ(parse_float("-2.5"), -2.5f);
+  for (const char* bad : {"", " 1", "1 ", "1e-3x", "x"})
+    EXPECT_NE(test::error_of([&] { parse_float(bad); }).find("not a number"), std::string::npos) << bad;
+  EXPECT_NE(test::error_of([&] { parse_float("1e60"); }).find("out of range"), std::string::npos);
+}

@@ -3,7 +3,7 @@
 #include <numeric>
 
 #include "../lib/builders/raw_tree.hpp"
-#include "../lib/parallel/parallel.hpp"
+#include "../lib/algorithms/algorithms.hpp"
 #include "common.hpp"
 #include "reference/reference.hpp"
 
@@ -21,9 +21,9 @@ Mesh stage_mesh() {
 struct Stages {
   Mesh mesh = stage_mesh();
   DeviceMesh dmesh{test::context(), mesh};
-  Buffer<cl_float4> lo, hi, bounds;
-  Buffer<std::uint32_t> errors;
-  Stages() { detail::triangle_boxes(test::context(), dmesh, lo, hi, bounds, errors); }
+  detail::Primitives in = detail::triangle_primitives(test::context(), dmesh);
+  Buffer<cl_float4>&lo = in.lo, &hi = in.hi, &bounds = in.centre_bounds;
+  Buffer<std::uint32_t>& errors = in.errors;
 };
 
 }  // namespace
@@ -147,7 +147,8 @@ TEST(LbvhStages, LeafCollapseMatchesHostReference) {
       BuildOptions options;
       options.max_leaf_size = max_leaf;
       options.cost = cost;
-      detail::RawTree raw = detail::lbvh(test::context(), dmesh, options, timer);
+      detail::Primitives in = detail::triangle_primitives(test::context(), dmesh);
+      detail::RawTree raw = detail::lbvh(test::context(), in, options, timer);
       HostBvh raw_host;
       raw_host.nodes = raw.nodes.download();
       raw_host.refs = raw.refs.download();
@@ -195,7 +196,8 @@ TEST(HlbvhStages, TopLevelsMatchHostReference) {
     o.hlbvh.top_bits = top_bits;
     detail::PhaseTimer timer(ctx, nullptr, false);
     detail::RawTree t;
-    Buffer<std::uint64_t> keys = detail::morton_order(ctx, dmesh, t, timer);
+    detail::Primitives in = detail::triangle_primitives(ctx, dmesh);
+    Buffer<std::uint64_t> keys = detail::morton_order(ctx, in, t, timer);
     detail::hierarchy(ctx, keys, n, o, t);
     auto lbvh = t.nodes.download();
     auto lbvh_parents = t.parents.download();

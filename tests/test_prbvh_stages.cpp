@@ -62,7 +62,8 @@ HostRaw moved(HostRaw t, std::uint32_t n, std::uint32_t x) {
 
 detail::RawTree lbvh_raw(Context& ctx, const DeviceMesh& mesh, const BuildOptions& o) {
   detail::PhaseTimer timer(ctx, nullptr, false);
-  return detail::lbvh(ctx, mesh, o, timer);
+  detail::Primitives in = detail::triangle_primitives(ctx, mesh);
+  return detail::lbvh(ctx, in, o, timer);
 }
 
 }  // namespace

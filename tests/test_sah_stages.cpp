@@ -14,7 +14,8 @@ TEST(SahStages, LevelsMatchRecursiveHostReference) {
     DeviceMesh dmesh(ctx, mesh);
     const std::uint32_t n = dmesh.triangle_count;
     detail::PhaseTimer timer(ctx, nullptr, false);
-    detail::RawTree t = detail::sah(ctx, dmesh, BuildOptions{}, timer);
+    detail::Primitives in = detail::triangle_primitives(ctx, dmesh);
+    detail::RawTree t = detail::sah(ctx, in, BuildOptions{}, timer);
     reference::SahTree expected = reference::full_sweep_sah(reference::triangle_boxes(mesh));
     auto nodes = t.nodes.download();
     auto parents = t.parents.download();

@@ -26,7 +26,8 @@ DeviceSbvh device_sbvh(const Mesh& mesh, const SbvhOptions& sbvh = {}) {
   o.sbvh = sbvh;
   detail::PhaseTimer timer(ctx, nullptr, false);
   DeviceSbvh d;
-  d.raw = detail::sbvh(ctx, dmesh, o, timer, &d.stats);
+  detail::Primitives in = detail::triangle_primitives(ctx, dmesh);
+  d.raw = detail::sbvh(ctx, in, o, timer, &d.stats);
   const std::uint32_t r = d.stats.references;
   d.nodes = d.raw.nodes.download();
   d.parents = d.raw.parents.download();
@@ -112,7 +113,8 @@ TEST(SbvhStages, WithoutSpatialSplitsIsTheFullSweepSah) {
     DeviceMesh dmesh(ctx, mesh);
     const std::uint32_t n = dmesh.triangle_count;
     detail::PhaseTimer timer(ctx, nullptr, false);
-    detail::RawTree sah = detail::sah(ctx, dmesh, BuildOptions{}, timer);
+    detail::Primitives in = detail::triangle_primitives(ctx, dmesh);
+    detail::RawTree sah = detail::sah(ctx, in, BuildOptions{}, timer);
     auto sah_nodes = sah.nodes.download();
     auto sah_refs = sah.refs.download();
     sah_refs.resize(n);

@@ -93,7 +93,8 @@ TEST_P(SharedScene, SahEqualsHostReference) {
   Context& ctx = test::context();
   DeviceMesh dmesh(ctx, mesh);
   detail::PhaseTimer timer(ctx, nullptr, false);
-  detail::RawTree t = detail::sah(ctx, dmesh, BuildOptions{}, timer);
+  detail::Primitives in = detail::triangle_primitives(ctx, dmesh);
+  detail::RawTree t = detail::sah(ctx, in, BuildOptions{}, timer);
   reference::SahTree expected = reference::full_sweep_sah(reference::triangle_boxes(mesh));
   auto nodes = t.nodes.download();
   std::size_t differing = 0;

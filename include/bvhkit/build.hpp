@@ -186,6 +186,13 @@ struct BuildStats {
 Bvh2 build(Context& ctx, const Mesh& mesh, const BuildOptions& options = {}, BuildStats* stats = nullptr);
 Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options = {}, BuildStats* stats = nullptr);
 
+/// Builds a binary BVH over the caller's primitives, given as boxes (spheres, curves, instances, anything
+/// with bounds): leaves reference box indices, and Bvh2::triangle_count is the box count. Every method but
+/// SBVH (whose spatial splits clip triangles) and Auto (which plans from triangles) takes boxes; for those
+/// two it throws Error, and for a box that is not finite or has lo > hi (naming it). The boxes of a mesh's
+/// triangles give the same tree as build(mesh) with that method. build_ms includes the upload.
+Bvh2 build(Context& ctx, const std::vector<Aabb>& boxes, const BuildOptions& options = {}, BuildStats* stats = nullptr);
+
 /// Compiles the programs these options use and runs them once on a small generated mesh, so that later
 /// builds' times exclude kernel compilation and PoCL's first-launch code generation.
 void warm_up(Context& ctx, const BuildOptions& options = {});

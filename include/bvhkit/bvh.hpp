@@ -9,6 +9,12 @@
 
 namespace bvhkit {
 
+/// An axis-aligned box: a primitive's bounds for build(boxes), validate(boxes) and refit(boxes).
+struct Aabb {
+  float lo[3];
+  float hi[3];
+};
+
 /// What a BVH was built with; stored in .bvh files.
 struct BuildParams {
   std::string method = "lbvh";
@@ -26,7 +32,7 @@ struct HostBvh {
   bool compressed = false;  ///< width 8: to be traced in the compressed layout (bvh-collapse --layout)
   std::vector<BvhNode> nodes;
   std::vector<std::uint32_t> refs;
-  std::uint32_t triangle_count = 0;  ///< triangles of the mesh it was built for
+  std::uint32_t triangle_count = 0;  ///< triangles of the mesh it was built for (boxes for build(boxes))
   std::uint64_t geometry_hash = 0;   ///< that mesh's Mesh::geometry_hash when known (load_bvh sets it), else 0
   BuildParams params;
 };

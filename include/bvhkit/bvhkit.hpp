@@ -8,6 +8,7 @@
 #include "bvhkit/error.hpp"
 #include "bvhkit/io.hpp"
 #include "bvhkit/mesh_buffer.hpp"
+#include "bvhkit/parse.hpp"
 #include "bvhkit/plan.hpp"
 #include "bvhkit/rays.hpp"
 #include "bvhkit/refit.hpp"

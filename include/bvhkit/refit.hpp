@@ -18,5 +18,9 @@ void refit(Context& ctx, WideBvh& bvh, const DeviceMesh& mesh);
 /// The same from a host mesh (uploaded first).
 void refit(Context& ctx, Bvh2& bvh, const Mesh& mesh);
 void refit(Context& ctx, WideBvh& bvh, const Mesh& mesh);
+/// The same for a tree of build(boxes): every leaf's box the union of its boxes' (moved) boxes. Throws
+/// Error when the count is not the tree's or a box is not finite or has lo > hi.
+void refit(Context& ctx, Bvh2& bvh, const std::vector<Aabb>& boxes);
+void refit(Context& ctx, WideBvh& bvh, const std::vector<Aabb>& boxes);
 
 }  // namespace bvhkit

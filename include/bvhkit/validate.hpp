@@ -21,6 +21,8 @@ struct Validation {
 /// their parent's, leaf boxes enclosing their triangles, no empty leaf, every triangle referenced (exactly
 /// once unless duplicates are allowed), reference ids in range, counts consistent.
 Validation validate(const HostBvh& bvh, const Mesh& mesh, const ValidateOptions& options = {});
+/// The same checks for a tree of build(boxes): leaf boxes must enclose their boxes.
+Validation validate(const HostBvh& bvh, const std::vector<Aabb>& boxes, const ValidateOptions& options = {});
 
 /// The same checks without the mesh (all but leaf boxes against triangles), in one O(n) pass: every node
 /// reachable exactly once from the root (no cycle, no shared child), child boxes inside their parent's,

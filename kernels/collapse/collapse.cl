@@ -12,6 +12,7 @@
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "shared/handoff.h"
+#include "shared/parents.h"
 
 #ifndef WIDTH
 #define WIDTH 8
@@ -63,18 +64,6 @@ inline float best_split(const float* l, const float* r, uint j, uint* best_i) {
 #define DECISION_LEAF 1u
 inline uint interior_split(uint d) { return (d >> 1) & 7u; }
 inline uint slots_split(uint d, uint j) { return (d >> (4 + 3 * (j - 2))) & 7u; }
-
-/* parent[] is filled with BVHKIT_INVALID first: the root, and any node no child link reaches, has none.
- * Links out of range are skipped (the host's root check refuses such a tree). */
-__kernel void parents(__global const BvhNode* nodes, uint n, __global uint* parent) {
-  uint i = get_global_id(0);
-  if (i >= n) return;
-  BvhNode node = nodes[i];
-  if (!is_leaf(node)) {
-    if (node.left < n) parent[node.left] = i;
-    if (node.right < n) parent[node.right] = i;
-  }
-}
 
 /* One work-item per binary leaf, climbing while it is the second child to arrive, so each interior node is
  * evaluated once, after both children. sizes: references per subtree; cost: WIDTH floats per node. */

@@ -1,9 +1,10 @@
-/* Refit: the same tree over moved vertices. Every box is recomputed bottom-up: a leaf's from its triangles'
- * vertices (min and max: exact), an interior node's as the union of its children's, by the last child to
- * arrive (shared/handoff.h). WIDTH 2: binary nodes (left, right); 4 or 8: wide nodes, children
- * contiguous from `left`, `right` of them. */
+/* Refit: the same tree over moved primitives. Every box is recomputed bottom-up: a leaf's from its triangles'
+ * vertices, or with BOXES from the caller's boxes (min and max: exact), an interior node's as the union of
+ * its children's, by the last child to arrive (shared/handoff.h). WIDTH 2: binary nodes (left, right);
+ * 4 or 8: wide nodes, children contiguous from `left`, `right` of them. */
 #include "bvhkit/types.h"
 #include "shared/handoff.h"
+#include "shared/parents.h"
 
 #ifndef WIDTH
 #define WIDTH 2
@@ -13,16 +14,20 @@ inline bool node_is_leaf(uint right) { return (right & BVHKIT_LEAF_BIT) != 0; }
 inline uint children_of(uint right) { return WIDTH == 2 ? 2u : min(right, (uint)WIDTH); }
 inline uint child_of(uint left, uint right, uint k) { return WIDTH == 2 ? (k ? right : left) : left + k; }
 
-/* parent[] is filled with BVHKIT_INVALID first; links out of range are skipped. */
-__kernel void parents(__global const BvhNode* nodes, uint n, __global uint* parent) {
-  uint i = get_global_id(0);
-  if (i >= n) return;
-  uint left = nodes[i].left, right = nodes[i].right;
-  if (node_is_leaf(right)) return;
-  for (uint k = 0; k < children_of(right); ++k) {
-    uint c = child_of(left, right, k);
-    if (c < n) parent[c] = i;
+/* The box of primitive t: its triangle's vertices (positions, indices), or with BOXES the caller's box t
+ * (6 floats: lo, hi; indices unused). */
+inline void primitive_bounds(__global const float* positions, __global const uint* indices, uint t, float4* lo,
+                             float4* hi) {
+#ifdef BOXES
+  *lo = fmin(*lo, (float4)(vload3(2 * t, positions), 0.0f));
+  *hi = fmax(*hi, (float4)(vload3(2 * t + 1, positions), 0.0f));
+#else
+  for (uint v = 0; v < 3; ++v) {
+    float4 p = (float4)(vload3(indices[3 * t + v], positions), 0.0f);
+    *lo = fmin(*lo, p);
+    *hi = fmax(*hi, p);
   }
+#endif
 }
 
 /* One work-item per node; leaves start the climbs. */
@@ -35,15 +40,7 @@ __kernel void refit(__global BvhNode* nodes, uint n, __global const uint* refs, 
   if (!node_is_leaf(right)) return;
   float4 lo = (float4)(INFINITY), hi = (float4)(-INFINITY);
   uint count = right & ~BVHKIT_LEAF_BIT;
-  for (uint r = first; r < first + count && r < ref_count; ++r) {
-    uint t = refs[r];
-    for (uint v = 0; v < 3; ++v) {
-      uint at = 3 * indices[3 * t + v];
-      float4 p = (float4)(positions[at], positions[at + 1], positions[at + 2], 0.0f);
-      lo = fmin(lo, p);
-      hi = fmax(hi, p);
-    }
-  }
+  for (uint r = first; r < first + count && r < ref_count; ++r) primitive_bounds(positions, indices, refs[r], &lo, &hi);
   handoff_set_box(nodes + i, lo, hi);
   for (uint p = parent[i]; p != BVHKIT_INVALID; p = parent[p]) {
     uint left = nodes[p].left, right = nodes[p].right, k_count = children_of(right);

@@ -6,9 +6,10 @@
 
 namespace bvhkit::detail {
 
-RawTree atrbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
-  RawTree t = lbvh(ctx, mesh, options, timer);
-  atrbvh_passes(ctx, mesh.triangle_count, options, t, timer);
+RawTree atrbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer) {
+  const std::uint32_t n = in.count;
+  RawTree t = lbvh(ctx, in, options, timer);
+  atrbvh_passes(ctx, n, options, t, timer);
   return t;
 }
 

@@ -10,6 +10,8 @@
 
 namespace bvhkit {
 
+using detail::Primitives;
+
 // The options every method shares, then each method's own (every row's, so that a bad value is an error
 // whatever the method).
 static void check_options(const BuildOptions& o) {
@@ -50,6 +52,27 @@ static Bvh2 build_planned(Context& ctx, const Mesh& host, const AnyMesh& mesh, c
   return bvh;
 }
 
+// The build from the builders' input on: the method's raw tree, the leaf collapse and the input checks; the
+// time since `started` goes to build_ms.
+static Bvh2 build_primitives(Context& ctx, Primitives& in, const BuildOptions& options, detail::PhaseTimer& timer,
+                             BuildStats* stats, std::chrono::steady_clock::time_point started) {
+  Bvh2 bvh;
+  if (in.count == 0) {
+    bvh.nodes = Buffer<BvhNode>(ctx, 0);
+    bvh.refs = Buffer<std::uint32_t>(ctx, 0);
+  } else {
+    detail::RawTree raw = detail::method_row(options.method).raw_tree(ctx, in, options, timer, stats);
+    bvh = detail::collapse_leaves(ctx, raw, in.count, options, timer);
+    detail::throw_input_errors(raw.input_errors);
+  }
+  ctx.finish();
+  bvh.triangle_count = in.count;
+  bvh.params = BuildParams{method_name(options.method), method_settings(options), options.max_leaf_size, options.cost};
+  if (stats)
+    stats->build_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started).count();
+  return bvh;
+}
+
 Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, BuildStats* stats) {
   check_options(options);
   if (options.method == Method::Auto) {  // the features need the mesh on the host: its download is counted
@@ -63,20 +86,27 @@ Bvh2 build(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, Bu
   detail::PhaseTimer timer(ctx, stats, options.profile);
   detail::AllocationPurpose purpose(
       ctx, "the " + method_name(options.method) + " build of " + std::to_string(mesh.triangle_count) + " triangles");
-  Bvh2 bvh;
-  if (mesh.triangle_count == 0) {
-    bvh.nodes = Buffer<BvhNode>(ctx, 0);
-    bvh.refs = Buffer<std::uint32_t>(ctx, 0);
-  } else {
-    detail::RawTree raw = detail::method_row(options.method).raw_tree(ctx, mesh, options, timer, stats);
-    bvh = detail::collapse_leaves(ctx, raw, mesh.triangle_count, options, timer);
-    detail::throw_input_errors(raw.input_errors);
+  Primitives in;
+  if (mesh.triangle_count > 0) {
+    in = detail::triangle_primitives(ctx, mesh);
+    timer.mark("triangle boxes and bounds");
   }
-  ctx.finish();
-  bvh.triangle_count = mesh.triangle_count;
-  bvh.params = BuildParams{method_name(options.method), method_settings(options), options.max_leaf_size, options.cost};
-  if (stats) stats->build_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-  return bvh;
+  return build_primitives(ctx, in, options, timer, stats, t0);
+}
+
+Bvh2 build(Context& ctx, const std::vector<Aabb>& boxes, const BuildOptions& options, BuildStats* stats) {
+  check_options(options);
+  if (options.method == Method::Auto)
+    throw Error("build: auto plans its pipeline from triangles; build boxes with a method (any but sbvh)");
+  if (options.method == Method::Sbvh || (options.method == Method::Prbvh && options.prbvh.base == Method::Sbvh))
+    throw Error("build: sbvh needs triangles (its spatial splits clip them), not boxes; every other method takes boxes");
+  auto t0 = std::chrono::steady_clock::now();
+  detail::PhaseTimer timer(ctx, stats, options.profile);
+  detail::AllocationPurpose purpose(
+      ctx, "the " + method_name(options.method) + " build of " + std::to_string(boxes.size()) + " boxes");
+  Primitives in = detail::box_primitives(ctx, boxes);
+  timer.mark("boxes uploaded, centre bounds");
+  return build_primitives(ctx, in, options, timer, stats, t0);
 }
 
 Bvh2 build(Context& ctx, const Mesh& mesh, const BuildOptions& options, BuildStats* stats) {

@@ -1,5 +1,5 @@
 #include "../cl.hpp"
-#include "../parallel/parallel.hpp"
+#include "../algorithms/algorithms.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {

@@ -3,15 +3,16 @@
 #include <string>
 
 #include "../cl.hpp"
-#include "../parallel/parallel.hpp"
+#include "../algorithms/algorithms.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {
 
-RawTree hlbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
+RawTree hlbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer) {
   Buffer<std::uint64_t> keys;
-  RawTree t = lbvh(ctx, mesh, options, timer, &keys);
-  hlbvh_top(ctx, keys, mesh.triangle_count, options, t, timer);
+  const std::uint32_t n = in.count;
+  RawTree t = lbvh(ctx, in, options, timer, &keys);
+  hlbvh_top(ctx, keys, n, options, t, timer);
   return t;
 }
 

@@ -23,10 +23,10 @@ std::uint32_t hploc_group(Context& ctx, std::uint32_t max_clusters, std::uint32_
 }
 }  // namespace
 
-RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
+RawTree hploc(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer) {
   RawTree t;
-  Buffer<std::uint64_t> keys = morton_order(ctx, mesh, t, timer);
-  hploc_clusters(ctx, keys, mesh.triangle_count, options, t, timer);
+  Buffer<std::uint64_t> keys = morton_order(ctx, in, t, timer);
+  hploc_clusters(ctx, keys, in.count, options, t, timer);
   return t;
 }
 

@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "../cl.hpp"
+#include "bvhkit/parse.hpp"
 #include "methods.hpp"
 #include "raw_tree.hpp"
 
@@ -14,28 +15,6 @@ namespace bvhkit {
 
 namespace {
 
-unsigned to_unsigned(const std::string& s) {
-  std::size_t used = 0;
-  unsigned long v = 0;
-  try {
-    v = std::stoul(s, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != s.size() || s.empty() || s[0] == '-' || v > 0xFFFFFFFFul) throw Error("not an integer in 0..4294967295: " + s);
-  return unsigned(v);
-}
-float to_real(const std::string& s) {
-  std::size_t used = 0;
-  float v = 0;
-  try {
-    v = std::stof(s, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != s.size() || s.empty()) throw Error("not a number: " + s);
-  return v;
-}
 std::string g(double v) {
   char b[32];
   std::snprintf(b, sizeof b, "%g", v);
@@ -47,11 +26,11 @@ void in_range(unsigned v, unsigned lo, unsigned hi, const char* what) {
                 ", got " + std::to_string(v));
 }
 
-detail::RawTree prbvh_tree(Context& ctx, const DeviceMesh& mesh, const BuildOptions& o, detail::PhaseTimer& timer,
+detail::RawTree prbvh_tree(Context& ctx, detail::Primitives& in, const BuildOptions& o, detail::PhaseTimer& timer,
                            BuildStats* stats) {
   BuildOptions base = o;
   base.method = o.prbvh.base;
-  detail::RawTree t = detail::method_row(base.method).raw_tree(ctx, mesh, base, timer, stats);
+  detail::RawTree t = detail::method_row(base.method).raw_tree(ctx, in, base, timer, stats);
   detail::prbvh(ctx, o, t, timer, stats);
   return t;
 }
@@ -62,45 +41,45 @@ std::vector<detail::MethodRow> make_table() {
   std::vector<detail::MethodRow> t;
   t.push_back({Method::Lbvh, "lbvh", "Karras: Morton codes, radix sort, binary radix tree (fastest, lowest quality)",
                [](const O&) { return std::string(); }, nullptr,
-               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::lbvh(c, m, o, tm); },
+               [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::lbvh(c, m, o, tm); },
                {}});
   t.push_back({Method::Hlbvh, "hlbvh", "Garanzha et al.: LBVH below Morton-grid clusters, binned SAH above them",
                [](const O& o) { return "top_bits=" + std::to_string(o.hlbvh.top_bits); },
                [](const O& o) { in_range(o.hlbvh.top_bits, 6, 15, "hlbvh.top_bits"); },
-               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::hlbvh(c, m, o, tm); },
-               {{"--top-bits", "B", "Morton bits that make a cluster, 6..15 (default 15)", [](O& o, S v) { o.hlbvh.top_bits = to_unsigned(v); }}}});
+               [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::hlbvh(c, m, o, tm); },
+               {{"--top-bits", "B", "Morton bits that make a cluster, 6..15 (default 15)", [](O& o, S v) { o.hlbvh.top_bits = parse_uint32(v); }}}});
   t.push_back({Method::Atrbvh, "atrbvh", "Domingues & Pedrini: the LBVH optimised by agglomerative treelet restructuring",
                [](const O& o) { return "treelet=" + std::to_string(o.atrbvh.treelet) + " iterations=" + std::to_string(o.atrbvh.iterations); },
                [](const O& o) { in_range(o.atrbvh.treelet, 3, 16, "atrbvh.treelet"); },
-               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::atrbvh(c, m, o, tm); },
-               {{"--treelet", "N", "leaves of a treelet, 3..16 (default 9)", [](O& o, S v) { o.atrbvh.treelet = to_unsigned(v); }},
+               [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::atrbvh(c, m, o, tm); },
+               {{"--treelet", "N", "leaves of a treelet, 3..16 (default 9)", [](O& o, S v) { o.atrbvh.treelet = parse_uint32(v); }},
                 {"--iterations", "N", "restructuring passes (default 20; those past the scene's size are skipped)",
-                 [](O& o, S v) { o.atrbvh.iterations = to_unsigned(v); }}}});
+                 [](O& o, S v) { o.atrbvh.iterations = parse_uint32(v); }}}});
   t.push_back({Method::Ploc, "ploc", "Meister & Bittner: parallel locally-ordered clustering (PLOC++)",
                [](const O& o) {
                  return "radius=" + std::to_string(o.ploc.radius) + " adaptive=" + (o.ploc.adaptive ? "yes" : "no") +
                         " tail=" + std::to_string(o.ploc.tail);
                },
                [](const O& o) { in_range(o.ploc.radius, 1, 256, "ploc.radius"); },
-               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::ploc(c, m, o, tm); },
-               {{"--radius", "R", "neighbours searched on each side, 1..256 (default 8)", [](O& o, S v) { o.ploc.radius = to_unsigned(v); }},
+               [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::ploc(c, m, o, tm); },
+               {{"--radius", "R", "neighbours searched on each side, 1..256 (default 8)", [](O& o, S v) { o.ploc.radius = parse_uint32(v); }},
                 {"--fixed-radius", "", "keep the radius (default: double it each time the clusters quarter, up to 4x)",
                  [](O& o, S) { o.ploc.adaptive = false; }},
                 {"--tail", "N", "merge the last N clusters in one work-group, 0 = never (default 4096)",
-                 [](O& o, S v) { o.ploc.tail = to_unsigned(v); }}}});
+                 [](O& o, S v) { o.ploc.tail = parse_uint32(v); }}}});
   t.push_back({Method::Hploc, "hploc", "Benthin et al.: hierarchical PLOC in one bottom-up pass over the LBVH",
                [](const O& o) { return "radius=" + std::to_string(o.hploc.radius) + " max_clusters=" + std::to_string(o.hploc.max_clusters); },
                [](const O& o) {
                  in_range(o.hploc.radius, 1, 32, "hploc.radius");
                  in_range(o.hploc.max_clusters, 2, 32, "hploc.max_clusters");
                },
-               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::hploc(c, m, o, tm); },
+               [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::hploc(c, m, o, tm); },
                {{"--hploc-radius", "R", "neighbours searched on each side in a cluster list, 1..32 (default 8)",
-                 [](O& o, S v) { o.hploc.radius = to_unsigned(v); }},
-                {"--max-clusters", "N", "clusters a subtree hands up, 2..32 (default 16)", [](O& o, S v) { o.hploc.max_clusters = to_unsigned(v); }}}});
+                 [](O& o, S v) { o.hploc.radius = parse_uint32(v); }},
+                {"--max-clusters", "N", "clusters a subtree hands up, 2..32 (default 16)", [](O& o, S v) { o.hploc.max_clusters = parse_uint32(v); }}}});
   t.push_back({Method::Sah, "sah", "top-down full-sweep SAH, data-parallel per level",
                [](const O&) { return std::string(); }, nullptr,
-               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::sah(c, m, o, tm); },
+               [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::sah(c, m, o, tm); },
                {}});
   t.push_back({Method::Sbvh, "sbvh", "Stich et al.: the full-sweep SAH with spatial splits (references clipped)",
                [](const O& o) {
@@ -110,11 +89,11 @@ std::vector<detail::MethodRow> make_table() {
                  in_range(o.sbvh.bins, 2, 256, "sbvh.bins");
                  if (!(o.sbvh.alpha >= 0) || !std::isfinite(o.sbvh.alpha)) throw Error("build: sbvh.alpha must be finite and not negative");
                },
-               [](Context& c, const DeviceMesh& m, const O& o, detail::PhaseTimer& tm, BuildStats* st) { return detail::sbvh(c, m, o, tm, st); },
-               {{"--bins", "K", "spatial split bins per axis, 2..256 (default 128)", [](O& o, S v) { o.sbvh.bins = to_unsigned(v); }},
+               [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats* st) { return detail::sbvh(c, m, o, tm, st); },
+               {{"--bins", "K", "spatial split bins per axis, 2..256 (default 128)", [](O& o, S v) { o.sbvh.bins = parse_uint32(v); }},
                 {"--alpha", "A", "try spatial splits where object children overlap by > A * root area (default 1e-5)",
-                 [](O& o, S v) { o.sbvh.alpha = to_real(v); }},
-                {"--max-depth", "D", "spatial splits only above depth D, 0 = none (default 48)", [](O& o, S v) { o.sbvh.max_depth = to_unsigned(v); }}}});
+                 [](O& o, S v) { o.sbvh.alpha = parse_float(v); }},
+                {"--max-depth", "D", "spatial splits only above depth D, 0 = none (default 48)", [](O& o, S v) { o.sbvh.max_depth = parse_uint32(v); }}}});
   t.push_back({Method::Prbvh, "prbvh", "Meister & Bittner: insertion-based optimisation of any builder's tree",
                [](const O& o) {
                  BuildOptions base = o;
@@ -145,14 +124,14 @@ std::vector<detail::MethodRow> make_table() {
                },
                prbvh_tree,
                {{"--base", "METHOD", "the builder whose tree is optimised (default lbvh)", [](O& o, S v) { o.prbvh.base = parse_method(v); }},
-                {"--prbvh-iterations", "N", "iterations at most (default 200)", [](O& o, S v) { o.prbvh.iterations = to_unsigned(v); }},
-                {"--stride", "M", "first candidate stride, halved as gains fade, 1..64 (default 16)", [](O& o, S v) { o.prbvh.stride = to_unsigned(v); }},
+                {"--prbvh-iterations", "N", "iterations at most (default 200)", [](O& o, S v) { o.prbvh.iterations = parse_uint32(v); }},
+                {"--stride", "M", "first candidate stride, halved as gains fade, 1..64 (default 16)", [](O& o, S v) { o.prbvh.stride = parse_uint32(v); }},
                 {"--threshold", "X", "relative improvement under which gains count as faded (default 1e-3)",
-                 [](O& o, S v) { o.prbvh.threshold = to_real(v); }},
+                 [](O& o, S v) { o.prbvh.threshold = parse_float(v); }},
                 {"--anneal", "", "simulated annealing (PRBVH^A), all --prbvh-iterations, the best tree kept", [](O& o, S) { o.prbvh.anneal = true; }},
-                {"--tmax", "T", "--anneal: top temperature relative to the root's area (default 1e-3)", [](O& o, S v) { o.prbvh.tmax = to_real(v); }},
-                {"--freq", "F", "--anneal: iterations per temperature period (default 50)", [](O& o, S v) { o.prbvh.frequency = to_unsigned(v); }},
-                {"--seed", "S", "--anneal: random seed (default 1)", [](O& o, S v) { o.prbvh.seed = to_unsigned(v); }}}});
+                {"--tmax", "T", "--anneal: top temperature relative to the root's area (default 1e-3)", [](O& o, S v) { o.prbvh.tmax = parse_float(v); }},
+                {"--freq", "F", "--anneal: iterations per temperature period (default 50)", [](O& o, S v) { o.prbvh.frequency = parse_uint32(v); }},
+                {"--seed", "S", "--anneal: random seed (default 1)", [](O& o, S v) { o.prbvh.seed = parse_uint32(v); }}}});
   t.push_back({Method::Auto, "auto", "the adaptive pipeline: builder, optimiser, width and layout planned for the workload",
                [](const O& o) { return "rays=" + g(o.auto_rays) + " viewpoints=" + std::to_string(o.auto_viewpoints.size()); },
                [](const O& o) {
@@ -161,7 +140,7 @@ std::vector<detail::MethodRow> make_table() {
                },
                nullptr,  // resolved by build() into a planned method
                {{"--rays", "N", "the rays the tree is for, which the choice weighs against build time (default 1e8)",
-                 [](O& o, S v) { o.auto_rays = to_real(v); }}}});
+                 [](O& o, S v) { o.auto_rays = parse_float(v); }}}});
   return t;
 }
 

@@ -11,7 +11,7 @@ struct MethodRow {
   const char* summary;
   std::string (*settings)(const BuildOptions&);
   void (*check)(const BuildOptions&);  ///< the method's own options (every row's runs on every build); may be null
-  RawTree (*raw_tree)(Context&, const DeviceMesh&, const BuildOptions&, PhaseTimer&, BuildStats*);  ///< null for auto
+  RawTree (*raw_tree)(Context&, Primitives&, const BuildOptions&, PhaseTimer&, BuildStats*);  ///< null for auto
   std::vector<MethodOption> options;  ///< the tools' options for the method
 };
 

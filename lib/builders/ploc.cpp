@@ -7,7 +7,7 @@
 #include <string>
 
 #include "../cl.hpp"
-#include "../parallel/parallel.hpp"
+#include "../algorithms/algorithms.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {
@@ -44,10 +44,10 @@ std::uint32_t tail_limit(const DeviceInfo& d, std::uint32_t wanted, std::uint32_
 }
 }  // namespace
 
-RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
+RawTree ploc(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer) {
   RawTree t;
-  morton_order(ctx, mesh, t, timer);
-  ploc_clusters(ctx, mesh.triangle_count, options, t, timer);
+  morton_order(ctx, in, t, timer);
+  ploc_clusters(ctx, in.count, options, t, timer);
   return t;
 }
 

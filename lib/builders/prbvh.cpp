@@ -4,7 +4,7 @@
 #include <vector>
 
 #include "../cl.hpp"
-#include "../parallel/parallel.hpp"
+#include "../algorithms/algorithms.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {

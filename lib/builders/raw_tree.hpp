@@ -9,8 +9,10 @@
 
 namespace bvhkit::detail {
 
+struct Primitives;
+
 /// A binary tree whose leaves hold few references: parent links (BVHKIT_INVALID above the root), the root's
-/// index (on the device), the list of leaf nodes, and per-triangle boxes the leaf boxes are made of.
+/// index (on the device), the list of leaf nodes, and per-primitive boxes the leaf boxes are made of.
 /// Interior boxes need not be set yet: collapse_leaves computes them, with the per-node sizes, costs and
 /// flags of its bottom-up pass, unless the builder already did that pass (bottom_up_done).
 struct RawTree {
@@ -19,15 +21,18 @@ struct RawTree {
   Buffer<std::uint32_t> root;
   Buffer<std::uint32_t> leaves;
   Buffer<std::uint32_t> refs;
-  Buffer<cl_float4> prim_lo, prim_hi;  ///< by triangle id, or by reference position (see below)
+  Buffer<cl_float4> prim_lo, prim_hi;  ///< by primitive id, or by reference position (see below)
   Buffer<std::uint32_t> sizes, flags;
   Buffer<float> costs;
-  Buffer<std::uint32_t> input_errors;  ///< from triangle_boxes: checked once the build is done
+  Buffer<std::uint32_t> input_errors;  ///< from Primitives::errors: checked once the build is done
   std::uint32_t node_count = 0, leaf_count = 0;
   bool bottom_up_done = false;
   /// prim_lo/hi hold one box per reference position instead of per triangle: the clipped parts of
   /// spatial splits, where a triangle's references have boxes smaller than the triangle's.
   bool boxes_by_reference = false;
+
+  /// Moves the input's boxes and check flags into the tree (prim_lo/hi, input_errors).
+  void take_primitives(Primitives& in);
 
   /// The node arrays of a binary tree of n single-reference leaves (2n-1 nodes) and its root.
   void allocate_binary(Context& ctx, std::uint32_t n) {
@@ -61,12 +66,31 @@ class PhaseTimer {
   std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
 };
 
-/// Triangle boxes of the mesh on the device, with the bounds of their centres (bounds[0..1]), and
-/// errors[0]: bit 0 a non-finite vertex, bit 1 an index out of range (the kernels stay in bounds either way;
-/// throw_input_errors reports them once the build is done, so no host round trip waits for it).
-void triangle_boxes(Context& ctx, const DeviceMesh& mesh, Buffer<cl_float4>& prim_lo, Buffer<cl_float4>& prim_hi,
-                    Buffer<cl_float4>& centre_bounds, Buffer<std::uint32_t>& errors);
-/// Throws Error when triangle_boxes flagged bad input.
+/// A builder's input on the device: one box per primitive, the bounds of the boxes' centres
+/// (centre_bounds[0..1]) and the input checks' flags; and the triangles when the primitives are a mesh's
+/// (only SBVH's spatial splits need them: every other builder sees boxes alone). Builders move the boxes
+/// and flags into their RawTree.
+struct Primitives {
+  std::uint32_t count = 0;
+  Buffer<cl_float4> lo, hi, centre_bounds;
+  Buffer<std::uint32_t> errors;     ///< errors[0], see triangle_primitives; empty when checked on the host
+  const DeviceMesh* mesh = nullptr;  ///< the triangles, or null for build(boxes)
+};
+
+inline void RawTree::take_primitives(Primitives& in) {
+  prim_lo = std::move(in.lo);
+  prim_hi = std::move(in.hi);
+  input_errors = std::move(in.errors);
+}
+
+/// The first stage of a triangle build: triangle boxes of the mesh on the device, the bounds of their
+/// centres, and errors[0]: bit 0 a non-finite vertex, bit 1 an index out of range (the kernels stay in
+/// bounds either way; throw_input_errors reports them once the build is done, so no host round trip waits).
+Primitives triangle_primitives(Context& ctx, const DeviceMesh& mesh);
+/// The user's boxes uploaded, with their centres' bounds; throws Error naming the first box that is not
+/// finite or has lo > hi.
+Primitives box_primitives(Context& ctx, const std::vector<Aabb>& boxes);
+/// Throws Error when triangle_primitives flagged bad input.
 void throw_input_errors(const Buffer<std::uint32_t>& errors);
 
 /// 60-bit Morton codes of the box centres over `centre_bounds`; values = triangle ids 0..n-1.
@@ -79,36 +103,36 @@ void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<c
 void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
                RawTree& tree);
 
-/// Triangle boxes (tree.prim_lo/hi, tree.input_errors), their Morton codes sorted, and tree.refs = the
-/// triangle ids in that order; returns the sorted keys.
-Buffer<std::uint64_t> morton_order(Context& ctx, const DeviceMesh& mesh, RawTree& tree, PhaseTimer& timer);
+/// The primitives' boxes moved into tree.prim_lo/hi (and tree.input_errors), their Morton codes sorted, and
+/// tree.refs = the primitive ids in that order; returns the sorted keys.
+Buffer<std::uint64_t> morton_order(Context& ctx, Primitives& in, RawTree& tree, PhaseTimer& timer);
 
 /// LBVH as a raw tree of single-reference leaves: all the stages above; the sorted keys go to *keys if
 /// asked for (the builders that refine the LBVH need them).
-RawTree lbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer,
+RawTree lbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer,
              Buffer<std::uint64_t>* keys = nullptr);
 
 /// PLOC (PLOC++ form) over the Morton order: see kernels/builders/ploc.cl.
-RawTree ploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+RawTree ploc(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer);
 /// Its clustering stage over n references in the order of tree.refs (prim boxes set): fills the rest of the
 /// tree (leaf k = node n-1+k; a merge creates node (lowest leaf position of the higher cluster) - 1) and
 /// bottom_up_done.
 void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
 
 /// H-PLOC over the Morton order in one bottom-up pass: see kernels/builders/hploc.cl.
-RawTree hploc(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+RawTree hploc(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer);
 /// Its clustering over n sorted keys (tree.refs and prim boxes set); numbering as in ploc_clusters.
 void hploc_clusters(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n,
                     const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
 
 /// HLBVH: the LBVH with its top levels rebuilt by binned SAH over clusters; see kernels/builders/hlbvh.cl.
-RawTree hlbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+RawTree hlbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer);
 /// Its rebuild of the levels above the clusters, on the LBVH raw tree that hierarchy() made of these keys.
 void hlbvh_top(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
                RawTree& tree, PhaseTimer& timer);
 
 /// ATRBVH: the LBVH restructured by agglomerative treelets; see kernels/builders/atrbvh.cl.
-RawTree atrbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+RawTree atrbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer);
 /// Its restructuring passes on a raw tree of n single-reference leaves (nodes n-1+i) with costs set.
 void atrbvh_passes(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& tree, PhaseTimer& timer);
 
@@ -120,12 +144,12 @@ void centroid_orders(Context& ctx, const std::string& defines, const Buffer<cl_f
                      Buffer<cl_float4>& olo, Buffer<cl_float4>& ohi);
 
 /// Full-sweep SAH, breadth-first over all references at once: see kernels/builders/sah.cl.
-RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer);
+RawTree sah(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer);
 
 /// SBVH, breadth-first with spatial splits and duplicated references: see kernels/builders/sbvh.cl. Leaves
 /// hold single references, with boxes by reference position (boxes_by_reference); stats get the spatial
 /// splits and references.
-RawTree sbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer, BuildStats* stats);
+RawTree sbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer, BuildStats* stats);
 
 /// PRBVH: parallel reinsertion on the raw tree of any builder (boxes computed first if need be), until the
 /// gains fade; the tree keeps its leaves and root, and its bottom-up pass is redone by the leaf collapse.

@@ -3,7 +3,7 @@
 #include <string>
 
 #include "../cl.hpp"
-#include "../parallel/parallel.hpp"
+#include "../algorithms/algorithms.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {
@@ -23,14 +23,12 @@ void centroid_orders(Context& ctx, const std::string& defines, const Buffer<cl_f
   }
 }
 
-RawTree sah(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer) {
+RawTree sah(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer) {
   (void)options;
   RawTree t;
-  const std::uint32_t n = mesh.triangle_count;
-  if (n >= (1u << 28)) throw Error("sah: at most 2^28 triangles are supported, got " + std::to_string(n));
-  Buffer<cl_float4> bounds;
-  triangle_boxes(ctx, mesh, t.prim_lo, t.prim_hi, bounds, t.input_errors);
-  timer.mark("triangle boxes and bounds");
+  const std::uint32_t n = in.count;
+  if (n >= (1u << 28)) throw Error("sah: at most 2^28 primitives are supported, got " + std::to_string(n));
+  t.take_primitives(in);
   const char* src = "builders/sah.cl";
   constexpr std::uint32_t small = 64;  // segments this small finish in one work-item (see sah.cl)
   const std::string defines = "-DSMALL=" + std::to_string(small);

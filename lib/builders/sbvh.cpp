@@ -5,7 +5,7 @@
 #include <string>
 
 #include "../cl.hpp"
-#include "../parallel/parallel.hpp"
+#include "../algorithms/algorithms.hpp"
 #include "raw_tree.hpp"
 
 namespace bvhkit::detail {
@@ -35,13 +35,13 @@ void clear_boxes(Buffer<std::uint32_t>& lo_keys, Buffer<std::uint32_t>& hi_keys)
 
 }  // namespace
 
-RawTree sbvh(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, PhaseTimer& timer, BuildStats* stats) {
+RawTree sbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer, BuildStats* stats) {
+  if (!in.mesh) throw Error("build: sbvh needs triangles (its spatial splits clip them), not boxes");
+  const DeviceMesh& mesh = *in.mesh;
   RawTree t;
-  const std::uint32_t n = mesh.triangle_count;
+  const std::uint32_t n = in.count;
   if (n >= (1u << 27)) throw Error("sbvh: at most 2^27 triangles are supported, got " + std::to_string(n));
-  Buffer<cl_float4> bounds;
-  triangle_boxes(ctx, mesh, t.prim_lo, t.prim_hi, bounds, t.input_errors);
-  timer.mark("triangle boxes and bounds");
+  t.take_primitives(in);
   const std::string sah_src = "builders/sah.cl", src = "builders/sbvh.cl";
   const std::string defines = "-DSMALL=" + std::to_string(small) + " -DBINS=" + std::to_string(options.sbvh.bins);
   const std::uint32_t bins = options.sbvh.bins;

@@ -5,7 +5,7 @@
 #include <cmath>
 
 #include "../cl.hpp"
-#include "../parallel/parallel.hpp"
+#include "../algorithms/algorithms.hpp"
 
 namespace bvhkit {
 
@@ -62,7 +62,7 @@ WideBvh collapse(Context& ctx, const Bvh2& bvh, const CollapseOptions& options, 
   Buffer<std::uint32_t> decisions(ctx, n);
   arrivals.fill_zero();
   parent.fill_words(BVHKIT_INVALID);
-  detail::launch(ctx, impl.kernel(src, "parents", defines), n, 64, bvh.nodes, n, parent);
+  detail::launch(ctx, impl.kernel(src, "parents", defines), n, 64, bvh.nodes, n, std::uint32_t(2), parent);
   detail::launch(ctx, impl.kernel(src, "dp", defines), n, 64, bvh.nodes, n, parent, arrivals, sizes, cost, decisions,
                  ct, ci, inv_root_area, flat);
   // A sound tree's DP reaches the root once from each child, over every reference. Trees loaded from files

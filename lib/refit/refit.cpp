@@ -1,36 +1,70 @@
 #include "bvhkit/refit.hpp"
 
+#include "../boxes.hpp"
 #include "../cl.hpp"
 
 namespace bvhkit {
 
 namespace {
 
+// The primitives' new bounds on the device: a mesh's vertices and indices, or the caller's boxes (6 floats
+// each; `indices` then unused, a placeholder word).
+struct RefitInput {
+  const Buffer<float>& geometry;
+  const Buffer<std::uint32_t>& indices;
+  std::uint32_t count;
+  bool boxes;
+};
+
 void refit_nodes(Context& ctx, Buffer<BvhNode>& nodes, const Buffer<std::uint32_t>& refs, std::uint32_t width,
-                 std::uint32_t tree_triangles, const DeviceMesh& mesh) {
-  if (mesh.triangle_count != tree_triangles)
-    throw Error("refit: the mesh has " + std::to_string(mesh.triangle_count) + " triangles, the tree was built for " +
-                std::to_string(tree_triangles));
+                 std::uint32_t tree_primitives, const RefitInput& in) {
+  if (in.count != tree_primitives)
+    throw Error(std::string(in.boxes ? "refit: the box list has " : "refit: the mesh has ") + std::to_string(in.count) +
+                (in.boxes ? " boxes" : " triangles") + ", the tree was built for " + std::to_string(tree_primitives));
   const std::uint32_t n = std::uint32_t(nodes.size());
   if (n == 0) return;
   detail::AllocationPurpose purpose(ctx, "the refit");
   auto& impl = ctx.impl();
-  const std::string defines = "-DWIDTH=" + std::to_string(width);
+  const std::string defines = "-DWIDTH=" + std::to_string(width) + (in.boxes ? " -DBOXES" : "");
   Buffer<std::uint32_t> parent(ctx, n), arrivals(ctx, n);
   parent.fill_words(BVHKIT_INVALID);
   arrivals.fill_zero();
-  detail::launch(ctx, impl.kernel("refit/refit.cl", "parents", defines), n, 64, nodes, n, parent);
+  detail::launch(ctx, impl.kernel("refit/refit.cl", "parents", defines), n, 64, nodes, n, width, parent);
   detail::launch(ctx, impl.kernel("refit/refit.cl", "refit", defines), n, 64, nodes, n, refs, std::uint32_t(refs.size()),
-                 mesh.positions, mesh.indices, parent, arrivals);
+                 in.geometry, in.indices, parent, arrivals);
+}
+
+// The caller's boxes as 6 floats each, checked.
+Buffer<float> upload_boxes(Context& ctx, const std::vector<Aabb>& boxes) {
+  detail::check_boxes(boxes, "refit");
+  static_assert(sizeof(Aabb) == 6 * sizeof(float), "Aabb is lo[3], hi[3]");
+  Buffer<float> b(ctx, 6 * boxes.size());
+  b.upload(reinterpret_cast<const float*>(boxes.data()), 6 * boxes.size());
+  return b;
 }
 
 }  // namespace
 
-void refit(Context& ctx, Bvh2& bvh, const DeviceMesh& mesh) { refit_nodes(ctx, bvh.nodes, bvh.refs, 2, bvh.triangle_count, mesh); }
+void refit(Context& ctx, Bvh2& bvh, const DeviceMesh& mesh) {
+  refit_nodes(ctx, bvh.nodes, bvh.refs, 2, bvh.triangle_count, {mesh.positions, mesh.indices, mesh.triangle_count, false});
+}
 void refit(Context& ctx, WideBvh& bvh, const DeviceMesh& mesh) {
-  refit_nodes(ctx, bvh.nodes, bvh.refs, bvh.width, bvh.triangle_count, mesh);
+  refit_nodes(ctx, bvh.nodes, bvh.refs, bvh.width, bvh.triangle_count,
+              {mesh.positions, mesh.indices, mesh.triangle_count, false});
 }
 void refit(Context& ctx, Bvh2& bvh, const Mesh& mesh) { refit(ctx, bvh, DeviceMesh(ctx, mesh)); }
 void refit(Context& ctx, WideBvh& bvh, const Mesh& mesh) { refit(ctx, bvh, DeviceMesh(ctx, mesh)); }
+
+void refit(Context& ctx, Bvh2& bvh, const std::vector<Aabb>& boxes) {
+  Buffer<float> geometry = upload_boxes(ctx, boxes);
+  Buffer<std::uint32_t> unused(ctx, 1);
+  refit_nodes(ctx, bvh.nodes, bvh.refs, 2, bvh.triangle_count, {geometry, unused, std::uint32_t(boxes.size()), true});
+}
+void refit(Context& ctx, WideBvh& bvh, const std::vector<Aabb>& boxes) {
+  Buffer<float> geometry = upload_boxes(ctx, boxes);
+  Buffer<std::uint32_t> unused(ctx, 1);
+  refit_nodes(ctx, bvh.nodes, bvh.refs, bvh.width, bvh.triangle_count,
+              {geometry, unused, std::uint32_t(boxes.size()), true});
+}
 
 }  // namespace bvhkit

@@ -4,7 +4,7 @@
 #include <cmath>
 
 #include "../cl.hpp"
-#include "../parallel/parallel.hpp"
+#include "../algorithms/algorithms.hpp"
 #include "bvhkit/rays.hpp"
 
 namespace bvhkit {

@@ -3,7 +3,7 @@
 #include <cmath>
 
 #include "../cl.hpp"
-#include "../parallel/parallel.hpp"
+#include "../algorithms/algorithms.hpp"
 
 namespace bvhkit {
 

@@ -2,6 +2,8 @@
 // ray reordering and a tiny path-traced render on two small irregular meshes, each result written to
 // OUT_DIR as raw bytes. portability.cmake runs it on PoCL and under Oclgrind (which checks every access
 // and race) and compares the files: the same trees and hits on both.
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -101,6 +103,12 @@ int main(int argc, char** argv) {
           WideBvh wide = collapse(ctx, bvh, c);
           refit(ctx, wide, moved);
           save_bvh(stem + ".w8.refit.bvh", wide.to_host(), moved);
+          if (m == Method::Lbvh) {  // the box path: a build over the triangles' boxes, a refit to the moved ones
+            Bvh2 over_boxes = build(ctx, scenes::triangle_aabbs(mesh), options);
+            save_bvh(stem + ".boxes.bvh", over_boxes.to_host(), mesh);
+            refit(ctx, over_boxes, scenes::triangle_aabbs(moved));
+            save_bvh(stem + ".boxes.refit.bvh", over_boxes.to_host(), moved);
+          }
         }
         const TraceOptions::Layout layouts[] = {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes,
                                                 TraceOptions::Layout::Wide, TraceOptions::Layout::Compressed};

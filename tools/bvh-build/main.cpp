@@ -63,9 +63,9 @@ int main(int argc, char** argv) {
     method_arg = v;
   });
   p.option("--leaf-size", "N", "maximum references per leaf, 1..64 (default 8)",
-           [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
-  p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = cli::to_float(v); });
-  p.option("--ci", "Y", "SAH intersection cost (default 2)", [&](const std::string& v) { options.cost.ci = cli::to_float(v); });
+           [&](const std::string& v) { options.max_leaf_size = parse_uint32(v); });
+  p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = parse_float(v); });
+  p.option("--ci", "Y", "SAH intersection cost (default 2)", [&](const std::string& v) { options.cost.ci = parse_float(v); });
   // each method's own options, from the registration table
   for (const MethodInfo& m : method_info())
     for (const MethodOption& o : m.options) {
@@ -77,10 +77,10 @@ int main(int argc, char** argv) {
     }
   std::uint32_t spp = 0;
   p.option("--spp", "N", "auto: plan for a path-traced render of each camera at 1024x768, N samples per pixel\n"
-           "(bvh-trace --render's other defaults; instead of --rays)", [&](const std::string& v) { spp = unsigned(cli::to_uint(v)); });
+           "(bvh-trace --render's other defaults; instead of --rays)", [&](const std::string& v) { spp = parse_uint32(v); });
   p.option("-o,--output", "OUT.bvh", "write the BVH to a file", [&](const std::string& v) { out_path = v; });
   p.option("--repeat", "N", "build N times and report the median time (default 1)",
-           [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
+           [&](const std::string& v) { repeat = std::max(1u, parse_uint32(v)); });
   p.flag("--profile", "time each build phase (waits after each)", profile);
   p.flag("--vs-embree", "also time Embree's rtcCommitScene (low, medium, high) and score its rtcBuildBVH trees", vs_embree);
   p.flag("--json", "print one JSON object instead of text", json);

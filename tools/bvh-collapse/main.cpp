@@ -22,18 +22,18 @@ int main(int argc, char** argv) {
                 "Exit codes: 0 success, 1 failure (bad file, invalid tree), 2 usage.");
   p.positional("IN.bvh", in_path);
   p.option("-b,--width", "4|8", "children per node (default 8)",
-           [&](const std::string& v) { options.width = unsigned(cli::to_uint(v)); });
+           [&](const std::string& v) { options.width = parse_uint32(v); });
   p.option("--layout", "wide|compressed", "traversal layout recorded in the output (compressed: 8 wide; default wide)",
            [&](const std::string& v) { layout_arg = v; });
   p.option("--leaf-size", "N", "most references per wide leaf, 1..32 (default: the binary tree's)",
-           [&](const std::string& v) { options.max_leaf_size = unsigned(cli::to_uint(v)); });
+           [&](const std::string& v) { options.max_leaf_size = parse_uint32(v); });
   bool round_to_width = false;
   p.flag("--round-leaf-cost", "count leaf triangles rounded up to a multiple of the width in the DP", round_to_width);
   p.option("--round-leaf-to", "N", "count leaf triangles rounded up to a multiple of N in the DP (4: the tracer's\n"
-           "default triangle pack; default 1, no rounding)", [&](const std::string& v) { options.leaf_cost_multiple = std::uint32_t(cli::to_uint(v)); });
+           "default triangle pack; default 1, no rounding)", [&](const std::string& v) { options.leaf_cost_multiple = parse_uint32(v); });
   p.option("--scene", "SCENE", "also validate the wide tree against this scene's mesh", [&](const std::string& v) { scene_arg = v; });
   p.option("--repeat", "N", "collapse N times and report the median time (default 1)",
-           [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
+           [&](const std::string& v) { repeat = std::max(1u, parse_uint32(v)); });
   p.option("-o,--output", "OUT.bvh", "write the wide BVH to a file", [&](const std::string& v) { out_path = v; });
   p.flag("--json", "print one JSON object instead of text", json);
   std::string device_spec;

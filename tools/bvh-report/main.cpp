@@ -141,16 +141,16 @@ int main(int argc, char** argv) {
   p.option("--size", "WxH", "image size per camera for the ray workload (default 512x384)",
            [&](const std::string& v) { size_arg = v; });
   p.option("--repeat", "N", "builds and traces per measurement (default 3)",
-           [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
+           [&](const std::string& v) { repeat = std::max(1u, parse_uint32(v)); });
   p.option("--image-rays", "N", "rays of the 'time to image' column (default 1e8)",
-           [&](const std::string& v) { image_rays = cli::to_float(v); });
+           [&](const std::string& v) { image_rays = parse_float(v); });
   p.option("--layouts", "LIST", "traversal layouts, comma-separated: bvh2, bvh4, bvh8 (wide, full precision), cbvh8\n"
            "(compressed 8-wide); wide ones are collapsed from each builder's tree (default: all four)",
            [&](const std::string& v) { layouts_arg = v; });
   p.option("--render", "WxH", "path tracer workload: camera 0 rendered at this size with each tree, reordering off and\n"
            "on (default 256x192; 0x0: none)", [&](const std::string& v) { render_size = v; });
   p.option("--spp", "N", "path tracer samples per pixel (default 1; bounces 4, 1 shadow ray per vertex)",
-           [&](const std::string& v) { render_options.samples = unsigned(cli::to_uint(v)); });
+           [&](const std::string& v) { render_options.samples = parse_uint32(v); });
   p.option("--out", "DIR", "output folder (default bvh-report)", [&](const std::string& v) { out_dir = v; });
   p.flag("--quick", "two small scenes at 128x96, one repeat (for CI)", quick);
   std::string replot_dir;

@@ -122,23 +122,23 @@ int main(int argc, char** argv) {
   p.option("--hits-out", "FILE", "with --rays-in: write one record per ray (float t, uint32 id, float u, float v)", [&](const std::string& v) { hits_out = v; });
   p.option("-o,--output", "OUT.exr|OUT.png", "write the shaded primary hits of the first camera: OpenEXR (linear), or PNG (sRGB) for .png", [&](const std::string& v) { image_path = v; });
   p.flag("--vs-embree", "trace the same rays with Embree (default flags, and RTC_SCENE_FLAG_ROBUST), compare", vs_embree);
-  p.option("--repeat", "N", "trace each set N times, report the fastest (default 3)", [&](const std::string& v) { repeat = unsigned(std::max(1ul, cli::to_uint(v))); });
-  p.option("-b,--width", "2|4|8", "collapse the built BVH to this width first (optimal collapse; default 2)", [&](const std::string& v) { tree_width = std::uint32_t(cli::to_uint(v)); });
+  p.option("--repeat", "N", "trace each set N times, report the fastest (default 3)", [&](const std::string& v) { repeat = std::max(1u, parse_uint32(v)); });
+  p.option("-b,--width", "2|4|8", "collapse the built BVH to this width first (optimal collapse; default 2)", [&](const std::string& v) { tree_width = parse_uint32(v); });
   p.option("--layout", "L", "traversal layout: auto (pairs for binary trees; wide, or compressed when the .bvh file\n"
            "says so, for wide ones), pairs, nodes, wide, compressed (8 wide)", [&](const std::string& v) { layout_arg = v; });
-  p.option("--rays-per-item", "N", "rays per work-item traced in lockstep, 1..8 (default 2)", [&](const std::string& v) { topt.rays_per_item = unsigned(cli::to_uint(v)); });
-  p.option("--triangle-pack", "1|4|8", "leaf triangles per SIMD pack (default 4)", [&](const std::string& v) { topt.triangle_pack = unsigned(cli::to_uint(v)); });
-  p.option("--local-size", "N", "work-group size (default 32)", [&](const std::string& v) { topt.local_size = unsigned(cli::to_uint(v)); });
+  p.option("--rays-per-item", "N", "rays per work-item traced in lockstep, 1..8 (default 2)", [&](const std::string& v) { topt.rays_per_item = parse_uint32(v); });
+  p.option("--triangle-pack", "1|4|8", "leaf triangles per SIMD pack (default 4)", [&](const std::string& v) { topt.triangle_pack = parse_uint32(v); });
+  p.option("--local-size", "N", "work-group size (default 32)", [&](const std::string& v) { topt.local_size = parse_uint32(v); });
   p.flag("--unordered", "visit the left child first instead of the nearer one", unordered);
   p.flag("--persistent", "finished rays' slots fetch the next ray from a global counter", persistent);
   bool render_mode = false, exr_float = false;
   RenderOptions ropt;
   p.flag("--render", "path-trace the scene (wavefront, next-event estimation) and write -o OUT.exr (linear) or OUT.png (tone-mapped x/(1+x), sRGB)", render_mode);
-  p.option("--spp", "N", "--render: samples per pixel (default 32)", [&](const std::string& v) { ropt.samples = unsigned(cli::to_uint(v)); });
-  p.option("--bounces", "N", "--render: path vertices with next-event estimation (default 8)", [&](const std::string& v) { ropt.bounces = unsigned(cli::to_uint(v)); });
-  p.option("--shadow-rays", "N", "--render: shadow rays per vertex (default 2)", [&](const std::string& v) { ropt.shadow_rays = unsigned(cli::to_uint(v)); });
+  p.option("--spp", "N", "--render: samples per pixel (default 32)", [&](const std::string& v) { ropt.samples = parse_uint32(v); });
+  p.option("--bounces", "N", "--render: path vertices with next-event estimation (default 8)", [&](const std::string& v) { ropt.bounces = parse_uint32(v); });
+  p.option("--shadow-rays", "N", "--render: shadow rays per vertex (default 2)", [&](const std::string& v) { ropt.shadow_rays = parse_uint32(v); });
   p.flag("--roulette", "--render: Russian roulette (default off)", ropt.russian_roulette);
-  p.option("--seed", "S", "--render: random seed (default 1)", [&](const std::string& v) { ropt.seed = unsigned(cli::to_uint(v)); });
+  p.option("--seed", "S", "--render: random seed (default 1)", [&](const std::string& v) { ropt.seed = parse_uint32(v); });
   p.flag("--exr-float", "--render: 32-bit float EXR channels (default half)", exr_float);
   std::string reorder_arg;  // empty: off, or auto with -m auto
   bool reorder_sweep = false;
@@ -186,8 +186,8 @@ int main(int argc, char** argv) {
       std::vector<std::size_t> cams;
       if (camera_arg == "all")
         for (std::size_t c = 0; c < scene.cameras.size(); ++c) cams.push_back(c);
-      else if (cli::to_uint(camera_arg) < scene.cameras.size())
-        cams.push_back(cli::to_uint(camera_arg));
+      else if (parse_uint32(camera_arg) < scene.cameras.size())
+        cams.push_back(parse_uint32(camera_arg));
       else
         throw Error("camera " + camera_arg + " does not exist (the scene has " + std::to_string(scene.cameras.size()) +
                     ")");

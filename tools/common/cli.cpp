@@ -50,32 +50,34 @@ std::string resolve_scene(const std::string& arg) {
   return arg;  // the loader names the missing file
 }
 
+// A count in lo..hi (lo >= 1) written as text, or 0 when it is not one.
+static std::uint32_t count_in(const std::string& text, std::uint32_t lo, std::uint32_t hi) {
+  try {
+    std::uint32_t v = parse_uint32(text);
+    return v >= lo && v <= hi ? v : 0;
+  } catch (const Error&) {
+    return 0;
+  }
+}
+
 Scene load_scene_arg(const std::string& arg, std::string& name, const LoadOptions& options) {
   if (arg.rfind("grid:", 0) == 0) {
-    unsigned long n = 0;
-    try {
-      n = to_uint(arg.substr(5));
-    } catch (const std::exception&) {
-    }
-    if (n < 1 || n > 30000) throw Error("scene " + arg + ": the grid size must be in 1..30000");
+    std::uint32_t n = count_in(arg.substr(5), 1, 30000);
+    if (n == 0) throw Error("scene " + arg + ": the grid size must be in 1..30000");
     name = arg;
     Scene scene;
-    scene.mesh = scenes::grid(std::uint32_t(n));
+    scene.mesh = scenes::grid(n);
     if (options.default_views) add_default_views(scene);
     return scene;
   }
   if (arg.rfind("tile:", 0) == 0) {  // tile:NAME:K
     std::size_t colon = arg.rfind(':');
-    unsigned long k = 0;
-    try {
-      k = colon > 5 ? to_uint(arg.substr(colon + 1)) : 0;
-    } catch (const std::exception&) {
-    }
-    if (k < 1 || k > 64) throw Error("scene " + arg + ": want tile:NAME:K with K copies per side in 1..64");
+    std::uint32_t k = colon > 5 ? count_in(arg.substr(colon + 1), 1, 64) : 0;
+    if (k == 0) throw Error("scene " + arg + ": want tile:NAME:K with K copies per side in 1..64");
     std::string inner;
     Scene base = load_scene_arg(arg.substr(5, colon - 5), inner, options);
     name = arg;
-    return scenes::tile(base, std::uint32_t(k));
+    return scenes::tile(base, k);
   }
   name = resolve_scene(arg);
   return load_scene(name, options);

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "bvhkit/io.hpp"
+#include "bvhkit/parse.hpp"
 #include "bvhkit/scene.hpp"
 #include <vector>
 
@@ -137,22 +138,6 @@ class FileOutput : public std::ostringstream {
 
 /// A progress line on stderr, only when a person watches it (a terminal).
 void progress(const std::string& what);
-
-/// Parses a whole non-negative integer that fits 32 bits (every integer option's type) or throws: a value
-/// out of range is a usage error, never truncated.
-inline unsigned long to_uint(const std::string& s) {
-  std::size_t used = 0;
-  unsigned long v = std::stoul(s, &used);
-  if (used != s.size() || s[0] == '-') throw std::invalid_argument("not a non-negative integer: " + s);
-  if (v > 0xFFFFFFFFul) throw std::out_of_range(s + " is out of range (at most 4294967295)");
-  return v;
-}
-inline float to_float(const std::string& s) {
-  std::size_t used = 0;
-  float v = std::stof(s, &used);
-  if (used != s.size()) throw std::invalid_argument("not a number: " + s);
-  return v;
-}
 
 /// A line for the human output when the loader supplied default views (Scene::default_cameras and
 /// default_light), else "".

@@ -3,7 +3,7 @@
 #include <numeric>
 #include <random>
 
-#include "../lib/parallel/parallel.hpp"
+#include "../lib/algorithms/algorithms.hpp"
 #include "common.hpp"
 
 using namespace bvhkit;

@@ -2,7 +2,7 @@
 #include <utility>
 
 #include "../cl.hpp"
-#include "parallel.hpp"
+#include "algorithms.hpp"
 
 namespace bvhkit::detail {
 
@@ -18,8 +18,8 @@ void radix_sort(Context& ctx, Buffer<std::uint64_t>& keys, Buffer<std::uint32_t>
   Buffer<std::uint32_t> values_tmp(ctx, n), hist(ctx, hist_size);
   auto& impl = ctx.impl();
   const std::string defines = "-DRADIX_BITS=" + std::to_string(radix_bits);
-  auto& histogram = impl.kernel("parallel/radix_sort.cl", "radix_histogram", defines);
-  auto& scatter = impl.kernel("parallel/radix_sort.cl", "radix_scatter", defines);
+  auto& histogram = impl.kernel("algorithms/radix_sort.cl", "radix_histogram", defines);
+  auto& scatter = impl.kernel("algorithms/radix_sort.cl", "radix_scatter", defines);
   Buffer<std::uint64_t>* kin = &keys;
   Buffer<std::uint64_t>* kout = &keys_tmp;
   Buffer<std::uint32_t>* vin = &values;

@@ -1,5 +1,5 @@
 #pragma once
-// Parallel primitives (scans, radix sort) shared by the builders, the collapse and the tracer (kernels/parallel/).
+// Parallel algorithms (scans, radix sort) shared by the builders, the collapse and the tracer (kernels/algorithms/).
 #include <cstdint>
 
 #include "bvhkit/context.hpp"
