@@ -104,6 +104,23 @@ TEST(Tools, RefitTestAgainstARebuild) {
   EXPECT_NE(r.out.find("\"valid\":true}"), std::string::npos) << r.out;  // the refitted tree's
 }
 
+// --vs-embree measures both sides warm and repeated unless --repeat says otherwise (issue 24's first
+// impression); a plain build reports its first, cold build.
+TEST(Tools, VsEmbreeWarmsUpAndRepeats) {
+  Result r = run(bin + "/bvh-build grid:60 --vs-embree --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("\"repeat\":5,"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"warmed_up\":true"), std::string::npos) << r.out;
+  Result once = run(bin + "/bvh-build grid:60 --vs-embree --repeat 1 --json");
+  ASSERT_EQ(once.code, 0) << once.out;
+  EXPECT_NE(once.out.find("\"repeat\":1,"), std::string::npos) << once.out;
+  Result plain = run(bin + "/bvh-build grid:60 --json");
+  ASSERT_EQ(plain.code, 0) << plain.out;
+  EXPECT_NE(plain.out.find("\"warmed_up\":false"), std::string::npos) << plain.out;
+  Result text = run(bin + "/bvh-build grid:60 --vs-embree --repeat 2");
+  EXPECT_NE(text.out.find("median of 2 after an untimed warm-up build"), std::string::npos) << text.out;
+}
+
 // tile:NAME:K wherever a scene is taken: K x K copies (issue 24's study-size scenes).
 TEST(Tools, TiledScenes) {
   Result r = run(bin + "/bvh-build tile:stanford_bunny:2 --json");

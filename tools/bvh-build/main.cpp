@@ -43,250 +43,310 @@ struct RefitTest {
   bool valid = false;
 };
 
-}  // namespace
 
-int main(int argc, char** argv) {
-  std::string scene_arg, out_path, method_arg = "lbvh";
+// The command line, parsed.
+struct Args {
+  std::string scene_arg, out_path, method_arg = "lbvh", device_spec;
   BuildOptions options;
   bool json = false, vs_embree = false, profile = false, refit_test = false;
   unsigned repeat = 1;
+  bool repeat_given = false;
+  std::uint32_t spp = 0;
+};
+
+Args parse_args(int argc, char** argv) {
+  Args a;
   cli::Parser p("bvh-build SCENE [-m METHOD] [--leaf-size N] [--ct X --ci Y] [-o OUT.bvh] [--json] [--vs-embree]",
-                "Builds a binary BVH of SCENE (a .gltf/.glb path, a name in the shared scene folder, or grid:N for a\n"
-                "procedural N x N grid of 2 N^2 triangles) on the OpenCL\n"
-                "device and reports build time (mesh on the host to BVH on the device, compilation excluded), SAH\n"
+                "Builds a binary BVH of SCENE (a .gltf/.glb/.obj/.ply path, a name in the shared scene folder, grid:N\n"
+                "for a procedural N x N grid of 2 N^2 triangles, or tile:NAME:K for K x K copies of a scene) on the\n"
+                "OpenCL device and reports build time (mesh on the host to BVH on the device, compilation excluded), SAH\n"
                 "cost, and the tree's shape. Exit codes: 0 success, 1 failure (bad input, invalid tree), 2 usage.");
-  p.positional("SCENE", scene_arg);
+  p.positional("SCENE", a.scene_arg);
   std::string methods_help = "build method (default lbvh):";
   for (const MethodInfo& m : method_info()) methods_help += "\n    " + m.name + std::string(8 - std::min<std::size_t>(7, m.name.size()), ' ') + m.summary;
   p.option("-m,--method", "METHOD", methods_help, [&](const std::string& v) {
     parse_method(v);  // an unknown name is a usage error, as an unknown --base is
-    method_arg = v;
+    a.method_arg = v;
   });
   p.option("--leaf-size", "N", "maximum references per leaf, 1..64 (default 8)",
-           [&](const std::string& v) { options.max_leaf_size = parse_uint32(v); });
-  p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { options.cost.ct = parse_float(v); });
-  p.option("--ci", "Y", "SAH intersection cost (default 2)", [&](const std::string& v) { options.cost.ci = parse_float(v); });
+           [&](const std::string& v) { a.options.max_leaf_size = parse_uint32(v); });
+  p.option("--ct", "X", "SAH traversal cost (default 3)", [&](const std::string& v) { a.options.cost.ct = parse_float(v); });
+  p.option("--ci", "Y", "SAH intersection cost (default 2)", [&](const std::string& v) { a.options.cost.ci = parse_float(v); });
   // each method's own options, from the registration table
   for (const MethodInfo& m : method_info())
     for (const MethodOption& o : m.options) {
       const std::string help = m.name + ": " + o.help;
       if (o.arg.empty())
-        p.action(o.names, help, [&options, set = o.set] { set(options, ""); });
+        p.action(o.names, help, [&a, set = o.set] { set(a.options, ""); });
       else
-        p.option(o.names, o.arg, help, [&options, set = o.set](const std::string& v) { set(options, v); });
+        p.option(o.names, o.arg, help, [&a, set = o.set](const std::string& v) { set(a.options, v); });
     }
-  std::uint32_t spp = 0;
   p.option("--spp", "N", "auto: plan for a path-traced render of each camera at 1024x768, N samples per pixel\n"
-           "(bvh-trace --render's other defaults; instead of --rays)", [&](const std::string& v) { spp = parse_uint32(v); });
-  p.option("-o,--output", "OUT.bvh", "write the BVH to a file", [&](const std::string& v) { out_path = v; });
-  p.option("--repeat", "N", "build N times and report the median time (default 1)",
-           [&](const std::string& v) { repeat = std::max(1u, parse_uint32(v)); });
-  p.flag("--profile", "time each build phase (waits after each)", profile);
-  p.flag("--vs-embree", "also time Embree's rtcCommitScene (low, medium, high) and score its rtcBuildBVH trees", vs_embree);
-  p.flag("--json", "print one JSON object instead of text", json);
+           "(bvh-trace --render's other defaults; instead of --rays)", [&](const std::string& v) { a.spp = parse_uint32(v); });
+  p.option("-o,--output", "OUT.bvh", "write the BVH to a file", [&](const std::string& v) { a.out_path = v; });
+  p.option("--repeat", "N", "build N times and report the median time (default 1; 5 with --vs-embree)", [&](const std::string& v) {
+    a.repeat = std::max(1u, parse_uint32(v));
+    a.repeat_given = true;
+  });
+  p.flag("--profile", "time each build phase (waits after each)", a.profile);
+  p.flag("--vs-embree", "also time Embree's rtcCommitScene (low, medium, high) and score its rtcBuildBVH trees; both\n"
+         "sides warm (one untimed build each first) and repeated (--repeat 5 unless given)", a.vs_embree);
+  p.flag("--json", "print one JSON object instead of text", a.json);
   p.flag("--refit-test", "also refit the tree to the mesh twisted about its vertical axis: refit time (the moved\n"
-         "vertices' upload included) and SAH cost against a rebuild's", refit_test);
-  std::string device_spec;
-  cli::device_options(p, device_spec);
+         "vertices' upload included) and SAH cost against a rebuild's", a.refit_test);
+  cli::device_options(p, a.device_spec);
   p.parse(argc, argv);
+  a.options.method = parse_method(a.method_arg);
+  a.options.profile = a.profile;
+  if (a.vs_embree && !a.repeat_given) a.repeat = 5;
+  return a;
+}
 
-  try {
-    options.method = parse_method(method_arg);
-    options.prbvh.on_iteration = [](std::uint32_t i, double cost) {
-      if (i % 10 == 0) cli::progress("prbvh iteration " + std::to_string(i) + ": raw-tree cost " + std::to_string(cost));
-    };
-    options.profile = profile;
-    std::string path;
-    cli::progress("loading " + scene_arg);
-    const double t_load = cli::now_ms();
-    Scene scene = cli::load_scene_arg(scene_arg, path);
-    const double load_ms = cli::now_ms() - t_load;
-    for (const Camera& c : scene.cameras) options.auto_viewpoints.push_back(c.position);  // where the rays start
-    if (spp > 0) {
-      RenderOptions render;
-      render.samples = spp;
-      options.auto_rays = render_ray_budget(render) * double(std::max<std::size_t>(1, scene.cameras.size()));
-    }
+// The timed builds' figures: each build's time, the peak device memory, the fastest time of each phase,
+// Embree's commit times per quality, and the last build's stats.
+struct Timings {
+  std::vector<double> times;
+  std::size_t peak_bytes = 0;  // device memory live during a build (the mesh on the device included)
+  std::vector<std::pair<std::string, double>> phases;  // the fastest of the repeats: robust to noisy machines
+  std::vector<double> commit[3];
+  BuildStats last;
+  bool warmed = false;  // one untimed build of each side ran first
+};
 
-    Context ctx(device_spec);
-    warm_up(ctx, options);
-    double compile_ms = ctx.compile_ms();
-    std::vector<double> times;
-    std::size_t peak_bytes = 0;  // device memory live during a build (the mesh on the device included)
-    std::vector<std::pair<std::string, double>> phases;  // the fastest of the repeats: robust to noisy machines
-    const embree::Quality qualities[] = {embree::Quality::Low, embree::Quality::Medium, embree::Quality::High};
-    std::vector<double> commit[3];
-    std::unique_ptr<embree::Device> embree_device;
-    if (vs_embree) embree_device = std::make_unique<embree::Device>();
-    Bvh2 bvh;
-    BuildStats optimizer;  // the last build's optimizer figures
-    // With Embree in the same process, its worker threads spin for a while after each commit and would
-    // slow whatever runs next on the 2 cores: every timed build, ours and Embree's, starts after a pause.
-    auto settle = [&] {
-      if (vs_embree) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    };
-    for (unsigned r = 0; r < repeat; ++r) {
-      if (repeat > 1 || vs_embree) cli::progress("build " + std::to_string(r + 1) + " of " + std::to_string(repeat));
-      BuildStats stats;
+const embree::Quality qualities[] = {embree::Quality::Low, embree::Quality::Medium, embree::Quality::High};
+
+// `repeat` builds of ours, with Embree's interleaved (so drift in the machine's speed affects both alike);
+// with Embree, one untimed build of each side first, so that neither pays for fresh pages in its timing.
+Bvh2 timed_builds(Context& ctx, const Mesh& mesh, const Args& a, embree::Device* embree_device, Timings& t) {
+  // With Embree in the same process, its worker threads spin for a while after each commit and would
+  // slow whatever runs next on the 2 cores: every timed build, ours and Embree's, starts after a pause.
+  auto settle = [&] {
+    if (embree_device) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  };
+  if (embree_device) {
+    cli::progress("warm-up builds (untimed)");
+    build(ctx, mesh, a.options);
+    for (auto q : qualities) embree::commit_ms(*embree_device, mesh, q);
+    t.warmed = true;
+  }
+  Bvh2 bvh;
+  for (unsigned r = 0; r < a.repeat; ++r) {
+    if (a.repeat > 1 || embree_device) cli::progress("build " + std::to_string(r + 1) + " of " + std::to_string(a.repeat));
+    BuildStats stats;
+    settle();
+    bvh = Bvh2{};  // the previous result's buffers are not part of this build's memory
+    ctx.reset_peak_memory();
+    std::size_t before = ctx.memory_use().in_use;
+    bvh = build(ctx, mesh, a.options, &stats);
+    t.peak_bytes = std::max(t.peak_bytes, ctx.memory_use().peak - before);
+    t.times.push_back(stats.build_ms);
+    t.phases.resize(stats.phases.size(), {"", INFINITY});
+    for (std::size_t k = 0; k < stats.phases.size(); ++k)
+      t.phases[k] = {stats.phases[k].first, std::min(t.phases[k].second, stats.phases[k].second)};
+    t.last = std::move(stats);
+    for (int q = 0; embree_device && q < 3; ++q) {
       settle();
-      bvh = Bvh2{};  // the previous result's buffers are not part of this build's memory
-      ctx.reset_peak_memory();
-      std::size_t before = ctx.memory_use().in_use;
-      bvh = build(ctx, scene.mesh, options, &stats);
-      peak_bytes = std::max(peak_bytes, ctx.memory_use().peak - before);
-      times.push_back(stats.build_ms);
-      optimizer = stats;
-      phases.resize(stats.phases.size(), {"", INFINITY});
-      for (std::size_t k = 0; k < stats.phases.size(); ++k)
-        phases[k] = {stats.phases[k].first, std::min(phases[k].second, stats.phases[k].second)};
-      // Embree's builds interleaved with ours, so drift in the machine's speed affects both alike.
-      for (int q = 0; vs_embree && q < 3; ++q) {
-        settle();
-        commit[q].push_back(embree::commit_ms(*embree_device, scene.mesh, qualities[q]));
-      }
+      t.commit[q].push_back(embree::commit_ms(*embree_device, mesh, qualities[q]));
     }
-    double first_ms = times.front();
-    double build_ms = cli::median(times);
-    double fastest_ms = *std::min_element(times.begin(), times.end());
-    HostBvh host = bvh.to_host();
-    ValidateOptions validation;
-    validation.allow_duplicate_references = host.refs.size() != host.triangle_count;  // spatial splits
-    Validation valid = validate(host, scene.mesh, validation);
-    double cost = sah_cost(host, options.cost);
-    BvhStats shape = statistics(host);
-    if (!out_path.empty() && valid.ok) save_bvh(out_path, host, scene.mesh);  // an invalid tree is never written
+  }
+  return bvh;
+}
 
-    RefitTest refit_figures;
-    if (refit_test) {
-      cli::progress("refit test");
-      const Mesh moved = twisted(scene.mesh);
-      std::vector<double> refits;
-      Bvh2 refitted;
-      for (unsigned r = 0; r < std::max(repeat, 3u); ++r) {
-        refitted = Bvh2::from_host(ctx, host);
-        ctx.finish();
-        const double t0 = cli::now_ms();
-        refit(ctx, refitted, moved);
-        ctx.finish();
-        refits.push_back(cli::now_ms() - t0);
-      }
-      refit_figures.refit_ms = cli::median(refits);
-      HostBvh after = refitted.to_host();
-      refit_figures.valid = validate(after, moved, validation).ok;
-      refit_figures.refit_cost = sah_cost(after, options.cost);
-      BuildStats rebuilt;
-      refit_figures.rebuilt_cost = sah_cost(build(ctx, moved, options, &rebuilt).to_host(), options.cost);
-      refit_figures.rebuild_ms = rebuilt.build_ms;
-    }
+// --refit-test: the tree refitted to the twisted mesh (median of at least 3) against a rebuild.
+RefitTest refit_against_rebuild(Context& ctx, const HostBvh& host, const Mesh& mesh, const Args& a,
+                                const ValidateOptions& validation) {
+  cli::progress("refit test");
+  const Mesh moved = twisted(mesh);
+  std::vector<double> refits;
+  Bvh2 refitted;
+  for (unsigned r = 0; r < std::max(a.repeat, 3u); ++r) {
+    refitted = Bvh2::from_host(ctx, host);
+    ctx.finish();
+    const double t0 = cli::now_ms();
+    refit(ctx, refitted, moved);
+    ctx.finish();
+    refits.push_back(cli::now_ms() - t0);
+  }
+  RefitTest f;
+  f.refit_ms = cli::median(refits);
+  HostBvh after = refitted.to_host();
+  f.valid = validate(after, moved, validation).ok;
+  f.refit_cost = sah_cost(after, a.options.cost);
+  BuildStats rebuilt;
+  f.rebuilt_cost = sah_cost(build(ctx, moved, a.options, &rebuilt).to_host(), a.options.cost);
+  f.rebuild_ms = rebuilt.build_ms;
+  return f;
+}
 
-    std::vector<EmbreeRow> embree_rows;
-    for (int q = 0; vs_embree && q < 3; ++q) {
-      HostBvh tree = embree::build_bvh(*embree_device, scene.mesh, qualities[q], options.max_leaf_size, options.cost);
-      embree_rows.push_back({embree::quality_name(qualities[q]), cli::median(commit[q]),
-                             *std::min_element(commit[q].begin(), commit[q].end()), sah_cost(tree, options.cost)});
-    }
+// What the report shows: the tree, its figures and the comparisons.
+struct Report {
+  std::string path;
+  double load_ms = 0, compile_ms = 0, build_ms = 0, first_ms = 0, fastest_ms = 0, cost = 0;
+  HostBvh host;
+  Validation valid;
+  BvhStats shape;
+  RefitTest refit;
+  std::vector<EmbreeRow> embree_rows;
+};
 
-    if (json) {
-      cli::Json j;
-      j.begin_object();
-      j.field("method", method_name(options.method)).field("settings", method_settings(options)).field("scene", path).field("triangles", scene.mesh.triangle_count());
-      j.field("references", host.refs.size()).field("build_ms", build_ms).field("first_build_ms", first_ms);
-      j.field("fastest_build_ms", fastest_ms);
-      if (options.method == Method::Auto)
-        j.field("auto_choice", optimizer.auto_choice).field("auto_width", optimizer.auto_width)
-            .field("auto_compressed", optimizer.auto_compressed).field("auto_explanation", optimizer.auto_explanation);
-      if (optimizer.references)
-        j.field("spatial_splits", optimizer.spatial_splits).field("spatial_axes_skipped", optimizer.spatial_axes_skipped);
-      if (!optimizer.optimizer_stop.empty())
-        j.field("optimizer_iterations", optimizer.optimizer_iterations)
-            .field("optimizer_iterations_not_run", options.prbvh.iterations - optimizer.optimizer_iterations)
-            .field("optimizer_stop", optimizer.optimizer_stop)
-            .field("raw_cost_before_optimizer", optimizer.cost_before_optimizer)
-            .field("raw_cost_after_optimizer", optimizer.cost_after_optimizer);
-      j.field("compile_ms", compile_ms).field("peak_device_bytes", peak_bytes);
-      j.field("load_ms", load_ms).field("repeat", repeat).field("sah_cost", cost);
-      j.key("load_skipped").begin_object();
-      j.field("attributes", scene.skipped.attributes).field("attribute_bytes", scene.skipped.attribute_bytes);
-      j.field("images", scene.skipped.images).field("materials", scene.skipped.materials);
+void write_json(const Args& a, const Scene& scene, const Context& ctx, const Timings& t, const Report& r) {
+  const BuildOptions& options = a.options;
+  const BuildStats& st = t.last;
+  cli::Json j;
+  j.begin_object();
+  j.field("method", method_name(options.method)).field("settings", method_settings(options)).field("scene", r.path).field("triangles", scene.mesh.triangle_count());
+  j.field("references", r.host.refs.size()).field("build_ms", r.build_ms).field("first_build_ms", r.first_ms);
+  j.field("fastest_build_ms", r.fastest_ms).field("warmed_up", t.warmed);
+  if (options.method == Method::Auto)
+    j.field("auto_choice", st.auto_choice).field("auto_width", st.auto_width)
+        .field("auto_compressed", st.auto_compressed).field("auto_explanation", st.auto_explanation);
+  if (st.references) j.field("spatial_splits", st.spatial_splits).field("spatial_axes_skipped", st.spatial_axes_skipped);
+  if (!st.optimizer_stop.empty())
+    j.field("optimizer_iterations", st.optimizer_iterations)
+        .field("optimizer_iterations_not_run", options.prbvh.iterations - st.optimizer_iterations)
+        .field("optimizer_stop", st.optimizer_stop)
+        .field("raw_cost_before_optimizer", st.cost_before_optimizer)
+        .field("raw_cost_after_optimizer", st.cost_after_optimizer);
+  j.field("compile_ms", r.compile_ms).field("peak_device_bytes", t.peak_bytes);
+  j.field("load_ms", r.load_ms).field("repeat", a.repeat).field("sah_cost", r.cost);
+  j.key("load_skipped").begin_object();
+  j.field("attributes", scene.skipped.attributes).field("attribute_bytes", scene.skipped.attribute_bytes);
+  j.field("images", scene.skipped.images).field("materials", scene.skipped.materials);
+  j.end_object();
+  j.field("ct", double(options.cost.ct)).field("ci", double(options.cost.ci)).field("max_leaf_size", options.max_leaf_size);
+  j.field("nodes", r.shape.nodes).field("leaves", r.shape.leaves).field("average_leaf_size", r.shape.average_leaf_size);
+  j.field("max_depth", r.shape.max_depth).field("valid", r.valid.ok);
+  if (a.refit_test)
+    j.key("refit").begin_object().field("refit_ms", r.refit.refit_ms).field("rebuild_ms", r.refit.rebuild_ms)
+        .field("sah_cost", r.refit.refit_cost).field("rebuilt_sah_cost", r.refit.rebuilt_cost)
+        .field("valid", r.refit.valid).end_object();
+  if (!r.valid.ok) j.field("validation_error", r.valid.error);
+  j.field("device", ctx.device_name());
+  if (a.profile) {
+    j.key("phases").begin_object();
+    for (auto& [name, ms] : t.phases) j.field(name, ms);
+    j.end_object();
+  }
+  if (a.vs_embree) {
+    j.key("embree").begin_object();
+    for (auto& e : r.embree_rows) {
+      j.key(e.quality).begin_object();
+      j.field("commit_ms", e.commit_ms).field("sah_cost", e.sah_cost);
+      j.field("build_time_ratio", r.build_ms / e.commit_ms).field("cost_ratio", r.cost / e.sah_cost);
+      // the fastest of each side's repeats: less sensitive to a noisy machine than the medians
+      j.field("fastest_commit_ms", e.fastest_commit_ms).field("fastest_time_ratio", r.fastest_ms / e.fastest_commit_ms);
       j.end_object();
-      j.field("ct", double(options.cost.ct)).field("ci", double(options.cost.ci)).field("max_leaf_size", options.max_leaf_size);
-      j.field("nodes", shape.nodes).field("leaves", shape.leaves).field("average_leaf_size", shape.average_leaf_size);
-      j.field("max_depth", shape.max_depth).field("valid", valid.ok);
-      if (refit_test)
-        j.key("refit").begin_object().field("refit_ms", refit_figures.refit_ms).field("rebuild_ms", refit_figures.rebuild_ms)
-            .field("sah_cost", refit_figures.refit_cost).field("rebuilt_sah_cost", refit_figures.rebuilt_cost)
-            .field("valid", refit_figures.valid).end_object();
-      if (!valid.ok) j.field("validation_error", valid.error);
-      j.field("device", ctx.device_name());
-      if (profile) {
-        j.key("phases").begin_object();
-        for (auto& [name, ms] : phases) j.field(name, ms);
-        j.end_object();
-      }
-      if (vs_embree) {
-        j.key("embree").begin_object();
-        for (auto& e : embree_rows) {
-          j.key(e.quality).begin_object();
-          j.field("commit_ms", e.commit_ms).field("sah_cost", e.sah_cost);
-          j.field("build_time_ratio", build_ms / e.commit_ms).field("cost_ratio", cost / e.sah_cost);
-          // the fastest of each side's repeats: less sensitive to a noisy machine than the medians
-          j.field("fastest_commit_ms", e.fastest_commit_ms).field("fastest_time_ratio", fastest_ms / e.fastest_commit_ms);
-          j.end_object();
-        }
-        j.end_object();
-      }
-      j.end_object();
-      std::printf("%s\n", j.str().c_str());
-    } else {
-      std::printf("scene          %s\n", path.c_str());
-      std::printf("device         %s\n", ctx.device_name().c_str());
-      std::string settings = method_settings(options);
-      std::printf("method         %s (%sleaf size <= %u, ct %g, ci %g)\n", method_name(options.method).c_str(),
-                  settings.empty() ? "" : (settings + ", ").c_str(), options.max_leaf_size, options.cost.ct, options.cost.ci);
-      std::printf("triangles      %zu\n", scene.mesh.triangle_count());
-      std::printf("build time     %.2f ms (median of %u, first %.2f ms; compile %.0f ms excluded; load %.0f ms)\n",
-                  build_ms, repeat, first_ms, compile_ms, load_ms);
-      std::printf("load skipped   %u vertex attributes (%.1f MB), %u images, %u materials: not decoded\n",
-                  scene.skipped.attributes, scene.skipped.attribute_bytes / 1e6, scene.skipped.images,
-                  scene.skipped.materials);
-      if (!optimizer.optimizer_stop.empty())
-        std::printf("optimizer      %u iterations (stop: %s; %u of %u not run), raw-tree cost %.3f -> %.3f (before the leaf collapse)\n",
-                    optimizer.optimizer_iterations, optimizer.optimizer_stop.c_str(),
-                    options.prbvh.iterations - optimizer.optimizer_iterations, options.prbvh.iterations,
-                    optimizer.cost_before_optimizer, optimizer.cost_after_optimizer);
-      if (options.method == Method::Auto) {
-        std::string then = optimizer.auto_width == 2 ? "trace the binary tree"
-                                                     : "collapse to " + std::to_string(optimizer.auto_width) + "-wide" +
-                                                           (optimizer.auto_compressed ? " compressed" : "");
-        std::printf("auto           %s, then %s\n%s", optimizer.auto_choice.c_str(), then.c_str(),
-                    optimizer.auto_explanation.c_str());
-      }
-      if (optimizer.references)
-        std::printf("references     %u (%u spatial splits, %.1f %% duplicates; %u node axes not binned: bound)\n",
-                    optimizer.references, optimizer.spatial_splits,
-                    100.0 * (double(optimizer.references) / double(host.triangle_count) - 1), optimizer.spatial_axes_skipped);
-      std::printf("SAH cost       %.3f\n", cost);
-      std::printf("peak memory    %.1f MB of device buffers during the build (mesh included)\n", peak_bytes / 1e6);
-      std::printf("nodes          %zu (%zu leaves, %.2f references per leaf, depth %u)\n", shape.nodes, shape.leaves,
-                  shape.average_leaf_size, shape.max_depth);
-      std::printf("valid          %s\n", valid.ok ? "yes" : ("NO: " + valid.error).c_str());
-      if (refit_test)
-        std::printf("refit          %.2f ms to the twisted mesh (median, its upload included; a rebuild %.2f ms: %.1fx),\n"
-                    "               SAH cost %.3f (rebuilt %.3f), %s\n",
-                    refit_figures.refit_ms, refit_figures.rebuild_ms, refit_figures.rebuild_ms / refit_figures.refit_ms,
-                    refit_figures.refit_cost, refit_figures.rebuilt_cost, refit_figures.valid ? "valid" : "NOT VALID");
-      if (!phases.empty()) std::printf("phases (fastest of %u builds, waiting after each phase)\n", repeat);
-      for (auto& [name, ms] : phases) std::printf("  %-44s %8.2f ms\n", name.c_str(), ms);
-      if (vs_embree) {
-        std::printf("\nEmbree 3 (same machine, same run)      time ratio  cost ratio (bvhkit / Embree; times are\n"
-                    "medians, fastest-of-repeats time ratio in brackets)\n");
-        for (auto& e : embree_rows)
-          std::printf("  %-7s commit %8.2f ms  SAH %7.3f   %8.2f (%.2f)  %8.3f\n", e.quality.c_str(), e.commit_ms,
-                      e.sah_cost, build_ms / e.commit_ms, fastest_ms / e.fastest_commit_ms, cost / e.sah_cost);
-      }
-      if (!out_path.empty()) std::printf("written        %s\n", out_path.c_str());
     }
-    return valid.ok && (!refit_test || refit_figures.valid) ? cli::ok : cli::failure;
+    j.end_object();
+  }
+  j.end_object();
+  std::printf("%s\n", j.str().c_str());
+}
+
+// The text report's lines on how the method went: PRBVH's optimizer, auto's choice, SBVH's references.
+void print_method_lines(const BuildOptions& options, const BuildStats& st, const HostBvh& host) {
+  if (!st.optimizer_stop.empty())
+    std::printf("optimizer      %u iterations (stop: %s; %u of %u not run), raw-tree cost %.3f -> %.3f (before the leaf collapse)\n",
+                st.optimizer_iterations, st.optimizer_stop.c_str(), options.prbvh.iterations - st.optimizer_iterations,
+                options.prbvh.iterations, st.cost_before_optimizer, st.cost_after_optimizer);
+  if (options.method == Method::Auto) {
+    std::string then = st.auto_width == 2 ? "trace the binary tree"
+                                          : "collapse to " + std::to_string(st.auto_width) + "-wide" +
+                                                (st.auto_compressed ? " compressed" : "");
+    std::printf("auto           %s, then %s\n%s", st.auto_choice.c_str(), then.c_str(), st.auto_explanation.c_str());
+  }
+  if (st.references)
+    std::printf("references     %u (%u spatial splits, %.1f %% duplicates; %u node axes not binned: bound)\n", st.references,
+                st.spatial_splits, 100.0 * (double(st.references) / double(host.triangle_count) - 1), st.spatial_axes_skipped);
+}
+
+void print_text(const Args& a, const Scene& scene, const Context& ctx, const Timings& t, const Report& r) {
+  const BuildOptions& options = a.options;
+  std::printf("scene          %s\n", r.path.c_str());
+  std::printf("device         %s\n", ctx.device_name().c_str());
+  std::string settings = method_settings(options);
+  std::printf("method         %s (%sleaf size <= %u, ct %g, ci %g)\n", method_name(options.method).c_str(),
+              settings.empty() ? "" : (settings + ", ").c_str(), options.max_leaf_size, options.cost.ct, options.cost.ci);
+  std::printf("triangles      %zu\n", scene.mesh.triangle_count());
+  std::printf("build time     %.2f ms (median of %u%s, first %.2f ms; compile %.0f ms excluded; load %.0f ms)\n", r.build_ms,
+              a.repeat, t.warmed ? " after an untimed warm-up build" : "", r.first_ms, r.compile_ms, r.load_ms);
+  std::printf("load skipped   %u vertex attributes (%.1f MB), %u images, %u materials: not decoded\n",
+              scene.skipped.attributes, scene.skipped.attribute_bytes / 1e6, scene.skipped.images, scene.skipped.materials);
+  print_method_lines(options, t.last, r.host);
+  std::printf("SAH cost       %.3f\n", r.cost);
+  std::printf("peak memory    %.1f MB of device buffers during the build (mesh included)\n", t.peak_bytes / 1e6);
+  std::printf("nodes          %zu (%zu leaves, %.2f references per leaf, depth %u)\n", r.shape.nodes, r.shape.leaves,
+              r.shape.average_leaf_size, r.shape.max_depth);
+  std::printf("valid          %s\n", r.valid.ok ? "yes" : ("NO: " + r.valid.error).c_str());
+  if (a.refit_test)
+    std::printf("refit          %.2f ms to the twisted mesh (median, its upload included; a rebuild %.2f ms: %.1fx),\n"
+                "               SAH cost %.3f (rebuilt %.3f), %s\n",
+                r.refit.refit_ms, r.refit.rebuild_ms, r.refit.rebuild_ms / r.refit.refit_ms, r.refit.refit_cost,
+                r.refit.rebuilt_cost, r.refit.valid ? "valid" : "NOT VALID");
+  if (!t.phases.empty()) std::printf("phases (fastest of %u builds, waiting after each phase)\n", a.repeat);
+  for (auto& [name, ms] : t.phases) std::printf("  %-44s %8.2f ms\n", name.c_str(), ms);
+  if (a.vs_embree) {
+    std::printf("\nEmbree 3: same machine, same run; each side warmed up by one untimed build, then %u builds\n"
+                "interleaved (times: medians; bvhkit / Embree ratios, of the fastest builds in brackets)\n"
+                "                                       time ratio  cost ratio\n", a.repeat);
+    for (auto& e : r.embree_rows)
+      std::printf("  %-7s commit %8.2f ms  SAH %7.3f   %8.2f (%.2f)  %8.3f\n", e.quality.c_str(), e.commit_ms, e.sah_cost,
+                  r.build_ms / e.commit_ms, r.fastest_ms / e.fastest_commit_ms, r.cost / e.sah_cost);
+  }
+  if (!a.out_path.empty()) std::printf("written        %s\n", a.out_path.c_str());
+}
+
+int run(Args& a) {
+  a.options.prbvh.on_iteration = [](std::uint32_t i, double cost) {
+    if (i % 10 == 0) cli::progress("prbvh iteration " + std::to_string(i) + ": raw-tree cost " + std::to_string(cost));
+  };
+  Report r;
+  cli::progress("loading " + a.scene_arg);
+  const double t_load = cli::now_ms();
+  Scene scene = cli::load_scene_arg(a.scene_arg, r.path);
+  r.load_ms = cli::now_ms() - t_load;
+  for (const Camera& c : scene.cameras) a.options.auto_viewpoints.push_back(c.position);  // where the rays start
+  if (a.spp > 0) {
+    RenderOptions render;
+    render.samples = a.spp;
+    a.options.auto_rays = render_ray_budget(render) * double(std::max<std::size_t>(1, scene.cameras.size()));
+  }
+  Context ctx(a.device_spec);
+  warm_up(ctx, a.options);
+  r.compile_ms = ctx.compile_ms();
+  std::unique_ptr<embree::Device> embree_device;
+  if (a.vs_embree) embree_device = std::make_unique<embree::Device>();
+  Timings t;
+  Bvh2 bvh = timed_builds(ctx, scene.mesh, a, embree_device.get(), t);
+  r.first_ms = t.times.front();
+  r.build_ms = cli::median(t.times);
+  r.fastest_ms = *std::min_element(t.times.begin(), t.times.end());
+  r.host = bvh.to_host();
+  ValidateOptions validation;
+  validation.allow_duplicate_references = r.host.refs.size() != r.host.triangle_count;  // spatial splits
+  r.valid = validate(r.host, scene.mesh, validation);
+  r.cost = sah_cost(r.host, a.options.cost);
+  r.shape = statistics(r.host);
+  if (!a.out_path.empty() && r.valid.ok) save_bvh(a.out_path, r.host, scene.mesh);  // an invalid tree is never written
+  if (a.refit_test) r.refit = refit_against_rebuild(ctx, r.host, scene.mesh, a, validation);
+  for (int q = 0; a.vs_embree && q < 3; ++q) {
+    HostBvh tree = embree::build_bvh(*embree_device, scene.mesh, qualities[q], a.options.max_leaf_size, a.options.cost);
+    r.embree_rows.push_back({embree::quality_name(qualities[q]), cli::median(t.commit[q]),
+                             *std::min_element(t.commit[q].begin(), t.commit[q].end()), sah_cost(tree, a.options.cost)});
+  }
+  if (a.json)
+    write_json(a, scene, ctx, t, r);
+  else
+    print_text(a, scene, ctx, t, r);
+  return r.valid.ok && (!a.refit_test || r.refit.valid) ? cli::ok : cli::failure;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Args args = parse_args(argc, argv);
+  try {
+    return run(args);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bvh-build: %s\n", e.what());
     return cli::failure;
