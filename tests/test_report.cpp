@@ -209,3 +209,30 @@ TEST(Report, QuickRunHasARowForEveryCell) {
   }
   fs::remove_all(out);
 }
+
+// --scaling: one row per method, size and Embree quality, with the tiled triangle counts, valid trees, and
+// plots that --replot draws again; bad sizes are usage errors.
+TEST(Report, ScalingRunHasEverySizeAndMethod) {
+  namespace fs = std::filesystem;
+  const std::string tool = std::string(BVHKIT_BIN_DIR) + "/bvh-report";
+  fs::path out = fs::temp_directory_path() / ("bvhkit_scaling_" + std::to_string(::getpid()));
+  std::string cmd = tool + " --scaling --scenes stanford_bunny --tiles 1,2 --methods lbvh,hploc --out " + out.string() +
+                    " > /dev/null 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::vector<report::ScalingRow> rows = report::read_scaling(out.string());
+  ASSERT_EQ(rows.size(), 2u * (2 + 3));
+  for (const auto& r : rows) {
+    EXPECT_EQ(r.triangles, r.tiles == 1 ? 69451 : 4 * 69451) << r.method;
+    EXPECT_TRUE(r.valid) << r.method;
+    EXPECT_GT(r.build_ms, 0) << r.method;
+    EXPECT_GT(r.peak_bytes, r.method.rfind("embree", 0) == 0 ? 0 : 12.0 * r.triangles) << r.method;  // at least the indices
+    EXPECT_GT(r.cost, 0) << r.method;
+  }
+  for (const char* f : {"scaling.csv", "scaling.md", "scaling_time.svg", "scaling_memory.svg"}) EXPECT_TRUE(fs::exists(out / f)) << f;
+  fs::remove(out / "scaling_time.svg");
+  EXPECT_EQ(std::system((tool + " --replot " + out.string() + " > /dev/null 2>&1").c_str()), 0);
+  EXPECT_TRUE(fs::exists(out / "scaling_time.svg"));
+  EXPECT_EQ(WEXITSTATUS(std::system((tool + " --scaling --tiles 0 --out " + out.string() + " > /dev/null 2>&1").c_str())), 2);
+  EXPECT_EQ(WEXITSTATUS(std::system((tool + " --replot " + (out / "nothing").string() + " > /dev/null 2>&1").c_str())), 1);
+  fs::remove_all(out);
+}

@@ -16,7 +16,7 @@ target_link_libraries(bvh-trace PRIVATE bvhkit_cli bvhkit_embree OpenEXR::OpenEX
 add_library(bvhkit_report STATIC bvh-report/report.cpp bvh-report/plots.cpp)
 target_include_directories(bvhkit_report PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/bvh-report)
 target_link_libraries(bvhkit_report PUBLIC bvhkit bvhkit_cli)
-add_executable(bvh-report bvh-report/main.cpp)
+add_executable(bvh-report bvh-report/main.cpp bvh-report/scaling.cpp)
 target_link_libraries(bvh-report PRIVATE bvhkit_cli bvhkit_embree bvhkit_report)
 
 add_executable(bvh-collapse bvh-collapse/main.cpp)

@@ -19,6 +19,7 @@
 #include "procedural.hpp"
 #include "plots.hpp"
 #include "report.hpp"
+#include "scaling.hpp"
 
 using namespace bvhkit;
 namespace fs = std::filesystem;
@@ -120,7 +121,8 @@ struct Args {
   std::string out_dir = "bvh-report", replot_dir, device_spec, command;
   std::vector<std::string> scene_names, layouts;
   std::vector<report::Variant> variants;
-  bool quick = false;
+  bool quick = false, scaling = false;
+  std::vector<std::uint32_t> tiles = {1, 2, 3, 5, 7};
   unsigned repeat = 3, width = 0, height = 0;
   double image_rays = 1e8;
   RenderOptions render_options;
@@ -128,7 +130,8 @@ struct Args {
 
 Args parse_args(int argc, char** argv) {
   Args a;
-  std::string scenes_arg, methods_arg, layouts_arg, size_arg = "512x384", render_size = "256x192";
+  std::string scenes_arg, methods_arg, layouts_arg, tiles_arg, size_arg = "512x384", render_size = "256x192";
+  bool repeat_given = false;
   a.render_options.samples = 1;
   a.render_options.bounces = 4;
   a.render_options.shadow_rays = 1;
@@ -147,7 +150,10 @@ Args parse_args(int argc, char** argv) {
   p.option("--size", "WxH", "image size per camera for the ray workload (default 512x384)",
            [&](const std::string& v) { size_arg = v; });
   p.option("--repeat", "N", "builds and traces per measurement (default 3)",
-           [&](const std::string& v) { a.repeat = std::max(1u, parse_uint32(v)); });
+           [&](const std::string& v) {
+             a.repeat = std::max(1u, parse_uint32(v));
+             repeat_given = true;
+           });
   p.option("--image-rays", "N", "rays of the 'time to image' column (default 1e8)",
            [&](const std::string& v) { a.image_rays = parse_float(v); });
   p.option("--layouts", "LIST", "traversal layouts, comma-separated: bvh2, bvh4, bvh8 (wide, full precision), cbvh8\n"
@@ -159,12 +165,30 @@ Args parse_args(int argc, char** argv) {
            [&](const std::string& v) { a.render_options.samples = parse_uint32(v); });
   p.option("--out", "DIR", "output folder (default bvh-report)", [&](const std::string& v) { a.out_dir = v; });
   p.flag("--quick", "two small scenes at 128x96, one repeat (for CI)", a.quick);
+  p.flag("--scaling", "instead: build time and peak memory against triangles, every method (or --methods) and Embree\n"
+         "LOW/MEDIUM/HIGH on the first --scenes scene (default crytek_sponza) tiled K x K for each --tiles K; writes\n"
+         "scaling.csv, scaling.md, scaling_time.svg, scaling_memory.svg (--repeat default 1)", a.scaling);
+  p.option("--tiles", "LIST", "--scaling: the K of each size, comma-separated, 1..64 (default 1,2,3,5,7)",
+           [&](const std::string& v) { tiles_arg = v; });
   p.option("--replot", "DIR", "draw the SVG plots of an earlier report in DIR again from its CSV files, measuring nothing",
            [&](const std::string& v) { a.replot_dir = v; });
   cli::device_options(p, a.device_spec);
   p.parse(argc, argv);
   for (int i = 0; i < argc; ++i) a.command += (i ? " " : "") + std::string(argv[i]);
   if (!a.replot_dir.empty()) return a;
+  if (a.scaling) {
+    if (!tiles_arg.empty()) a.tiles.clear();
+    for (const std::string& t : split_list(tiles_arg)) {
+      std::uint32_t k = 0;
+      try {
+        k = parse_uint32(t);
+      } catch (const Error&) {
+      }
+      if (k < 1 || k > 64) p.fail("--tiles: each K must be in 1..64, got '" + t + "'");
+      a.tiles.push_back(k);
+    }
+    if (!repeat_given) a.repeat = 1;
+  }
   if (std::sscanf(size_arg.c_str(), "%ux%u", &a.width, &a.height) != 2 || !a.width || !a.height)
     p.fail("bad --size '" + size_arg + "' (want WxH)");
   if (std::sscanf(render_size.c_str(), "%ux%u", &a.render_options.width, &a.render_options.height) != 2)
@@ -178,7 +202,7 @@ Args parse_args(int argc, char** argv) {
     a.render_options.width = 64;
     a.render_options.height = 48;
   }
-  if (a.scene_names.empty())
+  if (a.scene_names.empty() && !a.scaling)
     for (int s = 0; s < scenes::shared_scene_count; ++s) a.scene_names.push_back(scenes::shared_scenes[s].file);
   a.layouts = split_list(layouts_arg);
   if (a.layouts.empty()) a.layouts = {"bvh2", "bvh4", "bvh8", "cbvh8"};
@@ -191,30 +215,39 @@ Args parse_args(int argc, char** argv) {
   } catch (const Error& e) {
     p.fail(e.what());
   }
+  if (a.variants.empty() && a.scaling)
+    for (Method m : all_methods()) a.variants.push_back(report::parse_variant(method_name(m)));
   if (a.variants.empty()) a.variants = report::all_variants();
-  if (std::none_of(a.variants.begin(), a.variants.end(), [](const report::Variant& v) { return v.name == "lbvh"; }))
+  if (!a.scaling && std::none_of(a.variants.begin(), a.variants.end(), [](const report::Variant& v) { return v.name == "lbvh"; }))
     a.variants.insert(a.variants.begin(), report::parse_variant("lbvh"));  // the baseline of every normalised figure
   return a;
 }
 
-// --replot: the plots of an earlier report drawn again from its CSV files.
+// --replot: the plots of an earlier report (a comparison, a --scaling run or both) drawn again from its
+// CSV files.
 int replot(const std::string& dir) {
-  std::vector<report::Cell> cells;
-  std::vector<report::EmbreeBuild> embree_builds;
-  report::read_report(dir, cells, embree_builds);
   std::vector<std::string> scenes;
-  for (const auto& c : cells)
-    if (std::find(scenes.begin(), scenes.end(), c.scene) == scenes.end()) scenes.push_back(c.scene);
-  for (const std::string& scene_id : scenes) {
-    std::vector<report::Cell> sc;
-    std::vector<report::EmbreeBuild> eb;
+  if (fs::exists(fs::path(dir) / "builds.csv")) {
+    std::vector<report::Cell> cells;
+    std::vector<report::EmbreeBuild> embree_builds;
+    report::read_report(dir, cells, embree_builds);
     for (const auto& c : cells)
-      if (c.scene == scene_id) sc.push_back(c);
-    for (const auto& e : embree_builds)
-      if (e.scene == scene_id) eb.push_back(e);
-    report::write_scene_plots(dir, scene_id, sc, eb);
+      if (std::find(scenes.begin(), scenes.end(), c.scene) == scenes.end()) scenes.push_back(c.scene);
+    for (const std::string& scene_id : scenes) {
+      std::vector<report::Cell> sc;
+      std::vector<report::EmbreeBuild> eb;
+      for (const auto& c : cells)
+        if (c.scene == scene_id) sc.push_back(c);
+      for (const auto& e : embree_builds)
+        if (e.scene == scene_id) eb.push_back(e);
+      report::write_scene_plots(dir, scene_id, sc, eb);
+    }
   }
-  std::printf("plots of %zu scenes drawn again in %s\n", scenes.size(), dir.c_str());
+  std::vector<report::ScalingRow> scaling = report::read_scaling(dir);
+  if (!scaling.empty()) report::write_scaling_plots(dir, scaling);
+  if (scenes.empty() && scaling.empty()) throw Error(dir + ": no builds.csv or scaling.csv to draw the plots from");
+  std::printf("plots of %zu scenes%s drawn again in %s\n", scenes.size(), scaling.empty() ? "" : " and the scaling plots",
+              dir.c_str());
   return cli::ok;
 }
 
@@ -611,8 +644,21 @@ void write_index(const Args& a, const Results& res, double minutes) {
   md.commit();
 }
 
+int scaling(const Args& a) {
+  report::ScalingOptions o;
+  if (!a.scene_names.empty()) o.scene = a.scene_names.front();
+  o.tiles = a.tiles;
+  o.variants = a.variants;
+  o.repeat = a.repeat;
+  o.out_dir = a.out_dir;
+  o.device_spec = a.device_spec;
+  o.command = a.command;
+  return report::run_scaling(o) ? cli::ok : cli::failure;
+}
+
 int run(const Args& a) {
   if (!a.replot_dir.empty()) return replot(a.replot_dir);
+  if (a.scaling) return scaling(a);
   fs::create_directories(a.out_dir);
   const double started_ms = cli::now_ms();
   Context ctx(a.device_spec);

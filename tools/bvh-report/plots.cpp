@@ -21,9 +21,11 @@ std::string num(const char* f, double v) {
   return b;
 }
 
-// A tick's text: as few digits as the step needs.
+// A tick's text: as few digits as the step needs; large values in k and M (1e+06 reads badly).
 std::string tick_text(double v) {
   if (v == 0) return "0";
+  if (std::fabs(v) >= 1e6) return num("%g", v / 1e6) + "M";
+  if (std::fabs(v) >= 1e5) return num("%g", v / 1e3) + "k";
   return num("%g", v);
 }
 
@@ -249,6 +251,86 @@ void write_scene_plots(const std::string& dir, const std::string& scene, const s
 }
 
 namespace {
+
+// y against x, both log scale, one polyline with labelled end per series (in the order given).
+std::string loglog_plot(const std::string& title, const std::string& x_label, const std::string& y_label,
+                        const std::vector<std::pair<std::string, std::vector<std::pair<double, double>>>>& series) {
+  double x0 = INFINITY, x1 = 0, y0 = INFINITY, y1 = 0;
+  for (const auto& [name, pts] : series)
+    for (auto [x, y] : pts)
+      if (x > 0 && y > 0) x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, y), y1 = std::max(y1, y);
+  if (!(x1 > 0) || !(y1 > 0)) return "";
+  x0 /= 1.2, x1 *= 1.6, y0 /= 1.3, y1 *= 1.3;  // room for the end labels on the right
+  std::vector<double> xt = log_ticks(x0, x1), yt = log_ticks(y0, y1);
+  const double m = 70, w = 600, h = 400, W = w + 2 * m + 60, H = h + 2 * m;
+  auto X = [&](double v) { return m + (std::log10(v) - std::log10(x0)) / (std::log10(x1) - std::log10(x0)) * w; };
+  auto Y = [&](double v) { return m + h - (std::log10(v) - std::log10(y0)) / (std::log10(y1) - std::log10(y0)) * h; };
+  const char* colours[] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+                           "#bcbd22", "#17becf", "#393b79", "#637939"};
+  std::ostringstream out;
+  out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << W << "' height='" << H
+      << "' font-family='sans-serif' font-size='11'>\n<rect width='100%' height='100%' fill='white'/>\n"
+      << "<text x='" << m << "' y='22' font-size='13'>" << xml_escape(title) << "</text>\n";
+  for (double v : xt)
+    out << "<line x1='" << X(v) << "' y1='" << m << "' x2='" << X(v) << "' y2='" << m + h << "' stroke='#e4e4e4'/>"
+        << "<text x='" << X(v) << "' y='" << m + h + 15 << "' text-anchor='middle'>" << tick_text(v) << "</text>\n";
+  for (double v : yt)
+    out << "<line x1='" << m << "' y1='" << Y(v) << "' x2='" << m + w << "' y2='" << Y(v) << "' stroke='#e4e4e4'/>"
+        << "<text x='" << m - 6 << "' y='" << Y(v) + 4 << "' text-anchor='end'>" << tick_text(v) << "</text>\n";
+  out << "<rect x='" << m << "' y='" << m << "' width='" << w << "' height='" << h << "' fill='none' stroke='black'/>\n"
+      << "<text x='" << m + w / 2 << "' y='" << H - 18 << "' text-anchor='middle'>" << xml_escape(x_label) << "</text>\n"
+      << "<text x='8' y='" << m - 10 << "'>" << xml_escape(y_label) << "</text>\n";
+  std::vector<std::pair<double, double>> ends;
+  std::vector<std::string> labels;
+  for (std::size_t k = 0; k < series.size(); ++k) {
+    std::vector<std::pair<double, double>> pts = series[k].second;
+    std::sort(pts.begin(), pts.end());
+    std::string path;
+    for (auto [x, y] : pts) {
+      if (!(x > 0 && y > 0)) continue;
+      path += (path.empty() ? "M" : " L") + num("%.1f", X(x)) + "," + num("%.1f", Y(y));
+      out << "<circle cx='" << X(x) << "' cy='" << Y(y) << "' r='2.5' fill='" << colours[k % 12] << "'/>";
+    }
+    if (path.empty()) continue;
+    const bool reference = series[k].first.rfind("embree", 0) == 0;
+    out << "<path d='" << path << "' fill='none' stroke='" << colours[k % 12] << "' stroke-width='1.5'"
+        << (reference ? " stroke-dasharray='5,3'" : "") << "/>\n";
+    ends.push_back({X(pts.back().first), Y(pts.back().second)});
+    labels.push_back(series[k].first);
+  }
+  std::vector<std::pair<double, double>> at = place_labels(ends, labels, W, H);
+  for (std::size_t i = 0; i < ends.size(); ++i)
+    out << "<text x='" << at[i].first << "' y='" << at[i].second << "'>" << xml_escape(labels[i]) << "</text>\n";
+  out << "</svg>\n";
+  return out.str();
+}
+
+}  // namespace
+
+void write_scaling_plots(const std::string& dir, const std::vector<ScalingRow>& rows) {
+  std::vector<std::string> methods;
+  for (const auto& r : rows)
+    if (std::find(methods.begin(), methods.end(), r.method) == methods.end()) methods.push_back(r.method);
+  std::vector<std::pair<std::string, std::vector<std::pair<double, double>>>> time, memory;
+  for (const std::string& m : methods) {
+    time.push_back({m, {}});
+    memory.push_back({m, {}});
+    for (const auto& r : rows)
+      if (r.method == m) {
+        time.back().second.push_back({r.triangles, r.build_ms});
+        memory.back().second.push_back({r.triangles, r.peak_bytes / 1e6});
+      }
+  }
+  const std::string scene = rows.empty() ? "" : rows.front().scene;
+  write_file(dir + "/scaling_time.svg", loglog_plot(scene + " tiled K x K: build time against triangles",
+                                                    "triangles (log scale)", "build time (ms, log scale)", time));
+  write_file(dir + "/scaling_memory.svg",
+             loglog_plot(scene + " tiled K x K: peak memory against triangles (bvhkit: device buffers, mesh included;"
+                                 " Embree: its allocations)",
+                         "triangles (log scale)", "peak memory (MB, log scale)", memory));
+}
+
+namespace {
 std::vector<std::vector<std::string>> read_csv(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw Error(path + ": cannot open the file");
@@ -271,6 +353,21 @@ double number(const std::string& s, const std::string& where) {
   }
 }
 }  // namespace
+
+std::vector<ScalingRow> read_scaling(const std::string& dir) {
+  std::vector<ScalingRow> rows;
+  if (!std::ifstream(dir + "/scaling.csv")) return rows;
+  for (const auto& f : read_csv(dir + "/scaling.csv")) {
+    if (f.size() < 8) throw Error(dir + "/scaling.csv: a row with " + std::to_string(f.size()) + " fields, 8 expected");
+    const std::string where = dir + "/scaling.csv " + f[0] + " " + f[1] + " " + f[3];
+    ScalingRow r;
+    r.scene = f[0], r.tiles = std::uint32_t(number(f[1], where)), r.triangles = number(f[2], where), r.method = f[3];
+    r.build_ms = number(f[4], where), r.peak_bytes = number(f[5], where), r.cost = number(f[6], where);
+    r.valid = f[7] == "1";
+    rows.push_back(r);
+  }
+  return rows;
+}
 
 void read_report(const std::string& dir, std::vector<Cell>& cells, std::vector<EmbreeBuild>& embree) {
   cells.clear();

@@ -2,6 +2,7 @@
 // bvh-report's SVG plots, apart from the measuring so that a committed run can be drawn again from its CSV
 // files (bvh-report --replot DIR): round-valued ticks with light grid lines on both axes, point labels
 // placed where they overlap nothing and stay on the canvas, and bar charts in one panel per layout.
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -12,6 +13,15 @@ namespace bvhkit::report {
 struct EmbreeBuild {
   std::string scene, quality;
   double commit_ms = 0, cost = 0;
+};
+
+/// One build of bvh-report --scaling: a method (or Embree's "embree low|medium|high") on the scene tiled
+/// K x K, its time, the most device memory it held at once and its tree's cost.
+struct ScalingRow {
+  std::string scene, method;
+  std::uint32_t tiles = 1;
+  double triangles = 0, build_ms = 0, peak_bytes = 0, cost = 0;
+  bool valid = true;
 };
 
 /// About `target` round values (1, 2 or 5 times a power of ten apart) from one at or below lo to one at or
@@ -36,6 +46,12 @@ std::vector<std::pair<double, double>> place_labels(const std::vector<std::pair<
 /// reordering over without), the bar charts in one panel per layout. `cells` are the scene's.
 void write_scene_plots(const std::string& dir, const std::string& scene, const std::vector<Cell>& cells,
                        const std::vector<EmbreeBuild>& embree);
+
+/// scaling_time.svg and scaling_memory.svg into `dir`: build time and peak memory against triangles,
+/// log-log, one line per method.
+void write_scaling_plots(const std::string& dir, const std::vector<ScalingRow>& rows);
+/// The rows of DIR/scaling.csv; none when the folder has no such file.
+std::vector<ScalingRow> read_scaling(const std::string& dir);
 
 /// The cells and Embree builds of a report folder, read back from builds.csv, traces.csv and embree.csv.
 void read_report(const std::string& dir, std::vector<Cell>& cells, std::vector<EmbreeBuild>& embree);

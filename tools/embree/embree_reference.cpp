@@ -24,6 +24,15 @@ static RTCBuildQuality to_rtc(Quality q) {
 
 Device::Device() : device_(rtcNewDevice(nullptr)) {
   if (!device_) throw Error("embree: rtcNewDevice failed");
+  rtcSetDeviceMemoryMonitorFunction(device_, &Device::monitor, this);
+}
+
+bool Device::monitor(void* self, ssize_t bytes, bool) {
+  Device* d = static_cast<Device*>(self);
+  std::lock_guard<std::mutex> lock(d->mutex_);
+  d->in_use_ += bytes;
+  d->peak_ = std::max(d->peak_, d->in_use_);
+  return true;  // never refuse an allocation
 }
 Device::~Device() { rtcReleaseDevice(device_); }
 
@@ -205,7 +214,7 @@ HostBvh build_bvh(const Device& device, const Mesh& mesh, Quality quality, std::
   return out;
 }
 
-double commit_ms(const Device& device, const Mesh& mesh, Quality quality, RTCSceneFlags flags) {
+double commit_ms(Device& device, const Mesh& mesh, Quality quality, RTCSceneFlags flags, std::int64_t* peak_bytes) {
   RTCScene scene = rtcNewScene(device.get());
   rtcSetSceneFlags(scene, flags);
   rtcSetSceneBuildQuality(scene, to_rtc(quality));
@@ -220,9 +229,11 @@ double commit_ms(const Device& device, const Mesh& mesh, Quality quality, RTCSce
   rtcCommitGeometry(geom);
   rtcAttachGeometry(scene, geom);
   rtcReleaseGeometry(geom);
+  device.reset_peak();
   auto t0 = std::chrono::steady_clock::now();
   rtcCommitScene(scene);
   double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  if (peak_bytes) *peak_bytes = device.peak_bytes();
   rtcReleaseScene(scene);
   return ms;
 }
