@@ -364,6 +364,7 @@ std::vector<ScalingRow> read_scaling(const std::string& dir) {
     r.scene = f[0], r.tiles = std::uint32_t(number(f[1], where)), r.triangles = number(f[2], where), r.method = f[3];
     r.build_ms = number(f[4], where), r.peak_bytes = number(f[5], where), r.cost = number(f[6], where);
     r.valid = f[7] == "1";
+    r.warm = f.size() > 8 && f[8] == "1";
     rows.push_back(r);
   }
   return rows;

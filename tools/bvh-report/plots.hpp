@@ -22,6 +22,7 @@ struct ScalingRow {
   std::uint32_t tiles = 1;
   double triangles = 0, build_ms = 0, peak_bytes = 0, cost = 0;
   bool valid = true;
+  bool warm = false;  ///< timed after an untimed build of the same size
 };
 
 /// About `target` round values (1, 2 or 5 times a power of ten apart) from one at or below lo to one at or

@@ -20,23 +20,33 @@ std::string fmt(const char* f, double v) {
   return buf;
 }
 
+// Builds that take less than this are timed warm: their first run, which pays for fresh pages, is not
+// counted. Longer ones count from the first (first-touch costs are then a small share, and a second SBVH
+// build of 12.9M triangles would take minutes).
+constexpr double warm_below_ms = 2000;
+
 // One method on one size: warm-up (compilation excluded), the median of `repeat` builds from the mesh on
 // the host, the most device memory held at once during one (the mesh's upload included), cost, validity.
 ScalingRow measure_method(Context& ctx, const Mesh& mesh, const std::string& scene, std::uint32_t k,
                           const Variant& v, unsigned repeat) {
   warm_up(ctx, v.options);
   ScalingRow row{scene, v.name, k, double(mesh.triangle_count()), 0, 0, 0, true};
-  std::vector<double> times;
   HostBvh host;
-  for (unsigned r = 0; r < repeat; ++r) {
+  auto timed_build = [&] {
     ctx.reset_peak_memory();
     const std::size_t before = ctx.memory_use().in_use;
     BuildStats stats;
     Bvh2 bvh = build(ctx, mesh, v.options, &stats);
     row.peak_bytes = std::max(row.peak_bytes, double(ctx.memory_use().peak - before));
-    times.push_back(stats.build_ms);
-    if (r + 1 == repeat) host = bvh.to_host();
+    host = bvh.to_host();
+    return stats.build_ms;
+  };
+  std::vector<double> times{timed_build()};
+  if (times[0] < warm_below_ms) {  // that was the untimed one
+    row.warm = true;
+    times.clear();
   }
+  while (times.size() < repeat) times.push_back(timed_build());
   row.build_ms = cli::median(times);
   row.cost = sah_cost(host);
   ValidateOptions vo;
@@ -50,6 +60,7 @@ ScalingRow measure_method(Context& ctx, const Mesh& mesh, const std::string& sce
 ScalingRow measure_embree(embree::Device& dev, const Mesh& mesh, const std::string& scene, std::uint32_t k,
                           embree::Quality q, unsigned repeat) {
   ScalingRow row{scene, std::string("embree ") + embree::quality_name(q), k, double(mesh.triangle_count()), 0, 0, 0, true};
+  row.warm = true;
   embree::commit_ms(dev, mesh, q);
   std::vector<double> times;
   for (unsigned r = 0; r < repeat; ++r) {
@@ -65,10 +76,10 @@ ScalingRow measure_embree(embree::Device& dev, const Mesh& mesh, const std::stri
 void write_csv(const std::string& dir, const std::vector<ScalingRow>& rows) {
   cli::FileOutput csv(dir + "/scaling.csv");
   csv.precision(17);
-  csv << "scene,tiles,triangles,method,build_ms,peak_bytes,sah_cost,valid\n";
+  csv << "scene,tiles,triangles,method,build_ms,peak_bytes,sah_cost,valid,warm\n";
   for (const auto& r : rows)
     csv << r.scene << ',' << r.tiles << ',' << r.triangles << ',' << r.method << ',' << r.build_ms << ','
-        << r.peak_bytes << ',' << r.cost << ',' << (r.valid ? 1 : 0) << '\n';
+        << r.peak_bytes << ',' << r.cost << ',' << (r.valid ? 1 : 0) << ',' << (r.warm ? 1 : 0) << '\n';
   csv.commit();
 }
 
@@ -80,15 +91,17 @@ void write_markdown(const ScalingOptions& o, const std::vector<ScalingRow>& rows
   md << "# bvh-report --scaling\n\nCommand: `" << o.command << "` (" << fmt("%.0f", minutes)
      << " minutes). The scene " << o.scene
      << " tiled K x K (tile:" << o.scene << ":K). Build time: median of " << o.repeat
-     << ", the mesh on the host to the BVH on the device, compilation excluded; peak memory: bvhkit's device "
+     << ", the mesh on the host to the BVH on the device, compilation excluded, after one untimed build where "
+        "a build takes less than 2 s (warm: yes; longer builds count from their first, and Embree's are always "
+        "warm); peak memory: bvhkit's device "
         "buffers live at once during the build (the mesh on the device included), Embree's own allocations "
         "during rtcCommitScene (its mesh is the caller's, shared). OpenCL device: "
      << device << "; Embree " << RTC_VERSION_MAJOR << '.' << RTC_VERSION_MINOR << '.' << RTC_VERSION_PATCH << ".\n\n"
-     << "| K | triangles | method | build ms | peak MB | bytes / triangle | SAH cost | valid |\n"
-        "|---|---|---|---|---|---|---|---|\n";
+     << "| K | triangles | method | build ms | warm | peak MB | bytes / triangle | SAH cost | valid |\n"
+        "|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows)
     md << "| " << r.tiles << " | " << fmt("%.0f", r.triangles) << " | " << r.method << " | " << fmt("%.1f", r.build_ms)
-       << " | " << fmt("%.1f", r.peak_bytes / 1e6) << " | " << fmt("%.0f", r.peak_bytes / r.triangles) << " | "
+       << " | " << (r.warm ? "yes" : "no") << " | " << fmt("%.1f", r.peak_bytes / 1e6) << " | " << fmt("%.0f", r.peak_bytes / r.triangles) << " | "
        << fmt("%.2f", r.cost) << " | " << (r.valid ? "yes" : "NO") << " |\n";
   md << "\n![build time](scaling_time.svg)\n\n![peak memory](scaling_memory.svg)\n";
   md.commit();
