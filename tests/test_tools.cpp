@@ -406,3 +406,15 @@ TEST(Tools, CollapseRoundsLeafCostToAMultiple) {
   EXPECT_EQ(run(bin + "/bvh-collapse " + file + " -b 8 --round-leaf-to 0").code, 1);
   std::filesystem::remove(file);
 }
+
+// --batches: per-ray costs of slices and samples of each set, up to the set's size.
+TEST(Tools, TraceBatchCosts) {
+  Result r = run(bin + "/bvh-trace " + scene + " --size 64x48 --camera 0 --rays primary,shadow --batches --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  expect_keys(r.out, {"batches", "in_order_ns_per_ray", "sampled_ns_per_ray"});
+  // 3072 primary rays: batches of 500, 2000 and all 3072
+  EXPECT_NE(r.out.find("{\"rays\":3072,\"in_order_ns_per_ray\":"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("{\"rays\":500,"), std::string::npos) << r.out;
+  Result text = run(bin + "/bvh-trace " + scene + " --size 64x48 --camera 0 --rays primary --batches");
+  EXPECT_NE(text.out.find("batches (ns per ray"), std::string::npos) << text.out;
+}

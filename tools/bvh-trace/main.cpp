@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <map>
 #include <memory>
+#include <random>
 #include <sstream>
 
 #include "../common/cli.hpp"
@@ -31,6 +32,8 @@ struct RaySet {
   double reorder_ms[3] = {0, 0, 0};  // --reorder-sweep: off, on, auto
   // --profile: the fastest time of each TraceOptions::Profile variant, and of a 64-ray set-up-only launch
   double profile_ms[4] = {0, 0, 0, 0}, launch_ms = 0;
+  // --batches: (rays, ns per ray) of slices in order and of random samples
+  std::vector<std::pair<std::size_t, double>> in_order, sampled;
 };
 
 // Where the time of a trace goes, from the profiling variants' times (see TraceOptions::Profile): the time
@@ -102,7 +105,7 @@ struct Args {
   std::uint32_t tree_width = 0;    // 0: not given (2, or Method::Auto's choice)
   std::uint32_t width = 0, height = 0;
   bool vs_embree = false, json = false, any_hit = false, sweep = false, render_mode = false, exr_float = false;
-  bool reorder_sweep = false, profile = false;
+  bool reorder_sweep = false, profile = false, batches = false;
   unsigned repeat = 3;
   TraceOptions topt;
   RenderOptions ropt;
@@ -148,6 +151,8 @@ void declare_options(cli::Parser& p, Args& a, std::string& size_arg, std::string
   p.flag("--reorder-sweep", "also trace every set with reordering off, on and auto, and report each", a.reorder_sweep);
   p.flag("--profile", "where the trace time goes: leaf tests, node tests, ray set-up, launch and the rest (stack,\n"
          "control, memory waits), from profiling variants of the kernel timed in turn", a.profile);
+  p.flag("--batches", "per-ray cost of small batches: slices of 500, 2000, 20000 and 200000 rays of each set, in\n"
+         "order (neighbouring rays) and sampled at random, against the largest batch (fastest of 10)", a.batches);
   p.flag("--sweep", "trace every traversal variant (widths 2, 4, 8 and every layout) on the same rays, compare speeds", a.sweep);
   p.flag("--json", "print one JSON object instead of text", a.json);
   cli::device_options(p, a.device_spec);
@@ -451,6 +456,25 @@ void profile_sets(Session& s, const Args& a, const TraceOptions& topt, std::vect
   }
 }
 
+// --batches: each set's per-ray cost in batches of 500 to 200000 rays (at most the set's size): a slice
+// from the middle of the set (neighbouring rays, as coherent as the set) and a random sample (fixed seed).
+void batch_costs(Session& s, Tracer& tracer, std::vector<RaySet>& sets) {
+  std::mt19937 rng(1);
+  for (auto& set : sets) {
+    if (set.rays.empty()) continue;
+    cli::progress("batches: " + set.name);
+    for (std::size_t want : {500u, 2000u, 20000u, 200000u}) {
+      const std::size_t n = std::min(want, set.rays.size());
+      const std::size_t from = (set.rays.size() - n) / 2;
+      std::vector<Ray> slice(set.rays.begin() + from, set.rays.begin() + from + n), sample;
+      for (std::size_t i = 0; i < n; ++i) sample.push_back(set.rays[rng() % set.rays.size()]);
+      set.in_order.push_back({n, 1e6 * cli::fastest_trace(s.ctx, tracer, slice, query_of(set), 10).ms / n});
+      set.sampled.push_back({n, 1e6 * cli::fastest_trace(s.ctx, tracer, sample, query_of(set), 10).ms / n});
+      if (n < want) break;
+    }
+  }
+}
+
 // --vs-embree: Embree's times (default flags and robust) on the same rays and the hits judged against its
 // robust ones in exact arithmetic; true when a hit of ours is shown wrong.
 bool compare_with_embree(const Session& s, const Args& a, std::vector<RaySet>& sets) {
@@ -558,6 +582,13 @@ void write_json(const Session& s, const Args& a, const TraceOptions& topt, const
       j.field("node_tests", sh.nodes).field("ray_setup", sh.setup).field("launch", sh.launch).field("rest", sh.rest);
       j.end_object();
     }
+    if (a.batches) {
+      j.key("batches").begin_array();
+      for (std::size_t b = 0; b < set.in_order.size(); ++b)
+        j.begin_object().field("rays", set.in_order[b].first).field("in_order_ns_per_ray", set.in_order[b].second)
+            .field("sampled_ns_per_ray", set.sampled[b].second).end_object();
+      j.end_array();
+    }
     if (a.vs_embree) {
       j.field("embree_mrays_s", mrays(set.rays.size(), set.embree_ms));
       j.field("embree_robust_mrays_s", mrays(set.rays.size(), set.embree_robust_ms));
@@ -601,6 +632,14 @@ void print_extra_tables(const Args& a, const std::vector<RaySet>& sets, const st
     }
     std::printf("(leaf and node tests: the time their repetition adds, on data already in cache, so memory waits\n"
                 " count in the rest, with the stack and control)\n");
+  }
+  if (a.batches) {
+    std::printf("\nbatches (ns per ray; in brackets: against the largest batch)   in order          sampled\n");
+    for (auto& set : sets)
+      for (std::size_t b = 0; b < set.in_order.size(); ++b)
+        std::printf("  %-8s %8zu rays %28.1f (%.2f) %10.1f (%.2f)\n", set.name.c_str(), set.in_order[b].first,
+                    set.in_order[b].second, set.in_order[b].second / set.in_order.back().second, set.sampled[b].second,
+                    set.sampled[b].second / set.sampled.back().second);
   }
   if (a.vs_embree)
     std::printf("(ratio = bvhkit speed / Embree speed, same rays, same run; Mrays/s of the fastest of %u runs;\n"
@@ -664,6 +703,7 @@ int run(const Args& a) {
   }
   if (a.reorder_sweep) reorder_sweep(s, a, topt, sets);
   if (a.profile) profile_sets(s, a, topt, sets);
+  if (a.batches) batch_costs(s, tracer, sets);
   const bool wrong = a.vs_embree && compare_with_embree(s, a, sets);
   std::vector<Variant> variants;
   if (a.sweep) {
