@@ -22,6 +22,7 @@
 #include "scaling.hpp"
 
 using namespace bvhkit;
+using report::fmt;
 namespace fs = std::filesystem;
 
 namespace {
@@ -38,11 +39,6 @@ std::string cpu_name() {
   for (std::string line; std::getline(in, line);)
     if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
   return "unknown";
-}
-std::string fmt(const char* f, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, f, v);
-  return buf;
 }
 
 struct RaySet {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <set>
 #include <sstream>
@@ -15,18 +16,12 @@ namespace bvhkit::report {
 
 namespace {
 
-std::string num(const char* f, double v) {
-  char b[64];
-  std::snprintf(b, sizeof b, f, v);
-  return b;
-}
-
 // A tick's text: as few digits as the step needs; large values in k and M (1e+06 reads badly).
 std::string tick_text(double v) {
   if (v == 0) return "0";
-  if (std::fabs(v) >= 1e6) return num("%g", v / 1e6) + "M";
-  if (std::fabs(v) >= 1e5) return num("%g", v / 1e3) + "k";
-  return num("%g", v);
+  if (std::fabs(v) >= 1e6) return fmt("%g", v / 1e6) + "M";
+  if (std::fabs(v) >= 1e5) return fmt("%g", v / 1e3) + "k";
+  return fmt("%g", v);
 }
 
 }  // namespace
@@ -103,6 +98,25 @@ struct Point {
   bool reference;
 };
 
+// A plot's canvas: white background, title, grid lines with their tick texts on both axes, the frame and
+// the axis labels; X and Y map values to the canvas.
+void plot_frame(std::ostringstream& out, const std::string& title, double W, double H, double m, double w, double h,
+                const std::vector<double>& xt, const std::vector<double>& yt, const std::function<double(double)>& X,
+                const std::function<double(double)>& Y, const std::string& x_label, const std::string& y_label) {
+  out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << W << "' height='" << H
+      << "' font-family='sans-serif' font-size='11'>\n<rect width='100%' height='100%' fill='white'/>\n"
+      << "<text x='" << m << "' y='22' font-size='13'>" << xml_escape(title) << "</text>\n";
+  for (double v : xt)
+    out << "<line x1='" << X(v) << "' y1='" << m << "' x2='" << X(v) << "' y2='" << m + h << "' stroke='#e4e4e4'/>"
+        << "<text x='" << X(v) << "' y='" << m + h + 15 << "' text-anchor='middle'>" << tick_text(v) << "</text>\n";
+  for (double v : yt)
+    out << "<line x1='" << m << "' y1='" << Y(v) << "' x2='" << m + w << "' y2='" << Y(v) << "' stroke='#e4e4e4'/>"
+        << "<text x='" << m - 6 << "' y='" << Y(v) + 4 << "' text-anchor='end'>" << tick_text(v) << "</text>\n";
+  out << "<rect x='" << m << "' y='" << m << "' width='" << w << "' height='" << h << "' fill='none' stroke='black'/>\n"
+      << "<text x='" << m + w / 2 << "' y='" << H - 18 << "' text-anchor='middle'>" << xml_escape(x_label) << "</text>\n"
+      << "<text x='8' y='" << m - 10 << "'>" << xml_escape(y_label) << "</text>\n";
+}
+
 // SAH cost against build time (log scale), one labelled point per binary tree and per Embree build.
 std::string cost_plot(const std::string& title, const std::vector<Point>& pts) {
   double x0 = INFINITY, x1 = 0, y0 = INFINITY, y1 = -INFINITY;
@@ -119,18 +133,7 @@ std::string cost_plot(const std::string& title, const std::vector<Point>& pts) {
   auto X = [&](double v) { return m + (std::log10(v) - std::log10(x0)) / (std::log10(x1) - std::log10(x0)) * w; };
   auto Y = [&](double v) { return m + h - (v - y0) / (y1 - y0) * h; };
   std::ostringstream out;
-  out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << W << "' height='" << H
-      << "' font-family='sans-serif' font-size='11'>\n<rect width='100%' height='100%' fill='white'/>\n"
-      << "<text x='" << m << "' y='22' font-size='13'>" << xml_escape(title) << "</text>\n";
-  for (double v : xt)
-    out << "<line x1='" << X(v) << "' y1='" << m << "' x2='" << X(v) << "' y2='" << m + h << "' stroke='#e4e4e4'/>"
-        << "<text x='" << X(v) << "' y='" << m + h + 15 << "' text-anchor='middle'>" << tick_text(v) << "</text>\n";
-  for (double v : yt)
-    out << "<line x1='" << m << "' y1='" << Y(v) << "' x2='" << m + w << "' y2='" << Y(v) << "' stroke='#e4e4e4'/>"
-        << "<text x='" << m - 6 << "' y='" << Y(v) + 4 << "' text-anchor='end'>" << tick_text(v) << "</text>\n";
-  out << "<rect x='" << m << "' y='" << m << "' width='" << w << "' height='" << h << "' fill='none' stroke='black'/>\n"
-      << "<text x='" << m + w / 2 << "' y='" << H - 18 << "' text-anchor='middle'>build time (ms, log scale)</text>\n"
-      << "<text x='" << m << "' y='" << m - 10 << "' text-anchor='middle'>SAH cost</text>\n";
+  plot_frame(out, title, W, H, m, w, h, xt, yt, X, Y, "build time (ms, log scale)", "SAH cost");
   std::vector<std::pair<double, double>> xy;
   std::vector<std::string> labels;
   for (const auto& p : pts) {
@@ -194,7 +197,7 @@ std::string bar_chart(const std::string& title, const std::string& y_label, cons
         if (!(v > 0)) continue;
         out << "<rect x='" << gx + 7 + bar * k << "' y='" << Y(v) << "' width='" << bar - 1 << "' height='" << Y(0) - Y(v)
             << "' fill='" << colours[k % 4] << "'><title>" << xml_escape(p.categories[c] + " " + series[k]) << ": "
-            << num("%.3g", v) << "</title></rect>\n";
+            << fmt("%.3g", v) << "</title></rect>\n";
       }
       out << "<text transform='translate(" << gx + group / 2 << "," << y0 + ph + 10 << ") rotate(40)'>"
           << xml_escape(p.categories[c]) << "</text>\n";
@@ -268,18 +271,7 @@ std::string loglog_plot(const std::string& title, const std::string& x_label, co
   const char* colours[] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
                            "#bcbd22", "#17becf", "#393b79", "#637939"};
   std::ostringstream out;
-  out << "<svg xmlns='http://www.w3.org/2000/svg' width='" << W << "' height='" << H
-      << "' font-family='sans-serif' font-size='11'>\n<rect width='100%' height='100%' fill='white'/>\n"
-      << "<text x='" << m << "' y='22' font-size='13'>" << xml_escape(title) << "</text>\n";
-  for (double v : xt)
-    out << "<line x1='" << X(v) << "' y1='" << m << "' x2='" << X(v) << "' y2='" << m + h << "' stroke='#e4e4e4'/>"
-        << "<text x='" << X(v) << "' y='" << m + h + 15 << "' text-anchor='middle'>" << tick_text(v) << "</text>\n";
-  for (double v : yt)
-    out << "<line x1='" << m << "' y1='" << Y(v) << "' x2='" << m + w << "' y2='" << Y(v) << "' stroke='#e4e4e4'/>"
-        << "<text x='" << m - 6 << "' y='" << Y(v) + 4 << "' text-anchor='end'>" << tick_text(v) << "</text>\n";
-  out << "<rect x='" << m << "' y='" << m << "' width='" << w << "' height='" << h << "' fill='none' stroke='black'/>\n"
-      << "<text x='" << m + w / 2 << "' y='" << H - 18 << "' text-anchor='middle'>" << xml_escape(x_label) << "</text>\n"
-      << "<text x='8' y='" << m - 10 << "'>" << xml_escape(y_label) << "</text>\n";
+  plot_frame(out, title, W, H, m, w, h, xt, yt, X, Y, x_label, y_label);
   std::vector<std::pair<double, double>> ends;
   std::vector<std::string> labels;
   for (std::size_t k = 0; k < series.size(); ++k) {
@@ -288,7 +280,7 @@ std::string loglog_plot(const std::string& title, const std::string& x_label, co
     std::string path;
     for (auto [x, y] : pts) {
       if (!(x > 0 && y > 0)) continue;
-      path += (path.empty() ? "M" : " L") + num("%.1f", X(x)) + "," + num("%.1f", Y(y));
+      path += (path.empty() ? "M" : " L") + fmt("%.1f", X(x)) + "," + fmt("%.1f", Y(y));
       out << "<circle cx='" << X(x) << "' cy='" << Y(y) << "' r='2.5' fill='" << colours[k % 12] << "'/>";
     }
     if (path.empty()) continue;

@@ -1,5 +1,7 @@
 #include "report.hpp"
 
+#include <cstdio>
+
 #include "bvhkit/error.hpp"
 
 namespace bvhkit::report {
@@ -74,6 +76,12 @@ std::map<std::string, double> average_reordering_gain(const std::vector<Cell>& c
   std::map<std::string, double> out;
   for (auto& [l, s] : sum) out[l] = s / count[l];
   return out;
+}
+
+std::string fmt(const char* format, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, format, v);
+  return buf;
 }
 
 std::string xml_escape(const std::string& text) {

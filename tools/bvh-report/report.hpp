@@ -53,6 +53,8 @@ std::map<std::string, double> average_relative(const std::vector<Cell>& cells, c
 /// good in both and better in one. y is the SAH cost unless given (e.g. the trace time of the workload).
 std::vector<std::string> pareto_front(const std::vector<Cell>& scene_cells, double (*y)(const Cell&) = nullptr);
 
+/// v printed with a printf format ("%.2f"), for tables and plots.
+std::string fmt(const char* format, double v);
 /// Text for SVG and XML: & < > " ' as entities (scene names and labels come from files and options).
 std::string xml_escape(const std::string& text);
 /// Build time plus the time to trace `rays` rays at the cell's measured rate (all ray types together), ms.

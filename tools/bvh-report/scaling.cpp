@@ -14,12 +14,6 @@ namespace bvhkit::report {
 
 namespace {
 
-std::string fmt(const char* f, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, f, v);
-  return buf;
-}
-
 // Builds that take less than this are timed warm: their first run, which pays for fresh pages, is not
 // counted. Longer ones count from the first (first-touch costs are then a small share, and a second SBVH
 // build of 12.9M triangles would take minutes).
