@@ -1,7 +1,9 @@
 # Builds the library and the unit tests with AddressSanitizer + UndefinedBehaviorSanitizer (BVHKIT_SANITIZE)
 # in WORK_DIR and runs them; any sanitizer report fails the test.
+# -O1 -g1 (line tables for the reports' stack traces), as the sanitizers' documentation advises: on 2 cores it
+# builds in half the time of -O2 -g (3.7 against about 8 minutes), and the tests take about as long.
 execute_process(COMMAND ${CMAKE_COMMAND} -S ${SOURCE_DIR} -B ${WORK_DIR} -DBVHKIT_SANITIZE=ON
-                        -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBVHKIT_SCENE_DIR=${SCENE_DIR}
+                        -DCMAKE_BUILD_TYPE=None "-DCMAKE_CXX_FLAGS=-O1 -g1" -DBVHKIT_SCENE_DIR=${SCENE_DIR}
                 RESULT_VARIABLE rc OUTPUT_QUIET)
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "configuring the sanitizer build failed")
