@@ -317,9 +317,8 @@ void write_scaling_plots(const std::string& dir, const std::vector<ScalingRow>& 
   write_file(dir + "/scaling_time.svg", loglog_plot(scene + " tiled K x K: build time against triangles",
                                                     "triangles (log scale)", "build time (ms, log scale)", time));
   write_file(dir + "/scaling_memory.svg",
-             loglog_plot(scene + " tiled K x K: peak memory against triangles (bvhkit: device buffers, mesh included;"
-                                 " Embree: its allocations)",
-                         "triangles (log scale)", "peak memory (MB, log scale)", memory));
+             loglog_plot(scene + " tiled K x K: peak memory against triangles", "triangles (log scale)",
+                         "peak memory (MB, log scale; bvhkit: device buffers, mesh included; Embree: its own)", memory));
 }
 
 namespace {
