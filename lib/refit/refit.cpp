@@ -34,13 +34,15 @@ void refit_nodes(Context& ctx, Buffer<BvhNode>& nodes, const Buffer<std::uint32_
                  in.geometry, in.indices, parent, arrivals);
 }
 
-// The caller's boxes as 6 floats each, checked.
-Buffer<float> upload_boxes(Context& ctx, const std::vector<Aabb>& boxes) {
+// The refit to the caller's boxes, uploaded as 6 floats each once checked.
+void refit_to_boxes(Context& ctx, Buffer<BvhNode>& nodes, const Buffer<std::uint32_t>& refs, std::uint32_t width,
+                    std::uint32_t tree_primitives, const std::vector<Aabb>& boxes) {
   detail::check_boxes(boxes, "refit");
   static_assert(sizeof(Aabb) == 6 * sizeof(float), "Aabb is lo[3], hi[3]");
-  Buffer<float> b(ctx, 6 * boxes.size());
-  b.upload(reinterpret_cast<const float*>(boxes.data()), 6 * boxes.size());
-  return b;
+  Buffer<float> geometry(ctx, 6 * boxes.size());
+  geometry.upload(reinterpret_cast<const float*>(boxes.data()), 6 * boxes.size());
+  Buffer<std::uint32_t> unused(ctx, 1);
+  refit_nodes(ctx, nodes, refs, width, tree_primitives, {geometry, unused, std::uint32_t(boxes.size()), true});
 }
 
 }  // namespace
@@ -56,15 +58,10 @@ void refit(Context& ctx, Bvh2& bvh, const Mesh& mesh) { refit(ctx, bvh, DeviceMe
 void refit(Context& ctx, WideBvh& bvh, const Mesh& mesh) { refit(ctx, bvh, DeviceMesh(ctx, mesh)); }
 
 void refit(Context& ctx, Bvh2& bvh, const std::vector<Aabb>& boxes) {
-  Buffer<float> geometry = upload_boxes(ctx, boxes);
-  Buffer<std::uint32_t> unused(ctx, 1);
-  refit_nodes(ctx, bvh.nodes, bvh.refs, 2, bvh.triangle_count, {geometry, unused, std::uint32_t(boxes.size()), true});
+  refit_to_boxes(ctx, bvh.nodes, bvh.refs, 2, bvh.triangle_count, boxes);
 }
 void refit(Context& ctx, WideBvh& bvh, const std::vector<Aabb>& boxes) {
-  Buffer<float> geometry = upload_boxes(ctx, boxes);
-  Buffer<std::uint32_t> unused(ctx, 1);
-  refit_nodes(ctx, bvh.nodes, bvh.refs, bvh.width, bvh.triangle_count,
-              {geometry, unused, std::uint32_t(boxes.size()), true});
+  refit_to_boxes(ctx, bvh.nodes, bvh.refs, bvh.width, bvh.triangle_count, boxes);
 }
 
 }  // namespace bvhkit

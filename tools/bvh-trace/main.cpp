@@ -225,6 +225,12 @@ struct Session {
   Tracer make_tracer(std::uint32_t w, const TraceOptions& o) {
     return w == 2 ? Tracer(ctx, bvh, dmesh, o) : Tracer(ctx, wide_tree(w), dmesh, o);
   }
+  /// The tree's tracer with these options but reordering mode `m` (reorder_modes).
+  Tracer tracer_reordering(const TraceOptions& o, int m) {
+    TraceOptions with = o;
+    with.reorder = reorder_modes[m];
+    return make_tracer(tree_width, with);
+  }
 };
 
 std::vector<std::size_t> selected_cameras(const Session& s, const std::string& camera_arg) {
@@ -353,10 +359,8 @@ int render_cameras(Session& s, const Args& a, const TraceOptions& topt, Tracer t
   std::vector<Tracer> mode_tracers;
   for (int m = 0; m < 3; ++m) {
     if (a.reorder_sweep) {
-      TraceOptions o = topt;
-      o.reorder = reorder_modes[m];
       modes.push_back(m);
-      mode_tracers.push_back(s.make_tracer(s.tree_width, o));
+      mode_tracers.push_back(s.tracer_reordering(topt, m));
     } else if (topt.reorder == reorder_modes[m]) {
       modes.push_back(m);
     }
@@ -412,11 +416,7 @@ double time_set(Context& ctx, Tracer& t, RaySet& s, unsigned repeat) {
 // that changes a hit is an error.
 void reorder_sweep(Session& s, const Args& a, const TraceOptions& topt, std::vector<RaySet>& sets) {
   std::vector<Tracer> tracers;
-  for (int m = 0; m < 3; ++m) {
-    TraceOptions o = topt;
-    o.reorder = reorder_modes[m];
-    tracers.push_back(s.make_tracer(s.tree_width, o));
-  }
+  for (int m = 0; m < 3; ++m) tracers.push_back(s.tracer_reordering(topt, m));
   for (auto& set : sets) {
     if (set.rays.empty()) continue;
     cli::progress("reorder off/on/auto: " + set.name);
