@@ -144,6 +144,34 @@ typedef struct Slot {
 #endif
 } Slot;
 
+/* A stack entry: a node to visit and, for closest hits, the distance at which the ray enters its box. A
+ * popped node entered beyond the ray's current hit is skipped (its children's boxes lie inside its box, so
+ * none of them could be hit: the same trees give the same hits, with fewer node fetches). Any-hit rays stop
+ * at their first hit, so their t never shrinks: they keep just the node. */
+#if ANY_HIT
+typedef uint StackEntry;
+BVHKIT_INLINE StackEntry stack_entry(uint node, float entry) { return node; }
+BVHKIT_INLINE uint entry_node(StackEntry e) { return e; }
+BVHKIT_INLINE bool entered_by(StackEntry e, float t) { return true; }
+#else
+typedef uint2 StackEntry;
+BVHKIT_INLINE StackEntry stack_entry(uint node, float entry) { return (uint2)(node, as_uint(entry)); }
+BVHKIT_INLINE uint entry_node(StackEntry e) { return e.x; }
+BVHKIT_INLINE bool entered_by(StackEntry e, float t) { return as_float(e.y) <= t; }
+#endif
+
+/* Pops the next node whose box the ray enters before its current hit into s->node; false when none is left. */
+BVHKIT_INLINE bool pop_node(Slot* s, const StackEntry* stack) {
+  while (s->sp) {
+    StackEntry e = stack[--s->sp];
+    if (entered_by(e, s->t)) {
+      s->node = entry_node(e);
+      return true;
+    }
+  }
+  return false;
+}
+
 /* The triangles of a leaf, in order. */
 BVHKIT_INLINE bool test_leaf(Slot* s, __global const LeafData* tris, uint first, uint count) {
 #if TRIANGLE_PACK > 1
@@ -213,7 +241,7 @@ BVHKIT_INLINE bool within_visit_limit(Slot* s, uint visit_limit, __global uint* 
 
 #if LAYOUT < 2
 /* One visit of the node loaded into `visit`; false when the ray is finished. */
-BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const LeafData* tris, uint visit_limit,
+BVHKIT_INLINE bool step(Slot* s, StackEntry* stack, const Visit* visit, __global const LeafData* tris, uint visit_limit,
                         __global uint* overflow) {
   if (s->sp == BVHKIT_INVALID || !within_visit_limit(s, visit_limit, overflow)) return false;
   uint index0, index1, count0, count1;
@@ -240,13 +268,12 @@ BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const
       atomic_or(overflow, 1u);
       return false;
     }
-    stack[s->sp++] = swap ? index0 : index1;
+    stack[s->sp++] = swap ? stack_entry(index0, entry0) : stack_entry(index1, entry1);
     s->node = swap ? index1 : index0;
   } else if (hit0 || hit1) {
     s->node = hit0 ? index0 : index1;
-  } else {
-    if (s->sp == 0) return false;
-    s->node = stack[--s->sp];
+  } else if (!pop_node(s, stack)) {
+    return false;
   }
   return true;
 }
@@ -351,7 +378,7 @@ BVHKIT_INLINE uint lowest_bit(uint bits) { return 31u - clz(bits & (0u - bits));
 
 /* One visit of a wide node: leaf children hit are intersected at once, interior children hit are pushed so
  * that the nearest (ORDERED) or the first in the ray's octant order is popped first. */
-BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const LeafData* tris, uint visit_limit,
+BVHKIT_INLINE bool step(Slot* s, StackEntry* stack, const Visit* visit, __global const LeafData* tris, uint visit_limit,
                         __global uint* overflow) {
   if (s->sp == BVHKIT_INVALID || !within_visit_limit(s, visit_limit, overflow)) return false;
   __global const Node* n = *visit;
@@ -403,14 +430,12 @@ BVHKIT_INLINE bool step(Slot* s, uint* stack, const Visit* visit, __global const
     atomic_or(overflow, 1u);
     return false;
   }
-  for (uint j = count; j > 1; --j) stack[s->sp++] = child_index(n, order[j - 1]);
+  for (uint j = count; j > 1; --j) stack[s->sp++] = stack_entry(child_index(n, order[j - 1]), entries[order[j - 1]]);
   if (count) {
     s->node = child_index(n, order[0]);
-  } else {
-    if (s->sp == 0) return false;
-    s->node = stack[--s->sp];
+    return true;
   }
-  return true;
+  return pop_node(s, stack);
 }
 #endif
 
@@ -434,7 +459,7 @@ __kernel void trace(__global const Node* nodes, __global const LeafData* tris, u
                     __global const Ray* rays, uint ray_count, __global Hit* hits, __global uint* next_ray,
                     uint visit_limit, __global uint* overflow) {
   Slot slot[RAYS_PER_ITEM];
-  uint stack[RAYS_PER_ITEM][STACK_SIZE];
+  StackEntry stack[RAYS_PER_ITEM][STACK_SIZE];
   uint first = get_global_id(0) * RAYS_PER_ITEM;
 #pragma unroll
   for (int r = 0; r < RAYS_PER_ITEM; ++r) {
