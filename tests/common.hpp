@@ -108,18 +108,21 @@ struct Traversal {
   const char* name;
   std::uint32_t width;
   TraceOptions::Layout layout;
+  bool packets = false;  // 8-ray packets (TraceOptions::Packets::On), else ray by ray (Off)
 };
 inline std::vector<Traversal> every_traversal() {
   return {{"pairs", 2, TraceOptions::Layout::Pairs},
           {"nodes", 2, TraceOptions::Layout::Nodes},
           {"wide4", 4, TraceOptions::Layout::Wide},
           {"wide8", 8, TraceOptions::Layout::Wide},
-          {"compressed8", 8, TraceOptions::Layout::Compressed}};
+          {"compressed8", 8, TraceOptions::Layout::Compressed},
+          {"wide8-packets", 8, TraceOptions::Layout::Wide, true}};
 }
 /// A tracer of the binary BVH in the given traversal, collapsed first (defaults) when it is wide.
 inline Tracer make_tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Traversal& t,
                           TraceOptions options = {}) {
   options.layout = t.layout;
+  options.packets = t.packets ? TraceOptions::Packets::On : TraceOptions::Packets::Off;
   if (t.width == 2) return Tracer(ctx, bvh, mesh, options);
   CollapseOptions c;
   c.width = t.width;

@@ -401,6 +401,7 @@ TEST(Variants, EveryVariantGivesTheDefaultsHits) {
   const std::vector<Combination> wide = {{true, 3, false}, {false, 8, true}};
   for (const auto& t : test::every_traversal())
     for (const auto& [ordered, rpi, persistent] : t.width > 2 ? wide : pairwise) {
+      if (t.packets) continue;  // packets take none of these options (see Variants.PacketsGiveTheSameHits)
       TraceOptions o;
       o.nearest_first = ordered;
       o.rays_per_item = rpi;
@@ -568,6 +569,11 @@ TEST(Variants, InvalidOptionsAreErrors) {
   EXPECT_THROW(Tracer(ctx, bvh, mesh, o), Error);
   DeviceMesh other(ctx, scenes::grid(3));
   EXPECT_THROW(Tracer(ctx, bvh, other), Error);
+  o = {};
+  o.packets = TraceOptions::Packets::On;  // packets need the wide layout
+  EXPECT_NE(test::error_of([&] { Tracer(ctx, bvh, mesh, o); }).find("packets"), std::string::npos);
+  o.layout = TraceOptions::Layout::Compressed;
+  EXPECT_NE(test::error_of([&] { Tracer(ctx, collapse(ctx, bvh), mesh, o); }).find("packets"), std::string::npos);
 }
 
 // SIMD leaf packs run the scalar test's arithmetic lane by lane, in the scalar loop's order, so every pack
@@ -617,4 +623,68 @@ TEST(Variants, EveryTrianglePackGivesTheSameHitsBitForBit) {
       }
     }
   }
+}
+
+// Packets test each ray against the same boxes with the same arithmetic and its leaves with the same test,
+// only the order of the leaves differs: every ray's closest distance is the same bit for bit, and so is its
+// hit where no other triangle lies at that distance (the rays aimed at shared vertices and edges may take
+// another of the triangles there); any-hit rays are occluded exactly when they were. Auto takes packets for
+// coherent batches of at least auto_packet_min_rays rays and traces scattered or small ones ray by ray.
+TEST(Variants, PacketsGiveTheSameHits) {
+  Context& ctx = test::context();
+  Mesh mesh = scenes::random_triangles(20000, 0.05f, 9);
+  Mesh grid = scenes::grid(24);
+  std::uint32_t base = std::uint32_t(mesh.positions.size() / 3);
+  for (float p : grid.positions) mesh.positions.push_back(p * 0.04f);
+  for (std::uint32_t i : grid.indices) mesh.indices.push_back(base + i);
+  DeviceMesh dmesh(ctx, mesh);
+  BuildOptions bo;
+  bo.method = Method::Sbvh;
+  Bvh2 bvh = build(ctx, dmesh, bo);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(0, 1), d(-1, 1);
+  std::vector<Ray> camera, scattered, grazing;
+  for (int y = 0; y < 96; ++y)  // a pinhole camera's rays in pixel order, some of them invalid
+    for (int x = 0; x < 128; ++x)
+      camera.push_back(Ray{{0.5f, 0.5f, -1.0f}, (x + y) % 97 == 0 ? -1.0f : 0.0f,
+                           {(x - 64) / 128.0f, (y - 48) / 128.0f, 1.0f}, INFINITY});
+  for (int i = 0; i < 10000; ++i) scattered.push_back(Ray{{u(rng), u(rng), u(rng)}, 0, {d(rng), d(rng), d(rng)}, INFINITY});
+  for (int z = 1; z < 24; ++z)
+    for (int x = 1; x < 24; ++x) {
+      float target[3] = {0.04f * x, 0, 0.04f * (z + 0.5f * (x & 1))};  // vertices and edge midpoints
+      float o[3] = {target[0] + 0.1f * d(rng), 0.5f, target[2] + 0.1f * d(rng)};
+      grazing.push_back(Ray{{o[0], o[1], o[2]}, 0, {target[0] - o[0], -0.5f, target[2] - o[2]}, INFINITY});
+    }
+  for (std::uint32_t width : {4u, 8u}) {
+    test::Traversal single{"wide", width, TraceOptions::Layout::Wide}, packets{"packets", width, TraceOptions::Layout::Wide, true};
+    Tracer one = test::make_tracer(ctx, bvh, dmesh, single), packed = test::make_tracer(ctx, bvh, dmesh, packets);
+    for (const auto* set : {&camera, &scattered, &grazing}) {
+      bool ties_allowed = set == &grazing;
+      std::vector<Hit> expect = one.trace(*set), got = packed.trace(*set);
+      std::vector<Hit> expect_any = one.trace(*set, Query::Any), got_any = packed.trace(*set, Query::Any);
+      EXPECT_GT(set->size() - misses(expect), set->size() / 4) << width;
+      std::size_t other_triangle = 0;
+      for (std::size_t i = 0; i < set->size(); ++i) {
+        ASSERT_EQ(got[i].t, expect[i].t) << width << "-wide ray " << i;
+        if (got[i].id != expect[i].id) {
+          ASSERT_TRUE(ties_allowed) << width << "-wide ray " << i << ": id " << got[i].id << " vs " << expect[i].id;
+          ++other_triangle;
+        } else {
+          ASSERT_EQ(std::memcmp(&got[i], &expect[i], sizeof(Hit)), 0) << width << "-wide ray " << i;
+        }
+        ASSERT_EQ(got_any[i].id == BVHKIT_INVALID, expect_any[i].id == BVHKIT_INVALID) << width << "-wide ray " << i;
+      }
+      EXPECT_LT(other_triangle, set->size() / 4) << width;
+    }
+    EXPECT_EQ(packed.packet_counts().in_packets, 6u);
+  }
+  TraceOptions automatic;
+  automatic.layout = TraceOptions::Layout::Wide;
+  Tracer chooser(ctx, collapse(ctx, bvh), dmesh, automatic);
+  std::vector<Ray> small(camera.begin(), camera.begin() + 4096);
+  chooser.trace(camera);
+  chooser.trace(scattered);
+  chooser.trace(small);
+  EXPECT_EQ(chooser.packet_counts().in_packets, 1u);  // the camera's 12288 rays
+  EXPECT_EQ(chooser.packet_counts().ray_by_ray, 2u);  // scattered, and too few
 }

@@ -30,6 +30,14 @@ struct TraceOptions {
   /// distance, else take them in slot order, which for 8-wide trees is the ray's octant order).
   bool nearest_first = true;
   std::uint32_t rays_per_item = 2;  ///< rays one work-item traces in lockstep (1..8)
+  /// Packets (Layout::Wide): each work-item traces 8 neighbouring rays as one packet with one shared stack,
+  /// each node fetched once for all 8 and its boxes tested against the 8 rays at once; leaves are tested ray
+  /// by ray with the same test, so the hits are the same. Pays for coherent rays (camera rays, shadow rays
+  /// toward one light), not for scattered ones. On: every batch (rays_per_item is then 8); Auto: batches of
+  /// at least auto_packet_min_rays rays that are coherent in their given order (the test Reorder::Auto
+  /// samples, under auto_reorder_min_incoherence) and not reordered, on the wide layout; Off: ray by ray.
+  enum class Packets { Off, On, Auto };
+  Packets packets = Packets::Auto;
   bool persistent = false;          ///< finished rays' slots fetch new rays from a global counter
   std::uint32_t local_size = 32;    ///< work-group size
   std::uint32_t stack_size = 96;    ///< traversal stack entries per ray; deeper trees are an Error
@@ -53,6 +61,13 @@ struct TraceOptions {
 constexpr std::uint32_t auto_reorder_min_rays = 1u << 16;
 constexpr std::uint32_t auto_reorder_min_triangles = 250000;
 constexpr double auto_reorder_min_incoherence = 0.5;
+constexpr std::uint32_t auto_packet_min_rays = 8192;  // below, the coherence sample costs more than packets gain
+
+/// Packets' decisions over a Tracer's trace calls.
+struct PacketCounts {
+  std::uint64_t in_packets = 0;
+  std::uint64_t ray_by_ray = 0;
+};
 
 /// Ray reordering's decisions over a Tracer's trace calls (calls with no rays or no triangles count in neither).
 struct ReorderCounts {
@@ -83,6 +98,8 @@ class Tracer {
   const TraceOptions& options() const;
   std::uint32_t width() const;  ///< 2, 4 or 8
   ReorderCounts reorder_counts() const;
+  /// Batches traced in packets and ray by ray (see TraceOptions::Packets).
+  PacketCounts packet_counts() const;
 
  private:
   struct State;

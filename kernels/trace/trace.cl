@@ -14,6 +14,9 @@
  *   TRIANGLE_PACK   1: leaf triangles one by one, tris[3*i .. 3*i+2] = the vertices of leaf triangle i (in leaf
  *                   order), v0.w = the triangle id; 4 or 8: leaf triangles in packs of that many, structure
  *                   of arrays (see intersect.h), one vector test per pack; each leaf starts a new pack
+ *   PACKET          1 (wide layout only): the RAYS_PER_ITEM (8) rays of a work-item are one packet, its lanes,
+ *                   sharing one traversal stack: each node is fetched once for all of them and its children's
+ *                   boxes are tested against the 8 rays at once; leaves are tested ray by ray as without it
  *   PROFILE         measurement variants for bvh-trace --profile (0 in use): 1 every leaf test done twice,
  *                   2 every node's box tests done twice, 3 rays set up and their hits written, no traversal;
  *                   the time they add (or take) against PROFILE 0 is the share of that part
@@ -47,6 +50,12 @@
 #endif
 #ifndef PROFILE
 #define PROFILE 0
+#endif
+#ifndef PACKET
+#define PACKET 0
+#endif
+#if PACKET && (LAYOUT != 2 || RAYS_PER_ITEM != 8 || PROFILE)
+#error "packets are 8 rays over the wide layout, without profiling variants"
 #endif
 #if TRIANGLE_PACK > 1
 typedef float LeafData;
@@ -374,6 +383,15 @@ BVHKIT_INLINE void child_slabs(__global const Node* n, const PreparedRay* r, con
   *entry_out = entry;
 }
 
+/* The same for the 8 lanes of a packet (whatever the node width), and back. */
+BVHKIT_INLINE uint lane_bits_of(int8 m) {
+  int8 b = m & (int8)(1, 2, 4, 8, 16, 32, 64, 128);
+  int4 b4 = b.lo | b.hi;
+  int2 b2 = b4.lo | b4.hi;
+  return (uint)(b2.x | b2.y);
+}
+BVHKIT_INLINE int8 hit_mask(uint bits) { return ((int8)(bits) & (int8)(1, 2, 4, 8, 16, 32, 64, 128)) != (int8)(0); }
+
 BVHKIT_INLINE uint lowest_bit(uint bits) { return 31u - clz(bits & (0u - bits)); }
 
 /* One visit of a wide node: leaf children hit are intersected at once, interior children hit are pushed so
@@ -452,6 +470,150 @@ BVHKIT_INLINE void finish_ray(const Slot* s, __global Hit* hits) {
   hits[s->index] = h;
 }
 
+#if PACKET
+/* ---- Packets: lane j of a vector is ray j of the work-item. ---- */
+typedef struct Packet {
+  float8 org[3], inv[3], tmin, t; /* tmin +inf: a finished or empty lane, which no box test passes */
+  int8 neg[3];
+} Packet;
+
+BVHKIT_INLINE float lane_of(float8 v, uint j) {
+  float l[8];
+  vstore8(v, 0, l);
+  return l[j];
+}
+
+/* Every ray's entry and exit distance into child c of node n, with the same arithmetic as child_slabs. */
+BVHKIT_INLINE int8 packet_hits(__global const Node* n, uint c, const Packet* p, float8* entry_out) {
+  float8 entry = p->tmin, exit = (float8)(INFINITY);
+#pragma unroll
+  for (int k = 0; k < 3; ++k) {
+    float8 tl = ((float8)(n->lo[k][c]) - p->org[k]) * p->inv[k], th = ((float8)(n->hi[k][c]) - p->org[k]) * p->inv[k];
+    float8 tn = select(tl, th, p->neg[k]), tf = select(th, tl, p->neg[k]);
+    entry = select(entry, tn, isgreater(tn, entry));
+    exit = select(exit, tf, isless(tf, exit));
+  }
+  exit *= BVHKIT_BOX_EXIT_SCALE;
+  exit = select(exit, p->t, isless(p->t, exit));
+  *entry_out = entry;
+  return islessequal(entry, exit);
+}
+
+/* A packet's stack entry: the node and each ray's entry distance (+inf: the ray misses it). */
+typedef struct PacketEntry {
+  float8 entry;
+  uint node;
+} PacketEntry;
+
+/* The leaf in child c for every ray that enters it before its current hit. */
+BVHKIT_INLINE void packet_leaf(Slot* slot, Packet* p, uint hit_lanes, float8 entry, __global const LeafData* tris,
+                               uint first, uint count) {
+  float e[8];
+  vstore8(entry, 0, e);
+  for (; hit_lanes; hit_lanes &= hit_lanes - 1u) {
+    uint j = lowest_bit(hit_lanes);
+    if (!(e[j] <= slot[j].t)) continue;
+    bool stop = intersect_leaf(&slot[j], tris, first, count);
+    float t[8], tmin[8];
+    vstore8(p->t, 0, t);
+    vstore8(p->tmin, 0, tmin);
+    t[j] = slot[j].t;
+    if (stop) tmin[j] = INFINITY; /* an any-hit ray is done */
+    p->t = vload8(0, t);
+    p->tmin = vload8(0, tmin);
+  }
+}
+
+/* One visit of node n for the whole packet; pushes the interior children some ray enters, nearest last. */
+BVHKIT_INLINE bool packet_step(Slot* slot, Packet* p, __global const Node* n, PacketEntry* stack, uint* sp,
+                               __global const LeafData* tris, __global uint* overflow) {
+  uint order[WIDTH], count = 0;
+  float key[WIDTH];
+  float8 entries[WIDTH];
+  for (uint c = 0; c < WIDTH; ++c) {
+    if (n->child[c] == BVHKIT_INVALID) continue;
+    float8 entry;
+    uint hit = lane_bits_of(packet_hits(n, c, p, &entry));
+    if (!hit) continue;
+    if (n->count[c]) {
+      packet_leaf(slot, p, hit, entry, tris, n->child[c], n->count[c]);
+      continue;
+    }
+    entry = select((float8)(INFINITY), entry, hit_mask(hit));
+    float8 m = fmin(entry, entry.s10325476); /* the nearest ray's entry orders the children */
+    m = fmin(m, m.s23016745);
+    m = fmin(m, m.s45670123);
+    uint j = count++;
+    for (; j > 0 && key[j - 1] < m.s0; --j) { /* farthest first: the nearest is pushed last, popped first */
+      key[j] = key[j - 1];
+      order[j] = order[j - 1];
+      entries[j] = entries[j - 1];
+    }
+    key[j] = m.s0;
+    order[j] = n->child[c];
+    entries[j] = entry;
+  }
+  if (*sp + count > STACK_SIZE) {
+    atomic_or(overflow, 1u);
+    return false;
+  }
+  for (uint j = 0; j < count; ++j) {
+    stack[*sp].node = order[j];
+    stack[*sp].entry = entries[j];
+    ++*sp;
+  }
+  return true;
+}
+
+__kernel void trace(__global const Node* nodes, __global const LeafData* tris, uint root_leaf_count,
+                    __global const Ray* rays, uint ray_count, __global Hit* hits, __global uint* next_ray,
+                    uint visit_limit, __global uint* overflow) {
+  Slot slot[8];
+  Packet p;
+  float org[3][8], inv[3][8], tmin[8], t[8];
+  int neg[3][8];
+  uint first = get_global_id(0) * 8;
+  for (uint j = 0; j < 8; ++j) {
+    slot[j].index = BVHKIT_INVALID;
+    if (first + j < ray_count) start_ray(&slot[j], rays, first + j);
+    bool live = slot[j].index != BVHKIT_INVALID && slot[j].sp != BVHKIT_INVALID;
+    for (int k = 0; k < 3; ++k) {
+      org[k][j] = live ? slot[j].ray.org[k] : 0.0f;
+      inv[k][j] = live ? slot[j].ray.inv[k] : 1.0f;
+      neg[k][j] = live && slot[j].ray.neg[k] ? -1 : 0;
+    }
+    tmin[j] = live ? slot[j].ray.tmin : INFINITY;
+    t[j] = live ? slot[j].t : -INFINITY;
+  }
+  for (int k = 0; k < 3; ++k) {
+    p.org[k] = vload8(0, org[k]);
+    p.inv[k] = vload8(0, inv[k]);
+    p.neg[k] = vload8(0, neg[k]);
+  }
+  p.tmin = vload8(0, tmin);
+  p.t = vload8(0, t);
+  if (root_leaf_count) {
+    packet_leaf(slot, &p, lane_bits_of(islessequal(p.tmin, p.t)), p.tmin, tris, 0, root_leaf_count);
+  } else {
+    PacketEntry stack[STACK_SIZE];
+    uint sp = 1, visits = 0;
+    stack[0].node = 0;
+    stack[0].entry = p.tmin;
+    while (sp) {
+      PacketEntry e = stack[--sp];
+      if (!any(islessequal(e.entry, p.t) & isless(p.tmin, (float8)(INFINITY)))) continue; /* no ray enters it in time */
+      if (++visits > visit_limit) {
+        atomic_or(overflow, 2u);
+        break;
+      }
+      if (!packet_step(slot, &p, load_visit(nodes, e.node), stack, &sp, tris, overflow)) break;
+    }
+  }
+  for (uint j = 0; j < 8; ++j)
+    if (slot[j].index != BVHKIT_INVALID) finish_ray(&slot[j], hits);
+}
+
+#else
 /* root_leaf_count > 0: the whole tree is one leaf of that many triangles (no interior node to visit).
  * next_ray: the persistent mode's counter, starting at get_global_size(0) * RAYS_PER_ITEM. visit_limit: the
  * number of nodes; overflow: bit 0 the stack overflowed, bit 1 a ray visited more nodes than the tree has. */
@@ -497,3 +659,5 @@ __kernel void trace(__global const Node* nodes, __global const LeafData* tris, u
     }
   }
 }
+
+#endif

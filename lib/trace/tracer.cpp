@@ -23,6 +23,7 @@ struct Tracer::State {
   std::uint32_t triangle_count = 0;
   Buffer<std::uint32_t> next_ray, overflow;  // the persistent mode's ray counter; the overflow flags (trace.cl)
   ReorderCounts reorder_counts;
+  PacketCounts packet_counts;
 
   /// The set-up every tree shares; false for a tree without nodes (every ray misses).
   bool start(Context& c, const TraceOptions& o, TraceOptions::Layout l, std::uint32_t w, std::size_t node_count,
@@ -73,15 +74,19 @@ static int layout_number(TraceOptions::Layout l) {
   }
 }
 
-static std::string defines(const TraceOptions& o, std::uint32_t width, Query q) {
+static std::uint32_t rays_per_item(const TraceOptions& o, bool packets) { return packets ? 8 : o.rays_per_item; }
+
+static std::string defines(const TraceOptions& o, std::uint32_t width, Query q, bool packets) {
   return "-DLAYOUT=" + std::to_string(layout_number(o.layout)) + " -DWIDTH=" + std::to_string(width) +
          " -DANY_HIT=" + std::to_string(q == Query::Any) + " -DORDERED=" + std::to_string(o.nearest_first) +
-         " -DRAYS_PER_ITEM=" + std::to_string(o.rays_per_item) + " -DPERSISTENT=" + std::to_string(o.persistent) +
+         " -DRAYS_PER_ITEM=" + std::to_string(rays_per_item(o, packets)) + (packets ? " -DPACKET=1" : "") + " -DPERSISTENT=" + std::to_string(o.persistent) +
          " -DSTACK_SIZE=" + std::to_string(o.stack_size) + " -DTRIANGLE_PACK=" + std::to_string(o.triangle_pack) +
          (o.profile == TraceOptions::Profile::Off ? "" : " -DPROFILE=" + std::to_string(int(o.profile)));
 }
 
-std::string describe(const TraceOptions& o, std::uint32_t width) { return defines(o, width, Query::Closest); }
+std::string describe(const TraceOptions& o, std::uint32_t width) {
+  return defines(o, width, Query::Closest, o.packets == TraceOptions::Packets::On);
+}
 
 const char* layout_name(TraceOptions::Layout l) {
   switch (l) {
@@ -108,6 +113,8 @@ void check_options(const TraceOptions& options, std::uint32_t tree_triangles, co
     throw Error("trace: local_size must be in 1..1024, got " + std::to_string(options.local_size));
   if (options.stack_size < 8 || options.stack_size > 1024)
     throw Error("trace: stack_size must be in 8..1024, got " + std::to_string(options.stack_size));
+  if (options.packets == TraceOptions::Packets::On && options.profile != TraceOptions::Profile::Off)
+    throw Error("trace: the profiling variants trace ray by ray, not in packets");
   if (options.triangle_pack != 1 && options.triangle_pack != 4 && options.triangle_pack != 8)
     throw Error("trace: triangle_pack must be 1, 4 or 8, got " + std::to_string(options.triangle_pack));
   if (tree_triangles != mesh.triangle_count)
@@ -153,6 +160,8 @@ Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Trac
     : s_(std::make_unique<State>()) {
   check_options(options, bvh.triangle_count, mesh);
   TraceOptions::Layout layout = options.layout == TraceOptions::Layout::Auto ? TraceOptions::Layout::Pairs : options.layout;
+  if (options.packets == TraceOptions::Packets::On)
+    throw Error("trace: packets need a wide BVH and the wide layout (see collapse.hpp)");
   if (layout != TraceOptions::Layout::Pairs && layout != TraceOptions::Layout::Nodes)
     throw Error(std::string("trace: the ") + layout_name(layout) + " layout needs a wide BVH (see collapse.hpp)");
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
@@ -194,6 +203,8 @@ Tracer::Tracer(Context& ctx, const WideBvh& bvh, const DeviceMesh& mesh, const T
                 std::to_string(bvh.width) + " wide");
   if (layout == TraceOptions::Layout::Compressed && bvh.width != 8)
     throw Error("trace: the compressed layout is 8 wide, this BVH is " + std::to_string(bvh.width) + " wide");
+  if (options.packets == TraceOptions::Packets::On && layout != TraceOptions::Layout::Wide)
+    throw Error(std::string("trace: packets need the wide layout, not ") + layout_name(layout));
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
   if (!s.start(ctx, options, layout, bvh.width, bvh.nodes.size(), bvh.triangle_count)) return;
@@ -243,6 +254,7 @@ Tracer& Tracer::operator=(Tracer&&) noexcept = default;
 const TraceOptions& Tracer::options() const { return s_->options; }
 std::uint32_t Tracer::width() const { return s_->width; }
 ReorderCounts Tracer::reorder_counts() const { return s_->reorder_counts; }
+PacketCounts Tracer::packet_counts() const { return s_->packet_counts; }
 
 void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std::uint32_t count) {
   State& s = *s_;
@@ -256,34 +268,46 @@ void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std:
     return;
   }
   const TraceOptions& o = s.options;
-  auto traverse = [&](const Buffer<Ray>& in, Buffer<Hit>& out) {
-    std::uint32_t items = (count + o.rays_per_item - 1) / o.rays_per_item;
-    std::uint32_t padded = std::uint32_t(detail::round_up(items, o.local_size));
-    std::uint32_t start = padded * o.rays_per_item;
-    s.next_ray.upload(&start, 1);
-    s.overflow.fill_zero();
-    auto& k = s.ctx->impl().kernel("trace/trace.cl", "trace", defines(o, s.width, query));
-    detail::launch(*s.ctx, k, items, o.local_size, s.traversal_nodes(), s.triangles, s.root_leaf_count, in, count,
-                   out, s.next_ray, s.traversal_node_count(), s.overflow);
-  };
   Context& ctx = *s.ctx;
   auto& impl = ctx.impl();
   const char* src = "trace/reorder.cl";
-  bool sort = o.reorder == TraceOptions::Reorder::On;
-  // Auto: only big batches in big scenes (see TraceOptions::Reorder), and only rays that are not already
-  // coherent in their given order.
-  if (o.reorder == TraceOptions::Reorder::Auto && count >= auto_reorder_min_rays &&
-      s.triangle_count >= auto_reorder_min_triangles) {
+  // The share of sampled neighbouring ray pairs that are far apart (reorder.cl), measured at most once.
+  double incoherence = -1;
+  auto sampled_incoherence = [&] {
+    if (incoherence >= 0) return incoherence;
     const std::uint32_t samples = 4096;
     Buffer<std::uint32_t> incoherent(ctx, samples);
     detail::launch(ctx, impl.kernel(src, "incoherent_pairs"), samples, 64, rays, count, samples, s.scene_lo,
                    s.scene_hi, incoherent);
     double n = 0;
     for (std::uint32_t x : incoherent.download()) n += x;
-    sort = n >= auto_reorder_min_incoherence * samples;
-  }
+    return incoherence = n / samples;
+  };
+  bool sort = o.reorder == TraceOptions::Reorder::On;
+  // Auto: only big batches in big scenes (see TraceOptions::Reorder), and only rays that are not already
+  // coherent in their given order.
+  if (o.reorder == TraceOptions::Reorder::Auto && count >= auto_reorder_min_rays &&
+      s.triangle_count >= auto_reorder_min_triangles)
+    sort = sampled_incoherence() >= auto_reorder_min_incoherence;
   if (o.reorder == TraceOptions::Reorder::Auto && !sort) ++s.reorder_counts.kept_in_order;
   if (sort) ++s.reorder_counts.sorted;
+  // Packets, Auto: coherent batches in their given order (sorted rays were measured slower in packets).
+  bool packets = o.packets == TraceOptions::Packets::On;
+  if (o.packets == TraceOptions::Packets::Auto && o.layout == TraceOptions::Layout::Wide && !sort &&
+      o.profile == TraceOptions::Profile::Off && count >= auto_packet_min_rays)
+    packets = sampled_incoherence() < auto_reorder_min_incoherence;
+  ++(packets ? s.packet_counts.in_packets : s.packet_counts.ray_by_ray);
+  auto traverse = [&](const Buffer<Ray>& in, Buffer<Hit>& out) {
+    std::uint32_t per_item = rays_per_item(o, packets);
+    std::uint32_t items = (count + per_item - 1) / per_item;
+    std::uint32_t padded = std::uint32_t(detail::round_up(items, o.local_size));
+    std::uint32_t start = padded * per_item;
+    s.next_ray.upload(&start, 1);
+    s.overflow.fill_zero();
+    auto& k = impl.kernel("trace/trace.cl", "trace", defines(o, s.width, query, packets));
+    detail::launch(ctx, k, items, o.local_size, s.traversal_nodes(), s.triangles, s.root_leaf_count, in, count,
+                   out, s.next_ray, s.traversal_node_count(), s.overflow);
+  };
   if (sort) {
     // Sort by the rays' keys, trace in that order, put the hits back: all of it is the trace's time.
     Buffer<std::uint64_t> keys(ctx, count);

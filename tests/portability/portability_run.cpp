@@ -111,11 +111,13 @@ int main(int argc, char** argv) {
           }
         }
         const TraceOptions::Layout layouts[] = {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes,
-                                                TraceOptions::Layout::Wide, TraceOptions::Layout::Compressed};
-        const char* layout_names[] = {"pairs", "nodes", "wide8", "compressed8"};
-        for (int l = 0; l < 4; ++l) {
+                                                TraceOptions::Layout::Wide, TraceOptions::Layout::Compressed,
+                                                TraceOptions::Layout::Wide};
+        const char* layout_names[] = {"pairs", "nodes", "wide8", "compressed8", "wide8packets"};
+        for (int l = 0; l < 5; ++l) {
           TraceOptions t;
           t.layout = layouts[l];
+          t.packets = l == 4 ? TraceOptions::Packets::On : TraceOptions::Packets::Off;
           CollapseOptions c;
           c.width = 8;
           c.compressed = t.layout == TraceOptions::Layout::Compressed;

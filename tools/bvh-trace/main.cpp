@@ -27,6 +27,7 @@ struct RaySet {
   bool any_hit;
   std::vector<Hit> hits;
   double trace_ms = 0;
+  bool in_packets = false;  // the tracer chose packets for this set (TraceOptions::Packets)
   double embree_ms = 0, embree_robust_ms = 0;
   embree::Agreement vs_embree;
   double reorder_ms[3] = {0, 0, 0};  // --reorder-sweep: off, on, auto
@@ -100,7 +101,7 @@ double mrays(double n, double ms) { return ms > 0 ? n / ms / 1e3 : 0.0; }
 // The command line, parsed and checked.
 struct Args {
   std::string scene_arg, bvh_path, method_arg = "lbvh", camera_arg = "all";
-  std::string image_path, rays_in, hits_out, reorder_arg, device_spec;
+  std::string image_path, rays_in, hits_out, reorder_arg, device_spec, packets_arg = "auto";
   std::vector<std::string> types;  // primary, shadow, diffuse
   std::uint32_t tree_width = 0;    // 0: not given (2, or Method::Auto's choice)
   std::uint32_t width = 0, height = 0;
@@ -139,6 +140,9 @@ void declare_options(cli::Parser& p, Args& a, std::string& size_arg, std::string
   p.option("--local-size", "N", "work-group size (default 32)", [&](const std::string& v) { a.topt.local_size = parse_uint32(v); });
   p.flag("--unordered", "visit the left child first instead of the nearer one", unordered);
   p.flag("--persistent", "finished rays' slots fetch the next ray from a global counter", persistent);
+  p.option("--packets", "off|on|auto", "wide layout: trace 8 neighbouring rays as one packet with one shared stack\n"
+           "(auto: batches of 8192+ rays that are coherent in their order and not reordered; default auto)",
+           [&](const std::string& v) { a.packets_arg = v; });
   p.flag("--render", "path-trace the scene (wavefront, next-event estimation) and write -o OUT.exr (linear) or OUT.png (tone-mapped x/(1+x), sRGB)", a.render_mode);
   p.option("--spp", "N", "--render: samples per pixel (default 32)", [&](const std::string& v) { a.ropt.samples = parse_uint32(v); });
   p.option("--bounces", "N", "--render: path vertices with next-event estimation (default 8)", [&](const std::string& v) { a.ropt.bounces = parse_uint32(v); });
@@ -187,6 +191,13 @@ Args parse_args(int argc, char** argv) {
   a.topt.reorder = reorder_modes[m];
   a.topt.nearest_first = !unordered;
   a.topt.persistent = persistent;
+  const char* packet_names[3] = {"off", "on", "auto"};
+  const TraceOptions::Packets packet_modes[3] = {TraceOptions::Packets::Off, TraceOptions::Packets::On,
+                                                 TraceOptions::Packets::Auto};
+  int pm = 0;
+  while (pm < 3 && a.packets_arg != packet_names[pm]) ++pm;
+  if (pm == 3) p.fail("--packets must be off, on or auto");
+  a.topt.packets = packet_modes[pm];
   if (std::sscanf(size_arg.c_str(), "%ux%u", &a.width, &a.height) != 2 || a.width == 0 || a.height == 0)
     p.fail("--size must be WxH, e.g. 1024x768");
   std::stringstream ss(types_arg);
@@ -572,6 +583,7 @@ void write_json(const Session& s, const Args& a, const TraceOptions& topt, const
   for (auto& set : sets) {
     j.key(set.name).begin_object();
     j.field("rays", set.rays.size()).field("any_hit", set.any_hit).field("trace_ms", set.trace_ms);
+    j.field("packets", set.in_packets);
     j.field("mrays_s", mrays(set.rays.size(), set.trace_ms));
     if (a.reorder_sweep)
       for (int m = 0; m < 3; ++m)
@@ -669,7 +681,7 @@ void print_text(const Session& s, const Args& a, const TraceOptions& topt, const
   if (a.vs_embree)
     std::printf(" %9s %9s %8s %8s %10s %17s %6s %10s", "Embree", "robust", "ratio", "ratio-r", "mismatch",
                 "ours/Embree/edge", "ties", "max rel t");
-  std::printf("\n");
+  std::printf(" %8s\n", "packets");
   for (auto& set : sets) {
     std::printf("%-8s %10zu %10.2f %9.2f", set.name.c_str(), set.rays.size(), set.trace_ms, mrays(set.rays.size(), set.trace_ms));
     if (a.vs_embree)
@@ -677,7 +689,7 @@ void print_text(const Session& s, const Args& a, const TraceOptions& topt, const
                   mrays(set.rays.size(), set.embree_robust_ms), set.embree_ms / set.trace_ms,
                   set.embree_robust_ms / set.trace_ms, set.vs_embree.mismatches(), set.vs_embree.ours_wrong,
                   set.vs_embree.reference_wrong, set.vs_embree.on_edge, set.vs_embree.ties, set.vs_embree.max_rel_t);
-    std::printf("\n");
+    std::printf(" %8s\n", set.in_packets ? "yes" : "no");
   }
   print_extra_tables(a, sets, variants);
   if (!a.image_path.empty()) std::printf("written   %s\n", a.image_path.c_str());
@@ -699,7 +711,9 @@ int run(const Args& a) {
   std::vector<RaySet> sets = make_ray_sets(s, a, tracer, primary);
   for (auto& set : sets) {
     cli::progress("tracing " + std::to_string(set.rays.size()) + " " + set.name + " rays");
+    std::uint64_t packet_calls = tracer.packet_counts().in_packets;
     set.trace_ms = time_set(ctx, tracer, set, a.repeat);
+    set.in_packets = tracer.packet_counts().in_packets > packet_calls;
   }
   if (a.reorder_sweep) reorder_sweep(s, a, topt, sets);
   if (a.profile) profile_sets(s, a, topt, sets);
