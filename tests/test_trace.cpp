@@ -576,17 +576,35 @@ TEST(Variants, InvalidOptionsAreErrors) {
   EXPECT_NE(test::error_of([&] { Tracer(ctx, collapse(ctx, bvh), mesh, o); }).find("packets"), std::string::npos);
 }
 
+// Random triangles and a grid of shared edges and vertices (scaled into the same unit cube).
+static Mesh triangles_and_grid() {
+  Mesh mesh = scenes::random_triangles(20000, 0.05f, 9);
+  Mesh grid = scenes::grid(24);  // shared edges and vertices
+  std::uint32_t base = std::uint32_t(mesh.positions.size() / 3);
+  for (float p : grid.positions) mesh.positions.push_back(p * 0.04f);
+  for (std::uint32_t i : grid.indices) mesh.indices.push_back(base + i);
+  return mesh;
+}
+// Rays at the grid's vertices and edge midpoints, from random points above it.
+static std::vector<Ray> grazing_rays(std::mt19937& rng) {
+  std::uniform_real_distribution<float> d(-1, 1);
+  std::vector<Ray> rays;
+  for (int z = 1; z < 24; ++z)
+    for (int x = 1; x < 24; ++x) {
+      float target[3] = {0.04f * x, 0, 0.04f * (z + 0.5f * (x & 1))};
+      float o[3] = {target[0] + 0.1f * d(rng), 0.5f, target[2] + 0.1f * d(rng)};
+      rays.push_back(Ray{{o[0], o[1], o[2]}, 0, {target[0] - o[0], -0.5f, target[2] - o[2]}, INFINITY});
+    }
+  return rays;
+}
+
 // SIMD leaf packs run the scalar test's arithmetic lane by lane, in the scalar loop's order, so every pack
 // width gives every ray the same hit bit for bit (t, id, u, v) in every layout; the tree has duplicated
 // references (SBVH) and leaves of every size, the rays graze shared edges and vertices as well as
 // crossing at random.
 TEST(Variants, EveryTrianglePackGivesTheSameHitsBitForBit) {
   Context& ctx = test::context();
-  Mesh mesh = scenes::random_triangles(20000, 0.05f, 9);
-  Mesh grid = scenes::grid(24);  // shared edges and vertices
-  std::uint32_t base = std::uint32_t(mesh.positions.size() / 3);
-  for (float p : grid.positions) mesh.positions.push_back(p * 0.04f);
-  for (std::uint32_t i : grid.indices) mesh.indices.push_back(base + i);
+  Mesh mesh = triangles_and_grid();
   DeviceMesh dmesh(ctx, mesh);
   BuildOptions bo;
   bo.method = Method::Sbvh;
@@ -596,12 +614,7 @@ TEST(Variants, EveryTrianglePackGivesTheSameHitsBitForBit) {
   std::uniform_real_distribution<float> u(0, 1), d(-1, 1);
   std::vector<Ray> rays;
   for (int i = 0; i < 30000; ++i) rays.push_back(Ray{{u(rng), u(rng), u(rng)}, 0, {d(rng), d(rng), d(rng)}, INFINITY});
-  for (int z = 1; z < 24; ++z)
-    for (int x = 1; x < 24; ++x) {
-      float target[3] = {0.04f * x, 0, 0.04f * (z + 0.5f * (x & 1))};  // vertices and edge midpoints
-      float o[3] = {target[0] + 0.1f * d(rng), 0.5f, target[2] + 0.1f * d(rng)};
-      rays.push_back(Ray{{o[0], o[1], o[2]}, 0, {target[0] - o[0], -0.5f, target[2] - o[2]}, INFINITY});
-    }
+  for (const Ray& r : grazing_rays(rng)) rays.push_back(r);
   for (const auto& t : test::every_traversal()) {
     if (t.layout == TraceOptions::Layout::Nodes) continue;  // always one by one
     TraceOptions scalar;
@@ -632,29 +645,20 @@ TEST(Variants, EveryTrianglePackGivesTheSameHitsBitForBit) {
 // coherent batches of at least auto_packet_min_rays rays and traces scattered or small ones ray by ray.
 TEST(Variants, PacketsGiveTheSameHits) {
   Context& ctx = test::context();
-  Mesh mesh = scenes::random_triangles(20000, 0.05f, 9);
-  Mesh grid = scenes::grid(24);
-  std::uint32_t base = std::uint32_t(mesh.positions.size() / 3);
-  for (float p : grid.positions) mesh.positions.push_back(p * 0.04f);
-  for (std::uint32_t i : grid.indices) mesh.indices.push_back(base + i);
+  Mesh mesh = triangles_and_grid();
   DeviceMesh dmesh(ctx, mesh);
   BuildOptions bo;
   bo.method = Method::Sbvh;
   Bvh2 bvh = build(ctx, dmesh, bo);
   std::mt19937 rng(3);
   std::uniform_real_distribution<float> u(0, 1), d(-1, 1);
-  std::vector<Ray> camera, scattered, grazing;
+  std::vector<Ray> camera, scattered;
   for (int y = 0; y < 96; ++y)  // a pinhole camera's rays in pixel order, some of them invalid
     for (int x = 0; x < 128; ++x)
       camera.push_back(Ray{{0.5f, 0.5f, -1.0f}, (x + y) % 97 == 0 ? -1.0f : 0.0f,
                            {(x - 64) / 128.0f, (y - 48) / 128.0f, 1.0f}, INFINITY});
   for (int i = 0; i < 10000; ++i) scattered.push_back(Ray{{u(rng), u(rng), u(rng)}, 0, {d(rng), d(rng), d(rng)}, INFINITY});
-  for (int z = 1; z < 24; ++z)
-    for (int x = 1; x < 24; ++x) {
-      float target[3] = {0.04f * x, 0, 0.04f * (z + 0.5f * (x & 1))};  // vertices and edge midpoints
-      float o[3] = {target[0] + 0.1f * d(rng), 0.5f, target[2] + 0.1f * d(rng)};
-      grazing.push_back(Ray{{o[0], o[1], o[2]}, 0, {target[0] - o[0], -0.5f, target[2] - o[2]}, INFINITY});
-    }
+  std::vector<Ray> grazing = grazing_rays(rng);
   for (std::uint32_t width : {4u, 8u}) {
     test::Traversal single{"wide", width, TraceOptions::Layout::Wide}, packets{"packets", width, TraceOptions::Layout::Wide, true};
     Tracer one = test::make_tracer(ctx, bvh, dmesh, single), packed = test::make_tracer(ctx, bvh, dmesh, packets);

@@ -451,6 +451,7 @@ void profile_sets(Session& s, const Args& a, const TraceOptions& topt, std::vect
   for (auto v : variants) {
     TraceOptions o = topt;
     o.profile = v;
+    o.packets = TraceOptions::Packets::Off;  // the profiling variants trace ray by ray, and so does their baseline
     tracers.push_back(s.make_tracer(s.tree_width, o));
   }
   for (auto& set : sets) {
@@ -540,6 +541,7 @@ std::vector<Variant> sweep_variants(const Session& s, const TraceOptions& topt) 
             o.rays_per_item = rpi;
             o.persistent = persistent;
             o.local_size = ls;
+            o.packets = TraceOptions::Packets::Off;
             std::string name = std::to_string(shape.width) + "-wide " + layout_name(shape.layout) +
                                (ordered ? " nearest-first" : shape.width > 2 ? " slot-order" : " left-first") +
                                " rays/item " + std::to_string(rpi) + (persistent ? " persistent" : " fixed") + " local " +
@@ -552,8 +554,17 @@ std::vector<Variant> sweep_variants(const Session& s, const TraceOptions& topt) 
       TraceOptions o = topt;
       o.layout = shape.layout;
       o.triangle_pack = pack;
+      o.packets = TraceOptions::Packets::Off;
       variants.push_back({std::to_string(shape.width) + "-wide " + layout_name(shape.layout) + " triangle pack " +
                               std::to_string(pack) + " (other options default)",
+                          shape.width, o, {}});
+    }
+  for (Shape shape : shapes)
+    if (shape.layout == TraceOptions::Layout::Wide) {
+      TraceOptions o = topt;
+      o.layout = shape.layout;
+      o.packets = TraceOptions::Packets::On;
+      variants.push_back({std::to_string(shape.width) + "-wide wide packets of 8 rays (other options default)",
                           shape.width, o, {}});
     }
   return variants;
