@@ -477,12 +477,6 @@ typedef struct Packet {
   int8 neg[3];
 } Packet;
 
-BVHKIT_INLINE float lane_of(float8 v, uint j) {
-  float l[8];
-  vstore8(v, 0, l);
-  return l[j];
-}
-
 /* Every ray's entry and exit distance into child c of node n, with the same arithmetic as child_slabs. */
 BVHKIT_INLINE int8 packet_hits(__global const Node* n, uint c, const Packet* p, float8* entry_out) {
   float8 entry = p->tmin, exit = (float8)(INFINITY);
@@ -508,20 +502,18 @@ typedef struct PacketEntry {
 /* The leaf in child c for every ray that enters it before its current hit. */
 BVHKIT_INLINE void packet_leaf(Slot* slot, Packet* p, uint hit_lanes, float8 entry, __global const LeafData* tris,
                                uint first, uint count) {
-  float e[8];
+  float e[8], t[8], tmin[8];
   vstore8(entry, 0, e);
+  vstore8(p->t, 0, t);
+  vstore8(p->tmin, 0, tmin);
   for (; hit_lanes; hit_lanes &= hit_lanes - 1u) {
     uint j = lowest_bit(hit_lanes);
     if (!(e[j] <= slot[j].t)) continue;
-    bool stop = intersect_leaf(&slot[j], tris, first, count);
-    float t[8], tmin[8];
-    vstore8(p->t, 0, t);
-    vstore8(p->tmin, 0, tmin);
+    if (intersect_leaf(&slot[j], tris, first, count)) tmin[j] = INFINITY; /* an any-hit ray is done */
     t[j] = slot[j].t;
-    if (stop) tmin[j] = INFINITY; /* an any-hit ray is done */
-    p->t = vload8(0, t);
-    p->tmin = vload8(0, tmin);
   }
+  p->t = vload8(0, t);
+  p->tmin = vload8(0, tmin);
 }
 
 /* One visit of node n for the whole packet; pushes the interior children some ray enters, nearest last. */
