@@ -642,7 +642,8 @@ TEST(Variants, EveryTrianglePackGivesTheSameHitsBitForBit) {
 // only the order of the leaves differs: every ray's closest distance is the same bit for bit, and so is its
 // hit where no other triangle lies at that distance (the rays aimed at shared vertices and edges may take
 // another of the triangles there); any-hit rays are occluded exactly when they were. Auto takes packets for
-// coherent batches of at least auto_packet_min_rays rays and traces scattered or small ones ray by ray.
+// batches of at least auto_packet_min_rays rays whose packets span about a leaf, and traces coarse, scattered
+// or small ones ray by ray.
 TEST(Variants, PacketsGiveTheSameHits) {
   Context& ctx = test::context();
   Mesh mesh = triangles_and_grid();
@@ -652,11 +653,13 @@ TEST(Variants, PacketsGiveTheSameHits) {
   Bvh2 bvh = build(ctx, dmesh, bo);
   std::mt19937 rng(3);
   std::uniform_real_distribution<float> u(0, 1), d(-1, 1);
-  std::vector<Ray> camera, scattered;
+  std::vector<Ray> camera, coarse, scattered;
   for (int y = 0; y < 96; ++y)  // a pinhole camera's rays in pixel order, some of them invalid
-    for (int x = 0; x < 128; ++x)
+    for (int x = 0; x < 128; ++x) {
       camera.push_back(Ray{{0.5f, 0.5f, -1.0f}, (x + y) % 97 == 0 ? -1.0f : 0.0f,
                            {(x - 64) / 128.0f, (y - 48) / 128.0f, 1.0f}, INFINITY});
+      coarse.push_back(Ray{{0.5f + (x - 64) / 16.0f, 0.5f + (y - 48) / 16.0f, -1.0f}, 0.0f, {0, 0, 1}, INFINITY});
+    }
   for (int i = 0; i < 10000; ++i) scattered.push_back(Ray{{u(rng), u(rng), u(rng)}, 0, {d(rng), d(rng), d(rng)}, INFINITY});
   std::vector<Ray> grazing = grazing_rays(rng);
   for (std::uint32_t width : {4u, 8u}) {
@@ -687,8 +690,9 @@ TEST(Variants, PacketsGiveTheSameHits) {
   Tracer chooser(ctx, collapse(ctx, bvh), dmesh, automatic);
   std::vector<Ray> small(camera.begin(), camera.begin() + 4096);
   chooser.trace(camera);
-  chooser.trace(scattered);
-  chooser.trace(small);
-  EXPECT_EQ(chooser.packet_counts().in_packets, 1u);  // the camera's 12288 rays
-  EXPECT_EQ(chooser.packet_counts().ray_by_ray, 2u);  // scattered, and too few
+  EXPECT_EQ(chooser.packet_counts().in_packets, 1u);  // the camera's 12288 rays: a packet spans about a leaf
+  for (const auto* set : {&coarse, &scattered, &small}) chooser.trace(*set);
+  EXPECT_EQ(chooser.packet_counts().in_packets, 1u);
+  // ray by ray: parallel rays 1/16 apart (a packet spans several leaves), scattered rays, and too few rays
+  EXPECT_EQ(chooser.packet_counts().ray_by_ray, 3u);
 }

@@ -33,9 +33,11 @@ struct TraceOptions {
   /// Packets (Layout::Wide): each work-item traces 8 neighbouring rays as one packet with one shared stack,
   /// each node fetched once for all 8 and its boxes tested against the 8 rays at once; leaves are tested ray
   /// by ray with the same test, so the hits are the same. Pays for coherent rays (camera rays, shadow rays
-  /// toward one light), not for scattered ones. On: every batch (rays_per_item is then 8); Auto: batches of
-  /// at least auto_packet_min_rays rays that are coherent in their given order (the test Reorder::Auto
-  /// samples, under auto_reorder_min_incoherence) and not reordered, on the wide layout; Off: ray by ray.
+  /// toward one light over large surfaces), not for scattered ones. A node that one ray of a packet enters
+  /// alone is traced by that ray alone. On: every batch (rays_per_item is then 8); Auto: on the wide layout,
+  /// batches of at least auto_packet_min_rays rays, not reordered, whose sampled packets stay together: the
+  /// median distance between a packet's first and last ray (at their origins and at the scene's centre) is
+  /// under auto_packet_max_spread typical leaf extents; Off: ray by ray.
   enum class Packets { Off, On, Auto };
   Packets packets = Packets::Auto;
   bool persistent = false;          ///< finished rays' slots fetch new rays from a global counter
@@ -62,6 +64,10 @@ constexpr std::uint32_t auto_reorder_min_rays = 1u << 16;
 constexpr std::uint32_t auto_reorder_min_triangles = 250000;
 constexpr double auto_reorder_min_incoherence = 0.5;
 constexpr std::uint32_t auto_packet_min_rays = 8192;  // below, the coherence sample costs more than packets gain
+/// Packets::Auto's limit on the sampled packets' spread, in leaf extents. Measured (README, Traversal): camera
+/// and shadow rays in interiors 0.2-0.3 (packets 1.1-1.4x faster), scanned meshes at 1024x768 1.1-1.7 (even),
+/// stanford_bunny at 512x384 2.3-2.6 (packets slower), diffuse bounces 22-45 (slower).
+constexpr double auto_packet_max_spread = 1.5;
 
 /// Packets' decisions over a Tracer's trace calls.
 struct PacketCounts {

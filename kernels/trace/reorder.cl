@@ -60,6 +60,28 @@ __kernel void incoherent_pairs(__global const Ray* rays, uint count, uint sample
   incoherent[j] = clz(a ^ b) < 25u;
 }
 
+/* Packets::Auto's test on `samples` evenly spread packets (8 rays in a row, from a multiple of 8): how far
+ * apart a packet's first and last ray are, at their origins and where the first one passes the scene box's
+ * centre (or ends, if sooner), in units of the tree's typical leaf extent. A packet pays while its rays
+ * share nodes down to the leaves: camera and shadow rays over large surfaces stay within about one leaf,
+ * scattered bounces and camera rays over a fine mesh at low resolution spread over several. Invalid: -1. */
+__kernel void packet_spreads(__global const Ray* rays, uint count, uint samples, float4 scene_lo, float4 scene_hi,
+                             float leaf_extent, __global float* spreads) {
+  uint j = get_global_id(0);
+  if (j >= samples) return;
+  uint i = (uint)((ulong)j * (count / 8u) / samples) * 8u;
+  Ray a = rays[i], b = rays[i + 7u];
+  if (!ray_is_valid(a) || !ray_is_valid(b)) {
+    spreads[j] = -1.0f;
+    return;
+  }
+  float3 oa = (float3)(a.org[0], a.org[1], a.org[2]), ob = (float3)(b.org[0], b.org[1], b.org[2]);
+  float3 da = (float3)(a.dir[0], a.dir[1], a.dir[2]), db = (float3)(b.dir[0], b.dir[1], b.dir[2]);
+  float t = fmin(length(0.5f * (scene_lo.xyz + scene_hi.xyz) - oa), a.tmax * length(da));
+  float3 apart = oa - ob;
+  spreads[j] = fmax(length(apart), length(apart + t * (normalize(da) - normalize(db)))) / leaf_extent;
+}
+
 __kernel void gather_rays(__global const Ray* rays, __global const uint* order, uint count, __global Ray* sorted) {
   uint i = get_global_id(0);
   if (i < count) sorted[i] = rays[order[i]];

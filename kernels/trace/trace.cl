@@ -557,6 +557,31 @@ BVHKIT_INLINE bool packet_step(Slot* slot, Packet* p, __global const Node* n, Pa
   return true;
 }
 
+/* The subtree under `node` for one ray alone, with the single-ray step and a stack of its own. */
+BVHKIT_INLINE void solo_subtree(Slot* s, uint node, __global const Node* nodes, __global const LeafData* tris,
+                                uint visit_limit, __global uint* overflow) {
+  StackEntry stack[STACK_SIZE];
+  s->node = node;
+  s->sp = 0;
+  Visit visit = load_visit(nodes, node);
+  while (step(s, stack, &visit, tris, visit_limit, overflow)) visit = load_visit(nodes, s->node);
+}
+
+/* A popped node that one ray of the packet enters alone is traced by that ray alone: packets pay while their
+ * rays share nodes, and where they part (near the leaves of fine meshes) a node fetched for one ray and
+ * tested against eight costs more than the single-ray visit. */
+BVHKIT_INLINE void solo_lane(Slot* slot, Packet* p, uint j, uint node, __global const Node* nodes,
+                             __global const LeafData* tris, uint visit_limit, __global uint* overflow) {
+  float t[8], tmin[8];
+  vstore8(p->t, 0, t);
+  vstore8(p->tmin, 0, tmin);
+  solo_subtree(&slot[j], node, nodes, tris, visit_limit, overflow);
+  t[j] = slot[j].t;
+  if (ANY_HIT && slot[j].id != BVHKIT_INVALID) tmin[j] = INFINITY; /* an any-hit ray is done */
+  p->t = vload8(0, t);
+  p->tmin = vload8(0, tmin);
+}
+
 __kernel void trace(__global const Node* nodes, __global const LeafData* tris, uint root_leaf_count,
                     __global const Ray* rays, uint ray_count, __global Hit* hits, __global uint* next_ray,
                     uint visit_limit, __global uint* overflow) {
@@ -593,7 +618,12 @@ __kernel void trace(__global const Node* nodes, __global const LeafData* tris, u
     stack[0].entry = p.tmin;
     while (sp) {
       PacketEntry e = stack[--sp];
-      if (!any(islessequal(e.entry, p.t) & isless(p.tmin, (float8)(INFINITY)))) continue; /* no ray enters it in time */
+      uint lanes = lane_bits_of(islessequal(e.entry, p.t) & isless(p.tmin, (float8)(INFINITY)));
+      if (!lanes) continue; /* no ray enters it in time */
+      if (popcount(lanes) == 1u) { /* not !(lanes & (lanes - 1)): LLVM makes that an intrinsic Oclgrind lacks */
+        solo_lane(slot, &p, lowest_bit(lanes), e.node, nodes, tris, visit_limit, overflow);
+        continue;
+      }
       if (++visits > visit_limit) {
         atomic_or(overflow, 2u);
         break;

@@ -1,5 +1,6 @@
 #include "bvhkit/trace.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "../cl.hpp"
@@ -21,6 +22,7 @@ struct Tracer::State {
   bool empty = false;
   cl_float4 scene_lo{}, scene_hi{};  // the root's box: the frame of the reordering keys
   std::uint32_t triangle_count = 0;
+  float leaf_extent = 0;  // wide trees: the square root of the leaves' mean box half-area (Packets::Auto's unit)
   Buffer<std::uint32_t> next_ray, overflow;  // the persistent mode's ray counter; the overflow flags (trace.cl)
   ReorderCounts reorder_counts;
   PacketCounts packet_counts;
@@ -38,6 +40,32 @@ struct Tracer::State {
     overflow = Buffer<std::uint32_t>(c, 1);
     empty = node_count == 0;
     return !empty;
+  }
+  /// Reorder::Auto's test (reorder.cl, incoherent_pairs): the share of sampled neighbouring ray pairs that
+  /// are far apart.
+  double sampled_incoherence(const Buffer<Ray>& rays, std::uint32_t count) const {
+    const std::uint32_t samples = 4096;
+    Buffer<std::uint32_t> incoherent(*ctx, samples);
+    detail::launch(*ctx, ctx->impl().kernel("trace/reorder.cl", "incoherent_pairs"), samples, 64, rays, count,
+                   samples, scene_lo, scene_hi, incoherent);
+    double n = 0;
+    for (std::uint32_t x : incoherent.download()) n += x;
+    return n / samples;
+  }
+  /// Packets::Auto's test (reorder.cl, packet_spreads): the median spread of sampled packets in leaf
+  /// extents; +inf when no sampled packet is valid or the leaves have no extent.
+  float sampled_packet_spread(const Buffer<Ray>& rays, std::uint32_t count) const {
+    if (!(leaf_extent > 0)) return INFINITY;
+    const std::uint32_t samples = 1024;
+    Buffer<float> spreads(*ctx, samples);
+    detail::launch(*ctx, ctx->impl().kernel("trace/reorder.cl", "packet_spreads"), samples, 64, rays, count, samples,
+                   scene_lo, scene_hi, leaf_extent, spreads);
+    std::vector<float> valid;
+    for (float x : spreads.download())
+      if (x >= 0) valid.push_back(x);  // also drops NaN
+    if (valid.empty()) return INFINITY;
+    std::nth_element(valid.begin(), valid.begin() + valid.size() / 2, valid.end());
+    return valid[valid.size() / 2];
   }
   void set_scene_box(const BvhNode& root) {
     scene_lo = cl_float4{{root.lo[0], root.lo[1], root.lo[2], 0}};
@@ -154,6 +182,18 @@ void gather(Context& ctx, const Buffer<std::uint32_t>& refs, const Buffer<std::u
   detail::launch(ctx, ctx.impl().kernel("trace/traversal_layout.cl", "gather_leaves", defines), lanes, 64, refs,
                  lane_ref, lanes, mesh.positions, mesh.indices, triangles);
 }
+
+// Packets::Auto's unit of length: the square root of the leaves' mean box half-area (a flat leaf's side).
+float typical_leaf_extent(const Buffer<BvhNode>& nodes) {
+  double area = 0, leaves = 0;
+  for (const BvhNode& n : nodes.download())
+    if (is_leaf(n)) {
+      double e[3] = {double(n.hi[0]) - n.lo[0], double(n.hi[1]) - n.lo[1], double(n.hi[2]) - n.lo[2]};
+      area += e[0] * e[1] + e[1] * e[2] + e[2] * e[0];
+      leaves += 1;
+    }
+  return float(std::sqrt(area / std::max(leaves, 1.0)));
+}
 }  // namespace
 
 Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const TraceOptions& options)
@@ -219,6 +259,8 @@ Tracer::Tracer(Context& ctx, const WideBvh& bvh, const DeviceMesh& mesh, const T
     s.root_leaf_count = leaf_count(root);
     return;
   }
+  if (options.packets == TraceOptions::Packets::Auto && layout == TraceOptions::Layout::Wide)
+    s.leaf_extent = typical_leaf_extent(bvh.nodes);
   Buffer<std::uint32_t> flags(ctx, n), interior_index(ctx, n), slot_of(ctx, n), node_packs(ctx, n);
   detail::launch(ctx, impl.kernel(src, "interior_flags", defs), n, 64, bvh.nodes, n, flags);
   std::uint32_t interior = detail::exclusive_scan(ctx, flags, n, interior_index);
@@ -271,31 +313,20 @@ void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std:
   Context& ctx = *s.ctx;
   auto& impl = ctx.impl();
   const char* src = "trace/reorder.cl";
-  // The share of sampled neighbouring ray pairs that are far apart (reorder.cl), measured at most once.
-  double incoherence = -1;
-  auto sampled_incoherence = [&] {
-    if (incoherence >= 0) return incoherence;
-    const std::uint32_t samples = 4096;
-    Buffer<std::uint32_t> incoherent(ctx, samples);
-    detail::launch(ctx, impl.kernel(src, "incoherent_pairs"), samples, 64, rays, count, samples, s.scene_lo,
-                   s.scene_hi, incoherent);
-    double n = 0;
-    for (std::uint32_t x : incoherent.download()) n += x;
-    return incoherence = n / samples;
-  };
   bool sort = o.reorder == TraceOptions::Reorder::On;
   // Auto: only big batches in big scenes (see TraceOptions::Reorder), and only rays that are not already
   // coherent in their given order.
   if (o.reorder == TraceOptions::Reorder::Auto && count >= auto_reorder_min_rays &&
       s.triangle_count >= auto_reorder_min_triangles)
-    sort = sampled_incoherence() >= auto_reorder_min_incoherence;
+    sort = s.sampled_incoherence(rays, count) >= auto_reorder_min_incoherence;
   if (o.reorder == TraceOptions::Reorder::Auto && !sort) ++s.reorder_counts.kept_in_order;
   if (sort) ++s.reorder_counts.sorted;
-  // Packets, Auto: coherent batches in their given order (sorted rays were measured slower in packets).
+  // Packets, Auto: batches whose packets stay within about a leaf, in their given order (sorted rays were
+  // measured slower in packets).
   bool packets = o.packets == TraceOptions::Packets::On;
   if (o.packets == TraceOptions::Packets::Auto && o.layout == TraceOptions::Layout::Wide && !sort &&
       o.profile == TraceOptions::Profile::Off && count >= auto_packet_min_rays)
-    packets = sampled_incoherence() < auto_reorder_min_incoherence;
+    packets = s.sampled_packet_spread(rays, count) < auto_packet_max_spread;
   ++(packets ? s.packet_counts.in_packets : s.packet_counts.ray_by_ray);
   auto traverse = [&](const Buffer<Ray>& in, Buffer<Hit>& out) {
     std::uint32_t per_item = rays_per_item(o, packets);

@@ -141,7 +141,7 @@ void declare_options(cli::Parser& p, Args& a, std::string& size_arg, std::string
   p.flag("--unordered", "visit the left child first instead of the nearer one", unordered);
   p.flag("--persistent", "finished rays' slots fetch the next ray from a global counter", persistent);
   p.option("--packets", "off|on|auto", "wide layout: trace 8 neighbouring rays as one packet with one shared stack\n"
-           "(auto: batches of 8192+ rays that are coherent in their order and not reordered; default auto)",
+           "(auto: batches of 8192+ rays, not reordered, whose packets stay within about a leaf; default auto)",
            [&](const std::string& v) { a.packets_arg = v; });
   p.flag("--render", "path-trace the scene (wavefront, next-event estimation) and write -o OUT.exr (linear) or OUT.png (tone-mapped x/(1+x), sRGB)", a.render_mode);
   p.option("--spp", "N", "--render: samples per pixel (default 32)", [&](const std::string& v) { a.ropt.samples = parse_uint32(v); });
