@@ -19,7 +19,7 @@ add_custom_target(bvhkit_source_commit
 add_library(bvhkit STATIC
   context.cpp scene.cpp gltf.cpp obj.cpp ply.cpp mesh_buffer.cpp bvh.cpp bvh_stats.cpp cost.cpp validate.cpp io.cpp parse.cpp plan.cpp
   algorithms/scan.cpp algorithms/radix_sort.cpp
-  builders/build.cpp builders/methods.cpp builders/prbvh.cpp builders/lbvh.cpp builders/hlbvh.cpp builders/atrbvh.cpp builders/ploc.cpp builders/hploc.cpp builders/sah.cpp builders/sbvh.cpp builders/collapse_leaves.cpp
+  builders/build.cpp builders/methods.cpp builders/prbvh.cpp builders/primitives.cpp builders/lbvh.cpp builders/hlbvh.cpp builders/atrbvh.cpp builders/ploc.cpp builders/hploc.cpp builders/sah.cpp builders/sbvh.cpp builders/collapse_leaves.cpp
   collapse/collapse.cpp refit/refit.cpp trace/tracer.cpp render/render.cpp rays.cpp
   ${BVHKIT_EMBEDDED} ${BVHKIT_COMMIT_SOURCE})
 add_dependencies(bvhkit bvhkit_source_commit)
