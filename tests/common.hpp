@@ -116,6 +116,7 @@ inline std::vector<Traversal> every_traversal() {
           {"wide4", 4, TraceOptions::Layout::Wide},
           {"wide8", 8, TraceOptions::Layout::Wide},
           {"compressed8", 8, TraceOptions::Layout::Compressed},
+          {"pairs-packets", 2, TraceOptions::Layout::Pairs, true},
           {"wide8-packets", 8, TraceOptions::Layout::Wide, true}};
 }
 /// A tracer of the binary BVH in the given traversal, collapsed first (defaults) when it is wide.

@@ -570,7 +570,8 @@ TEST(Variants, InvalidOptionsAreErrors) {
   DeviceMesh other(ctx, scenes::grid(3));
   EXPECT_THROW(Tracer(ctx, bvh, other), Error);
   o = {};
-  o.packets = TraceOptions::Packets::On;  // packets need the wide layout
+  o.packets = TraceOptions::Packets::On;  // packets need the pairs or the wide layout
+  o.layout = TraceOptions::Layout::Nodes;
   EXPECT_NE(test::error_of([&] { Tracer(ctx, bvh, mesh, o); }).find("packets"), std::string::npos);
   o.layout = TraceOptions::Layout::Compressed;
   EXPECT_NE(test::error_of([&] { Tracer(ctx, collapse(ctx, bvh), mesh, o); }).find("packets"), std::string::npos);
@@ -638,7 +639,7 @@ TEST(Variants, EveryTrianglePackGivesTheSameHitsBitForBit) {
   }
 }
 
-// Packets test each ray against the same boxes with the same arithmetic and its leaves with the same test,
+// Packets (binary pairs, 4- and 8-wide) test each ray against the same boxes with the same arithmetic and its leaves with the same test,
 // only the order of the leaves differs: every ray's closest distance is the same bit for bit, and so is its
 // hit where no other triangle lies at that distance (the rays aimed at shared vertices and edges may take
 // another of the triangles there); any-hit rays are occluded exactly when they were. Auto takes packets for
@@ -662,8 +663,9 @@ TEST(Variants, PacketsGiveTheSameHits) {
     }
   for (int i = 0; i < 10000; ++i) scattered.push_back(Ray{{u(rng), u(rng), u(rng)}, 0, {d(rng), d(rng), d(rng)}, INFINITY});
   std::vector<Ray> grazing = grazing_rays(rng);
-  for (std::uint32_t width : {4u, 8u}) {
-    test::Traversal single{"wide", width, TraceOptions::Layout::Wide}, packets{"packets", width, TraceOptions::Layout::Wide, true};
+  for (std::uint32_t width : {2u, 4u, 8u}) {
+    const TraceOptions::Layout layout = width == 2 ? TraceOptions::Layout::Pairs : TraceOptions::Layout::Wide;
+    test::Traversal single{"single", width, layout}, packets{"packets", width, layout, true};
     Tracer one = test::make_tracer(ctx, bvh, dmesh, single), packed = test::make_tracer(ctx, bvh, dmesh, packets);
     for (const auto* set : {&camera, &scattered, &grazing}) {
       bool ties_allowed = set == &grazing;
@@ -685,14 +687,15 @@ TEST(Variants, PacketsGiveTheSameHits) {
     }
     EXPECT_EQ(packed.packet_counts().in_packets, 6u);
   }
-  TraceOptions automatic;
-  automatic.layout = TraceOptions::Layout::Wide;
-  Tracer chooser(ctx, collapse(ctx, bvh), dmesh, automatic);
   std::vector<Ray> small(camera.begin(), camera.begin() + 4096);
-  chooser.trace(camera);
-  EXPECT_EQ(chooser.packet_counts().in_packets, 1u);  // the camera's 12288 rays: a packet spans about a leaf
-  for (const auto* set : {&coarse, &scattered, &small}) chooser.trace(*set);
-  EXPECT_EQ(chooser.packet_counts().in_packets, 1u);
-  // ray by ray: parallel rays 1/16 apart (a packet spans several leaves), scattered rays, and too few rays
-  EXPECT_EQ(chooser.packet_counts().ray_by_ray, 3u);
+  Tracer binary(ctx, bvh, dmesh), wide(ctx, collapse(ctx, bvh), dmesh);  // the default: Packets::Auto
+  for (Tracer* chooser : {&binary, &wide}) {
+    chooser->trace(camera);
+    // the camera's 12288 rays: a packet spans about a leaf
+    EXPECT_EQ(chooser->packet_counts().in_packets, 1u) << chooser->width();
+    for (const auto* set : {&coarse, &scattered, &small}) chooser->trace(*set);
+    EXPECT_EQ(chooser->packet_counts().in_packets, 1u) << chooser->width();
+    // ray by ray: parallel rays 1/16 apart (a packet spans several leaves), scattered rays, and too few rays
+    EXPECT_EQ(chooser->packet_counts().ray_by_ray, 3u) << chooser->width();
+  }
 }

@@ -30,11 +30,11 @@ struct TraceOptions {
   /// distance, else take them in slot order, which for 8-wide trees is the ray's octant order).
   bool nearest_first = true;
   std::uint32_t rays_per_item = 2;  ///< rays one work-item traces in lockstep (1..8)
-  /// Packets (Layout::Wide): each work-item traces 8 neighbouring rays as one packet with one shared stack,
-  /// each node fetched once for all 8 and its boxes tested against the 8 rays at once; leaves are tested ray
+  /// Packets (Layout::Pairs and Layout::Wide): each work-item traces 8 neighbouring rays as one packet with
+  /// one shared stack, each node fetched once for all 8 and its boxes tested against the 8 rays at once; leaves are tested ray
   /// by ray with the same test, so the hits are the same. Pays for coherent rays (camera rays, shadow rays
   /// toward one light over large surfaces), not for scattered ones. A node that one ray of a packet enters
-  /// alone is traced by that ray alone. On: every batch (rays_per_item is then 8); Auto: on the wide layout,
+  /// alone is traced by that ray alone. On: every batch (rays_per_item is then 8); Auto: on those layouts,
   /// batches of at least auto_packet_min_rays rays, not reordered, whose sampled packets stay together: the
   /// median distance between a packet's first and last ray (at their origins and at the scene's centre) is
   /// under auto_packet_max_spread typical leaf extents; Off: ray by ray.

@@ -14,7 +14,7 @@
  *   TRIANGLE_PACK   1: leaf triangles one by one, tris[3*i .. 3*i+2] = the vertices of leaf triangle i (in leaf
  *                   order), v0.w = the triangle id; 4 or 8: leaf triangles in packs of that many, structure
  *                   of arrays (see intersect.h), one vector test per pack; each leaf starts a new pack
- *   PACKET          1 (wide layout only): the RAYS_PER_ITEM (8) rays of a work-item are one packet, its lanes,
+ *   PACKET          1 (pairs and wide layouts): the RAYS_PER_ITEM (8) rays of a work-item are one packet, its lanes,
  *                   sharing one traversal stack: each node is fetched once for all of them and its children's
  *                   boxes are tested against the 8 rays at once; leaves are tested ray by ray as without it
  *   PROFILE         measurement variants for bvh-trace --profile (0 in use): 1 every leaf test done twice,
@@ -54,8 +54,8 @@
 #ifndef PACKET
 #define PACKET 0
 #endif
-#if PACKET && (LAYOUT != 2 || RAYS_PER_ITEM != 8 || PROFILE)
-#error "packets are 8 rays over the wide layout, without profiling variants"
+#if PACKET && ((LAYOUT != 0 && LAYOUT != 2) || RAYS_PER_ITEM != 8 || PROFILE)
+#error "packets are 8 rays over the pairs or the wide layout, without profiling variants"
 #endif
 #if TRIANGLE_PACK > 1
 typedef float LeafData;
@@ -248,6 +248,8 @@ BVHKIT_INLINE bool within_visit_limit(Slot* s, uint visit_limit, __global uint* 
   return false;
 }
 
+BVHKIT_INLINE uint lowest_bit(uint bits) { return 31u - clz(bits & (0u - bits)); }
+
 #if LAYOUT < 2
 /* One visit of the node loaded into `visit`; false when the ray is finished. */
 BVHKIT_INLINE bool step(Slot* s, StackEntry* stack, const Visit* visit, __global const LeafData* tris, uint visit_limit,
@@ -383,17 +385,6 @@ BVHKIT_INLINE void child_slabs(__global const Node* n, const PreparedRay* r, con
   *entry_out = entry;
 }
 
-/* The same for the 8 lanes of a packet (whatever the node width), and back. */
-BVHKIT_INLINE uint lane_bits_of(int8 m) {
-  int8 b = m & (int8)(1, 2, 4, 8, 16, 32, 64, 128);
-  int4 b4 = b.lo | b.hi;
-  int2 b2 = b4.lo | b4.hi;
-  return (uint)(b2.x | b2.y);
-}
-BVHKIT_INLINE int8 hit_mask(uint bits) { return ((int8)(bits) & (int8)(1, 2, 4, 8, 16, 32, 64, 128)) != (int8)(0); }
-
-BVHKIT_INLINE uint lowest_bit(uint bits) { return 31u - clz(bits & (0u - bits)); }
-
 /* One visit of a wide node: leaf children hit are intersected at once, interior children hit are pushed so
  * that the nearest (ORDERED) or the first in the ray's octant order is popped first. */
 BVHKIT_INLINE bool step(Slot* s, StackEntry* stack, const Visit* visit, __global const LeafData* tris, uint visit_limit,
@@ -472,6 +463,23 @@ BVHKIT_INLINE void finish_ray(const Slot* s, __global Hit* hits) {
 
 #if PACKET
 /* ---- Packets: lane j of a vector is ray j of the work-item. ---- */
+/* Bit j set where lane j of a comparison's result is true, and back. */
+BVHKIT_INLINE uint lane_bits_of(int8 m) {
+  int8 b = m & (int8)(1, 2, 4, 8, 16, 32, 64, 128);
+  int4 b4 = b.lo | b.hi;
+  int2 b2 = b4.lo | b4.hi;
+  return (uint)(b2.x | b2.y);
+}
+BVHKIT_INLINE int8 hit_mask(uint bits) { return ((int8)(bits) & (int8)(1, 2, 4, 8, 16, 32, 64, 128)) != (int8)(0); }
+
+/* Child c's low and high plane on axis k, in the pairs' and the wide nodes' layouts. */
+#if LAYOUT == 0
+#define PLANE_LO(n, k, c) ((n)->bounds[k][0][c])
+#define PLANE_HI(n, k, c) ((n)->bounds[k][1][c])
+#else
+#define PLANE_LO(n, k, c) ((n)->lo[k][c])
+#define PLANE_HI(n, k, c) ((n)->hi[k][c])
+#endif
 typedef struct Packet {
   float8 org[3], inv[3], tmin, t; /* tmin +inf: a finished or empty lane, which no box test passes */
   int8 neg[3];
@@ -482,7 +490,8 @@ BVHKIT_INLINE int8 packet_hits(__global const Node* n, uint c, const Packet* p, 
   float8 entry = p->tmin, exit = (float8)(INFINITY);
 #pragma unroll
   for (int k = 0; k < 3; ++k) {
-    float8 tl = ((float8)(n->lo[k][c]) - p->org[k]) * p->inv[k], th = ((float8)(n->hi[k][c]) - p->org[k]) * p->inv[k];
+    float8 tl = ((float8)(PLANE_LO(n, k, c)) - p->org[k]) * p->inv[k];
+    float8 th = ((float8)(PLANE_HI(n, k, c)) - p->org[k]) * p->inv[k];
     float8 tn = select(tl, th, p->neg[k]), tf = select(th, tl, p->neg[k]);
     entry = select(entry, tn, isgreater(tn, entry));
     exit = select(exit, tf, isless(tf, exit));
@@ -628,7 +637,7 @@ __kernel void trace(__global const Node* nodes, __global const LeafData* tris, u
         atomic_or(overflow, 2u);
         break;
       }
-      if (!packet_step(slot, &p, load_visit(nodes, e.node), stack, &sp, tris, overflow)) break;
+      if (!packet_step(slot, &p, nodes + e.node, stack, &sp, tris, overflow)) break;
     }
   }
   for (uint j = 0; j < 8; ++j)

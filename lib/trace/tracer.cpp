@@ -22,7 +22,7 @@ struct Tracer::State {
   bool empty = false;
   cl_float4 scene_lo{}, scene_hi{};  // the root's box: the frame of the reordering keys
   std::uint32_t triangle_count = 0;
-  float leaf_extent = 0;  // wide trees: the square root of the leaves' mean box half-area (Packets::Auto's unit)
+  float leaf_extent = 0;  // the square root of the leaves' mean box half-area (Packets::Auto's unit)
   Buffer<std::uint32_t> next_ray, overflow;  // the persistent mode's ray counter; the overflow flags (trace.cl)
   ReorderCounts reorder_counts;
   PacketCounts packet_counts;
@@ -183,6 +183,14 @@ void gather(Context& ctx, const Buffer<std::uint32_t>& refs, const Buffer<std::u
                  lane_ref, lanes, mesh.positions, mesh.indices, triangles);
 }
 
+bool packet_layout(TraceOptions::Layout layout) {
+  return layout == TraceOptions::Layout::Pairs || layout == TraceOptions::Layout::Wide;
+}
+void check_packet_layout(const TraceOptions& options, TraceOptions::Layout layout) {
+  if (options.packets == TraceOptions::Packets::On && !packet_layout(layout))
+    throw Error(std::string("trace: packets need the pairs or the wide layout, not ") + layout_name(layout));
+}
+
 // Packets::Auto's unit of length: the square root of the leaves' mean box half-area (a flat leaf's side).
 float typical_leaf_extent(const Buffer<BvhNode>& nodes) {
   double area = 0, leaves = 0;
@@ -200,10 +208,9 @@ Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Trac
     : s_(std::make_unique<State>()) {
   check_options(options, bvh.triangle_count, mesh);
   TraceOptions::Layout layout = options.layout == TraceOptions::Layout::Auto ? TraceOptions::Layout::Pairs : options.layout;
-  if (options.packets == TraceOptions::Packets::On)
-    throw Error("trace: packets need a wide BVH and the wide layout (see collapse.hpp)");
   if (layout != TraceOptions::Layout::Pairs && layout != TraceOptions::Layout::Nodes)
     throw Error(std::string("trace: the ") + layout_name(layout) + " layout needs a wide BVH (see collapse.hpp)");
+  check_packet_layout(options, layout);
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
   if (!s.start(ctx, options, layout, 2, bvh.nodes.size(), bvh.triangle_count)) return;
@@ -219,6 +226,8 @@ Tracer::Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const Trac
     s.root_leaf_count = leaf_count(root);
     return;
   }
+  if (options.packets == TraceOptions::Packets::Auto && layout == TraceOptions::Layout::Pairs)
+    s.leaf_extent = typical_leaf_extent(bvh.nodes);
   if (layout == TraceOptions::Layout::Nodes) {  // pack 1: leaves index the triangles as the references
     s.nodes = Buffer<BvhNode>(ctx, n);
     s.nodes.copy_from(bvh.nodes);
@@ -243,8 +252,7 @@ Tracer::Tracer(Context& ctx, const WideBvh& bvh, const DeviceMesh& mesh, const T
                 std::to_string(bvh.width) + " wide");
   if (layout == TraceOptions::Layout::Compressed && bvh.width != 8)
     throw Error("trace: the compressed layout is 8 wide, this BVH is " + std::to_string(bvh.width) + " wide");
-  if (options.packets == TraceOptions::Packets::On && layout != TraceOptions::Layout::Wide)
-    throw Error(std::string("trace: packets need the wide layout, not ") + layout_name(layout));
+  check_packet_layout(options, layout);
   detail::AllocationPurpose purpose(ctx, "the tracer's nodes and triangles");
   State& s = *s_;
   if (!s.start(ctx, options, layout, bvh.width, bvh.nodes.size(), bvh.triangle_count)) return;
@@ -324,7 +332,7 @@ void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std:
   // Packets, Auto: batches whose packets stay within about a leaf, in their given order (sorted rays were
   // measured slower in packets).
   bool packets = o.packets == TraceOptions::Packets::On;
-  if (o.packets == TraceOptions::Packets::Auto && o.layout == TraceOptions::Layout::Wide && !sort &&
+  if (o.packets == TraceOptions::Packets::Auto && packet_layout(o.layout) && !sort &&
       o.profile == TraceOptions::Profile::Off && count >= auto_packet_min_rays)
     packets = s.sampled_packet_spread(rays, count) < auto_packet_max_spread;
   ++(packets ? s.packet_counts.in_packets : s.packet_counts.ray_by_ray);

@@ -111,17 +111,17 @@ int main(int argc, char** argv) {
           }
         }
         const TraceOptions::Layout layouts[] = {TraceOptions::Layout::Pairs, TraceOptions::Layout::Nodes,
-                                                TraceOptions::Layout::Wide, TraceOptions::Layout::Compressed,
-                                                TraceOptions::Layout::Wide};
-        const char* layout_names[] = {"pairs", "nodes", "wide8", "compressed8", "wide8packets"};
-        for (int l = 0; l < 5; ++l) {
+                                                TraceOptions::Layout::Pairs, TraceOptions::Layout::Wide,
+                                                TraceOptions::Layout::Compressed, TraceOptions::Layout::Wide};
+        const char* layout_names[] = {"pairs", "nodes", "pairspackets", "wide8", "compressed8", "wide8packets"};
+        for (int l = 0; l < 6; ++l) {
           TraceOptions t;
           t.layout = layouts[l];
-          t.packets = l == 4 ? TraceOptions::Packets::On : TraceOptions::Packets::Off;
+          t.packets = l == 2 || l == 5 ? TraceOptions::Packets::On : TraceOptions::Packets::Off;
           CollapseOptions c;
           c.width = 8;
           c.compressed = t.layout == TraceOptions::Layout::Compressed;
-          Tracer tracer = l < 2 ? Tracer(ctx, bvh, dmesh, t) : Tracer(ctx, collapse(ctx, bvh, c), dmesh, t);
+          Tracer tracer = l < 3 ? Tracer(ctx, bvh, dmesh, t) : Tracer(ctx, collapse(ctx, bvh, c), dmesh, t);
           write(stem + "." + layout_names[l] + ".closest.hits", tracer.trace(rays, Query::Closest));
           write(stem + "." + layout_names[l] + ".any.hits", tracer.trace(rays, Query::Any));
         }

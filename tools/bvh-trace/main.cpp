@@ -140,7 +140,7 @@ void declare_options(cli::Parser& p, Args& a, std::string& size_arg, std::string
   p.option("--local-size", "N", "work-group size (default 32)", [&](const std::string& v) { a.topt.local_size = parse_uint32(v); });
   p.flag("--unordered", "visit the left child first instead of the nearer one", unordered);
   p.flag("--persistent", "finished rays' slots fetch the next ray from a global counter", persistent);
-  p.option("--packets", "off|on|auto", "wide layout: trace 8 neighbouring rays as one packet with one shared stack\n"
+  p.option("--packets", "off|on|auto", "pairs and wide layouts: trace 8 neighbouring rays as one packet with one stack\n"
            "(auto: batches of 8192+ rays, not reordered, whose packets stay within about a leaf; default auto)",
            [&](const std::string& v) { a.packets_arg = v; });
   p.flag("--render", "path-trace the scene (wavefront, next-event estimation) and write -o OUT.exr (linear) or OUT.png (tone-mapped x/(1+x), sRGB)", a.render_mode);
@@ -560,11 +560,12 @@ std::vector<Variant> sweep_variants(const Session& s, const TraceOptions& topt) 
                           shape.width, o, {}});
     }
   for (Shape shape : shapes)
-    if (shape.layout == TraceOptions::Layout::Wide) {
+    if (shape.layout == TraceOptions::Layout::Wide || shape.layout == TraceOptions::Layout::Pairs) {
       TraceOptions o = topt;
       o.layout = shape.layout;
       o.packets = TraceOptions::Packets::On;
-      variants.push_back({std::to_string(shape.width) + "-wide wide packets of 8 rays (other options default)",
+      variants.push_back({std::to_string(shape.width) + "-wide " + layout_name(shape.layout) +
+                              " packets of 8 rays (other options default)",
                           shape.width, o, {}});
     }
   return variants;
