@@ -659,7 +659,7 @@ TEST(Variants, PacketsGiveTheSameHits) {
     for (int x = 0; x < 128; ++x) {
       camera.push_back(Ray{{0.5f, 0.5f, -1.0f}, (x + y) % 97 == 0 ? -1.0f : 0.0f,
                            {(x - 64) / 128.0f, (y - 48) / 128.0f, 1.0f}, INFINITY});
-      coarse.push_back(Ray{{0.5f + (x - 64) / 16.0f, 0.5f + (y - 48) / 16.0f, -1.0f}, 0.0f, {0, 0, 1}, INFINITY});
+      coarse.push_back(Ray{{0.5f + (x - 64) / 8.0f, 0.5f + (y - 48) / 8.0f, -1.0f}, 0.0f, {0, 0, 1}, INFINITY});
     }
   for (int i = 0; i < 10000; ++i) scattered.push_back(Ray{{u(rng), u(rng), u(rng)}, 0, {d(rng), d(rng), d(rng)}, INFINITY});
   std::vector<Ray> grazing = grazing_rays(rng);
@@ -695,7 +695,7 @@ TEST(Variants, PacketsGiveTheSameHits) {
     EXPECT_EQ(chooser->packet_counts().in_packets, 1u) << chooser->width();
     for (const auto* set : {&coarse, &scattered, &small}) chooser->trace(*set);
     EXPECT_EQ(chooser->packet_counts().in_packets, 1u) << chooser->width();
-    // ray by ray: parallel rays 1/16 apart (a packet spans several leaves), scattered rays, and too few rays
+    // ray by ray: parallel rays 1/8 apart (a packet spans several leaves), scattered rays, and too few rays
     EXPECT_EQ(chooser->packet_counts().ray_by_ray, 3u) << chooser->width();
   }
 }

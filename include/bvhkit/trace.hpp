@@ -37,7 +37,7 @@ struct TraceOptions {
   /// alone is traced by that ray alone. On: every batch (rays_per_item is then 8); Auto: on those layouts,
   /// batches of at least auto_packet_min_rays rays, not reordered, whose sampled packets stay together: the
   /// median distance between a packet's first and last ray (at their origins and at the scene's centre) is
-  /// under auto_packet_max_spread typical leaf extents; Off: ray by ray.
+  /// under auto_packet_max_spread_wide (or _pairs) typical leaf extents; Off: ray by ray.
   enum class Packets { Off, On, Auto };
   Packets packets = Packets::Auto;
   bool persistent = false;          ///< finished rays' slots fetch new rays from a global counter
@@ -64,10 +64,13 @@ constexpr std::uint32_t auto_reorder_min_rays = 1u << 16;
 constexpr std::uint32_t auto_reorder_min_triangles = 250000;
 constexpr double auto_reorder_min_incoherence = 0.5;
 constexpr std::uint32_t auto_packet_min_rays = 8192;  // below, the coherence sample costs more than packets gain
-/// Packets::Auto's limit on the sampled packets' spread, in leaf extents. Measured (README, Traversal): camera
-/// and shadow rays in interiors 0.2-0.3 (packets 1.1-1.4x faster), scanned meshes at 1024x768 1.1-1.7 (even),
-/// stanford_bunny at 512x384 2.3-2.6 (packets slower), diffuse bounces 22-45 (slower).
-constexpr double auto_packet_max_spread = 1.5;
+/// Packets::Auto's limits on the sampled packets' spread, in leaf extents, per layout. Measured (README,
+/// Traversal), 8-wide: camera and shadow rays in interiors 0.2-0.3 (packets 1.1-1.4x faster), scanned meshes
+/// at 1024x768 1.1-1.7 (even), stanford_bunny at 512x384 2.3-2.6 (packets slower), diffuse bounces 22-45
+/// (slower). Binary pairs, whose visits cost the packet little: stanford_bunny at 512x384 (packets 1.1-1.3x
+/// faster), at 256x192, about 5 (even), at 128x96, about 10 (slower).
+constexpr double auto_packet_max_spread_wide = 1.5;
+constexpr double auto_packet_max_spread_pairs = 4.0;
 
 /// Packets' decisions over a Tracer's trace calls.
 struct PacketCounts {

@@ -334,7 +334,9 @@ void Tracer::trace(const Buffer<Ray>& rays, Buffer<Hit>& hits, Query query, std:
   bool packets = o.packets == TraceOptions::Packets::On;
   if (o.packets == TraceOptions::Packets::Auto && packet_layout(o.layout) && !sort &&
       o.profile == TraceOptions::Profile::Off && count >= auto_packet_min_rays)
-    packets = s.sampled_packet_spread(rays, count) < auto_packet_max_spread;
+    packets = s.sampled_packet_spread(rays, count) < (o.layout == TraceOptions::Layout::Pairs
+                                                          ? auto_packet_max_spread_pairs
+                                                          : auto_packet_max_spread_wide);
   ++(packets ? s.packet_counts.in_packets : s.packet_counts.ray_by_ray);
   auto traverse = [&](const Buffer<Ray>& in, Buffer<Hit>& out) {
     std::uint32_t per_item = rays_per_item(o, packets);
