@@ -1,6 +1,7 @@
 // Each LBVH stage on the device against its host reference.
 #include <algorithm>
 #include <numeric>
+#include <random>
 
 #include "../lib/builders/raw_tree.hpp"
 #include "../lib/algorithms/algorithms.hpp"
@@ -53,21 +54,58 @@ TEST(LbvhStages, TriangleBoxesAndCentreBounds) {
 
 TEST(LbvhStages, MortonCodesMatchBitByBitReference) {
   Stages s;
-  Buffer<std::uint64_t> keys;
-  Buffer<std::uint32_t> values;
+  Buffer<std::uint64_t> keys, order;
   std::uint32_t n = s.dmesh.triangle_count;
-  detail::morton_codes(test::context(), s.lo, s.hi, n, s.bounds, keys, values);
+  detail::morton_codes(test::context(), s.lo, s.hi, n, s.bounds, keys, order);
   auto boxes = reference::triangle_boxes(s.mesh);
   auto b = s.bounds.download();
   float lo[3] = {b[0].s[0], b[0].s[1], b[0].s[2]}, hi[3] = {b[1].s[0], b[1].s[1], b[1].s[2]};
   auto got = keys.download();
-  auto ids = values.download();
+  auto words = order.download();
   for (std::uint32_t t = 0; t < n; ++t) {
     float c[3];
     for (int k = 0; k < 3; ++k) c[k] = 0.5f * (boxes[t].lo[k] + boxes[t].hi[k]);
     ASSERT_EQ(got[t], reference::morton_code(c, lo, hi)) << "triangle " << t;
-    ASSERT_EQ(ids[t], t);
     ASSERT_LT(got[t], 1ull << 60);
+    ASSERT_EQ(words[t], (got[t] >> 28) << 32 | t) << "triangle " << t;
+  }
+}
+
+// The Morton sort (four passes over the codes' high bits, then the runs of equal high bits) against a stable
+// sort by the whole codes: random codes, codes that share their high bits in short runs with random low
+// bits (and equal codes among them: sorted by insertion), one run of 300 (heapsort), every centre in one
+// cell (a run longer than the kernel sorts: the whole-code radix sort), every code equal.
+TEST(LbvhStages, MortonSortIsTheStableSortByTheWholeCode) {
+  struct Case {
+    const char* name;
+    std::uint32_t n;
+    std::uint64_t high_mask, low_mask;  // the code: (random & high_mask) << 28 | (random & low_mask)
+    std::uint32_t long_run;             // this many leading triangles share one high part (0: none)
+  };
+  for (Case c : {Case{"random", 50000, (1ull << 32) - 1, (1ull << 28) - 1, 0},
+                 Case{"short runs", 50000, 4095, 7, 0}, Case{"a long run", 20000, 4095, 255, 300},
+                 Case{"one cell", 70000, 0, (1ull << 28) - 1, 0}, Case{"all equal", 5000, 0, 0, 0}, Case{"one", 1, 5, 5, 0}, Case{"two", 2, 0, 3, 0}}) {
+    SCOPED_TRACE(c.name);
+    std::mt19937_64 rng(c.n);
+    std::vector<std::uint64_t> keys(c.n), order(c.n);
+    for (std::uint32_t t = 0; t < c.n; ++t) {
+      std::uint64_t high = t < c.long_run ? 77 : rng() & c.high_mask;
+      keys[t] = high << 28 | (rng() & c.low_mask);
+      order[t] = (keys[t] >> 28) << 32 | t;
+    }
+    Context& ctx = test::context();
+    Buffer<std::uint64_t> dkeys(ctx, keys), dorder(ctx, order), sorted;
+    Buffer<std::uint32_t> refs;
+    detail::morton_sort(ctx, dkeys, dorder, c.n, sorted, refs);
+    std::vector<std::uint32_t> expect(c.n);
+    std::iota(expect.begin(), expect.end(), 0u);
+    std::stable_sort(expect.begin(), expect.end(), [&](auto a, auto b) { return keys[a] < keys[b]; });
+    auto got_refs = refs.download();
+    auto got_keys = sorted.download();
+    for (std::uint32_t i = 0; i < c.n; ++i) {
+      ASSERT_EQ(got_refs[i], expect[i]) << "at " << i;
+      ASSERT_EQ(got_keys[i], keys[expect[i]]) << "at " << i;
+    }
   }
 }
 

@@ -1,8 +1,14 @@
 /* Stable LSD radix sort of (ulong key, uint value) pairs, RADIX_BITS per pass. Each work-item owns one
  * contiguous chunk: it counts its digits, the counts are scanned digit-major (scan.cl), and it scatters
- * its chunk in order, which keeps the sort stable. */
+ * its chunk in order, which keeps the sort stable. KEYS_ONLY: keys alone (the caller packed its values
+ * into their low bits); the value arguments are not touched. */
 #ifndef RADIX_BITS
 #define RADIX_BITS 8
+#endif
+#ifdef KEYS_ONLY
+#define MOVE_VALUE(at, i)
+#else
+#define MOVE_VALUE(at, i) values_out[at] = values[i]
 #endif
 #define RADIX (1u << RADIX_BITS)
 
@@ -27,6 +33,6 @@ __kernel void radix_scatter(__global const ulong* keys, __global const uint* val
     ulong k = keys[i];
     uint at = next[(k >> shift) & (RADIX - 1)]++;
     keys_out[at] = k;
-    values_out[at] = values[i];
+    MOVE_VALUE(at, i);
   }
 }

@@ -7,15 +7,79 @@
 #include "builders/leaf_cost.h"
 #include "builders/radix_tree.h"
 
-/* Morton code of each box centre over the centre bounds; values = triangle ids (the sort permutes them). */
+/* Morton code of each box centre over the centre bounds, and the word the sort orders by: the code's high
+ * 32 bits above the triangle id, so that the sort moves one word per triangle over half the passes;
+ * morton_runs then orders the runs of equal high bits. */
 __kernel void morton_codes(__global const float4* prim_lo, __global const float4* prim_hi, uint n,
-                           __global const float4* bounds, __global ulong* keys, __global uint* values) {
+                           __global const float4* bounds, __global ulong* keys, __global ulong* order) {
   uint t = get_global_id(0);
   if (t >= n) return;
   float4 lo = bounds[0], extent = bounds[1] - bounds[0];
   float4 inv = select((float4)(0.0f), 1.0f / extent, extent > (float4)(0.0f));
-  keys[t] = morton_code(0.5f * (prim_lo[t] + prim_hi[t]), lo, inv);
-  values[t] = t;
+  ulong code = morton_code(0.5f * (prim_lo[t] + prim_hi[t]), lo, inv);
+  keys[t] = code;
+  order[t] = (code >> 28) << 32 | (ulong)t;
+}
+
+/* (key a, id a) before (key b, id b): the order of a stable sort by key over ids in order. */
+inline bool code_before(__global const ulong* k, __global const uint* r, uint a, uint b) {
+  return k[a] < k[b] || (k[a] == k[b] && r[a] < r[b]);
+}
+inline void swap_codes(__global ulong* k, __global uint* r, uint a, uint b) {
+  ulong ka = k[a];
+  uint ra = r[a];
+  k[a] = k[b];
+  r[a] = r[b];
+  k[b] = ka;
+  r[b] = ra;
+}
+/* (k, r)[0 .. count) in place: by insertion when short, else heapsort (no extra memory, O(L log L)). */
+inline void sort_codes(__global ulong* k, __global uint* r, uint count) {
+  if (count <= 32) {
+    for (uint j = 1; j < count; ++j)
+      for (uint p = j; p > 0 && code_before(k, r, p, p - 1); --p) swap_codes(k, r, p, p - 1);
+    return;
+  }
+  for (uint end = count; end > 0; --end) {
+    for (uint first = end == count ? count / 2 : 1; first-- > 0;) { /* heapify, then sift the new root down */
+      for (uint root = first;;) {
+        uint child = 2 * root + 1;
+        if (child >= end) break;
+        if (child + 1 < end && code_before(k, r, child, child + 1)) ++child;
+        if (!code_before(k, r, root, child)) break;
+        swap_codes(k, r, root, child);
+        root = child;
+      }
+    }
+    swap_codes(k, r, 0, end - 1);
+  }
+}
+
+/* After the sort by the codes' high 32 bits (ties in id order), each run of equal high bits (a cell of
+ * 2^32 in the grid: a few triangles) is gathered and sorted by (code, id): the order a stable sort by the
+ * whole codes gives. Each work-item takes the runs that start in its chunk. A run longer than MAX_RUN is
+ * gathered in id order and its length noted in *long_run; the host then sorts everything by the whole codes
+ * (radix_sort is stable). Writes the sorted codes and ids. */
+#define MAX_RUN 65536u
+__kernel void morton_runs(__global const ulong* order, __global const ulong* keys, uint n, uint chunk,
+                          __global ulong* sorted_keys, __global uint* refs, __global uint* long_run) {
+  uint begin = get_global_id(0) * chunk, end = min(n, begin + chunk), i = begin;
+  if (begin >= end) return;
+  if (begin > 0) /* the run that started in the chunk before is that chunk's */
+    while (i < end && order[i] >> 32 == order[begin - 1] >> 32) ++i;
+  while (i < end) {
+    uint high = (uint)(order[i] >> 32), stop = i;
+    for (; stop < n && (uint)(order[stop] >> 32) == high; ++stop) {
+      uint id = (uint)order[stop];
+      sorted_keys[stop] = keys[id];
+      refs[stop] = id;
+    }
+    if (stop - i > MAX_RUN)
+      atomic_max(long_run, stop - i);
+    else
+      sort_codes(sorted_keys + i, refs + i, stop - i);
+    i = stop;
+  }
 }
 
 /* The boxes in sorted order, so that the bottom-up pass reads them one after another: one streaming

@@ -17,7 +17,10 @@ inline ulong morton_spread(ulong v) {
  * of zero extent (every point then has coordinate 0 there). */
 inline ulong morton_code(float4 p, float4 lo, float4 inv_extent) {
   float4 q = clamp((p - lo) * inv_extent * 1048576.0f, (float4)(0.0f), (float4)(1048575.0f));
-  return (morton_spread((ulong)q.x) << 2) | (morton_spread((ulong)q.y) << 1) | morton_spread((ulong)q.z);
+  /* through int (exact: q is below 2^20): CPUs convert floats to 32-bit ints in one vector instruction,
+   * to 64-bit ones lane by lane */
+  uint4 c = as_uint4(convert_int4(q));
+  return (morton_spread(c.x) << 2) | (morton_spread(c.y) << 1) | morton_spread(c.z);
 }
 
 #endif

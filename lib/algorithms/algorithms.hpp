@@ -28,5 +28,9 @@ void exclusive_scan_small(Context& ctx, Buffer<std::uint32_t>& values, std::uint
 /// keys/values; tmp buffers are allocated internally.
 void radix_sort(Context& ctx, Buffer<std::uint64_t>& keys, Buffer<std::uint32_t>& values, std::uint32_t n,
                 std::uint32_t key_bits);
+/// Stable sort of keys alone by their bits [first_bit, last_bit) (the bits below first_bit ride along: a
+/// caller packs its values there).
+void radix_sort_keys(Context& ctx, Buffer<std::uint64_t>& keys, std::uint32_t n, std::uint32_t first_bit,
+                     std::uint32_t last_bit);
 
 }  // namespace bvhkit::detail

@@ -7,10 +7,22 @@ namespace bvhkit::detail {
 static const char* source = "builders/lbvh.cl";
 
 void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<cl_float4>& prim_hi, std::uint32_t n,
-                  const Buffer<cl_float4>& centre_bounds, Buffer<std::uint64_t>& keys, Buffer<std::uint32_t>& values) {
+                  const Buffer<cl_float4>& centre_bounds, Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order) {
   keys = Buffer<std::uint64_t>(ctx, n);
-  values = Buffer<std::uint32_t>(ctx, n);
-  launch(ctx, ctx.impl().kernel(source, "morton_codes"), n, 64, prim_lo, prim_hi, n, centre_bounds, keys, values);
+  order = Buffer<std::uint64_t>(ctx, n);
+  launch(ctx, ctx.impl().kernel(source, "morton_codes"), n, 64, prim_lo, prim_hi, n, centre_bounds, keys, order);
+}
+
+void morton_sort(Context& ctx, const Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order, std::uint32_t n,
+                 Buffer<std::uint64_t>& sorted_keys, Buffer<std::uint32_t>& refs) {
+  radix_sort_keys(ctx, order, n, 32, 64);  // the codes' high 32 bits, above the ids
+  sorted_keys = Buffer<std::uint64_t>(ctx, n);
+  refs = Buffer<std::uint32_t>(ctx, n);
+  Buffer<std::uint32_t> long_run(ctx, 1);
+  long_run.fill_zero();
+  const std::uint32_t chunks = chunk_count(n), chunk = (n + chunks - 1) / chunks;
+  launch(ctx, ctx.impl().kernel(source, "morton_runs"), chunks, 1, order, keys, n, chunk, sorted_keys, refs, long_run);
+  if (long_run.download_one(0)) radix_sort(ctx, sorted_keys, refs, n, 60);  // many centres in one grid cell
 }
 
 void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
@@ -29,12 +41,12 @@ void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint
 Buffer<std::uint64_t> morton_order(Context& ctx, Primitives& in, RawTree& t, PhaseTimer& timer) {
   const std::uint32_t n = in.count;
   t.take_primitives(in);
-  Buffer<std::uint64_t> keys;
-  morton_codes(ctx, t.prim_lo, t.prim_hi, n, in.centre_bounds, keys, t.refs);
+  Buffer<std::uint64_t> keys, order, sorted;
+  morton_codes(ctx, t.prim_lo, t.prim_hi, n, in.centre_bounds, keys, order);
   timer.mark("morton codes");
-  radix_sort(ctx, keys, t.refs, n, 60);
+  morton_sort(ctx, keys, order, n, sorted, t.refs);
   timer.mark("radix sort");
-  return keys;
+  return sorted;
 }
 
 RawTree lbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer,

@@ -93,9 +93,15 @@ Primitives box_primitives(Context& ctx, const std::vector<Aabb>& boxes);
 /// Throws Error when triangle_primitives flagged bad input.
 void throw_input_errors(const Buffer<std::uint32_t>& errors);
 
-/// 60-bit Morton codes of the box centres over `centre_bounds`; values = triangle ids 0..n-1.
+/// 60-bit Morton codes of the box centres over `centre_bounds` (keys, by triangle), and the words
+/// morton_sort orders: order[t] = (keys[t] >> 28) << 32 | t (the high 32 bits above the id).
 void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<cl_float4>& prim_hi, std::uint32_t n,
-                  const Buffer<cl_float4>& centre_bounds, Buffer<std::uint64_t>& keys, Buffer<std::uint32_t>& values);
+                  const Buffer<cl_float4>& centre_bounds, Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order);
+/// The stable sort of the triangles by their Morton codes: sorted_keys and refs (the triangle ids) in the
+/// order of (code, id). Four passes over the order words' high bits, then the runs of equal high bits by the
+/// whole code (or, when a run is long, one 60-bit sort of (code, id) pairs). `order` is used up.
+void morton_sort(Context& ctx, const Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order, std::uint32_t n,
+                 Buffer<std::uint64_t>& sorted_keys, Buffer<std::uint32_t>& refs);
 
 /// The binary radix tree over n sorted keys, bottom-up (Apetrei 2014) with boxes and the leaf collapse's
 /// costs: tree.refs (the sorted triangle ids) and prim boxes must be set; everything else is filled, and
