@@ -66,6 +66,13 @@ inline void merge_box(__global uint* lo_keys, __global uint* hi_keys, uint box, 
   atomic_max(h + 1, float_key(hi.y));
   atomic_max(h + 2, float_key(hi.z));
 }
+/* An empty box as keys (lows at +inf, highs at -inf: the host's clear_boxes), which merge_box grows. */
+inline void clear_key_box(__global uint* lo_keys, __global uint* hi_keys, uint box) {
+  for (uint k = 4 * box; k < 4 * box + 4; ++k) {
+    lo_keys[k] = float_key(INFINITY);
+    hi_keys[k] = float_key(-INFINITY);
+  }
+}
 inline float4 read_key_box(__global const uint* keys, uint box) {
   __global const uint* k = keys + 4 * box;
   return (float4)(key_float(k[0]), key_float(k[1]), key_float(k[2]), 0.0f);
@@ -95,6 +102,16 @@ inline bool clip_part(__global const float* positions, __global const uint* indi
 }
 
 /* ---- the object children's boxes and the candidates ---- */
+
+/* Per segment start s: boxes 2s and 2s+1 (a split's two children or sides) emptied; the other entries of a
+ * per-position box array are never read (one pass over the starts instead of a fill of 64 bytes a
+ * reference). */
+__kernel void clear_start_boxes(uint n, __global const uint2* seg, __global uint* lo_keys, __global uint* hi_keys) {
+  uint i = get_global_id(0);
+  if (i >= n || seg[i].x != i) return;
+  clear_key_box(lo_keys, hi_keys, 2 * i);
+  clear_key_box(lo_keys, hi_keys, 2 * i + 1);
+}
 
 /* Per chunk and axis: the boxes of the object children of every large segment whose split is on this
  * axis (positions before the split: left, box 2s; the others: right, box 2s+1), merged per run. */

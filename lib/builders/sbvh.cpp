@@ -76,7 +76,7 @@ class SbvhBuilder {
     Splits sp(ctx_, r, allowed);
     object_splits(cur, sp, chunks, chunk);
     if (allowed) {
-      clear_boxes(sp.child_lo, sp.child_hi);
+      launch(ctx_, kernel(src, "clear_start_boxes"), r, 64, r, cur.seg, sp.child_lo, sp.child_hi);
       launch(ctx_, kernel(src, "object_boxes"), 3 * chunks, 1, r, chunk, cur.seg, sp.best, cur.lo, cur.hi, sp.child_lo,
              sp.child_hi);
       if (depth == 0) launch(ctx_, kernel(src, "root_area"), 1, 1, sp.child_lo, sp.child_hi, root_area_);
@@ -148,7 +148,7 @@ class SbvhBuilder {
     launch(ctx_, kernel(src, "choose"), r, 64, r, cur.seg, sp.best, sp.spatial_best, sp.node_lo, sp.node_hi, sp.kind, plane);
     Buffer<std::uint8_t> cls(ctx_, r);
     Buffer<std::uint32_t> side_lo(ctx_, 4 * r2), side_hi(ctx_, 4 * r2), side_counts(ctx_, r2);
-    clear_boxes(side_lo, side_hi);
+    launch(ctx_, kernel(src, "clear_start_boxes"), r, 64, r, cur.seg, side_lo, side_hi);
     side_counts.fill_zero();
     sp.counts.fill_zero();
     launch(ctx_, kernel(src, "spatial_parts"), chunks, 1, r, chunk, cur.seg, sp.kind, sp.spatial_best, plane, cur.tri,
