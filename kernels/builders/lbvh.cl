@@ -7,6 +7,10 @@
 #include "builders/leaf_cost.h"
 #include "builders/radix_tree.h"
 
+/* The sort word of a triangle: its code's high MORTON_ID_BITS bits above its id (morton_sort in lbvh.cpp
+ * sorts by the high half). */
+#define MORTON_ID_BITS 32
+
 /* Morton code of each box centre over the centre bounds, and the word the sort orders by: the code's high
  * 32 bits above the triangle id, so that the sort moves one word per triangle over half the passes;
  * morton_runs then orders the runs of equal high bits. */
@@ -18,7 +22,7 @@ __kernel void morton_codes(__global const float4* prim_lo, __global const float4
   float4 inv = select((float4)(0.0f), 1.0f / extent, extent > (float4)(0.0f));
   ulong code = morton_code(0.5f * (prim_lo[t] + prim_hi[t]), lo, inv);
   keys[t] = code;
-  order[t] = (code >> 28) << 32 | (ulong)t;
+  order[t] = (code >> (60 - MORTON_ID_BITS)) << MORTON_ID_BITS | (ulong)t;
 }
 
 /* (key a, id a) before (key b, id b): the order of a stable sort by key over ids in order. */
@@ -33,6 +37,14 @@ inline void swap_codes(__global ulong* k, __global uint* r, uint a, uint b) {
   k[b] = ka;
   r[b] = ra;
 }
+/* Heapsort's sift: the entry at root moves down the max-heap (k, r)[0 .. end) to its place. */
+inline void sift_down(__global ulong* k, __global uint* r, uint root, uint end) {
+  for (uint child = 2 * root + 1; child < end; root = child, child = 2 * root + 1) {
+    if (child + 1 < end && code_before(k, r, child, child + 1)) ++child;
+    if (!code_before(k, r, root, child)) return;
+    swap_codes(k, r, root, child);
+  }
+}
 /* (k, r)[0 .. count) in place: by insertion when short, else heapsort (no extra memory, O(L log L)). */
 inline void sort_codes(__global ulong* k, __global uint* r, uint count) {
   if (count <= 32) {
@@ -40,18 +52,10 @@ inline void sort_codes(__global ulong* k, __global uint* r, uint count) {
       for (uint p = j; p > 0 && code_before(k, r, p, p - 1); --p) swap_codes(k, r, p, p - 1);
     return;
   }
-  for (uint end = count; end > 0; --end) {
-    for (uint first = end == count ? count / 2 : 1; first-- > 0;) { /* heapify, then sift the new root down */
-      for (uint root = first;;) {
-        uint child = 2 * root + 1;
-        if (child >= end) break;
-        if (child + 1 < end && code_before(k, r, child, child + 1)) ++child;
-        if (!code_before(k, r, root, child)) break;
-        swap_codes(k, r, root, child);
-        root = child;
-      }
-    }
-    swap_codes(k, r, 0, end - 1);
+  for (uint first = count / 2; first-- > 0;) sift_down(k, r, first, count);
+  for (uint end = count - 1; end > 0; --end) {
+    swap_codes(k, r, 0, end);
+    sift_down(k, r, 0, end);
   }
 }
 
@@ -66,10 +70,11 @@ __kernel void morton_runs(__global const ulong* order, __global const ulong* key
   uint begin = get_global_id(0) * chunk, end = min(n, begin + chunk), i = begin;
   if (begin >= end) return;
   if (begin > 0) /* the run that started in the chunk before is that chunk's */
-    while (i < end && order[i] >> 32 == order[begin - 1] >> 32) ++i;
+    while (i < end && order[i] >> MORTON_ID_BITS == order[begin - 1] >> MORTON_ID_BITS) ++i;
   while (i < end) {
-    uint high = (uint)(order[i] >> 32), stop = i;
-    for (; stop < n && (uint)(order[stop] >> 32) == high; ++stop) {
+    ulong high = order[i] >> MORTON_ID_BITS;
+    uint stop = i;
+    for (; stop < n && order[stop] >> MORTON_ID_BITS == high; ++stop) {
       uint id = (uint)order[stop];
       sorted_keys[stop] = keys[id];
       refs[stop] = id;

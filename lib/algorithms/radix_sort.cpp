@@ -18,15 +18,15 @@ void sort_passes(Context& ctx, Buffer<std::uint64_t>& keys, Buffer<std::uint32_t
   std::uint32_t chunk = (n + chunks - 1) / chunks;
   std::uint32_t hist_size = chunks << radix_bits;
   Buffer<std::uint64_t> keys_tmp(ctx, n);
-  Buffer<std::uint32_t> values_tmp(ctx, values ? n : 1), hist(ctx, hist_size), unused(ctx, 1);
+  Buffer<std::uint32_t> values_tmp(ctx, values ? n : 1), hist(ctx, hist_size);  // keys only: an unread dummy
   auto& impl = ctx.impl();
   const std::string defines = "-DRADIX_BITS=" + std::to_string(radix_bits) + (values ? "" : " -DKEYS_ONLY");
   auto& histogram = impl.kernel("algorithms/radix_sort.cl", "radix_histogram", defines);
   auto& scatter = impl.kernel("algorithms/radix_sort.cl", "radix_scatter", defines);
   Buffer<std::uint64_t>* kin = &keys;
   Buffer<std::uint64_t>* kout = &keys_tmp;
-  Buffer<std::uint32_t>* vin = values ? values : &unused;
-  Buffer<std::uint32_t>* vout = values ? &values_tmp : &unused;
+  Buffer<std::uint32_t>* vin = values ? values : &values_tmp;
+  Buffer<std::uint32_t>* vout = &values_tmp;
   for (std::uint32_t shift = first_bit; shift < last_bit; shift += radix_bits) {
     launch(ctx, histogram, chunks, 1, *kin, n, shift, chunk, hist);
     exclusive_scan_async(ctx, hist, hist_size, hist);

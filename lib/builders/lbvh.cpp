@@ -15,14 +15,15 @@ void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<c
 
 void morton_sort(Context& ctx, const Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order, std::uint32_t n,
                  Buffer<std::uint64_t>& sorted_keys, Buffer<std::uint32_t>& refs) {
-  radix_sort_keys(ctx, order, n, 32, 64);  // the codes' high 32 bits, above the ids
+  radix_sort_keys(ctx, order, n, 32, 64);  // the codes' high bits, above lbvh.cl's MORTON_ID_BITS (32) of id
   sorted_keys = Buffer<std::uint64_t>(ctx, n);
   refs = Buffer<std::uint32_t>(ctx, n);
   Buffer<std::uint32_t> long_run(ctx, 1);
   long_run.fill_zero();
   const std::uint32_t chunks = chunk_count(n), chunk = (n + chunks - 1) / chunks;
   launch(ctx, ctx.impl().kernel(source, "morton_runs"), chunks, 1, order, keys, n, chunk, sorted_keys, refs, long_run);
-  if (long_run.download_one(0)) radix_sort(ctx, sorted_keys, refs, n, 60);  // many centres in one grid cell
+  // One short round trip decides the fallback: many centres in one grid cell.
+  if (long_run.download_one(0)) radix_sort(ctx, sorted_keys, refs, n, 60);
 }
 
 void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
