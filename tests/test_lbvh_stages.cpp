@@ -205,16 +205,25 @@ TEST(LbvhStages, LeafCollapseMatchesHostReference) {
       generic.prim_hi = std::move(raw.prim_hi);
       generic.node_count = raw.node_count;
       generic.leaf_count = raw.leaf_count;
+      // LBVH's own path keeps the sorted references (leaves_in_order); the generic one gathers each leaf's.
+      raw.leaves_in_order = true;
       Bvh2 bvh = detail::collapse_leaves(test::context(), raw, dmesh.triangle_count, options, timer);
       Bvh2 bvh_generic = detail::collapse_leaves(test::context(), generic, dmesh.triangle_count, options, timer);
       HostBvh host = bvh.to_host();
       auto expect = reference::collapse_leaves(raw_host, root, boxes, cost.ct, cost.ci, max_leaf);
       EXPECT_EQ(reference::leaf_sets(host), expect.leaves) << "max_leaf " << max_leaf << " ct " << cost.ct;
       HostBvh host_generic = bvh_generic.to_host();
+      EXPECT_EQ(reference::leaf_sets(host_generic), expect.leaves) << "max_leaf " << max_leaf << " ct " << cost.ct;
+      EXPECT_EQ(host.refs, raw_host.refs);  // kept as sorted
+      // The same nodes; leaves differ only in where their references start.
       ASSERT_EQ(host_generic.nodes.size(), host.nodes.size());
-      EXPECT_EQ(0, std::memcmp(host_generic.nodes.data(), host.nodes.data(), host.nodes.size() * sizeof(BvhNode)));
-      EXPECT_EQ(host_generic.refs, host.refs);
+      for (std::size_t k = 0; k < host.nodes.size(); ++k) {
+        BvhNode a = host.nodes[k], g = host_generic.nodes[k];
+        if (is_leaf(a)) a.left = g.left = 0;
+        ASSERT_EQ(0, std::memcmp(&a, &g, sizeof(BvhNode))) << "node " << k;
+      }
       ASSERT_TRUE(validate(host, mesh)) << validate(host, mesh).error;
+      ASSERT_TRUE(validate(host_generic, mesh)) << validate(host_generic, mesh).error;
       for (const auto& node : host.nodes)
         if (is_leaf(node)) ASSERT_LE(leaf_count(node), max_leaf);
     }

@@ -62,7 +62,9 @@ inline uint final_index(__global const ulong* scanned, uint i, uint root) {
 
 /* Writes kept node i at its final index (the root at 0). A leaf root gathers the references of its subtree
  * depth first (left before right) from new_ref[i] on, with a small stack: its subtree has at most MAX_LEAF
- * raw leaves. */
+ * raw leaves. LEAVES_IN_ORDER (LBVH's radix tree: every subtree covers consecutive references): a leaf
+ * root's references already lie together from its leftmost raw leaf's on, so it points there and the
+ * references are kept as they are (out_refs is not written). */
 __kernel void emit(__global const BvhNode* nodes, __global const uint* refs, __global const ulong* marks,
                    __global const ulong* scanned, uint node_count, __global const uint* root_node,
                    __global BvhNode* out_nodes, __global uint* out_refs) {
@@ -78,9 +80,14 @@ __kernel void emit(__global const BvhNode* nodes, __global const uint* refs, __g
     o->right = final_index(scanned, n->right, root);
     return;
   }
+  o->right = BVHKIT_LEAF_BIT | leaf_refs;
+#ifdef LEAVES_IN_ORDER
+  uint s = i;
+  while (!(nodes[s].right & BVHKIT_LEAF_BIT)) s = nodes[s].left;
+  o->left = nodes[s].left;
+#else
   uint at = (uint)(scanned[i] >> 32);
   o->left = at;
-  o->right = BVHKIT_LEAF_BIT | leaf_refs;
   uint stack[MAX_LEAF + 1];
   uint top = 0;
   stack[top++] = i;
@@ -94,4 +101,5 @@ __kernel void emit(__global const BvhNode* nodes, __global const uint* refs, __g
       stack[top++] = s->left;
     }
   }
+#endif
 }

@@ -40,9 +40,15 @@ Bvh2 collapse_leaves(Context& ctx, RawTree& t, std::uint32_t triangle_count, con
   Bvh2 bvh;
   bvh.triangle_count = triangle_count;
   bvh.nodes = Buffer<BvhNode>(ctx, node_count);
-  bvh.refs = Buffer<std::uint32_t>(ctx, ref_count);
-  launch(ctx, impl.kernel(src, "emit", defines), n, 64, t.nodes, t.refs, marks, scanned, n, t.root, bvh.nodes,
-         bvh.refs);
+  if (t.leaves_in_order) {  // every triangle in one leaf, in t.refs' order: the references as they are
+    launch(ctx, impl.kernel(src, "emit", defines + " -DLEAVES_IN_ORDER"), n, 64, t.nodes, t.refs, marks, scanned, n,
+           t.root, bvh.nodes, t.refs);
+    bvh.refs = std::move(t.refs);
+  } else {
+    bvh.refs = Buffer<std::uint32_t>(ctx, ref_count);
+    launch(ctx, impl.kernel(src, "emit", defines), n, 64, t.nodes, t.refs, marks, scanned, n, t.root, bvh.nodes,
+           bvh.refs);
+  }
   timer.mark("emit");
   return bvh;
 }

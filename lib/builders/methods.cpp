@@ -41,7 +41,11 @@ std::vector<detail::MethodRow> make_table() {
   std::vector<detail::MethodRow> t;
   t.push_back({Method::Lbvh, "lbvh", "Karras: Morton codes, radix sort, binary radix tree (fastest, lowest quality)",
                [](const O&) { return std::string(); }, nullptr,
-               [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::lbvh(c, m, o, tm); },
+               [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats*) {
+                 detail::RawTree t = detail::lbvh(c, m, o, tm);
+                 t.leaves_in_order = true;
+                 return t;
+               },
                {}});
   t.push_back({Method::Hlbvh, "hlbvh", "Garanzha et al.: LBVH below Morton-grid clusters, binned SAH above them",
                [](const O& o) { return "top_bits=" + std::to_string(o.hlbvh.top_bits); },

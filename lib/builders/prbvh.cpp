@@ -19,6 +19,7 @@ void prbvh_find_moves(Context& ctx, RawTree& t, std::uint32_t first, std::uint32
 void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& timer, BuildStats* stats) {
   const PrbvhOptions& o = options.prbvh;
   bottom_up(ctx, t, options, timer);  // the boxes the search needs
+  t.leaves_in_order = false;          // moves take subtrees away from their neighbours
   auto& impl = ctx.impl();
   const char* src = "builders/prbvh.cl";
   BvhNode root = t.nodes.download_one(t.root.download_one(0));

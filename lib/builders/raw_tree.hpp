@@ -30,6 +30,9 @@ struct RawTree {
   /// prim_lo/hi hold one box per reference position instead of per triangle: the clipped parts of
   /// spatial splits, where a triangle's references have boxes smaller than the triangle's.
   bool boxes_by_reference = false;
+  /// Every subtree covers consecutive positions of refs, each triangle once (LBVH's radix tree, before any
+  /// optimiser moves a subtree): the leaf collapse keeps refs as they are instead of gathering them.
+  bool leaves_in_order = false;
 
   /// Moves the input's boxes and check flags into the tree (prim_lo/hi, input_errors).
   void take_primitives(Primitives& in);

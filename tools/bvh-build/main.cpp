@@ -48,7 +48,7 @@ struct RefitTest {
 struct Args {
   std::string scene_arg, out_path, method_arg = "lbvh", device_spec;
   BuildOptions options;
-  bool json = false, vs_embree = false, profile = false, refit_test = false;
+  bool json = false, vs_embree = false, interleave = false, profile = false, refit_test = false;
   unsigned repeat = 1;
   bool repeat_given = false;
   std::uint32_t spp = 0;
@@ -90,7 +90,11 @@ Args parse_args(int argc, char** argv) {
   });
   p.flag("--profile", "time each build phase (waits after each)", a.profile);
   p.flag("--vs-embree", "also time Embree's rtcCommitScene (low, medium, high) and score its rtcBuildBVH trees; both\n"
-         "sides warm (one untimed build each first) and repeated (--repeat 5 unless given)", a.vs_embree);
+         "sides warm (one untimed build each first) and repeated (--repeat 5 unless given), each side's builds\n"
+         "back to back", a.vs_embree);
+  p.flag("--interleave", "--vs-embree: alternate our builds with Embree's instead, with a 50 ms pause before each\n"
+         "(less exposed to drift in the machine's speed; on 2 cores both sides build slower so, ours more)",
+         a.interleave);
   p.flag("--json", "print one JSON object instead of text", a.json);
   p.flag("--refit-test", "also refit the tree to the mesh twisted about its vertical axis: refit time (the moved\n"
          "vertices' upload included) and SAH cost against a rebuild's", a.refit_test);
@@ -98,6 +102,7 @@ Args parse_args(int argc, char** argv) {
   p.parse(argc, argv);
   a.options.method = parse_method(a.method_arg);
   a.options.profile = a.profile;
+  if (a.interleave && !a.vs_embree) p.fail("--interleave needs --vs-embree");
   if (a.vs_embree && !a.repeat_given) a.repeat = 5;
   return a;
 }
@@ -115,13 +120,20 @@ struct Timings {
 
 const embree::Quality qualities[] = {embree::Quality::Low, embree::Quality::Medium, embree::Quality::High};
 
-// `repeat` builds of ours, with Embree's interleaved (so drift in the machine's speed affects both alike);
-// with Embree, one untimed build of each side first, so that neither pays for fresh pages in its timing.
+// `repeat` builds of ours, then `repeat` of each Embree quality, each side back to back as a user who
+// rebuilds sees it (and as bvh-report measures); with Embree, one untimed build of each side first, so
+// that neither pays for fresh pages in its timing. --interleave alternates the two sides instead.
 Bvh2 timed_builds(Context& ctx, const Mesh& mesh, const Args& a, embree::Device* embree_device, Timings& t) {
-  // With Embree in the same process, its worker threads spin for a while after each commit and would
-  // slow whatever runs next on the 2 cores: every timed build, ours and Embree's, starts after a pause.
+  // Interleaved, Embree's worker threads spin for a while after each commit and would slow whatever runs
+  // next on the 2 cores: every timed build, ours and Embree's, then starts after a pause.
   auto settle = [&] {
-    if (embree_device) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    if (a.interleave) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  };
+  auto embree_builds = [&] {
+    for (int q = 0; q < 3; ++q) {
+      settle();
+      t.commit[q].push_back(embree::commit_ms(*embree_device, mesh, qualities[q]));
+    }
   };
   if (embree_device) {
     cli::progress("warm-up builds (untimed)");
@@ -144,10 +156,12 @@ Bvh2 timed_builds(Context& ctx, const Mesh& mesh, const Args& a, embree::Device*
     for (std::size_t k = 0; k < stats.phases.size(); ++k)
       t.phases[k] = {stats.phases[k].first, std::min(t.phases[k].second, stats.phases[k].second)};
     t.last = std::move(stats);
-    for (int q = 0; embree_device && q < 3; ++q) {
-      settle();
-      t.commit[q].push_back(embree::commit_ms(*embree_device, mesh, qualities[q]));
-    }
+    if (embree_device && a.interleave) embree_builds();
+  }
+  if (embree_device && !a.interleave) {
+    cli::progress("Embree builds");
+    for (int q = 0; q < 3; ++q)
+      for (unsigned r = 0; r < a.repeat; ++r) t.commit[q].push_back(embree::commit_ms(*embree_device, mesh, qualities[q]));
   }
   return bvh;
 }
@@ -197,6 +211,7 @@ void write_json(const Args& a, const Scene& scene, const Context& ctx, const Tim
   j.field("method", method_name(options.method)).field("settings", method_settings(options)).field("scene", r.path).field("triangles", scene.mesh.triangle_count());
   j.field("references", r.host.refs.size()).field("build_ms", r.build_ms).field("first_build_ms", r.first_ms);
   j.field("fastest_build_ms", r.fastest_ms).field("warmed_up", t.warmed);
+  if (a.vs_embree) j.field("embree_protocol", a.interleave ? "interleaved" : "back_to_back");
   if (options.method == Method::Auto)
     j.field("auto_choice", st.auto_choice).field("auto_width", st.auto_width)
         .field("auto_compressed", st.auto_compressed).field("auto_explanation", st.auto_explanation);
@@ -287,8 +302,9 @@ void print_text(const Args& a, const Scene& scene, const Context& ctx, const Tim
   for (auto& [name, ms] : t.phases) std::printf("  %-44s %8.2f ms\n", name.c_str(), ms);
   if (a.vs_embree) {
     std::printf("\nEmbree 3: same machine, same run; each side warmed up by one untimed build, then %u builds\n"
-                "interleaved (times: medians; bvhkit / Embree ratios, of the fastest builds in brackets)\n"
-                "                                       time ratio  cost ratio\n", a.repeat);
+                "%s (times: medians; bvhkit / Embree ratios, of the fastest builds in brackets)\n"
+                "                                       time ratio  cost ratio\n", a.repeat,
+                a.interleave ? "interleaved with ours, 50 ms pause before each" : "per side, back to back");
     for (auto& e : r.embree_rows)
       std::printf("  %-7s commit %8.2f ms  SAH %7.3f   %8.2f (%.2f)  %8.3f\n", e.quality.c_str(), e.commit_ms, e.sah_cost,
                   r.build_ms / e.commit_ms, r.fastest_ms / e.fastest_commit_ms, r.cost / e.sah_cost);
