@@ -12,6 +12,7 @@
 
 #include "bvhkit/context.hpp"
 #include "bvhkit/error.hpp"
+#include "bvhkit/mesh_buffer.hpp"
 
 namespace bvhkit::detail {
 
@@ -131,6 +132,11 @@ class AllocationPurpose {
   Context::Impl& impl_;
   std::string previous_;
 };
+
+/// The mesh as a build reads it: on a plain CPU device in place (read-only buffers over the caller's memory,
+/// no copy, not counted as device memory: as Embree's shared buffers), elsewhere uploaded. It must not
+/// outlive `mesh`.
+DeviceMesh mesh_in_place(Context& ctx, const Mesh& mesh);
 
 /// A non-blocking read of a few bytes from a buffer into host memory that must outlive it; wait() blocks
 /// until they have arrived (the destructor waits too), so the host can look at a result of work still

@@ -225,7 +225,7 @@ TEST(Report, ScalingRunHasEverySizeAndMethod) {
     EXPECT_EQ(r.triangles, r.tiles == 1 ? 69451 : 4 * 69451) << r.method;
     EXPECT_TRUE(r.valid) << r.method;
     EXPECT_GT(r.build_ms, 0) << r.method;
-    EXPECT_GT(r.peak_bytes, r.method.rfind("embree", 0) == 0 ? 0 : 12.0 * r.triangles) << r.method;  // at least the indices
+    EXPECT_GT(r.peak_bytes, r.method.rfind("embree", 0) == 0 ? 0 : 32.0 * r.triangles) << r.method;  // at least the triangle boxes
     EXPECT_GT(r.cost, 0) << r.method;
   }
   for (const char* f : {"scaling.csv", "scaling.md", "scaling_time.svg", "scaling_memory.svg"}) EXPECT_TRUE(fs::exists(out / f)) << f;

@@ -113,7 +113,7 @@ Bvh2 build(Context& ctx, const Mesh& mesh, const BuildOptions& options, BuildSta
   check_options(options);
   auto t0 = std::chrono::steady_clock::now();
   if (options.method == Method::Auto) return build_planned(ctx, mesh, mesh, options, stats, t0);
-  DeviceMesh device_mesh(ctx, mesh);
+  DeviceMesh device_mesh = detail::mesh_in_place(ctx, mesh);  // lives only as long as this build
   if (stats) {
     stats->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     if (options.profile) stats->phases.emplace_back("upload", stats->build_ms);

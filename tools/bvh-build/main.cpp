@@ -111,7 +111,7 @@ Args parse_args(int argc, char** argv) {
 // Embree's commit times per quality, and the last build's stats.
 struct Timings {
   std::vector<double> times;
-  std::size_t peak_bytes = 0;  // device memory live during a build (the mesh on the device included)
+  std::size_t peak_bytes = 0;  // device memory live during a build (the mesh where it is copied to the device)
   std::vector<std::pair<std::string, double>> phases;  // the fastest of the repeats: robust to noisy machines
   std::vector<double> commit[3];
   BuildStats last;
@@ -289,7 +289,8 @@ void print_text(const Args& a, const Scene& scene, const Context& ctx, const Tim
               scene.skipped.attributes, scene.skipped.attribute_bytes / 1e6, scene.skipped.images, scene.skipped.materials);
   print_method_lines(options, t.last, r.host);
   std::printf("SAH cost       %.3f\n", r.cost);
-  std::printf("peak memory    %.1f MB of device buffers during the build (mesh included)\n", t.peak_bytes / 1e6);
+  std::printf("peak memory    %.1f MB of device buffers during the build (%s)\n", t.peak_bytes / 1e6,
+              ctx.device().plain_cpu ? "the mesh read in place, not counted" : "mesh included");
   std::printf("nodes          %zu (%zu leaves, %.2f references per leaf, depth %u)\n", r.shape.nodes, r.shape.leaves,
               r.shape.average_leaf_size, r.shape.max_depth);
   std::printf("valid          %s\n", r.valid.ok ? "yes" : ("NO: " + r.valid.error).c_str());

@@ -318,7 +318,7 @@ void write_scaling_plots(const std::string& dir, const std::vector<ScalingRow>& 
                                                     "triangles (log scale)", "build time (ms, log scale)", time));
   write_file(dir + "/scaling_memory.svg",
              loglog_plot(scene + " tiled K x K: peak memory against triangles", "triangles (log scale)",
-                         "peak memory (MB, log scale; bvhkit: device buffers, mesh included; Embree: its own)", memory));
+                         "peak memory (MB, log scale; bvhkit: device buffers; Embree: its own)", memory));
 }
 
 namespace {
