@@ -157,3 +157,20 @@ TEST(Validate, CatchesBrokenTrees) {
       }
   }, "enclose");
 }
+
+// A build from a host mesh reads it in place on a CPU device (no copy) and makes the same tree as a build
+// from the mesh uploaded first (SBVH reads the triangles themselves to clip them).
+TEST(BuildFromHostMesh, InPlaceGivesTheUploadedMeshsTree) {
+  Context& ctx = test::context();
+  Mesh mesh = scenes::sphere(64, 32);
+  DeviceMesh uploaded(ctx, mesh);
+  for (Method m : {Method::Lbvh, Method::Ploc, Method::Sbvh}) {
+    BuildOptions o;
+    o.method = m;
+    HostBvh expect = build(ctx, uploaded, o).to_host();
+    HostBvh got = build(ctx, mesh, o).to_host();
+    ASSERT_EQ(got.nodes.size(), expect.nodes.size()) << method_name(m);
+    EXPECT_EQ(0, std::memcmp(got.nodes.data(), expect.nodes.data(), got.nodes.size() * sizeof(BvhNode))) << method_name(m);
+    EXPECT_EQ(got.refs, expect.refs) << method_name(m);
+  }
+}

@@ -119,6 +119,13 @@ TEST(Tools, VsEmbreeWarmsUpAndRepeats) {
   EXPECT_NE(plain.out.find("\"warmed_up\":false"), std::string::npos) << plain.out;
   Result text = run(bin + "/bvh-build grid:60 --vs-embree --repeat 2");
   EXPECT_NE(text.out.find("median of 2 after an untimed warm-up build"), std::string::npos) << text.out;
+  // Each side's builds back to back unless --interleave asks for the alternating protocol.
+  EXPECT_NE(r.out.find("\"embree_protocol\":\"back_to_back\""), std::string::npos) << r.out;
+  EXPECT_NE(text.out.find("per side, back to back"), std::string::npos) << text.out;
+  Result alternating = run(bin + "/bvh-build grid:60 --vs-embree --interleave --repeat 2 --json");
+  ASSERT_EQ(alternating.code, 0) << alternating.out;
+  EXPECT_NE(alternating.out.find("\"embree_protocol\":\"interleaved\""), std::string::npos) << alternating.out;
+  EXPECT_EQ(run(bin + "/bvh-build grid:60 --interleave").code, 2);  // only with --vs-embree
 }
 
 // tile:NAME:K wherever a scene is taken: K x K copies (issue 24's study-size scenes).
