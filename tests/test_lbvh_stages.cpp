@@ -54,20 +54,22 @@ TEST(LbvhStages, TriangleBoxesAndCentreBounds) {
 
 TEST(LbvhStages, MortonCodesMatchBitByBitReference) {
   Stages s;
-  Buffer<std::uint64_t> keys, order;
-  std::uint32_t n = s.dmesh.triangle_count;
-  detail::morton_codes(test::context(), s.lo, s.hi, n, s.bounds, keys, order);
   auto boxes = reference::triangle_boxes(s.mesh);
   auto b = s.bounds.download();
   float lo[3] = {b[0].s[0], b[0].s[1], b[0].s[2]}, hi[3] = {b[1].s[0], b[1].s[1], b[1].s[2]};
-  auto got = keys.download();
-  auto words = order.download();
-  for (std::uint32_t t = 0; t < n; ++t) {
-    float c[3];
-    for (int k = 0; k < 3; ++k) c[k] = 0.5f * (boxes[t].lo[k] + boxes[t].hi[k]);
-    ASSERT_EQ(got[t], reference::morton_code(c, lo, hi)) << "triangle " << t;
-    ASSERT_LT(got[t], 1ull << 60);
-    ASSERT_EQ(words[t], (got[t] >> 28) << 32 | t) << "triangle " << t;
+  // The whole mesh (its count 4 past a multiple of 8) and prefixes around the kernel's groups of eight.
+  for (std::uint32_t n : {s.dmesh.triangle_count, 1u, 7u, 8u, 9u, 17u}) {
+    Buffer<std::uint64_t> keys, order;
+    detail::morton_codes(test::context(), s.lo, s.hi, n, s.bounds, keys, order);
+    auto got = keys.download();
+    auto words = order.download();
+    for (std::uint32_t t = 0; t < n; ++t) {
+      float c[3];
+      for (int k = 0; k < 3; ++k) c[k] = 0.5f * (boxes[t].lo[k] + boxes[t].hi[k]);
+      ASSERT_EQ(got[t], reference::morton_code(c, lo, hi)) << "triangle " << t << " of " << n;
+      ASSERT_LT(got[t], 1ull << 60);
+      ASSERT_EQ(words[t], (got[t] >> 28) << 32 | t) << "triangle " << t << " of " << n;
+    }
   }
 }
 

@@ -13,16 +13,37 @@
 
 /* Morton code of each box centre over the centre bounds, and the word the sort orders by: the code's high
  * 32 bits above the triangle id, so that the sort moves one word per triangle over half the passes;
- * morton_runs then orders the runs of equal high bits. */
+ * morton_runs then orders the runs of equal high bits. Each work-item codes eight triangles in vectors
+ * (the last group reads its last triangle again for the missing ones and writes only its own). */
 __kernel void morton_codes(__global const float4* prim_lo, __global const float4* prim_hi, uint n,
                            __global const float4* bounds, __global ulong* keys, __global ulong* order) {
-  uint t = get_global_id(0);
-  if (t >= n) return;
+  uint first = get_global_id(0) * 8;
+  if (first >= n) return;
   float4 lo = bounds[0], extent = bounds[1] - bounds[0];
   float4 inv = select((float4)(0.0f), 1.0f / extent, extent > (float4)(0.0f));
-  ulong code = morton_code(0.5f * (prim_lo[t] + prim_hi[t]), lo, inv);
-  keys[t] = code;
-  order[t] = (code >> (60 - MORTON_ID_BITS)) << MORTON_ID_BITS | (ulong)t;
+  float x[8], y[8], z[8];
+  for (uint k = 0; k < 8; ++k) {
+    uint t = min(first + k, n - 1);
+    float4 c = 0.5f * (prim_lo[t] + prim_hi[t]);
+    x[k] = c.x;
+    y[k] = c.y;
+    z[k] = c.z;
+  }
+  ulong8 code = morton_code8(vload8(0, x), vload8(0, y), vload8(0, z), lo, inv);
+  ulong8 ids = convert_ulong8((uint8)(first) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7));
+  ulong8 word = (code >> (60 - MORTON_ID_BITS)) << MORTON_ID_BITS | ids;
+  if (first + 8 <= n) {
+    vstore8(code, 0, keys + first);
+    vstore8(word, 0, order + first);
+    return;
+  }
+  ulong c8[8], w8[8];
+  vstore8(code, 0, c8);
+  vstore8(word, 0, w8);
+  for (uint k = 0; first + k < n; ++k) {
+    keys[first + k] = c8[k];
+    order[first + k] = w8[k];
+  }
 }
 
 /* (key a, id a) before (key b, id b): the order of a stable sort by key over ids in order. */

@@ -2,8 +2,9 @@
 #ifndef BVHKIT_MORTON_H
 #define BVHKIT_MORTON_H
 
-/* Spreads the low 20 bits of v so that two zero bits follow each bit. */
-inline ulong morton_spread(ulong v) {
+/* Spreads the low 20 bits of each lane so that two zero bits follow each bit. Eight lanes at once: PoCL
+ * does not vectorise the bit twiddling across work-items, so each work-item codes eight centres. */
+inline ulong8 morton_spread8(ulong8 v) {
   v &= 0xFFFFFul;
   v = (v | (v << 32)) & 0x001F00000000FFFFul;
   v = (v | (v << 16)) & 0x001F0000FF0000FFul;
@@ -13,14 +14,16 @@ inline ulong morton_spread(ulong v) {
   return v;
 }
 
-/* Morton code of point p quantised to a 2^20 grid over [lo, lo + 1/inv_extent]; inv_extent is 0 on an axis
- * of zero extent (every point then has coordinate 0 there). */
-inline ulong morton_code(float4 p, float4 lo, float4 inv_extent) {
-  float4 q = clamp((p - lo) * inv_extent * 1048576.0f, (float4)(0.0f), (float4)(1048575.0f));
-  /* through int (exact: q is below 2^20): CPUs convert floats to 32-bit ints in one vector instruction,
-   * to 64-bit ones lane by lane */
-  uint4 c = as_uint4(convert_int4(q));
-  return (morton_spread(c.x) << 2) | (morton_spread(c.y) << 1) | morton_spread(c.z);
+/* Morton codes of eight points (x, y, z) quantised to a 2^20 grid over [lo, lo + 1/inv_extent]; inv_extent
+ * is 0 on an axis of zero extent (every point then has coordinate 0 there). */
+inline ulong8 morton_code8(float8 x, float8 y, float8 z, float4 lo, float4 inv_extent) {
+  /* through int (exact: q is below 2^20): CPUs convert floats to 32-bit ints in vector instructions, to
+   * 64-bit ones lane by lane */
+  #define MORTON_AXIS(p, l, inv) convert_ulong8(convert_int8(clamp(((p) - (l)) * (inv) * 1048576.0f, 0.0f, 1048575.0f)))
+  ulong8 cx = MORTON_AXIS(x, lo.x, inv_extent.x), cy = MORTON_AXIS(y, lo.y, inv_extent.y),
+         cz = MORTON_AXIS(z, lo.z, inv_extent.z);
+  #undef MORTON_AXIS
+  return (morton_spread8(cx) << 2) | (morton_spread8(cy) << 1) | morton_spread8(cz);
 }
 
 #endif

@@ -10,7 +10,8 @@ void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<c
                   const Buffer<cl_float4>& centre_bounds, Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order) {
   keys = Buffer<std::uint64_t>(ctx, n);
   order = Buffer<std::uint64_t>(ctx, n);
-  launch(ctx, ctx.impl().kernel(source, "morton_codes"), n, 64, prim_lo, prim_hi, n, centre_bounds, keys, order);
+  launch(ctx, ctx.impl().kernel(source, "morton_codes"), (n + 7) / 8, 64, prim_lo, prim_hi, n, centre_bounds, keys,
+         order);  // eight triangles a work-item
 }
 
 void morton_sort(Context& ctx, const Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order, std::uint32_t n,
