@@ -19,7 +19,8 @@ __kernel void triangle_boxes(__global const float* positions, __global const uin
     float4 a = (float4)(vload3(idx.x, positions), 0.0f);
     float4 b = (float4)(vload3(idx.y, positions), 0.0f);
     float4 d = (float4)(vload3(idx.z, positions), 0.0f);
-    if (any(isnan(a) | isinf(a) | isnan(b) | isinf(b) | isnan(d) | isinf(d))) flag |= 1u;
+    /* x - x is 0 for a finite x and NaN for an infinite or NaN one: one test for the three corners */
+    if (any(isnan((a - a) + (b - b) + (d - d)))) flag |= 1u;
     float4 lo = fmin(fmin(a, b), d), hi = fmax(fmax(a, b), d);
     prim_lo[t] = lo;
     prim_hi[t] = hi;
