@@ -108,15 +108,19 @@ __kernel void morton_runs(__global const ulong* order, __global const ulong* key
   }
 }
 
-/* The boxes in sorted order, so that the bottom-up pass reads them one after another: one streaming
- * gather here is much cheaper than the same random reads inside the pass's dependent climb. */
-__kernel void gather_boxes(__global const uint* refs, uint n, __global const float4* prim_lo,
-                           __global const float4* prim_hi, __global float4* sorted_lo, __global float4* sorted_hi) {
+/* Leaf i of the radix tree (node n-1+i, sorted position i) with its triangle's box, finished for the
+ * bottom-up pass: one streaming pass over the gathered boxes is much cheaper than the same random reads
+ * inside the pass's dependent climb. */
+__kernel void leaf_nodes(__global const uint* refs, uint n, __global const float4* prim_lo,
+                         __global const float4* prim_hi, __global BvhNode* nodes, __global uint* sizes,
+                         __global float* costs, __global uint* flags, float ct, float ci, uint max_leaf) {
   uint i = get_global_id(0);
   if (i >= n) return;
-  uint t = refs[i];
-  sorted_lo[i] = prim_lo[t];
-  sorted_hi[i] = prim_hi[t];
+  uint t = refs[i], node = n - 1 + i;
+  LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
+  handoff_store(&nodes[node].left, i);
+  handoff_store(&nodes[node].right, BVHKIT_LEAF_BIT | 1u);
+  finish_leaf(nodes, node, prim_lo[t], prim_hi[t], 1u, c);
 }
 
 /* Apetrei 2014: the binary radix tree over the sorted keys built bottom-up in one pass, fused with the
@@ -124,19 +128,16 @@ __kernel void gather_boxes(__global const uint* refs, uint n, __global const flo
  * node n-1+i and references sorted position i. A node covering [l, r] hangs below the neighbouring split
  * with the longer common prefix (split r as its left child, else split l-1 as its right child); it records
  * its far end in the parent with an atomic exchange: the first child to arrive stops, the second knows the
- * parent's whole range and continues. No work-item ever waits for another. */
-__kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global const float4* sorted_lo,
-                                  __global const float4* sorted_hi,
-                                  __global BvhNode* nodes, __global uint* parents, __global uint* ends,
-                                  __global uint* root, __global uint* sizes, __global float* costs,
-                                  __global uint* flags, float ct, float ci, uint max_leaf) {
+ * parent's whole range and continues. No work-item ever waits for another. The leaves come from
+ * leaf_nodes. */
+__kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global BvhNode* nodes,
+                                  __global uint* parents, __global uint* ends, __global uint* root,
+                                  __global uint* sizes, __global float* costs, __global uint* flags, float ct,
+                                  float ci, uint max_leaf) {
   uint i = get_global_id(0);
   if (i >= n) return;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
-  uint node = n - 1 + i;
-  handoff_store(&nodes[node].left, i);
-  handoff_store(&nodes[node].right, BVHKIT_LEAF_BIT | 1u);
-  finish_leaf(nodes, node, sorted_lo[i], sorted_hi[i], 1u, c);
+  uint node = n - 1 + i; /* finished by leaf_nodes */
   uint l = i, r = i;
   while (l != 0 || r != n - 1) {
     uint parent, other;

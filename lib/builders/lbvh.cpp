@@ -32,11 +32,12 @@ void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint
   t.allocate_binary(ctx, n);
   Buffer<std::uint32_t> ends(ctx, n > 1 ? n - 1 : 0);
   ends.fill_words(BVHKIT_INVALID);
-  Buffer<cl_float4> sorted_lo(ctx, n), sorted_hi(ctx, n);
   auto& impl = ctx.impl();
-  launch(ctx, impl.kernel(source, "gather_boxes"), n, 64, t.refs, n, t.prim_lo, t.prim_hi, sorted_lo, sorted_hi);
-  launch(ctx, impl.kernel(source, "hierarchy_bottom_up"), n, 64, sorted_keys, n, sorted_lo, sorted_hi, t.nodes,
-         t.parents, ends, t.root, t.sizes, t.costs, t.flags, options.cost.ct, options.cost.ci, options.max_leaf_size);
+  const float ct = options.cost.ct, ci = options.cost.ci;
+  launch(ctx, impl.kernel(source, "leaf_nodes"), n, 64, t.refs, n, t.prim_lo, t.prim_hi, t.nodes, t.sizes, t.costs,
+         t.flags, ct, ci, options.max_leaf_size);
+  launch(ctx, impl.kernel(source, "hierarchy_bottom_up"), n, 64, sorted_keys, n, t.nodes, t.parents, ends, t.root,
+         t.sizes, t.costs, t.flags, ct, ci, options.max_leaf_size);
   t.bottom_up_done = true;
 }
 
