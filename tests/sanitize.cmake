@@ -13,7 +13,12 @@ execute_process(COMMAND ${CMAKE_COMMAND} --build ${WORK_DIR} -j2 --target unit_t
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "building the sanitizer build failed:\n${out}${err}")
 endif()
+# use_tls=0: Debian 12's LeakSanitizer misreads a dlopen'ed library's dynamic TLS block and crashes at exit
+# ("Tracer caught signal 11") once the tests have passed; without TLS scanning, glibc's own TLS-held blocks
+# are suppressed by name (lsan.supp). Leaving out roots can only add reports: no leak but those three
+# glibc allocations is hidden.
 execute_process(COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=1:halt_on_error=1
+                        LSAN_OPTIONS=use_tls=0:suppressions=${SOURCE_DIR}/tests/lsan.supp
                         UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 ${WORK_DIR}/bin/unit_tests --gtest_brief=1
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
 string(REGEX MATCH "\\[  PASSED  \\][^\n]*" summary "${out}")

@@ -114,6 +114,16 @@ Bvh2 build(Context& ctx, const Mesh& mesh, const BuildOptions& options, BuildSta
   auto t0 = std::chrono::steady_clock::now();
   if (options.method == Method::Auto) return build_planned(ctx, mesh, mesh, options, stats, t0);
   DeviceMesh device_mesh = detail::mesh_in_place(ctx, mesh);  // lives only as long as this build
+  // The device may read the caller's memory until the queue drains: drained even when the build throws.
+  struct Drain {
+    Context& ctx;
+    ~Drain() {
+      try {
+        ctx.finish();
+      } catch (...) {
+      }
+    }
+  } drain{ctx};
   if (stats) {
     stats->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     if (options.profile) stats->phases.emplace_back("upload", stats->build_ms);
