@@ -109,20 +109,18 @@ __kernel void morton_runs(__global const ulong* order, __global const ulong* key
 }
 
 /* Leaf i of the radix tree (node n-1+i, sorted position i) with its triangle's box, finished for the
- * bottom-up pass (finish_leaf's values, written as one 32-byte node and plain stores: the pass that reads
- * them is a later launch): one streaming pass over the gathered boxes is much cheaper than the same
- * random reads inside the pass's dependent climb. */
+ * bottom-up pass: one streaming pass over the gathered boxes is much cheaper than the same random reads
+ * inside the pass's dependent climb. */
 __kernel void leaf_nodes(__global const uint* refs, uint n, __global const float4* prim_lo,
                          __global const float4* prim_hi, __global BvhNode* nodes, __global uint* sizes,
-                         __global float* costs, __global uint* flags, float ci, uint max_leaf) {
+                         __global float* costs, __global uint* flags, float ct, float ci, uint max_leaf) {
   uint i = get_global_id(0);
   if (i >= n) return;
   uint t = refs[i], node = n - 1 + i;
-  float4 lo = prim_lo[t], hi = prim_hi[t];
-  vstore8((float8)(lo.xyz, as_float(i), hi.xyz, as_float(BVHKIT_LEAF_BIT | 1u)), 0, (__global float*)(nodes + node));
-  sizes[node] = 1u;
-  costs[node] = leaf_cost(ci, 1u, lo, hi);
-  flags[node] = 1u <= max_leaf ? 1u : 0u;
+  LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
+  handoff_store(&nodes[node].left, i);
+  handoff_store(&nodes[node].right, BVHKIT_LEAF_BIT | 1u);
+  finish_leaf(nodes, node, prim_lo[t], prim_hi[t], 1u, c);
 }
 
 /* Apetrei 2014: the binary radix tree over the sorted keys built bottom-up in one pass, fused with the

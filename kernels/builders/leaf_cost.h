@@ -15,14 +15,11 @@ typedef struct LeafCost {
   uint max_leaf;
 } LeafCost;
 
-/* The cost of a leaf of `count` references with box (lo, hi). */
-inline float leaf_cost(float ci, uint count, float4 lo, float4 hi) { return ci * (float)count * box_area(lo, hi); }
-
 /* A raw leaf of `count` references with box (lo, hi): it stays a leaf. */
 inline void finish_leaf(__global BvhNode* nodes, uint node, float4 lo, float4 hi, uint count, LeafCost c) {
   handoff_set_box(nodes + node, lo, hi);
   handoff_store(c.sizes + node, count);
-  handoff_storef(c.costs + node, leaf_cost(c.ci, count, lo, hi));
+  handoff_storef(c.costs + node, c.ci * (float)count * box_area(lo, hi));
   handoff_store(c.flags + node, count <= c.max_leaf ? 1u : 0u);
 }
 

@@ -35,7 +35,7 @@ void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint
   auto& impl = ctx.impl();
   const float ct = options.cost.ct, ci = options.cost.ci;
   launch(ctx, impl.kernel(source, "leaf_nodes"), n, 64, t.refs, n, t.prim_lo, t.prim_hi, t.nodes, t.sizes, t.costs,
-         t.flags, ci, options.max_leaf_size);
+         t.flags, ct, ci, options.max_leaf_size);
   launch(ctx, impl.kernel(source, "hierarchy_bottom_up"), n, 64, sorted_keys, n, t.nodes, t.parents, ends, t.root,
          t.sizes, t.costs, t.flags, ct, ci, options.max_leaf_size);
   t.bottom_up_done = true;

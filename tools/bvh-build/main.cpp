@@ -129,11 +129,9 @@ Bvh2 timed_builds(Context& ctx, const Mesh& mesh, const Args& a, embree::Device*
   auto settle = [&] {
     if (a.interleave) std::this_thread::sleep_for(std::chrono::milliseconds(50));
   };
-  auto embree_builds = [&] {
-    for (int q = 0; q < 3; ++q) {
-      settle();
-      t.commit[q].push_back(embree::commit_ms(*embree_device, mesh, qualities[q]));
-    }
+  auto embree_build = [&](int q) {  // one timed commit of quality q
+    settle();
+    t.commit[q].push_back(embree::commit_ms(*embree_device, mesh, qualities[q]));
   };
   if (embree_device) {
     cli::progress("warm-up builds (untimed)");
@@ -156,12 +154,12 @@ Bvh2 timed_builds(Context& ctx, const Mesh& mesh, const Args& a, embree::Device*
     for (std::size_t k = 0; k < stats.phases.size(); ++k)
       t.phases[k] = {stats.phases[k].first, std::min(t.phases[k].second, stats.phases[k].second)};
     t.last = std::move(stats);
-    if (embree_device && a.interleave) embree_builds();
+    for (int q = 0; embree_device && a.interleave && q < 3; ++q) embree_build(q);
   }
   if (embree_device && !a.interleave) {
     cli::progress("Embree builds");
     for (int q = 0; q < 3; ++q)
-      for (unsigned r = 0; r < a.repeat; ++r) t.commit[q].push_back(embree::commit_ms(*embree_device, mesh, qualities[q]));
+      for (unsigned r = 0; r < a.repeat; ++r) embree_build(q);
   }
   return bvh;
 }
