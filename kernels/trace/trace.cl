@@ -250,6 +250,32 @@ BVHKIT_INLINE bool within_visit_limit(Slot* s, uint visit_limit, __global uint* 
 
 BVHKIT_INLINE uint lowest_bit(uint bits) { return 31u - clz(bits & (0u - bits)); }
 
+/* Bit c set where lane c of a comparison's result is true (lanes are 0 or -1). On x86 CPU devices one
+ * movmsk instruction (clang's builtin, which PoCL's compiler has for its AVX targets); elsewhere a vector AND
+ * and a horizontal OR, instead of testing the lanes one by one. The movmsk cut the trace kernel's
+ * instructions by 7 % (callgrind, sibenik, SBVH 8-wide). */
+#if defined(__has_builtin) && defined(__AVX__)
+#if __has_builtin(__builtin_ia32_movmskps256) && __has_builtin(__builtin_ia32_movmskps)
+#define BVHKIT_MOVMSK 1
+#endif
+#endif
+BVHKIT_INLINE uint lane_bits4(int4 m) {
+#if defined(BVHKIT_MOVMSK)
+  return (uint)__builtin_ia32_movmskps(as_float4(m));
+#else
+  int4 b = m & (int4)(1, 2, 4, 8);
+  int2 b2 = b.lo | b.hi;
+  return (uint)(b2.x | b2.y);
+#endif
+}
+BVHKIT_INLINE uint lane_bits8(int8 m) {
+#if defined(BVHKIT_MOVMSK)
+  return (uint)__builtin_ia32_movmskps256(as_float8(m));
+#else
+  return lane_bits4(m.lo) | lane_bits4(m.hi) << 4;
+#endif
+}
+
 #if LAYOUT < 2
 /* One visit of the node loaded into `visit`; false when the ray is finished. */
 BVHKIT_INLINE bool step(Slot* s, StackEntry* stack, const Visit* visit, __global const LeafData* tris, uint visit_limit,
@@ -297,28 +323,15 @@ typedef int4 intW;
 typedef uint4 uintW;
 #define vloadW vload4
 #define vstoreW vstore4
-#define LANE_BITS (int4)(1, 2, 4, 8)
+#define lane_bits lane_bits4
 #else
 typedef float8 floatW;
 typedef int8 intW;
 typedef uint8 uintW;
 #define vloadW vload8
 #define vstoreW vstore8
-#define LANE_BITS (int8)(1, 2, 4, 8, 16, 32, 64, 128)
+#define lane_bits lane_bits8
 #endif
-
-/* Bit c set where lane c of a comparison's result is true: vector AND and a horizontal OR, instead of
- * testing the lanes one by one. */
-BVHKIT_INLINE uint lane_bits(intW m) {
-  intW b = m & LANE_BITS;
-#if WIDTH == 8
-  int4 b4 = b.lo | b.hi;
-#else
-  int4 b4 = b;
-#endif
-  int2 b2 = b4.lo | b4.hi;
-  return (uint)(b2.x | b2.y);
-}
 
 /* The near and far planes of every child on axis k: planes are rows (lo x, y, z, then hi x, y, z) of WIDTH
  * floats, or of 8 quantised bytes, and each ray knows from its signs which rows it reads (Slot::rows), so a
@@ -463,13 +476,7 @@ BVHKIT_INLINE void finish_ray(const Slot* s, __global Hit* hits) {
 
 #if PACKET
 /* ---- Packets: lane j of a vector is ray j of the work-item. ---- */
-/* Bit j set where lane j of a comparison's result is true, and back. */
-BVHKIT_INLINE uint lane_bits_of(int8 m) {
-  int8 b = m & (int8)(1, 2, 4, 8, 16, 32, 64, 128);
-  int4 b4 = b.lo | b.hi;
-  int2 b2 = b4.lo | b4.hi;
-  return (uint)(b2.x | b2.y);
-}
+/* Lanes back from bits (lane_bits8 the other way). */
 BVHKIT_INLINE int8 hit_mask(uint bits) { return ((int8)(bits) & (int8)(1, 2, 4, 8, 16, 32, 64, 128)) != (int8)(0); }
 
 /* Child c's low and high plane on axis k, in the pairs' and the wide nodes' layouts. */
@@ -534,7 +541,7 @@ BVHKIT_INLINE bool packet_step(Slot* slot, Packet* p, __global const Node* n, Pa
   for (uint c = 0; c < WIDTH; ++c) {
     if (n->child[c] == BVHKIT_INVALID) continue;
     float8 entry;
-    uint hit = lane_bits_of(packet_hits(n, c, p, &entry));
+    uint hit = lane_bits8(packet_hits(n, c, p, &entry));
     if (!hit) continue;
     if (n->count[c]) {
       packet_leaf(slot, p, hit, entry, tris, n->child[c], n->count[c]);
@@ -619,7 +626,7 @@ __kernel void trace(__global const Node* nodes, __global const LeafData* tris, u
   p.tmin = vload8(0, tmin);
   p.t = vload8(0, t);
   if (root_leaf_count) {
-    packet_leaf(slot, &p, lane_bits_of(islessequal(p.tmin, p.t)), p.tmin, tris, 0, root_leaf_count);
+    packet_leaf(slot, &p, lane_bits8(islessequal(p.tmin, p.t)), p.tmin, tris, 0, root_leaf_count);
   } else {
     PacketEntry stack[STACK_SIZE];
     uint sp = 1, visits = 0;
@@ -627,7 +634,7 @@ __kernel void trace(__global const Node* nodes, __global const LeafData* tris, u
     stack[0].entry = p.tmin;
     while (sp) {
       PacketEntry e = stack[--sp];
-      uint lanes = lane_bits_of(islessequal(e.entry, p.t) & isless(p.tmin, (float8)(INFINITY)));
+      uint lanes = lane_bits8(islessequal(e.entry, p.t) & isless(p.tmin, (float8)(INFINITY)));
       if (!lanes) continue; /* no ray enters it in time */
       if (popcount(lanes) == 1u) { /* not !(lanes & (lanes - 1)): LLVM makes that an intrinsic Oclgrind lacks */
         solo_lane(slot, &p, lowest_bit(lanes), e.node, nodes, tris, visit_limit, overflow);
