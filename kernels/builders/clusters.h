@@ -5,6 +5,8 @@
 
 inline float16 min16(float16 a, float16 b) { return select(b, a, isless(a, b)); }
 inline float16 max16(float16 a, float16 b) { return select(b, a, isgreater(a, b)); }
+inline float8 min8(float8 a, float8 b) { return select(b, a, isless(a, b)); }
+inline float8 max8(float8 a, float8 b) { return select(b, a, isgreater(a, b)); }
 
 /* Clusters staged in local memory as eight rows (lo.x, lo.y, lo.z, hi.x, hi.y, hi.z, lo.w, hi.w) of
  * `stride` floats, so that 16 neighbours' coordinates load as one float16: PoCL does not vectorise this
@@ -27,6 +29,14 @@ inline float4 row_hi(__local const float* rows, int stride, int at) {
   return (float4)(rows[3 * stride + at], rows[4 * stride + at], rows[5 * stride + at], rows[7 * stride + at]);
 }
 
+/* The key of candidate j = p + k of the cluster at position p, for N-lane vectors: the bits of half the
+ * merged box's area with the low 10 bits replaced by the tie rank |k| << 1 | side, where side =
+ * left_first (j even or p odd), flipped for k < 0 (see candidate_keys); in bit arithmetic, since Oclgrind
+ * 21.10 misinterprets the optimised compare-and-select form. */
+#define PAIR_KEY(N, area, k, j, p)                      \
+  ((as_uint##N(area) & ~0x3ffu) |                       \
+   as_uint##N(as_int##N(abs(k)) << 1 | ((~((j) & ~(p)) ^ as_int##N(as_uint##N(k) >> 31)) & 1)))
+
 /* Keys of 16 candidates of the cluster at position p (stored at `at`): offsets kl .. kl+7 in lanes 0..7 and
  * kr .. kr+7 in lanes 8..15. A key is the bits of half the merged box's area (>= 0, so they order as the
  * areas) with the low 10 bits replaced by a tie rank, |k| << 1 | side. Candidates outside [-radius,
@@ -48,16 +58,32 @@ __attribute__((always_inline)) inline uint16 candidate_keys(__local const float*
   float16 area = dx * dy + dy * dz + dz * dx;
   /* of the two pairs at distance |k|, (p-|k|, p) comes first when the parity of its lower position (that
    * of j for both) is not above p's */
-  /* side = left_first (j even or p odd), flipped for k < 0; in bit arithmetic, since Oclgrind 21.10
-   * misinterprets the optimised compare-and-select form */
-  int16 side = (~(j & ~p) ^ as_int16(as_uint16(k) >> 31)) & 1;
-  uint16 key = (as_uint16(area) & ~0x3ffu) | as_uint16(as_int16(abs(k)) << 1 | side);
+  uint16 key = PAIR_KEY(16, area, k, j, p);
   int16 valid = (k != 0) & (k >= -radius) & (k <= radius) & (j >= 0) & (j < count);
   return select((uint16)(UINT_MAX), key, as_uint16(valid));
 }
 
+/* Half the areas of the merged boxes of the 8 clusters staged at a .. a+7 with those at b .. b+7, with
+ * candidate_keys' arithmetic. The bits do not depend on which box comes first: only the sign of a zero
+ * extent can, and a sum of three products of extents is never -0. */
+inline float8 merged_areas8(__local const float* rows, int stride, int a, int b) {
+#define ROW8(at, row) vload8(0, rows + (at) + (row) * stride)
+  float8 dx = max8(ROW8(a, 3), ROW8(b, 3)) - min8(ROW8(a, 0), ROW8(b, 0));
+  float8 dy = max8(ROW8(a, 4), ROW8(b, 4)) - min8(ROW8(a, 1), ROW8(b, 1));
+  float8 dz = max8(ROW8(a, 5), ROW8(b, 5)) - min8(ROW8(a, 2), ROW8(b, 2));
+#undef ROW8
+  return dx * dy + dy * dz + dz * dx;
+}
+
 /* Rows must be readable this far on each side of a cluster that nearest() is asked about. */
 #define NEAREST_REACH(max_radius) ((max_radius) + 8)
+
+/* The position that the least key b of position p names (p itself when there is no candidate). */
+inline int neighbour_of_key(uint b, int p) {
+  if (b == UINT_MAX) return p;
+  int d = (int)(b & 0x3ffu) >> 1, left_first = ((p - d) & 1) <= (p & 1);
+  return ((b & 1u) == 0) == left_first ? p - d : p + d;
+}
 
 /* The nearest neighbour of the cluster at position p (stored at `at`) among positions p-radius ..
  * p+radius inside [0, count); p itself when there is none. Offsets go in pairs of 8-wide halves, one on
@@ -70,10 +96,7 @@ inline int nearest(__local const float* rows, int stride, int at, int p, int rad
   uint8 b8 = min(best.lo, best.hi);
   uint4 b4 = min(b8.lo, b8.hi);
   uint2 b2 = min(b4.lo, b4.hi);
-  uint b = min(b2.x, b2.y);
-  if (b == UINT_MAX) return p;
-  int d = (int)(b & 0x3ffu) >> 1, left_first = ((p - d) & 1) <= (p & 1);
-  return ((b & 1u) == 0) == left_first ? p - d : p + d;
+  return neighbour_of_key(min(b2.x, b2.y), p);
 }
 
 /* Clusters carry their node's cost in lo.w and reference count in hi.w (as bits), and (node, rep): rep is

@@ -8,16 +8,20 @@
  * which replaces the generic bottom-up pass. Equal distances are ordered too (candidate_keys, clusters.h):
  * with that strict order on pairs the globally closest pair is always mutual, so every iteration merges
  * at least once and the loop always ends.
- * Compile-time: GROUP (ploc_step's local size), MAX_RADIUS, TAIL, TAIL_GROUP (ploc_tail's local size). */
+ * Compile-time: GROUP (ploc_step's local size), MAX_RADIUS, PAIR_ROWS (offsets per block of ploc_step's pair
+ * areas: 8, fewer where local memory is short), TAIL, TAIL_GROUP (ploc_tail's local size). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "builders/leaf_cost.h"
 #include "builders/clusters.h"
 
-/* Local rows: the staged chunk with its halo, and the tail's clusters, each with the padding that
- * nearest() reads past the ends. */
+/* Local rows: the staged chunk with its halo (and 8 more for pair_areas' last vectors), and the tail's
+ * clusters, each with the padding that nearest() reads past the ends. */
 #define PAD NEAREST_REACH(MAX_RADIUS)
-#define STAGE (GROUP + 2 * MAX_RADIUS + 2 * PAD)
+#define STAGE (GROUP + 2 * MAX_RADIUS + 2 * PAD + 8)
+/* Positions whose neighbours ploc_step finds (in vectors of 8), and the columns of its pair areas. */
+#define SEARCHED (GROUP + 2 * MAX_RADIUS + 8)
+#define COLUMNS (GROUP + 3 * MAX_RADIUS + 16)
 #define TAIL_ROW (TAIL + 2 * PAD)
 
 /* The search radius at `count` of n clusters: `radius`, doubled each time the clusters have quartered, up to
@@ -81,6 +85,42 @@ __kernel void ploc_init(__global const uint* refs, uint n, __global const float4
   }
 }
 
+/* nn[q] = the nearest neighbour of position p0 + q, for q < GROUP + 2 * radius, with the staged rows'
+ * position p0 + q at q + radius + 8: nearest()'s result, with each pair's area computed once instead of
+ * once from each side. Offsets go in blocks of PAIR_ROWS from k0: pair_area row r, column c holds the area
+ * of positions p0 - radius + c and p0 - radius + c + k0 + r (8 columns per vector), so that position p0 + q
+ * finds its pair at offset +k in column q + radius and the one at -k in column q + radius - k. A work-item
+ * then takes 8 consecutive positions, one vector per offset and side, their least keys kept in best. */
+inline void find_neighbours(__local const float* rows, __local float* pair_area, __local uint* best, __local int* nn,
+                            int p0, int radius, int count) {
+  const int8 lane = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
+  int lid = get_local_id(0), searched = (GROUP + 2 * radius + 7) & ~7, columns = (searched + radius + 7) & ~7;
+  for (int q = 8 * lid; q < searched; q += 8 * GROUP) vstore8((uint8)(UINT_MAX), 0, best + q);
+  for (int k0 = 1; k0 <= radius; k0 += PAIR_ROWS) {
+    for (int t = lid; t < PAIR_ROWS * columns / 8; t += GROUP) {
+      int c = 8 * (t / PAIR_ROWS), r = t % PAIR_ROWS;
+      if (k0 + r <= radius) vstore8(merged_areas8(rows, STAGE, c + 8, c + 8 + k0 + r), 0, pair_area + r * COLUMNS + c);
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (int q = 8 * lid; q < searched; q += 8 * GROUP) {
+      int8 p = (int8)(p0 + q) + lane;
+      uint8 b = vload8(0, best + q);
+      for (int r = 0; r < PAIR_ROWS && k0 + r <= radius; ++r) {
+        int k = k0 + r;
+        __local const float* row = pair_area + r * COLUMNS + q + radius;
+        int8 right = (int8)(k), left = (int8)(-k), jr = p + right, jl = p + left;
+        uint8 kr = PAIR_KEY(8, vload8(0, row), right, jr, p), kl = PAIR_KEY(8, vload8(0, row - k), left, jl, p);
+        b = min(b, select((uint8)(UINT_MAX), kr, as_uint8((jr >= (int8)(0)) & (jr < (int8)(count)))));
+        b = min(b, select((uint8)(UINT_MAX), kl, as_uint8((jl >= (int8)(0)) & (jl < (int8)(count)))));
+      }
+      vstore8(b, 0, best + q);
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+  }
+  for (int q = lid; q < searched; q += GROUP) nn[q] = neighbour_of_key(best[q], p0 + q);
+  barrier(CLK_LOCAL_MEM_FENCE);
+}
+
 /* One iteration for positions g*GROUP .. g*GROUP+GROUP-1 of the current order (in_groups groups of input).
  * Stages the chunk with its halo, finds neighbours for the chunk with radius on each side (so that every
  * partner's own neighbour is known), merges mutual pairs (the lower position creates the node) and
@@ -94,7 +134,9 @@ void ploc_step(uint n, int base_radius, int max_radius, __global const uint* in_
                __global float* costs, __global uint* flags, float ct, float ci, uint max_leaf) {
   __local float rows[8 * STAGE];
   __local uint2 ids[STAGE];
-  __local int nn[GROUP + 2 * MAX_RADIUS];
+  __local int nn[SEARCHED];
+  __local uint best[SEARCHED];
+  __local float pair_area[PAIR_ROWS * COLUMNS];
   __local uint survive_before[GROUP];
   __local uint first_group;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
@@ -106,7 +148,7 @@ void ploc_step(uint n, int base_radius, int max_radius, __global const uint* in_
   }
   /* positions first .. first+span-1 are staged; neighbours are found for base-radius .. base+GROUP+radius-1
    * (position base-radius+q is staged at q+reach) */
-  int reach = NEAREST_REACH(radius), first = base - radius - reach, span = GROUP + 2 * (radius + reach);
+  int reach = NEAREST_REACH(radius), first = base - radius - reach, span = GROUP + 2 * (radius + reach) + 8;
   if (lid == 0) first_group = group_of(in_pre, in_groups, (uint)max(first, 0));
   barrier(CLK_LOCAL_MEM_FENCE);
   for (int s = lid; s < span; s += GROUP) {
@@ -116,9 +158,7 @@ void ploc_step(uint n, int base_radius, int max_radius, __global const uint* in_
     ids[s] = in_id[slot];
   }
   barrier(CLK_LOCAL_MEM_FENCE);
-  for (int q = lid; q < GROUP + 2 * radius; q += GROUP)
-    nn[q] = nearest(rows, STAGE, q + reach, base - radius + q, radius, count);
-  barrier(CLK_LOCAL_MEM_FENCE);
+  find_neighbours(rows, pair_area, best, nn, base - radius, radius, count);
   /* j is within radius of i, so its entry is staged; the clamp keeps even a wrong j inside the array (the
    * rule for masked and speculative reads: no access outside an array, whatever the value) */
   int i = base + lid, j = nn[lid + radius];

@@ -14,26 +14,30 @@ namespace bvhkit::detail {
 
 namespace {
 // Local memory of ploc_step and ploc_tail (ploc.cl) for a group of `group` work-items (tail clusters) and
-// neighbour search up to `max_radius`: staged rows and ids with halo and padding, neighbours, scan.
-std::uint64_t step_bytes(std::uint64_t group, std::uint64_t max_radius) {
-  const std::uint64_t stage = group + 4 * max_radius + 16;
-  return 40 * stage + 4 * (group + 2 * max_radius) + 4 * group + 4;
+// neighbour search up to `max_radius`: staged rows and ids with halo and padding, neighbours and their
+// keys, `pair_rows` rows of pair areas, scan.
+std::uint64_t step_bytes(std::uint64_t group, std::uint64_t max_radius, std::uint64_t pair_rows) {
+  const std::uint64_t stage = group + 4 * max_radius + 24, searched = group + 2 * max_radius + 8;
+  const std::uint64_t columns = group + 3 * max_radius + 16;
+  return 40 * stage + 8 * searched + 4 * pair_rows * columns + 4 * group + 4;
 }
 std::uint64_t tail_bytes(std::uint64_t tail, std::uint64_t tail_group, std::uint64_t max_radius) {
   return 84 * tail + 128 * (max_radius + 8) + 4 * tail_group + 4;
 }
 
-// ploc_step's group: 512 work-items, or fewer where the device's limits ask (the tree does not depend on it).
-std::uint32_t step_group(const DeviceInfo& d, std::uint32_t max_radius) {
-  std::uint32_t group = 512;
-  while (group > 32 && (group > d.max_work_group_size || step_bytes(group, max_radius) > d.local_memory)) group /= 2;
-  if (group > d.max_work_group_size || step_bytes(group, max_radius) > d.local_memory)
-    throw Error("ploc with a search radius up to " + std::to_string(max_radius) + " needs " +
-                std::to_string(step_bytes(group, max_radius)) + " bytes of local memory and " +
-                std::to_string(group) + " work-items per group; the device '" + d.name + "' has " +
-                std::to_string(d.local_memory) + " bytes and " + std::to_string(d.max_work_group_size) +
-                " (try a smaller --radius or --fixed-radius)");
-  return group;
+// ploc_step's shape: 512 work-items and 8 rows of pair areas, or fewer of either where the device's limits
+// ask, rows last (the tree depends on neither).
+struct StepShape {
+  std::uint32_t group, pair_rows;
+};
+StepShape step_shape(const DeviceInfo& d, std::uint32_t max_radius) {
+  for (std::uint32_t rows = 8; rows >= 1; rows /= 2)
+    for (std::uint32_t group = 512; group >= 32; group /= 2)
+      if (group <= d.max_work_group_size && step_bytes(group, max_radius, rows) <= d.local_memory) return {group, rows};
+  throw Error("ploc with a search radius up to " + std::to_string(max_radius) + " needs " +
+              std::to_string(step_bytes(32, max_radius, 1)) + " bytes of local memory and 32 work-items per group; the device '" +
+              d.name + "' has " + std::to_string(d.local_memory) + " bytes and " +
+              std::to_string(d.max_work_group_size) + " (try a smaller --radius or --fixed-radius)");
 }
 
 // The tail the device can hold in local memory (0: no tail kernel, the iterations go on to the root).
@@ -57,11 +61,12 @@ void ploc_clusters(Context& ctx, std::uint32_t n, const BuildOptions& options, R
   const cl_int radius = cl_int(po.radius), max_radius = po.adaptive ? std::min(4 * radius, 256) : radius;
   const std::uint32_t staged_radius = power_of_two_at_least(std::uint32_t(max_radius));
   const DeviceInfo& device = ctx.device();
-  const std::uint32_t group = step_group(device, staged_radius);
+  const StepShape shape = step_shape(device, staged_radius);
+  const std::uint32_t group = shape.group;
   const std::uint32_t tail_group = std::uint32_t(std::min<std::size_t>(256, device.max_work_group_size));
   const std::uint32_t tail = po.tail > 1 ? tail_limit(device, po.tail, tail_group, staged_radius) : 0;
   const std::string defines = "-DGROUP=" + std::to_string(group) + " -DMAX_RADIUS=" +
-                              std::to_string(staged_radius) +
+                              std::to_string(staged_radius) + " -DPAIR_ROWS=" + std::to_string(shape.pair_rows) +
                               " -DTAIL=" + std::to_string(std::max(tail, 1u)) +
                               " -DTAIL_GROUP=" + std::to_string(tail_group);
   const char* src = "builders/ploc.cl";
