@@ -74,6 +74,7 @@ int main(int argc, char** argv) {
         BuildOptions options;
         options.method = m;
         options.sbvh.bins = 16;  // fewer launches' worth of bins: the simulator runs every work-item
+        options.ploc.tail = 64;  // meshes this small would otherwise go to ploc_tail at once, never to ploc_step
         Bvh2 bvh = build(ctx, dmesh, options);
         HostBvh host = bvh.to_host();
         Validation v = validate(host, mesh, {true});
