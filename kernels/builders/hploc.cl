@@ -16,13 +16,45 @@
 #define LIST (2 * MAX_CLUSTERS)
 #define PAD NEAREST_REACH(MAX_RADIUS)
 #define ROW (LIST + 2 * PAD) /* a cluster list with the padding nearest() reads past its ends */
+#define NN (LIST + MAX_RADIUS + 8) /* nearest_neighbours' keys, written up to 8 past the radius */
+
+/* nn[p] = nearest(rows, ROW, PAD + p, p, radius, count) for every p < count, with each pair's area computed
+ * once instead of once from each side: cluster p's pairs with p+1 .. p+8 (and on, 8 at a time) give p's own
+ * candidate keys and, seen from the other end, the partners' keys for p, kept as the least key so far in
+ * nn (as bits) until a position's turn comes; by then every left pair of it has been seen. nn must hold
+ * count + MAX_RADIUS + 8 entries. */
+inline void nearest_neighbours(__local const float* rows, __local int* nn, int count, int radius) {
+  const int8 lane = (int8)(1, 2, 3, 4, 5, 6, 7, 8);
+  for (int p = 0; p < count + radius + 8; ++p) nn[p] = as_int(UINT_MAX);
+  for (int p = 0; p < count; ++p) {
+    float4 lo = row_lo(rows, ROW, PAD + p), hi = row_hi(rows, ROW, PAD + p);
+    uint own = as_uint(nn[p]);
+    for (int k0 = 0; k0 < radius; k0 += 8) {
+      __local const float* r = rows + PAD + p + k0 + 1;
+      float8 dx = max8((float8)(hi.x), vload8(0, r + 3 * ROW)) - min8((float8)(lo.x), vload8(0, r));
+      float8 dy = max8((float8)(hi.y), vload8(0, r + 4 * ROW)) - min8((float8)(lo.y), vload8(0, r + ROW));
+      float8 dz = max8((float8)(hi.z), vload8(0, r + 5 * ROW)) - min8((float8)(lo.z), vload8(0, r + 2 * ROW));
+      float8 area = dx * dy + dy * dz + dz * dx;
+      int8 k = (int8)(k0) + lane, pv = (int8)(p), j = pv + k;
+      int8 valid = (k <= (int8)(radius)) & (j < (int8)(count));
+      uint8 mine = select((uint8)(UINT_MAX), PAIR_KEY(8, area, k, j, pv), as_uint8(valid));
+      uint8 theirs = select((uint8)(UINT_MAX), PAIR_KEY(8, area, -k, pv, j), as_uint8(valid));
+      __local int* at = nn + p + k0 + 1;
+      vstore8(as_int8(min(as_uint8(vload8(0, at)), theirs)), 0, at);
+      uint4 m4 = min(mine.lo, mine.hi);
+      uint2 m2 = min(m4.lo, m4.hi);
+      own = min(own, min(m2.x, m2.y));
+    }
+    nn[p] = neighbour_of_key(own, p);
+  }
+}
 
 /* PLOC over a list of `count` clusters (cluster p at row position PAD + p), in place and in order, until at
  * most `target` are left. Returns the new count. */
 inline int merge_list(__local float* rows, __local uint2* ids, __local int* nn, int count, int target, int radius,
                       __global BvhNode* nodes, __global uint* parents, LeafCost c) {
   while (count > target) {
-    for (int p = 0; p < count; ++p) nn[p] = nearest(rows, ROW, PAD + p, p, radius, count);
+    nearest_neighbours(rows, nn, count, radius);
     int kept = 0;  /* survivors move down: slot kept <= i, and a partner j > i is read before it is reached */
     for (int i = 0; i < count; ++i) {
       int j = nn[i], mutual = j != i && nn[j] == i;
@@ -50,12 +82,12 @@ void hploc(__global const ulong* keys, uint n, __global const uint* refs, __glob
            float ci, uint max_leaf, int radius) {
   __local float all_rows[HGROUP * 8 * ROW];
   __local uint2 all_ids[HGROUP * LIST];
-  __local int all_nn[HGROUP * LIST];
+  __local int all_nn[HGROUP * NN];
   uint i = get_global_id(0), lid = get_local_id(0);
   if (i >= n) return;
   __local float* rows = all_rows + lid * 8 * ROW;
   __local uint2* ids = all_ids + lid * LIST;
-  __local int* nn = all_nn + lid * LIST;
+  __local int* nn = all_nn + lid * NN;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
 
   uint node = n - 1 + i, t = refs[i];

@@ -12,7 +12,7 @@ namespace {
 std::uint32_t hploc_group(Context& ctx, std::uint32_t max_clusters, std::uint32_t max_radius) {
   const DeviceInfo& d = ctx.device();
   const std::uint64_t list = 2 * max_clusters, row = list + 2 * (max_radius + 8);
-  const std::uint64_t bytes = 32 * row + 12 * list;  // rows, ids, neighbours of one work-item (hploc.cl)
+  const std::uint64_t bytes = 32 * row + 8 * list + 4 * (list + max_radius + 8);  // rows, ids, neighbours (hploc.cl)
   std::uint32_t group = 64;
   while (group > 1 && (group > d.max_work_group_size || group * bytes > d.local_memory)) group /= 2;
   if (bytes > d.local_memory)
