@@ -223,7 +223,7 @@ BVHKIT_INLINE void start_ray(Slot* s, __global const Ray* rays, uint index) {
   s->sp = ray_is_valid(r) ? 0u : BVHKIT_INVALID; /* an invalid ray is finished before it starts: a miss */
   s->node = 0;
   s->visits = 0;
-  s->ray = prepare_ray(r);
+  prepare_ray(&s->ray, r);
   s->t = r.tmax;
 #if LAYOUT >= 2
   for (int k = 0; k < 3; ++k) { /* rows: lo x, y, z, then hi x, y, z; a negative direction enters at hi */
