@@ -478,6 +478,9 @@ BVHKIT_INLINE void finish_ray(const Slot* s, __global Hit* hits) {
 /* ---- Packets: lane j of a vector is ray j of the work-item. ---- */
 /* Lanes back from bits (lane_bits8 the other way). */
 BVHKIT_INLINE int8 hit_mask(uint bits) { return ((int8)(bits) & (int8)(1, 2, 4, 8, 16, 32, 64, 128)) != (int8)(0); }
+/* Lane j of v set to x with a blend: writing it through memory made the next vector load wait for the
+ * scalar store (store forwarding fails). */
+BVHKIT_INLINE void set_lane(float8* v, uint j, float x) { *v = select(*v, (float8)(x), hit_mask(1u << j)); }
 
 /* Child c's low and high plane on axis k, in the pairs' and the wide nodes' layouts. */
 #if LAYOUT == 0
@@ -518,18 +521,15 @@ typedef struct PacketEntry {
 /* The leaf in child c for every ray that enters it before its current hit. */
 BVHKIT_INLINE void packet_leaf(Slot* slot, Packet* p, uint hit_lanes, float8 entry, __global const LeafData* tris,
                                uint first, uint count) {
-  float e[8], t[8], tmin[8];
+  float e[8];
   vstore8(entry, 0, e);
-  vstore8(p->t, 0, t);
-  vstore8(p->tmin, 0, tmin);
   for (; hit_lanes; hit_lanes &= hit_lanes - 1u) {
     uint j = lowest_bit(hit_lanes);
     if (!(e[j] <= slot[j].t)) continue;
-    if (intersect_leaf(&slot[j], tris, first, count)) tmin[j] = INFINITY; /* an any-hit ray is done */
-    t[j] = slot[j].t;
+    bool done = intersect_leaf(&slot[j], tris, first, count);
+    set_lane(&p->t, j, slot[j].t);
+    if (done) set_lane(&p->tmin, j, INFINITY); /* an any-hit ray is done */
   }
-  p->t = vload8(0, t);
-  p->tmin = vload8(0, tmin);
 }
 
 /* One visit of node n for the whole packet; pushes the interior children some ray enters, nearest last. */
@@ -588,14 +588,9 @@ BVHKIT_INLINE void solo_subtree(Slot* s, uint node, __global const Node* nodes, 
  * tested against eight costs more than the single-ray visit. */
 BVHKIT_INLINE void solo_lane(Slot* slot, Packet* p, uint j, uint node, __global const Node* nodes,
                              __global const LeafData* tris, uint visit_limit, __global uint* overflow) {
-  float t[8], tmin[8];
-  vstore8(p->t, 0, t);
-  vstore8(p->tmin, 0, tmin);
   solo_subtree(&slot[j], node, nodes, tris, visit_limit, overflow);
-  t[j] = slot[j].t;
-  if (ANY_HIT && slot[j].id != BVHKIT_INVALID) tmin[j] = INFINITY; /* an any-hit ray is done */
-  p->t = vload8(0, t);
-  p->tmin = vload8(0, tmin);
+  set_lane(&p->t, j, slot[j].t);
+  if (ANY_HIT && slot[j].id != BVHKIT_INVALID) set_lane(&p->tmin, j, INFINITY); /* an any-hit ray is done */
 }
 
 __kernel void trace(__global const Node* nodes, __global const LeafData* tris, uint root_leaf_count,
