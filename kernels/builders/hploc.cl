@@ -15,7 +15,7 @@
 
 #define LIST (2 * MAX_CLUSTERS)
 #define PAD NEAREST_REACH(MAX_RADIUS)
-#define ROW (LIST + 2 * PAD) /* a cluster list with the padding nearest() reads past its ends */
+#define ROW (LIST + 2 * PAD) /* a cluster list with the padding nearest_neighbours() reads past its ends */
 #define NN (LIST + MAX_RADIUS + 8) /* nearest_neighbours' keys, written up to 8 past the radius */
 
 /* nn[p] = nearest(rows, ROW, PAD + p, p, radius, count) for every p < count, with each pair's area computed

@@ -15,7 +15,7 @@
 #include "builders/leaf_cost.h"
 #include "builders/clusters.h"
 
-/* Local rows: the staged chunk with its halo (and 8 more for pair_areas' last vectors), and the tail's
+/* Local rows: the staged chunk with its halo (and 8 more for the last area vectors of find_neighbours), and the tail's
  * clusters, each with the padding that nearest() reads past the ends. */
 #define PAD NEAREST_REACH(MAX_RADIUS)
 #define STAGE (GROUP + 2 * MAX_RADIUS + 2 * PAD + 8)

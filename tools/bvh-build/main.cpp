@@ -154,7 +154,8 @@ Bvh2 timed_builds(Context& ctx, const Mesh& mesh, const Args& a, embree::Device*
     for (std::size_t k = 0; k < stats.phases.size(); ++k)
       t.phases[k] = {stats.phases[k].first, std::min(t.phases[k].second, stats.phases[k].second)};
     t.last = std::move(stats);
-    for (int q = 0; embree_device && a.interleave && q < 3; ++q) embree_build(q);
+    if (embree_device && a.interleave)
+      for (int q = 0; q < 3; ++q) embree_build(q);
   }
   if (embree_device && !a.interleave) {
     cli::progress("Embree builds");
