@@ -132,17 +132,19 @@ TEST(SbvhStages, WithoutSpatialSplitsIsTheFullSweepSah) {
   }
 }
 
-// With spatial splits: a consistent raw tree of single-reference leaves whose boxes are parts of their
-// triangles, a leaf per reference, duplicates within the budget, and a cost within 1 % of the host
-// reference's (the device decides each straddler against the split's boxes at once and keeps clipped
-// parts in their parent's order, the reference does both one by one).
+// With spatial splits (and the host reference's bins, 128 in every node): a consistent raw tree of
+// single-reference leaves whose boxes are parts of their triangles, a leaf per reference, duplicates within
+// the budget, and a cost within 1 % of the host reference's (the device decides each straddler against the
+// split's boxes at once and keeps clipped parts in their parent's order, the reference does both one by one).
 TEST(SbvhStages, SpatialSplitsNearHostReference) {
   Mesh slivers = test::crossing_slivers(400), random = scenes::random_triangles(5000, 0.2f, 3);
   Mesh far = slivers;
   scenes::transform(far, 1.0f, 3.0e6f, -1.0e6f, 2.5e6f);
+  SbvhOptions host_bins;
+  host_bins.bins_per_reference = 0;
   for (const Mesh* mesh : {&slivers, &random, &far}) {
     const std::uint32_t n = std::uint32_t(mesh->triangle_count());
-    DeviceSbvh d = device_sbvh(*mesh);
+    DeviceSbvh d = device_sbvh(*mesh, host_bins);
     const std::uint32_t r = d.stats.references;
     EXPECT_GT(d.stats.spatial_splits, 0u);
     EXPECT_GT(r, n);
@@ -176,6 +178,7 @@ TEST(SbvhStages, SpatialSplitsNearHostReference) {
     // the final tree is valid and near the host reference
     BuildOptions o;
     o.method = Method::Sbvh;
+    o.sbvh = host_bins;
     HostBvh bvh = test::build_host(*mesh, o);
     ValidateOptions dup;
     dup.allow_duplicate_references = true;

@@ -103,10 +103,11 @@ TEST_P(SharedScene, SahEqualsHostReference) {
   EXPECT_EQ(differing, 0u) << info.file;
 }
 
-// The device's SBVH on real geometry: within 0.15 % of the recursive host reference's cost, as the README
-// claims (measured: -0.12 % on crytek_sponza, at most 0.05 % on the others; same bins,
-// alpha and depth limit), never above the full-sweep SAH's, and next to Embree HIGH's clipped-split tree
-// (recorded; the goal, at or below it on the interiors, is bvh-build --vs-embree's to show).
+// The device's SBVH on real geometry: with the host reference's bins (128 in every node), within 0.15 % of
+// its cost, as the README claims (measured: -0.12 % on crytek_sponza, at most 0.05 % on the others; same
+// bins, alpha and depth limit); with the default bins (2 per reference, at most 128) within 0.1 % of that;
+// never above the full-sweep SAH's, and next to Embree HIGH's clipped-split tree (recorded; the goal, at or
+// below it on the interiors, is bvh-build --vs-embree's to show).
 TEST_P(SharedScene, SbvhNearHostReferenceAndNotAboveSah) {
   const auto& info = scenes::shared_scenes[GetParam()];
   const Mesh& mesh = test::shared_mesh(info.file);
@@ -114,18 +115,22 @@ TEST_P(SharedScene, SbvhNearHostReferenceAndNotAboveSah) {
   BuildOptions o;
   o.method = Method::Sbvh;
   HostBvh bvh = test::build_host(mesh, o);
+  o.sbvh.bins_per_reference = 0;
+  double cost = sah_cost(bvh), fixed_bins = sah_cost(test::build_host(mesh, o));
   o.method = Method::Sah;
-  double cost = sah_cost(bvh), sah = sah_cost(test::build_host(mesh, o));
+  double sah = sah_cost(test::build_host(mesh, o));
   reference::SbvhTree s = reference::sbvh(mesh, o.sbvh.bins, o.sbvh.alpha, o.sbvh.max_depth);
   double expected = reference::collapsed_cost(s);
-  EXPECT_NEAR(cost, expected, 0.0015 * expected) << info.file;
+  EXPECT_NEAR(fixed_bins, expected, 0.0015 * expected) << info.file;
+  EXPECT_NEAR(cost, fixed_bins, 0.001 * fixed_bins) << info.file;
   EXPECT_LE(cost, sah * 1.0001) << info.file << ": SBVH " << cost << " vs SAH " << sah;
   HostBvh high = embree::build_bvh(test::embree_device(), mesh, embree::Quality::High, 8, CostModel{});
   RecordProperty("sbvh_cost", std::to_string(cost));
+  RecordProperty("sbvh_128_bins_cost", std::to_string(fixed_bins));
   RecordProperty("host_reference_cost", std::to_string(expected));
   RecordProperty("sbvh_over_embree_high", std::to_string(cost / sah_cost(high)));
-  std::printf("%s: SBVH %.3f (%zu references), host reference %.3f (%zu), SAH %.3f, Embree HIGH %.3f\n", info.file, cost,
-              bvh.refs.size(), expected, s.raw.refs.size(), sah, sah_cost(high));
+  std::printf("%s: SBVH %.3f (%zu references; 128 bins everywhere: %.3f), host reference %.3f (%zu), SAH %.3f, Embree HIGH %.3f\n",
+              info.file, cost, bvh.refs.size(), fixed_bins, expected, s.raw.refs.size(), sah, sah_cost(high));
 }
 
 TEST_P(SharedScene, EmbreeMediumAndHighTreesAreValidAndBetter) {

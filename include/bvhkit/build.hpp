@@ -75,6 +75,11 @@ struct SbvhOptions {
   /// Spatial splits only in nodes above this depth (the root has depth 0; default 48, the comparison's);
   /// 0 gives the full-sweep SAH's tree.
   std::uint32_t max_depth = 48;
+  /// Bins per reference: a node of n references is cut into min(bins, bins_per_reference * n) bins
+  /// (0..64; 0 always takes `bins`, as the comparison did; default 2). Finer bins in a deep node give its
+  /// large triangles dozens of parts to bin for no better plane: on crytek_sponza, sibenik, stanford_bunny
+  /// and dream_apartment the trees' costs stay within 0.04 % of 128 bins everywhere, in half the binning.
+  std::uint32_t bins_per_reference = 2;
 };
 
 /// PRBVH's parameters (BuildOptions::prbvh).

@@ -11,15 +11,17 @@
  * segment: a segment inside one chunk is swept there, a longer one's bins are merged with atomics into its
  * starting chunk's slot and swept after); the cheaper split; the straddling references' parts and sides
  * (split in two, or kept whole on one side where that is cheaper, each decided against the split's
- * boxes); one 64-bit scan of (added references, splits) numbers the new positions and nodes; a stable,
- * duplicating scatter of every order. References keep their parent's place in each order when they are
- * clipped (their centres move little), so no level sorts.
+ * boxes); one 64-bit scan of the children's sizes places them; a stable, duplicating scatter of every
+ * order. References keep their parent's place in each order when they are clipped (their centres move
+ * little), so no level sorts. A level holds only large segments: a child of at most SMALL references
+ * leaves the levels for the finished store, written once, instead of being copied by every later level.
  *
- * Nodes made on the levels get level-order ids; once all segments are small, the final positions are
- * known and every interior node is renumbered as in sah.cl (the node splitting [s, e) before m is m-1,
- * leaf p is node R-1+p, R references), from the first position of its right child, which travels with
- * that segment's start ("tag"). Box unions shared by several work-items are kept as order-preserving
- * integer keys, merged with atomic_min/atomic_max (exact, so the build is deterministic). */
+ * Nodes made on the levels get level ids. Once all segments are finished, every subtree's size is known
+ * (each finished segment adds its size to the ancestors it lies left of), so is every subtree's first
+ * final position (the sizes of the left subtrees on the way up), and every interior node is numbered as
+ * in sah.cl (the node splitting [s, e) before m is m-1, leaf p is node R-1+p, R references). Box unions
+ * shared by several work-items are kept as order-preserving integer keys, merged with
+ * atomic_min/atomic_max (exact, so the build is deterministic). */
 #pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
 #pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable /* 64-bit atom_min/atom_max */
 #include "bvhkit/types.h"
@@ -34,14 +36,17 @@
 #ifndef BINS
 #define BINS 128
 #endif
+#ifndef BINS_PER_REF
+#define BINS_PER_REF 0
+#endif
 
-/* What a level does with a segment. */
-#define KEEP 0u       /* at most SMALL references: moves to its new place, finished at the end */
+/* What a level does with a segment (every segment of a level is large and splits). */
 #define OBJECT 1u     /* object split */
 #define SPATIAL 2u    /* spatial split */
 #define CANDIDATE 3u  /* object split unless a spatial split is cheaper */
 
-inline bool splits(uchar kind) { return kind == OBJECT || kind == SPATIAL; }
+/* The references of a child of c references that the next level holds (the others are finished). */
+inline uint next_share(uint c) { return c > SMALL ? c : 0u; }
 
 /* A spatial split's key: cost, then axis, then plane (the host reference's order of equals). */
 inline ulong spatial_key(float cost, uint axis, uint plane) {
@@ -79,10 +84,23 @@ inline float4 read_key_box(__global const uint* keys, uint box) {
 }
 inline float axis_of(float4 v, uint a) { return a == 0 ? v.x : a == 1 ? v.y : v.z; }
 
-inline void triangle_vertices(__global const float* positions, __global const uint* indices, uint t, float v[9]) {
+/* The triangles' corners gathered once per build, three float4 per triangle: binning and clipping read a
+ * triangle in one or two cache lines instead of through its indices (a dependent miss each). */
+__kernel void gather_corners(uint n, __global const float* positions, __global const uint* indices,
+                             __global float4* corners) {
+  uint t = get_global_id(0);
+  if (t >= n) return;
   for (uint i = 0; i < 3; ++i) {
     uint p = 3 * indices[3 * t + i];
-    for (uint k = 0; k < 3; ++k) v[3 * i + k] = positions[p + k];
+    corners[3 * t + i] = (float4)(positions[p], positions[p + 1], positions[p + 2], 0.0f);
+  }
+}
+inline void triangle_vertices(__global const float4* corners, uint t, float v[9]) {
+  for (uint i = 0; i < 3; ++i) {
+    float4 c = corners[3 * t + i];
+    v[3 * i] = c.x;
+    v[3 * i + 1] = c.y;
+    v[3 * i + 2] = c.z;
   }
 }
 inline void box_array(float4 lo, float4 hi, float l[3], float h[3]) {
@@ -90,10 +108,10 @@ inline void box_array(float4 lo, float4 hi, float l[3], float h[3]) {
   h[0] = hi.x; h[1] = hi.y; h[2] = hi.z;
 }
 /* The part of triangle t inside lo <= x[a] <= hi, within the reference's box; false when none is left. */
-inline bool clip_part(__global const float* positions, __global const uint* indices, uint t, uint a, float lo,
+inline bool clip_part(__global const float4* corners, uint t, uint a, float lo,
                       float hi, float4 box_lo, float4 box_hi, float4* out_lo, float4* out_hi) {
   float v[9], bl[3], bh[3], ol[3], oh[3];
-  triangle_vertices(positions, indices, t, v);
+  triangle_vertices(corners, t, v);
   box_array(box_lo, box_hi, bl, bh);
   if (!clip_triangle(v, (int)a, lo, hi, bl, bh, ol, oh)) return false;
   *out_lo = (float4)(ol[0], ol[1], ol[2], 0.0f);
@@ -151,10 +169,6 @@ __kernel void classify(uint n, uint allowed, float alpha, __global const float* 
   if (s.x != i) return;
   spatial_best[i] = ULONG_MAX;
   axes[i] = 0;
-  if (!is_large(s)) {
-    kind[i] = KEEP;
-    return;
-  }
   kind[i] = OBJECT;
   if (!allowed || budget[i] < 1) return;
   float4 llo = read_key_box(child_lo, 2 * i), lhi = read_key_box(child_hi, 2 * i);
@@ -203,37 +217,70 @@ inline void clear_bins(Bins* b, uint first, uint last) {
   b->last = 0;
 }
 
-/* The planes of the node's bins on axis a: plane k at lo + k (extent / BINS), the last at hi (the host
- * reference's arithmetic). */
-inline float bin_plane(float lo, float hi, float width, uint k) { return k == BINS ? hi : lo + width * (float)k; }
-inline uint bin_of(float x, float lo, float width) { return min((uint)(BINS - 1), (uint)fmax(0.0f, (x - lo) / width)); }
+/* A segment's bins on one axis: `count` of them over [lo, hi], BINS_PER_REF per reference up to BINS
+ * (0: always BINS); plane k at lo + k (extent / count), the last at hi (the host reference's arithmetic). */
+typedef struct Grid {
+  float lo, hi, width;
+  uint count;
+} Grid;
+inline Grid bin_grid(float lo, float hi, uint size) {
+  Grid g;
+  g.count = BINS_PER_REF == 0 ? BINS : max(2u, min((uint)BINS, BINS_PER_REF * min(size, (uint)BINS)));
+  g.lo = lo;
+  g.hi = hi;
+  g.width = (hi - lo) / (float)g.count;
+  return g;
+}
+inline float bin_plane(Grid g, uint k) { return k == g.count ? g.hi : g.lo + g.width * (float)k; }
+inline uint bin_of(Grid g, float x) { return min(g.count - 1, (uint)fmax(0.0f, (x - g.lo) / g.width)); }
 
-/* The boxes of triangle (v0, v1, v2) on each side of the plane x[a] = x: its vertices on that side and
- * the points where its edges cross the plane (lying exactly on it). */
-inline void split_triangle(const float4 v[3], uint a, float x, float4* llo, float4* lhi, float4* rlo, float4* rhi) {
-  empty_box(llo, lhi);
-  empty_box(rlo, rhi);
-  for (uint i = 0; i < 3; ++i) {
-    float4 p = v[i], q = v[i == 2 ? 0 : i + 1];
-    float pa = axis_of(p, a), qa = axis_of(q, a);
-    if (pa <= x) grow_box(llo, lhi, p, p);
-    if (pa >= x) grow_box(rlo, rhi, p, p);
-    if ((pa < x && qa > x) || (pa > x && qa < x)) {
-      float4 c = p + (x - pa) / (qa - pa) * (q - p);
-      c = a == 0 ? (float4)(x, c.y, c.z, 0.0f) : a == 1 ? (float4)(c.x, x, c.z, 0.0f) : (float4)(c.x, c.y, x, 0.0f);
-      grow_box(llo, lhi, c, c);
-      grow_box(rlo, rhi, c, c);
-    }
-  }
+/* A triangle's vertices in order along axis a (A, B, C) with what its cross-sections need: the
+ * reciprocals of its edges' extents along a (0 for a flat edge, whose own vertex is then the crossing). */
+typedef struct Sorted {
+  float4 v[3];
+  float inv_ac, inv_ab, inv_bc;
+} Sorted;
+
+inline float safe_reciprocal(float d) { return d > 0.0f ? 1.0f / d : 0.0f; }
+inline Sorted sorted_triangle(float4 p, float4 q, float4 r, uint a) {
+  float4 t;
+  if (axis_of(q, a) < axis_of(p, a)) { t = p; p = q; q = t; }
+  if (axis_of(r, a) < axis_of(q, a)) { t = q; q = r; r = t; }
+  if (axis_of(q, a) < axis_of(p, a)) { t = p; p = q; q = t; }
+  Sorted s;
+  s.v[0] = p;
+  s.v[1] = q;
+  s.v[2] = r;
+  s.inv_ac = safe_reciprocal(axis_of(r, a) - axis_of(p, a));
+  s.inv_ab = safe_reciprocal(axis_of(q, a) - axis_of(p, a));
+  s.inv_bc = safe_reciprocal(axis_of(r, a) - axis_of(q, a));
+  return s;
+}
+inline float4 on_edge(float4 p, float4 q, float pa, float inv, float x) {
+  return p + clamp((x - pa) * inv, 0.0f, 1.0f) * (q - p);
+}
+/* The box of the triangle's cross-section with the plane x[a] = x: from the point on the long edge AC to
+ * the point on AB or BC (x clamped to the triangle's extent; the parts only guide the split's choice,
+ * spatial_parts clips the chosen split's parts exactly). */
+inline void cross_section(const Sorted* s, uint a, float x, float4* lo, float4* hi) {
+  float pa = axis_of(s->v[0], a), qa = axis_of(s->v[1], a);
+  x = clamp(x, pa, axis_of(s->v[2], a));
+  float4 p = on_edge(s->v[0], s->v[2], pa, s->inv_ac, x);
+  float4 q = x < qa ? on_edge(s->v[0], s->v[1], pa, s->inv_ab, x) : on_edge(s->v[1], s->v[2], qa, s->inv_bc, x);
+  *lo = min4(p, q);
+  *hi = max4(p, q);
+  if (a == 0) lo->x = hi->x = x;
+  if (a == 1) lo->y = hi->y = x;
+  if (a == 2) lo->z = hi->z = x;
 }
 
 /* Adds one reference to the bins of axis a: one entry and one exit, and its box (BOUND) or its part in
- * every bin it spans (CLIPPED): the triangle is split at each plane in turn, a bin's part is what lies
- * right of its first plane and left of its second, within the reference's box (Embree's incremental
- * splitting: one split per plane instead of a clip per bin; the final parts are clipped exactly). */
-inline void bin_reference(Bins* b, uint mode, __global const float* positions, __global const uint* indices, uint t,
-                          uint a, float4 box_lo, float4 box_hi, float lo, float hi, float width) {
-  uint b0 = bin_of(axis_of(box_lo, a), lo, width), b1 = bin_of(axis_of(box_hi, a), lo, width);
+ * every bin it spans (CLIPPED): a bin's part is the box of the cross-sections at its two planes and the
+ * vertices between them, within the reference's box (each plane's cross-section serves the bins on both
+ * of its sides: two points per plane, no division). */
+inline void bin_reference(Bins* b, uint mode, __global const float4* corners, uint t,
+                          uint a, float4 box_lo, float4 box_hi, Grid g) {
+  uint b0 = bin_of(g, axis_of(box_lo, a)), b1 = bin_of(g, axis_of(box_hi, a));
   b->first = min(b->first, b0);
   b->last = max(b->last, b1);
   b->entries[b0]++;
@@ -243,21 +290,27 @@ inline void bin_reference(Bins* b, uint mode, __global const float* positions, _
     grow_box(&b->lo2[b0], &b->hi2[b0], box_lo, box_hi);
     return;
   }
-  float4 rest_lo = box_lo, rest_hi = box_hi;  /* the part right of the planes so far */
-  if (b0 < b1) {
-    float c[9];
-    triangle_vertices(positions, indices, t, c);
-    float4 v[3] = {(float4)(c[0], c[1], c[2], 0.0f), (float4)(c[3], c[4], c[5], 0.0f), (float4)(c[6], c[7], c[8], 0.0f)};
-    for (uint k = b0; k < b1; ++k) {
-      float4 llo, lhi, rlo, rhi;
-      split_triangle(v, a, bin_plane(lo, hi, width, k + 1), &llo, &lhi, &rlo, &rhi);
-      float4 plo = fmax(rest_lo, llo), phi = fmin(rest_hi, lhi);
-      if (nonempty(plo, phi)) grow_box(&b->lo[k], &b->hi[k], plo, phi);
-      rest_lo = fmax(rest_lo, rlo);
-      rest_hi = fmin(rest_hi, rhi);
-    }
+  if (b0 == b1) {
+    grow_box(&b->lo[b0], &b->hi[b0], box_lo, box_hi);
+    return;
   }
-  if (nonempty(rest_lo, rest_hi)) grow_box(&b->lo[b1], &b->hi[b1], rest_lo, rest_hi);
+  Sorted s = sorted_triangle(corners[3 * t], corners[3 * t + 1], corners[3 * t + 2], a);
+  uint vertex_bin[3];
+  for (uint i = 0; i < 3; ++i) vertex_bin[i] = clamp(bin_of(g, axis_of(s.v[i], a)), b0, b1);
+  float4 cut_lo, cut_hi;  /* the cross-section at the bin's first plane (none in bin b0) */
+  empty_box(&cut_lo, &cut_hi);
+  for (uint k = b0; k <= b1; ++k) {
+    float4 plo = cut_lo, phi = cut_hi;
+    if (k < b1) {
+      cross_section(&s, a, bin_plane(g, k + 1), &cut_lo, &cut_hi);
+      grow_box(&plo, &phi, cut_lo, cut_hi);
+    }
+    for (uint i = 0; i < 3; ++i)
+      if (vertex_bin[i] == k) grow_box(&plo, &phi, s.v[i], s.v[i]);
+    plo = fmax(plo, box_lo);
+    phi = fmin(phi, box_hi);
+    if (nonempty(plo, phi)) grow_box(&b->lo[k], &b->hi[k], plo, phi);
+  }
 }
 
 /* A box grown along axis a to reach coordinate x (a child holding a part of a straddling reference
@@ -271,7 +324,7 @@ inline void reach(float4* lo, float4* hi, uint a, float x) {
 
 /* The cheapest plane of a segment's bins on axis a as a spatial key (ULONG_MAX: none splits it); BOUND:
  * the key of the lowest bound. */
-inline ulong sweep_bins(const Bins* b, uint mode, uint a, float lo, float hi, float width) {
+inline ulong sweep_bins(const Bins* b, uint mode, uint a, Grid g) {
   float4 right_lo[BINS], right_hi[BINS];  /* the union of bins k.. (BOUND: of references starting there) */
   uint right_count[BINS];
   float4 blo, bhi;
@@ -297,7 +350,7 @@ inline ulong sweep_bins(const Bins* b, uint mode, uint a, float lo, float hi, fl
     if (count == 0 || right_count[k] == 0) continue;
     float4 llo = blo, lhi = bhi, rlo = right_lo[k], rhi = right_hi[k];
     if (mode == BOUND && count + right_count[k] > total) {  /* straddlers: both children reach the plane */
-      float plane = bin_plane(lo, hi, width, k);
+      float plane = bin_plane(g, k);
       reach(&llo, &lhi, a, plane);
       reach(&rlo, &rhi, a, plane);
     }
@@ -343,8 +396,7 @@ inline void merge_bins(const Bins* b, uint slot, __global uint* slot_lo, __globa
  * starting in a chunk can run past its end). */
 __kernel void bin_chunks(uint mode, uint n, uint chunk, __global const uint2* seg, __global const uchar* kind,
                          __global const uint* tri, __global const float4* olo, __global const float4* ohi,
-                         __global const float* positions, __global const uint* indices,
-                         __global const float4* node_lo, __global const float4* node_hi, __global const ulong* best,
+                         __global const float4* corners, __global const float4* node_lo, __global const float4* node_hi, __global const ulong* best,
                          __global uint* axes, __global uint* slot_lo, __global uint* slot_hi,
                          __global uint* slot_counts, __global uint* skipped, __global ulong* spatial_best) {
   uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
@@ -354,14 +406,14 @@ __kernel void bin_chunks(uint mode, uint n, uint chunk, __global const uint2* se
   for (uint i = begin; i < end;) {
     uint2 s = seg[i];
     uint stop = min(end, s.y);
-    float lo = axis_of(node_lo[s.x], a), hi = axis_of(node_hi[s.x], a), width = (hi - lo) / (float)BINS;
-    if (!binned(mode, kind[s.x], axes, s.x, a, hi - lo)) {
+    Grid g = bin_grid(axis_of(node_lo[s.x], a), axis_of(node_hi[s.x], a), s.y - s.x);
+    if (!binned(mode, kind[s.x], axes, s.x, a, g.hi - g.lo)) {
       i = stop;
       continue;
     }
-    for (; i < stop; ++i) bin_reference(&b, mode, positions, indices, tri[i], a, olo[i], ohi[i], lo, hi, width);
+    for (; i < stop; ++i) bin_reference(&b, mode, corners, tri[i], a, olo[i], ohi[i], g);
     if (s.x >= begin && s.y <= end)
-      sweep_result(mode, sweep_bins(&b, mode, a, lo, hi, width), s.x, a, best, axes, skipped, spatial_best);
+      sweep_result(mode, sweep_bins(&b, mode, a, g), s.x, a, best, axes, skipped, spatial_best);
     else
       merge_bins(&b, (s.x / chunk * 3 + a) * BINS, slot_lo, slot_hi, slot_counts);
     clear_bins(&b, b.first, b.last);
@@ -378,8 +430,8 @@ __kernel void sweep_slots(uint mode, uint n, uint chunk, __global const uint2* s
   uint begin = c * chunk, end = min(n, begin + chunk);
   if (begin >= end) return;
   uint2 s = seg[end - 1];
-  float lo = axis_of(node_lo[s.x], a), hi = axis_of(node_hi[s.x], a);
-  if (s.x < begin || s.y <= end || !binned(mode, kind[s.x], axes, s.x, a, hi - lo)) return;
+  Grid g = bin_grid(axis_of(node_lo[s.x], a), axis_of(node_hi[s.x], a), s.y - s.x);
+  if (s.x < begin || s.y <= end || !binned(mode, kind[s.x], axes, s.x, a, g.hi - g.lo)) return;
   Bins b;
   uint slot = (c * 3 + a) * BINS;
   b.first = BINS;
@@ -396,7 +448,7 @@ __kernel void sweep_slots(uint mode, uint n, uint chunk, __global const uint2* s
       b.last = k;
     }
   }
-  sweep_result(mode, sweep_bins(&b, mode, a, lo, hi, (hi - lo) / (float)BINS), s.x, a, best, axes, skipped,
+  sweep_result(mode, sweep_bins(&b, mode, a, g), s.x, a, best, axes, skipped,
                spatial_best);
 }
 
@@ -412,9 +464,8 @@ __kernel void choose(uint n, __global const uint2* seg, __global const ulong* be
     return;
   }
   uint a = spatial_axis(key);
-  float lo = axis_of(node_lo[i], a), hi = axis_of(node_hi[i], a);
   kind[i] = SPATIAL;
-  plane[i] = bin_plane(lo, hi, (hi - lo) / (float)BINS, (uint)key & 0xffffu);
+  plane[i] = bin_plane(bin_grid(axis_of(node_lo[i], a), axis_of(node_hi[i], a), seg[i].y - i), (uint)key & 0xffffu);
 }
 
 /* ---- the spatial split's references ---- */
@@ -442,7 +493,7 @@ inline bool next_run(__global const uint2* seg, __global const uchar* kind, uint
 __kernel void spatial_parts(uint n, uint chunk, __global const uint2* seg, __global const uchar* kind,
                             __global const ulong* spatial_best, __global const float* plane,
                             __global const uint* tri, __global const float4* olo, __global const float4* ohi,
-                            __global const float* positions, __global const uint* indices, __global uchar* cls,
+                            __global const float4* corners, __global uchar* cls,
                             __global float4* part_lo, __global float4* part_hi, __global uint* side_lo,
                             __global uint* side_hi, __global uint* side_counts) {
   uint c = get_global_id(0);
@@ -468,13 +519,13 @@ __kernel void spatial_parts(uint n, uint chunk, __global const uint2* seg, __glo
       } else {
         float4 plo, phi;
         k = STRADDLE;
-        if (clip_part(positions, indices, tri[i], a, -INFINITY, p, lo, hi, &plo, &phi)) {
+        if (clip_part(corners, tri[i], a, -INFINITY, p, lo, hi, &plo, &phi)) {
           k |= LEFT;
           part_lo[2 * i] = plo;
           part_hi[2 * i] = phi;
           grow_box(&llo, &lhi, plo, phi);
         }
-        if (clip_part(positions, indices, tri[i], a, p, INFINITY, lo, hi, &plo, &phi)) {
+        if (clip_part(corners, tri[i], a, p, INFINITY, lo, hi, &plo, &phi)) {
           k |= RIGHT;
           part_lo[2 * i + 1] = plo;
           part_hi[2 * i + 1] = phi;
@@ -535,29 +586,25 @@ __kernel void spatial_sides(uint n, uint chunk, __global const uint2* seg, __glo
 
 /* Per position: at a segment start, a spatial split that would leave a side empty or add more references
  * than its budget falls back to the object split; the children's sizes (counts 2s, 2s+1), and the scan's
- * input (added references << 32 | 1 for a split). */
+ * input (the children's references for the next level << 32 | those finished). */
 __kernel void finalize(uint n, __global const uint2* seg, __global const ulong* best, __global const uint* budget,
                        __global uchar* kind, __global uint* counts, __global ulong* scan_in) {
   uint i = get_global_id(0);
   if (i >= n) return;
   uint2 s = seg[i];
   ulong value = 0;
-  if (s.x == i && kind[i] != KEEP) {
-    uint added = 0;
+  if (s.x == i) {
     if (kind[i] == SPATIAL) {
       uint l = counts[2 * i], r = counts[2 * i + 1];
-      added = l + r - (s.y - s.x);
-      if (l == 0 || r == 0 || added > budget[i]) {
-        kind[i] = OBJECT;
-        added = 0;
-      }
+      if (l == 0 || r == 0 || l + r - (s.y - s.x) > budget[i]) kind[i] = OBJECT;
     }
     if (kind[i] == OBJECT) {
       uint m = split_of(best[i], s.x, s.y);
       counts[2 * i] = m - s.x;
       counts[2 * i + 1] = s.y - m;
     }
-    value = (ulong)added << 32 | 1u;
+    uint l = counts[2 * i], r = counts[2 * i + 1], next = next_share(l) + next_share(r);
+    value = (ulong)next << 32 | (l + r - next);
   }
   scan_in[i] = value;
 }
@@ -576,16 +623,13 @@ __kernel void object_sides(uint n, __global const uint2* seg, __global const ulo
 /* ---- the duplicating partition ---- */
 
 /* Pass 1, per chunk and axis: the left and right references of the chunk's last segment part. */
-__kernel void count_sides(uint n, uint chunk, __global const uint2* seg, __global const uchar* kind,
-                          __global const uint* ids, __global const uchar* side, __global uint2* carry) {
+__kernel void count_sides(uint n, uint chunk, __global const uint2* seg, __global const uint* ids, __global const uchar* side, __global uint2* carry) {
   uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
   uint begin = c * chunk, end = min(n, begin + chunk);
   if (begin >= end) return;
   uint2 count = (uint2)(0);
   for (uint i = begin; i < end; ++i) {
     if (is_start(seg, i)) count = (uint2)(0);
-    uint2 s = seg[i];
-    if (!splits(kind[s.x])) continue;
     uint d = side[a == 0 ? i : ids[a * n + i]];
     count += (uint2)(d & 1u, d >> 1);
   }
@@ -607,18 +651,29 @@ __kernel void count_carries(uint n, uint chunk, uint chunks, __global const uint
   }
 }
 
+/* Where the children of a level's segment go: the first place of child k (0 left, 1 right) of sizes l and r
+ * in the next level (large) or in the finished store (small), from the scan of (next, finished). */
+inline uint child_place(ulong placed, uint done_base, uint l, uint r, uint k) {
+  uint size = k == 0 ? l : r;
+  if (size > SMALL) return (uint)(placed >> 32) + (k == 0 ? 0u : next_share(l));
+  return done_base + (uint)placed + (k == 0 ? 0u : l - next_share(l));
+}
+
 /* Pass 3, per chunk and axis (order 0 first, launched alone: the other orders look up where its
- * references went): every reference to its new place(s): a segment's references start at s plus the
- * references added before it (the scan's high half); a split puts the left ones first, both in their
- * order; a reference split in two takes its clipped parts. Order 0 also writes the new segments and
- * where each reference went (to_left, to_right) for the ids of the other orders. */
+ * references went): every reference to its new place(s): a large child's into the next level, a small
+ * child's into the finished store (its triangle in every order, its box in order 0, which is all that
+ * finish_small reads); a split puts the left ones first, both in their order; a reference split in two
+ * takes its clipped parts. Order 0 also writes the segments and where each reference went in the next
+ * level (to_left, to_right) for the ids of the other orders. */
 __kernel void scatter(uint first_axis, uint axes, uint n, uint chunk, __global const uint2* seg,
-                      __global const uchar* kind, __global const ulong* scanned, __global const uint* counts,
+                      __global const ulong* placed, __global const uint* counts,
                       __global const uint2* carry_in, __global const uchar* side, __global const uint* tri,
                       __global const float4* olo, __global const float4* ohi, __global const uint* ids,
                       __global const float4* part_lo, __global const float4* part_hi, uint out_n,
                       __global uint* to_left, __global uint* to_right, __global uint2* out_seg,
-                      __global uint* out_tri, __global float4* out_lo, __global float4* out_hi, __global uint* out_ids) {
+                      __global uint* out_tri, __global float4* out_lo, __global float4* out_hi, __global uint* out_ids,
+                      uint done_base, uint done_cap, __global uint2* done_seg, __global uint* done_tri,
+                      __global float4* done_lo, __global float4* done_hi) {
   uint c = get_global_id(0) / axes, a = first_axis + get_global_id(0) % axes;
   uint begin = c * chunk, end = min(n, begin + chunk);
   if (begin >= end) return;
@@ -626,87 +681,78 @@ __kernel void scatter(uint first_axis, uint axes, uint n, uint chunk, __global c
   for (uint i = begin; i < end; ++i) {
     uint2 s = seg[i];
     if (s.x == i) before = (uint2)(0);
-    uint start = s.x + (uint)(scanned[s.x] >> 32);
     uint id = a == 0 ? i : ids[a * n + i];
     uint t = tri[a * n + i];
     float4 lo = olo[a * n + i], hi = ohi[a * n + i];
-    if (!splits(kind[s.x])) {
-      uint at = start + (i - s.x);
-      out_tri[a * out_n + at] = t;
-      out_lo[a * out_n + at] = lo;
-      out_hi[a * out_n + at] = hi;
-      if (a == 0) {
-        to_left[id] = at;
-        out_seg[at] = (uint2)(start, start + (s.y - s.x));
-      } else {
-        out_ids[a * out_n + at] = to_left[id];
-      }
-      continue;
-    }
     uint d = side[id], l = counts[2 * s.x], r = counts[2 * s.x + 1];
     for (uint k = 0; k < 2; ++k) {
       if (!(d & (1u << k))) continue;
-      uint at = k == 0 ? start + before.x : start + l + before.y;
-      out_tri[a * out_n + at] = t;
-      out_lo[a * out_n + at] = d == 3u ? part_lo[2 * id + k] : lo;
-      out_hi[a * out_n + at] = d == 3u ? part_hi[2 * id + k] : hi;
-      if (a == 0) {
-        (k == 0 ? to_left : to_right)[id] = at;
-        out_seg[at] = k == 0 ? (uint2)(start, start + l) : (uint2)(start + l, start + l + r);
+      uint size = k == 0 ? l : r, first = child_place(placed[s.x], done_base, l, r, k);
+      uint at = first + (k == 0 ? before.x : before.y);
+      float4 plo = d == 3u ? part_lo[2 * id + k] : lo, phi = d == 3u ? part_hi[2 * id + k] : hi;
+      if (size > SMALL) {
+        out_tri[a * out_n + at] = t;
+        out_lo[a * out_n + at] = plo;
+        out_hi[a * out_n + at] = phi;
+        if (a == 0) {
+          (k == 0 ? to_left : to_right)[id] = at;
+          out_seg[at] = (uint2)(first, first + size);
+        } else {
+          out_ids[a * out_n + at] = (k == 0 ? to_left : to_right)[id];
+        }
       } else {
-        out_ids[a * out_n + at] = (k == 0 ? to_left : to_right)[id];
+        done_tri[a * done_cap + at] = t;
+        if (a == 0) {
+          done_lo[at] = plo;
+          done_hi[at] = phi;
+          done_seg[at] = (uint2)(first, first + size);
+        }
       }
     }
     before += (uint2)(d & 1u, d >> 1);
   }
 }
 
-/* Per segment start: the level's node (id first_node + its split's rank) records its parent; its
- * children's starts record it, their budgets (what is left of the node's, in proportion to their sizes)
- * and the right child's start its tag. A kept segment carries its parent, tag and budget along. Counts
- * the large children (active) and the spatial splits. */
+/* Per segment start: the level's node (ids from first_node on, in the order the work-items come: the
+ * final numbering does not depend on them) records its parent; its large children's starts record it and
+ * their budgets (what is left of the node's, in proportion to their sizes), its small children's starts
+ * in the finished store record it. counters[0] counts the large children, counters[1] the nodes. */
 __kernel void link_level(uint n, uint first_node, __global const uint2* seg, __global const uchar* kind,
-                         __global const ulong* scanned, __global const uint* counts, __global const uint2* up,
-                         __global const uint* tag, __global const uint* budget, __global uint2* node_up,
-                         __global uint2* out_up, __global uint* out_tag, __global uint* out_budget,
-                         __global uint* active, __global uint* spatial_splits) {
+                         __global const ulong* placed, __global const uint* counts, __global const uint2* up,
+                         __global const uint* budget, __global uint2* node_up, __global uint2* out_up,
+                         __global uint* out_budget, uint done_base, __global uint2* done_up,
+                         __global uint* counters, __global uint* spatial_splits) {
   uint i = get_global_id(0);
   if (i >= n) return;
   uint2 s = seg[i];
   if (s.x != i) return;
-  ulong v = scanned[i];
-  uint start = i + (uint)(v >> 32);
-  out_tag[start] = tag[i];
-  if (!splits(kind[i])) {
-    out_up[start] = up[i];
-    out_budget[start] = budget[i];
-    return;
-  }
-  uint node = first_node + (uint)v;
+  uint node = first_node + atomic_inc(&counters[1]);
   node_up[node] = up[i];
   uint l = counts[2 * i], r = counts[2 * i + 1];
   uint added = l + r - (s.y - s.x), left_over = budget[i] - added;
   uint left_budget = (uint)((ulong)left_over * l / (l + r));
-  out_up[start] = (uint2)(node, 0);
-  out_up[start + l] = (uint2)(node, 1);
-  out_tag[start + l] = node;
-  out_budget[start] = left_budget;
-  out_budget[start + l] = left_over - left_budget;
-  if (l > SMALL) atomic_inc(active);
-  if (r > SMALL) atomic_inc(active);
+  for (uint k = 0; k < 2; ++k) {
+    uint at = child_place(placed[i], done_base, l, r, k);
+    if ((k == 0 ? l : r) > SMALL) {
+      out_up[at] = (uint2)(node, k);
+      out_budget[at] = k == 0 ? left_budget : left_over - left_budget;
+      atomic_inc(&counters[0]);
+    } else {
+      done_up[at] = (uint2)(node, k);
+    }
+  }
   if (kind[i] == SPATIAL) atomic_inc(spatial_splits);
 }
 
-/* ---- the final numbering ---- */
+/* ---- the first level and the final numbering ---- */
 
-/* Level 0: one segment of all n references below no node, the whole budget, no tags; the ids of orders
- * 1 and 2 (position in order 0). */
+/* Level 0: one segment of all n references below no node, the whole budget; the ids of orders 1 and 2
+ * (position in order 0). */
 __kernel void init_level(uint n, uint budget_total, __global const uint* tri, __global uint* position0,
-                         __global uint2* seg, __global uint2* up, __global uint* tag, __global uint* budget) {
+                         __global uint2* seg, __global uint2* up, __global uint* budget) {
   uint i = get_global_id(0);
   if (i >= n) return;
   seg[i] = (uint2)(0, n);
-  tag[i] = BVHKIT_INVALID;
   position0[tri[i]] = i;
   if (i == 0) {
     up[0] = (uint2)(BVHKIT_INVALID, 0);
@@ -719,11 +765,69 @@ __kernel void init_ids(uint n, __global const uint* tri, __global const uint* po
   ids[n + i] = position0[tri[n + i]];
 }
 
-/* Node ids of the levels to final ones: the node whose right child starts at position p is node p-1. */
-__kernel void final_ids(uint n, __global const uint* tag, __global uint* final_id) {
-  uint p = get_global_id(0);
-  if (p >= n || tag[p] == BVHKIT_INVALID) return;
-  final_id[tag[p]] = p - 1;
+/* A first level too small to split (n <= SMALL) into the finished store, one segment below no node. */
+__kernel void retire_level(uint n, __global const uint* tri, __global const float4* lo, __global const float4* hi,
+                           uint done_cap, __global uint2* done_seg, __global uint2* done_up, __global uint* done_tri,
+                           __global float4* done_lo, __global float4* done_hi) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  for (uint a = 0; a < 3; ++a) done_tri[a * done_cap + i] = tri[a * n + i];
+  done_lo[i] = lo[i];
+  done_hi[i] = hi[i];
+  done_seg[i] = (uint2)(0, n);
+  if (i == 0) done_up[0] = (uint2)(BVHKIT_INVALID, 0);
+}
+
+/* Per finished segment: its size added to the left-subtree size of every ancestor it lies left of. */
+__kernel void left_sizes(uint count, __global const uint2* done_seg, __global const uint2* done_up,
+                         __global const uint2* node_up, __global uint* left_size) {
+  uint d = get_global_id(0);
+  if (d >= count) return;
+  uint2 s = done_seg[d];
+  if (s.x != d) return;
+  for (uint2 u = done_up[d]; u.x != BVHKIT_INVALID; u = node_up[u.x])
+    if (u.y == 0) atomic_add(&left_size[u.x], s.y - s.x);
+}
+
+/* The first final position of the subtree below parent link u: every subtree left of it on the way up
+ * comes first. */
+inline uint subtree_start(__global const uint2* node_up, __global const uint* left_size, uint2 u) {
+  uint start = 0;
+  for (; u.x != BVHKIT_INVALID; u = node_up[u.x])
+    if (u.y == 1) start += left_size[u.x];
+  return start;
+}
+
+/* Per finished segment: its references at their final positions (the triangle in every order, the box),
+ * its segment at each, its parent link at its start (for link_segments and finish_small). */
+__kernel void place_finished(uint count, uint done_cap, __global const uint2* done_seg,
+                             __global const uint2* done_up, __global const uint* done_tri,
+                             __global const float4* done_lo, __global const float4* done_hi,
+                             __global const uint2* node_up, __global const uint* left_size, uint refs,
+                             __global uint2* seg, __global uint2* up, __global uint* tri, __global float4* lo,
+                             __global float4* hi) {
+  uint d = get_global_id(0);
+  if (d >= count) return;
+  uint2 s = done_seg[d];
+  if (s.x != d) return;
+  uint2 u = done_up[d];
+  uint start = subtree_start(node_up, left_size, u), size = s.y - s.x;
+  up[start] = u;
+  for (uint j = 0; j < size; ++j) {
+    uint p = start + j;
+    for (uint a = 0; a < 3; ++a) tri[a * refs + p] = done_tri[a * done_cap + d + j];
+    lo[p] = done_lo[d + j];
+    hi[p] = done_hi[d + j];
+    seg[p] = (uint2)(start, start + size);
+  }
+}
+
+/* Per level node: its final id, m-1 for m the first final position of its right child. */
+__kernel void final_ids(uint count, __global const uint2* node_up, __global const uint* left_size,
+                        __global uint* final_id) {
+  uint x = get_global_id(0);
+  if (x >= count) return;
+  final_id[x] = subtree_start(node_up, left_size, node_up[x]) + left_size[x] - 1;
 }
 inline uint final_node(__global const uint* final_id, uint node) {
   return node == BVHKIT_INVALID ? BVHKIT_INVALID : final_id[node];

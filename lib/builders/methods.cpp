@@ -87,14 +87,17 @@ std::vector<detail::MethodRow> make_table() {
                {}});
   t.push_back({Method::Sbvh, "sbvh", "Stich et al.: the full-sweep SAH with spatial splits (references clipped)",
                [](const O& o) {
-                 return "bins=" + std::to_string(o.sbvh.bins) + " alpha=" + g(o.sbvh.alpha) + " max_depth=" + std::to_string(o.sbvh.max_depth);
+                 return "bins=" + std::to_string(o.sbvh.bins) + " bins_per_ref=" + std::to_string(o.sbvh.bins_per_reference) + " alpha=" + g(o.sbvh.alpha) + " max_depth=" + std::to_string(o.sbvh.max_depth);
                },
                [](const O& o) {
                  in_range(o.sbvh.bins, 2, 256, "sbvh.bins");
+                 in_range(o.sbvh.bins_per_reference, 0, 64, "sbvh.bins_per_reference");
                  if (!(o.sbvh.alpha >= 0) || !std::isfinite(o.sbvh.alpha)) throw Error("build: sbvh.alpha must be finite and not negative");
                },
                [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats* st) { return detail::sbvh(c, m, o, tm, st); },
                {{"--bins", "K", "spatial split bins per axis, 2..256 (default 128)", [](O& o, S v) { o.sbvh.bins = parse_uint32(v); }},
+                {"--bins-per-ref", "N", "spatial split bins per reference of a node, at most --bins; 0 = always --bins (default 2)",
+                 [](O& o, S v) { o.sbvh.bins_per_reference = parse_uint32(v); }},
                 {"--alpha", "A", "try spatial splits where object children overlap by > A * root area (default 1e-5)",
                  [](O& o, S v) { o.sbvh.alpha = parse_float(v); }},
                 {"--max-depth", "D", "spatial splits only above depth D, 0 = none (default 48)", [](O& o, S v) { o.sbvh.max_depth = parse_uint32(v); }}}});

@@ -1,6 +1,7 @@
 // SBVH (kernels/builders/sbvh.cl): the full-sweep SAH's centroid orders and sweeps (sah.cl), then one level of
-// nodes per round of launches, with spatial splits duplicating references, until every segment is small;
-// the final numbering, sah.cl's small-segment finish and the shared leaf collapse do the rest.
+// nodes per round of launches, with spatial splits duplicating references, each small child put aside in the
+// finished store, until no large segment is left; the final numbering, sah.cl's small-segment finish and the
+// shared leaf collapse do the rest.
 #include <memory>
 #include <string>
 
@@ -15,16 +16,28 @@ constexpr std::uint32_t small = 8;  // segments this small take no spatial split
 constexpr std::uint32_t key_of_plus_infinity = 0xff800000u, key_of_minus_infinity = 0x007fffffu;  // sbvh.cl's float_key
 
 // One level's references in the three orders (triangle, box, id = position in order 0), and the values
-// kept at each segment's start.
+// kept at each segment's start (parent link, budget). Every segment of a level is large.
 struct Level {
   std::uint32_t n;
   Buffer<std::uint32_t> tri, ids;
   Buffer<cl_float4> lo, hi;
   Buffer<cl_uint2> seg, up;
-  Buffer<std::uint32_t> tag, budget;
+  Buffer<std::uint32_t> budget;
   Level(Context& ctx, std::uint32_t count)
       : n(count), tri(ctx, 3 * std::size_t(count)), ids(ctx, 3 * std::size_t(count)), lo(ctx, 3 * std::size_t(count)),
-        hi(ctx, 3 * std::size_t(count)), seg(ctx, count), up(ctx, count), tag(ctx, count), budget(ctx, count) {}
+        hi(ctx, 3 * std::size_t(count)), seg(ctx, count), up(ctx, count), budget(ctx, count) {}
+};
+
+// The finished segments (at most `small` references each), in the order the levels put them aside: their
+// triangles in the three orders, their boxes (order 0's, all that finish_small reads), the segment of each
+// reference and the parent link at each segment's start. Room for every reference the budget allows.
+struct Finished {
+  std::uint32_t count = 0, capacity;
+  Buffer<std::uint32_t> tri;
+  Buffer<cl_float4> lo, hi;
+  Buffer<cl_uint2> seg, up;
+  Finished(Context& ctx, std::uint32_t cap)
+      : capacity(cap), tri(ctx, 3 * std::size_t(cap)), lo(ctx, cap), hi(ctx, cap), seg(ctx, cap), up(ctx, cap) {}
 };
 
 // An empty union of boxes as sbvh.cl's atomic keys: lows at +inf, highs at -inf.
@@ -52,20 +65,26 @@ class SbvhBuilder {
  public:
   SbvhBuilder(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, std::uint32_t n)
       : ctx_(ctx), mesh_(mesh), options_(options),
-        defines_("-DSMALL=" + std::to_string(small) + " -DBINS=" + std::to_string(options.sbvh.bins)),
-        node_up_(ctx, 2 * std::size_t(n)), active_(ctx, 1), spatial_splits_(ctx, 1), skipped_(ctx, 1), root_area_(ctx, 1) {
+        defines_("-DSMALL=" + std::to_string(small) + " -DBINS=" + std::to_string(options.sbvh.bins) +
+                 " -DBINS_PER_REF=" + std::to_string(options.sbvh.bins_per_reference)),
+        node_up_(ctx, 2 * std::size_t(n)), corners_(ctx, 3 * std::size_t(n)), done_(ctx, 2 * n), counters_(ctx, 2), spatial_splits_(ctx, 1), skipped_(ctx, 1), root_area_(ctx, 1) {
     spatial_splits_.fill_zero();
     skipped_.fill_zero();
+    launch(ctx_, kernel(src, "gather_corners"), n, 64, n, mesh_.positions, mesh_.indices, corners_);
   }
 
-  // The references in the three centroid orders, one segment of all of them.
+  // The references in the three centroid orders, one segment of all of them (finished at once when small).
   std::unique_ptr<Level> first_level(const RawTree& t, std::uint32_t n) {
     auto cur = std::make_unique<Level>(ctx_, n);
     centroid_orders(ctx_, defines_, t.prim_lo, t.prim_hi, n, cur->tri, cur->lo, cur->hi);
     Buffer<std::uint32_t> position0(ctx_, n);
-    launch(ctx_, kernel(src, "init_level"), n, 64, n, n, cur->tri, position0, cur->seg, cur->up, cur->tag, cur->budget);
+    launch(ctx_, kernel(src, "init_level"), n, 64, n, n, cur->tri, position0, cur->seg, cur->up, cur->budget);
     launch(ctx_, kernel(src, "init_ids"), 2 * std::size_t(n), 64, n, cur->tri, position0, cur->ids);
-    return cur;
+    if (n > small) return cur;
+    launch(ctx_, kernel(src, "retire_level"), n, 64, n, cur->tri, cur->lo, cur->hi, done_.capacity, done_.seg, done_.up,
+           done_.tri, done_.lo, done_.hi);
+    done_.count = n;
+    return std::make_unique<Level>(ctx_, 0);
   }
 
   // One level: the splits of its large segments and the duplicating partition into the next level; sets
@@ -88,21 +107,27 @@ class SbvhBuilder {
     return partition(cur, sp, chunks, chunk, large);
   }
 
-  // Final numbering from the final positions, the small segments, the leaves.
-  void finish(RawTree& t, Level& cur, BuildStats* stats) {
-    const std::uint32_t refs = cur.n;
+  // The subtrees' sizes and first positions from the finished segments, the finished references at their
+  // final positions, the final numbering, the small segments, the leaves.
+  void finish(RawTree& t, BuildStats* stats) {
+    const std::uint32_t refs = done_.count, nodes = std::max<std::uint32_t>(first_node_, 1);
     t.allocate_binary(ctx_, refs);
     t.leaves = Buffer<std::uint32_t>(ctx_, refs);
-    Buffer<std::uint32_t> final_id(ctx_, std::max<std::uint32_t>(first_node_, 1));
-    launch(ctx_, kernel(src, "final_ids"), refs, 64, refs, cur.tag, final_id);
+    Buffer<std::uint32_t> left_size(ctx_, nodes), final_id(ctx_, nodes), tri(ctx_, 3 * std::size_t(refs));
+    Buffer<cl_float4> lo(ctx_, refs), hi(ctx_, refs);
+    Buffer<cl_uint2> seg(ctx_, refs), up(ctx_, refs);
+    left_size.fill_zero();
+    launch(ctx_, kernel(src, "left_sizes"), refs, 64, refs, done_.seg, done_.up, node_up_, left_size);
+    launch(ctx_, kernel(src, "place_finished"), refs, 64, refs, done_.capacity, done_.seg, done_.up, done_.tri, done_.lo,
+           done_.hi, node_up_, left_size, refs, seg, up, tri, lo, hi);
+    launch(ctx_, kernel(src, "final_ids"), first_node_, 64, first_node_, node_up_, left_size, final_id);
     launch(ctx_, kernel(src, "link_nodes"), first_node_, 64, first_node_, node_up_, final_id, t.nodes, t.parents, t.root);
-    launch(ctx_, kernel(src, "link_segments"), refs, 64, refs, cur.seg, cur.up, final_id, t.nodes, t.parents, t.root);
-    launch(ctx_, kernel(sah_src, "finish_small"), refs, 64, refs, cur.seg, cur.up, cur.lo, cur.hi, cur.tri, t.nodes,
-           t.parents, t.root);
+    launch(ctx_, kernel(src, "link_segments"), refs, 64, refs, seg, up, final_id, t.nodes, t.parents, t.root);
+    launch(ctx_, kernel(sah_src, "finish_small"), refs, 64, refs, seg, up, lo, hi, tri, t.nodes, t.parents, t.root);
     launch(ctx_, kernel(sah_src, "finish_leaves"), refs, 64, refs, t.nodes, t.leaves);
-    t.refs = std::move(cur.tri);  // its first `refs` entries: every order is the same once segments are single
-    t.prim_lo = std::move(cur.lo);
-    t.prim_hi = std::move(cur.hi);
+    t.refs = std::move(tri);  // its first `refs` entries: every order is the same once segments are single
+    t.prim_lo = std::move(lo);
+    t.prim_hi = std::move(hi);
     t.boxes_by_reference = true;
     if (stats) {
       stats->spatial_splits = spatial_splits_.download_one(0);
@@ -139,7 +164,7 @@ class SbvhBuilder {
       clear_boxes(slot_lo, slot_hi);
       slot_counts.fill_zero();
       launch(ctx_, kernel(src, "bin_chunks"), 3 * chunks, 1, mode, r, chunk, cur.seg, sp.kind, cur.tri, cur.lo, cur.hi,
-             mesh_.positions, mesh_.indices, sp.node_lo, sp.node_hi, sp.best, axes, slot_lo, slot_hi, slot_counts,
+             corners_, sp.node_lo, sp.node_hi, sp.best, axes, slot_lo, slot_hi, slot_counts,
              skipped_, sp.spatial_best);
       launch(ctx_, kernel(src, "sweep_slots"), 3 * chunks, 1, mode, r, chunk, cur.seg, sp.kind, sp.node_lo, sp.node_hi,
              sp.best, axes, slot_lo, slot_hi, slot_counts, skipped_, sp.spatial_best);
@@ -152,36 +177,40 @@ class SbvhBuilder {
     side_counts.fill_zero();
     sp.counts.fill_zero();
     launch(ctx_, kernel(src, "spatial_parts"), chunks, 1, r, chunk, cur.seg, sp.kind, sp.spatial_best, plane, cur.tri,
-           cur.lo, cur.hi, mesh_.positions, mesh_.indices, cls, sp.part_lo, sp.part_hi, side_lo, side_hi, side_counts);
+           cur.lo, cur.hi, corners_, cls, sp.part_lo, sp.part_hi, side_lo, side_hi, side_counts);
     launch(ctx_, kernel(src, "spatial_sides"), chunks, 1, r, chunk, cur.seg, sp.kind, cls, cur.lo, cur.hi, side_lo,
            side_hi, side_counts, sp.side, sp.counts);
   }
 
-  // The duplicating partition into the next level, and its links.
+  // The duplicating partition into the next level (large children) and the finished store (small ones),
+  // and its links.
   std::unique_ptr<Level> partition(Level& cur, Splits& sp, std::uint32_t chunks, std::uint32_t chunk, std::uint32_t& large) {
     const std::uint32_t r = cur.n;
-    Buffer<std::uint64_t> scan_in(ctx_, r), scanned(ctx_, r);
+    Buffer<std::uint64_t> scan_in(ctx_, r), placed(ctx_, r);
     launch(ctx_, kernel(src, "finalize"), r, 64, r, cur.seg, sp.best, cur.budget, sp.kind, sp.counts, scan_in);
     launch(ctx_, kernel(src, "object_sides"), r, 64, r, cur.seg, sp.best, sp.kind, cur.ids, sp.side);
-    const std::uint64_t totals = exclusive_scan(ctx_, scan_in, r, scanned);  // (added references, nodes)
-    const std::uint32_t added = std::uint32_t(totals >> 32), nodes = std::uint32_t(totals);
-    auto next = std::make_unique<Level>(ctx_, r + added);
+    const std::uint64_t totals = exclusive_scan(ctx_, scan_in, r, placed);  // (next level's references, finished)
+    const std::uint32_t next_n = std::uint32_t(totals >> 32), finished = std::uint32_t(totals);
+    if (done_.count + finished > done_.capacity) throw Error("sbvh: the finished store overflowed (a bug: the budget bounds it)");
+    auto next = std::make_unique<Level>(ctx_, next_n);
     Buffer<cl_uint2> side_carry(ctx_, 3 * std::size_t(chunks)), side_carry_in(ctx_, 3 * std::size_t(chunks));
     Buffer<std::uint32_t> to_left(ctx_, r), to_right(ctx_, r);
-    launch(ctx_, kernel(src, "count_sides"), 3 * chunks, 1, r, chunk, cur.seg, sp.kind, cur.ids, sp.side, side_carry);
+    launch(ctx_, kernel(src, "count_sides"), 3 * chunks, 1, r, chunk, cur.seg, cur.ids, sp.side, side_carry);
     launch(ctx_, kernel(src, "count_carries"), 1, 1, r, chunk, chunks, cur.seg, side_carry, side_carry_in);
     for (cl_uint first_axis : {0u, 1u}) {
       const cl_uint axes = first_axis == 0 ? 1 : 2;
-      launch(ctx_, kernel(src, "scatter"), axes * chunks, 1, first_axis, axes, r, chunk, cur.seg, sp.kind, scanned,
-             sp.counts, side_carry_in, sp.side, cur.tri, cur.lo, cur.hi, cur.ids, sp.part_lo, sp.part_hi, next->n,
-             to_left, to_right, next->seg, next->tri, next->lo, next->hi, next->ids);
+      launch(ctx_, kernel(src, "scatter"), axes * chunks, 1, first_axis, axes, r, chunk, cur.seg, placed, sp.counts,
+             side_carry_in, sp.side, cur.tri, cur.lo, cur.hi, cur.ids, sp.part_lo, sp.part_hi, next->n, to_left,
+             to_right, next->seg, next->tri, next->lo, next->hi, next->ids, done_.count, done_.capacity, done_.seg,
+             done_.tri, done_.lo, done_.hi);
     }
-    next->tag.fill_words(BVHKIT_INVALID);
-    active_.fill_zero();
-    launch(ctx_, kernel(src, "link_level"), r, 64, r, first_node_, cur.seg, sp.kind, scanned, sp.counts, cur.up, cur.tag,
-           cur.budget, node_up_, next->up, next->tag, next->budget, active_, spatial_splits_);
-    first_node_ += nodes;
-    large = active_.download_one(0);  // one short round trip per level, besides the scan's
+    counters_.fill_zero();
+    launch(ctx_, kernel(src, "link_level"), r, 64, r, first_node_, cur.seg, sp.kind, placed, sp.counts, cur.up,
+           cur.budget, node_up_, next->up, next->budget, done_.count, done_.up, counters_, spatial_splits_);
+    done_.count += finished;
+    const std::vector<std::uint32_t> counts = counters_.download();  // one short round trip per level, besides the scan's
+    large = counts[0];
+    first_node_ += counts[1];
     return next;
   }
 
@@ -191,7 +220,9 @@ class SbvhBuilder {
   const std::string defines_;
   // The levels' nodes: a parent (node, side) each; at most one per final reference, at most 2n of them.
   Buffer<cl_uint2> node_up_;
-  Buffer<std::uint32_t> active_, spatial_splits_, skipped_;
+  Buffer<cl_float4> corners_;  // the triangles' vertices, three per triangle (sbvh.cl's gather_corners)
+  Finished done_;
+  Buffer<std::uint32_t> counters_, spatial_splits_, skipped_;
   Buffer<float> root_area_;
   std::uint32_t first_node_ = 0;
 };
@@ -209,7 +240,7 @@ RawTree sbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTim
   timer.mark("sbvh: centroid orders (3 sorts)");
   for (std::uint32_t depth = 0, large = n > small ? 1 : 0; large > 0; ++depth) cur = builder.level(*cur, depth, large);
   timer.mark("sbvh: levels of sweeps, spatial splits and partitions");
-  builder.finish(t, *cur, stats);
+  builder.finish(t, stats);
   timer.mark("sbvh: numbering and segments of at most 8 references");
   return t;
 }
