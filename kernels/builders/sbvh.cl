@@ -234,14 +234,17 @@ inline Grid bin_grid(float lo, float hi, uint size) {
 inline float bin_plane(Grid g, uint k) { return k == g.count ? g.hi : g.lo + g.width * (float)k; }
 inline uint bin_of(Grid g, float x) { return min(g.count - 1, (uint)fmax(0.0f, (x - g.lo) / g.width)); }
 
-/* A triangle's vertices in order along axis a (A, B, C) with what its cross-sections need: the
- * reciprocals of its edges' extents along a (0 for a flat edge, whose own vertex is then the crossing). */
+/* A triangle's vertices in order along axis a (A, B, C) with what its cross-sections need: each edge's
+ * change per unit along a (0 for an edge flat in a, whose own vertex is then the crossing). */
 typedef struct Sorted {
   float4 v[3];
-  float inv_ac, inv_ab, inv_bc;
+  float4 ac, ab, bc;
 } Sorted;
 
-inline float safe_reciprocal(float d) { return d > 0.0f ? 1.0f / d : 0.0f; }
+inline float4 slope(float4 p, float4 q, uint a) {
+  float d = axis_of(q, a) - axis_of(p, a);
+  return d > 0.0f ? (q - p) * (1.0f / d) : (float4)(0.0f);
+}
 inline Sorted sorted_triangle(float4 p, float4 q, float4 r, uint a) {
   float4 t;
   if (axis_of(q, a) < axis_of(p, a)) { t = p; p = q; q = t; }
@@ -251,13 +254,10 @@ inline Sorted sorted_triangle(float4 p, float4 q, float4 r, uint a) {
   s.v[0] = p;
   s.v[1] = q;
   s.v[2] = r;
-  s.inv_ac = safe_reciprocal(axis_of(r, a) - axis_of(p, a));
-  s.inv_ab = safe_reciprocal(axis_of(q, a) - axis_of(p, a));
-  s.inv_bc = safe_reciprocal(axis_of(r, a) - axis_of(q, a));
+  s.ac = slope(p, r, a);
+  s.ab = slope(p, q, a);
+  s.bc = slope(q, r, a);
   return s;
-}
-inline float4 on_edge(float4 p, float4 q, float pa, float inv, float x) {
-  return p + clamp((x - pa) * inv, 0.0f, 1.0f) * (q - p);
 }
 /* The box of the triangle's cross-section with the plane x[a] = x: from the point on the long edge AC to
  * the point on AB or BC (x clamped to the triangle's extent; the parts only guide the split's choice,
@@ -265,8 +265,8 @@ inline float4 on_edge(float4 p, float4 q, float pa, float inv, float x) {
 inline void cross_section(const Sorted* s, uint a, float x, float4* lo, float4* hi) {
   float pa = axis_of(s->v[0], a), qa = axis_of(s->v[1], a);
   x = clamp(x, pa, axis_of(s->v[2], a));
-  float4 p = on_edge(s->v[0], s->v[2], pa, s->inv_ac, x);
-  float4 q = x < qa ? on_edge(s->v[0], s->v[1], pa, s->inv_ab, x) : on_edge(s->v[1], s->v[2], qa, s->inv_bc, x);
+  float4 p = s->v[0] + (x - pa) * s->ac;
+  float4 q = x < qa ? s->v[0] + (x - pa) * s->ab : s->v[1] + (x - qa) * s->bc;
   *lo = min4(p, q);
   *hi = max4(p, q);
   if (a == 0) lo->x = hi->x = x;
@@ -295,20 +295,20 @@ inline void bin_reference(Bins* b, uint mode, __global const float4* corners, ui
     return;
   }
   Sorted s = sorted_triangle(corners[3 * t], corners[3 * t + 1], corners[3 * t + 2], a);
-  uint vertex_bin[3];
-  for (uint i = 0; i < 3; ++i) vertex_bin[i] = clamp(bin_of(g, axis_of(s.v[i], a)), b0, b1);
-  float4 cut_lo, cut_hi;  /* the cross-section at the bin's first plane (none in bin b0) */
-  empty_box(&cut_lo, &cut_hi);
+  /* A lies in bin b0 or left of it, C in b1 or right of it (the reference's box is within the triangle's),
+   * and outside the box a vertex only widens the part that the box then cuts back. */
+  uint kb = clamp(bin_of(g, axis_of(s.v[1], a)), b0, b1);
+  float4 cut_lo = s.v[0], cut_hi = s.v[0];  /* what bounds the bin on its left: A, then each plane's cut */
   for (uint k = b0; k <= b1; ++k) {
     float4 plo = cut_lo, phi = cut_hi;
-    if (k < b1) {
+    if (k < b1)
       cross_section(&s, a, bin_plane(g, k + 1), &cut_lo, &cut_hi);
-      grow_box(&plo, &phi, cut_lo, cut_hi);
-    }
-    for (uint i = 0; i < 3; ++i)
-      if (vertex_bin[i] == k) grow_box(&plo, &phi, s.v[i], s.v[i]);
-    plo = fmax(plo, box_lo);
-    phi = fmin(phi, box_hi);
+    else
+      cut_lo = cut_hi = s.v[2];
+    grow_box(&plo, &phi, cut_lo, cut_hi);
+    if (k == kb) grow_box(&plo, &phi, s.v[1], s.v[1]);
+    plo = max4(plo, box_lo);
+    phi = min4(phi, box_hi);
     if (nonempty(plo, phi)) grow_box(&b->lo[k], &b->hi[k], plo, phi);
   }
 }
