@@ -677,26 +677,30 @@ __kernel void scatter(uint first_axis, uint axes, uint n, uint chunk, __global c
   uint c = get_global_id(0) / axes, a = first_axis + get_global_id(0) % axes;
   uint begin = c * chunk, end = min(n, begin + chunk);
   if (begin >= end) return;
-  uint2 before = carry_in[3 * c + a];
+  uint2 before = carry_in[3 * c + a], s = (uint2)(BVHKIT_INVALID), size, first;
   for (uint i = begin; i < end; ++i) {
-    uint2 s = seg[i];
-    if (s.x == i) before = (uint2)(0);
+    if (s.x == BVHKIT_INVALID || i == s.y) {  /* a new segment: its children's sizes and places */
+      s = seg[i];
+      if (s.x == i) before = (uint2)(0);
+      size = (uint2)(counts[2 * s.x], counts[2 * s.x + 1]);
+      first = (uint2)(child_place(placed[s.x], done_base, size.x, size.y, 0),
+                      child_place(placed[s.x], done_base, size.x, size.y, 1));
+    }
     uint id = a == 0 ? i : ids[a * n + i];
     uint t = tri[a * n + i];
     float4 lo = olo[a * n + i], hi = ohi[a * n + i];
-    uint d = side[id], l = counts[2 * s.x], r = counts[2 * s.x + 1];
+    uint d = side[id];
     for (uint k = 0; k < 2; ++k) {
       if (!(d & (1u << k))) continue;
-      uint size = k == 0 ? l : r, first = child_place(placed[s.x], done_base, l, r, k);
-      uint at = first + (k == 0 ? before.x : before.y);
+      uint at = (k == 0 ? first.x : first.y) + (k == 0 ? before.x : before.y);
       float4 plo = d == 3u ? part_lo[2 * id + k] : lo, phi = d == 3u ? part_hi[2 * id + k] : hi;
-      if (size > SMALL) {
+      if ((k == 0 ? size.x : size.y) > SMALL) {
         out_tri[a * out_n + at] = t;
         out_lo[a * out_n + at] = plo;
         out_hi[a * out_n + at] = phi;
         if (a == 0) {
           (k == 0 ? to_left : to_right)[id] = at;
-          out_seg[at] = (uint2)(first, first + size);
+          out_seg[at] = k == 0 ? (uint2)(first.x, first.x + size.x) : (uint2)(first.y, first.y + size.y);
         } else {
           out_ids[a * out_n + at] = (k == 0 ? to_left : to_right)[id];
         }
@@ -705,7 +709,7 @@ __kernel void scatter(uint first_axis, uint axes, uint n, uint chunk, __global c
         if (a == 0) {
           done_lo[at] = plo;
           done_hi[at] = phi;
-          done_seg[at] = (uint2)(first, first + size);
+          done_seg[at] = k == 0 ? (uint2)(first.x, first.x + size.x) : (uint2)(first.y, first.y + size.y);
         }
       }
     }
