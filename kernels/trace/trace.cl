@@ -23,6 +23,7 @@
  * A leaf's index is its first triangle (TRIANGLE_PACK 1) or its first pack, its count its triangles. */
 #include "bvhkit/types.h"
 #include "shared/intersect.h"
+#include "shared/prefetch.h"
 
 #ifndef LAYOUT
 #define LAYOUT 0
@@ -116,13 +117,8 @@ BVHKIT_INLINE float2 child_entries(const Visit* v, const PreparedRay* r, float t
 #else
 typedef __global const Node* Visit; /* wide nodes are read in place: copying 80-256 bytes per visit costs more */
 /* ...but on CPU devices every slot's node is prefetched first, so that the slots' fetches overlap as the
- * pairs' copies do (clang's prefetch instruction where the compiler has it, as PoCL's does; else OpenCL's
- * prefetch()). GPUs hide the latency with other work-items, and simulators may not know the instruction. */
-#if BVHKIT_CPU_DEVICE && defined(__has_builtin)
-#if __has_builtin(__builtin_prefetch)
-#define BVHKIT_PREFETCH_BUILTIN 1
-#endif
-#endif
+ * pairs' copies do (clang's prefetch instruction where the compiler has it: shared/prefetch.h; else
+ * OpenCL's prefetch()). */
 BVHKIT_INLINE Visit load_visit(__global const Node* nodes, uint node) {
 #if defined(BVHKIT_PREFETCH_BUILTIN)
   __global const char* at = (__global const char*)(nodes + node);
