@@ -257,10 +257,10 @@ TEST(Tools, PrbvhReportsItsOptimizer) {
 
 TEST(Tools, SbvhReportsItsReferencesAndKeepsThemInTheFile) {
   const std::string sibenik = bvhkit::scene_dir() + "/sibenik.glb", out = ::testing::TempDir() + "/sbvh.bvh";
-  Result r = run(bin + "/bvh-build " + sibenik + " -m sbvh --bins 32 --alpha 1e-4 --max-depth 40 --json -o " + out);
+  Result r = run(bin + "/bvh-build " + sibenik + " -m sbvh --bins 32 --bins-per-ref 3 --alpha 1e-4 --max-depth 40 --json -o " + out);
   ASSERT_EQ(r.code, 0) << r.out;
   expect_keys(r.out, {"references", "spatial_splits", "spatial_axes_skipped"});
-  EXPECT_NE(r.out.find("bins=32 alpha=0.0001 max_depth=40"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("bins=32 bins_per_ref=3 alpha=0.0001 max_depth=40"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("\"valid\":true"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("\"references\":75284,"), std::string::npos) << "no duplicates: " << r.out;
   Result text = run(bin + "/bvh-build " + sibenik + " -m sbvh");
@@ -272,6 +272,7 @@ TEST(Tools, SbvhReportsItsReferencesAndKeepsThemInTheFile) {
   EXPECT_EQ(prbvh.code, 0) << prbvh.out;
   EXPECT_NE(prbvh.out.find("base=sbvh (bins=128"), std::string::npos) << prbvh.out;
   EXPECT_EQ(run(bin + "/bvh-build " + sibenik + " -m sbvh --bins 1").code, 1);
+  EXPECT_EQ(run(bin + "/bvh-build " + sibenik + " -m sbvh --bins-per-ref 65").code, 1);
   EXPECT_EQ(run(bin + "/bvh-build " + sibenik + " -m sbvh --alpha -1").code, 1);
 }
 
