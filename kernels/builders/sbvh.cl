@@ -680,7 +680,7 @@ __kernel void scatter(uint first_axis, uint axes, uint n, uint chunk, __global c
                       __global const float4* part_lo, __global const float4* part_hi, uint out_n,
                       __global uint* to_left, __global uint* to_right, __global uint2* out_seg,
                       __global uint* out_tri, __global float4* out_lo, __global float4* out_hi, __global uint* out_ids,
-                      uint done_base, uint done_cap, __global uint2* done_seg, __global uint* done_tri,
+                      uint done_base, __global uint2* done_seg, __global uint* done_tri,
                       __global float4* done_lo, __global float4* done_hi) {
   uint c = get_global_id(0) / axes, a = first_axis + get_global_id(0) % axes;
   uint begin = c * chunk, end = min(n, begin + chunk);
@@ -713,7 +713,7 @@ __kernel void scatter(uint first_axis, uint axes, uint n, uint chunk, __global c
           out_ids[a * out_n + at] = (k == 0 ? to_left : to_right)[id];
         }
       } else {
-        done_tri[a * done_cap + at] = t;
+        done_tri[3 * at + a] = t;
         if (a == 0) {
           done_lo[at] = plo;
           done_hi[at] = phi;
@@ -779,11 +779,11 @@ __kernel void init_ids(uint n, __global const uint* tri, __global const uint* po
 
 /* A first level too small to split (n <= SMALL) into the finished store, one segment below no node. */
 __kernel void retire_level(uint n, __global const uint* tri, __global const float4* lo, __global const float4* hi,
-                           uint done_cap, __global uint2* done_seg, __global uint2* done_up, __global uint* done_tri,
+                           __global uint2* done_seg, __global uint2* done_up, __global uint* done_tri,
                            __global float4* done_lo, __global float4* done_hi) {
   uint i = get_global_id(0);
   if (i >= n) return;
-  for (uint a = 0; a < 3; ++a) done_tri[a * done_cap + i] = tri[a * n + i];
+  for (uint a = 0; a < 3; ++a) done_tri[3 * i + a] = tri[a * n + i];
   done_lo[i] = lo[i];
   done_hi[i] = hi[i];
   done_seg[i] = (uint2)(0, n);
@@ -812,7 +812,7 @@ inline uint subtree_start(__global const uint2* node_up, __global const uint* le
 
 /* Per finished segment: its references at their final positions (the triangle in every order, the box),
  * its segment at each, its parent link at its start (for link_segments and finish_small). */
-__kernel void place_finished(uint count, uint done_cap, __global const uint2* done_seg,
+__kernel void place_finished(uint count, __global const uint2* done_seg,
                              __global const uint2* done_up, __global const uint* done_tri,
                              __global const float4* done_lo, __global const float4* done_hi,
                              __global const uint2* node_up, __global const uint* left_size, uint refs,
@@ -827,7 +827,7 @@ __kernel void place_finished(uint count, uint done_cap, __global const uint2* do
   up[start] = u;
   for (uint j = 0; j < size; ++j) {
     uint p = start + j;
-    for (uint a = 0; a < 3; ++a) tri[a * refs + p] = done_tri[a * done_cap + d + j];
+    for (uint a = 0; a < 3; ++a) tri[a * refs + p] = done_tri[3 * (d + j) + a];
     lo[p] = done_lo[d + j];
     hi[p] = done_hi[d + j];
     seg[p] = (uint2)(start, start + size);

@@ -29,15 +29,34 @@ struct Level {
 };
 
 // The finished segments (at most `small` references each), in the order the levels put them aside: their
-// triangles in the three orders, their boxes (order 0's, all that finish_small reads), the segment of each
-// reference and the parent link at each segment's start. Room for every reference the budget allows.
+// triangles in the three orders (three per reference), their boxes (order 0's, all that finish_small
+// reads), the segment of each reference and the parent link at each segment's start. It grows as the
+// levels fill it, so that the top levels' peak of memory does not hold it.
 struct Finished {
-  std::uint32_t count = 0, capacity;
+  std::uint32_t count = 0, capacity = 0;
   Buffer<std::uint32_t> tri;
   Buffer<cl_float4> lo, hi;
   Buffer<cl_uint2> seg, up;
-  Finished(Context& ctx, std::uint32_t cap)
-      : capacity(cap), tri(ctx, 3 * std::size_t(cap)), lo(ctx, cap), hi(ctx, cap), seg(ctx, cap), up(ctx, cap) {}
+
+  // Room for `needed` references: by half again at least, the references so far copied over.
+  void reserve(Context& ctx, std::uint32_t needed) {
+    if (needed <= capacity) return;
+    const std::uint32_t cap = std::max(needed, capacity + capacity / 2);
+    grow(ctx, tri, 3 * std::size_t(cap));
+    grow(ctx, lo, cap);
+    grow(ctx, hi, cap);
+    grow(ctx, seg, cap);
+    grow(ctx, up, cap);
+    capacity = cap;
+  }
+
+ private:
+  template <class T>
+  static void grow(Context& ctx, Buffer<T>& b, std::size_t count) {
+    Buffer<T> bigger(ctx, count);
+    if (b.size()) bigger.copy_from(b);
+    b = std::move(bigger);
+  }
 };
 
 // An empty union of boxes as sbvh.cl's atomic keys: lows at +inf, highs at -inf.
@@ -67,7 +86,7 @@ class SbvhBuilder {
       : ctx_(ctx), mesh_(mesh), options_(options),
         defines_("-DSMALL=" + std::to_string(small) + " -DBINS=" + std::to_string(options.sbvh.bins) +
                  " -DBINS_PER_REF=" + std::to_string(options.sbvh.bins_per_reference)),
-        node_up_(ctx, 2 * std::size_t(n)), corners_(ctx, 3 * std::size_t(n)), done_(ctx, 2 * n), counters_(ctx, 2), spatial_splits_(ctx, 1), skipped_(ctx, 1), root_area_(ctx, 1) {
+        node_up_(ctx, 2 * std::size_t(n)), corners_(ctx, 3 * std::size_t(n)), counters_(ctx, 2), spatial_splits_(ctx, 1), skipped_(ctx, 1), root_area_(ctx, 1) {
     spatial_splits_.fill_zero();
     skipped_.fill_zero();
     launch(ctx_, kernel(src, "gather_corners"), n, 64, n, mesh_.positions, mesh_.indices, corners_);
@@ -81,7 +100,8 @@ class SbvhBuilder {
     launch(ctx_, kernel(src, "init_level"), n, 64, n, n, cur->tri, position0, cur->seg, cur->up, cur->budget);
     launch(ctx_, kernel(src, "init_ids"), 2 * std::size_t(n), 64, n, cur->tri, position0, cur->ids);
     if (n > small) return cur;
-    launch(ctx_, kernel(src, "retire_level"), n, 64, n, cur->tri, cur->lo, cur->hi, done_.capacity, done_.seg, done_.up,
+    done_.reserve(ctx_, n);
+    launch(ctx_, kernel(src, "retire_level"), n, 64, n, cur->tri, cur->lo, cur->hi, done_.seg, done_.up,
            done_.tri, done_.lo, done_.hi);
     done_.count = n;
     return std::make_unique<Level>(ctx_, 0);
@@ -118,7 +138,7 @@ class SbvhBuilder {
     Buffer<cl_uint2> seg(ctx_, refs), up(ctx_, refs);
     left_size.fill_zero();
     launch(ctx_, kernel(src, "left_sizes"), refs, 64, refs, done_.seg, done_.up, node_up_, left_size);
-    launch(ctx_, kernel(src, "place_finished"), refs, 64, refs, done_.capacity, done_.seg, done_.up, done_.tri, done_.lo,
+    launch(ctx_, kernel(src, "place_finished"), refs, 64, refs, done_.seg, done_.up, done_.tri, done_.lo,
            done_.hi, node_up_, left_size, refs, seg, up, tri, lo, hi);
     launch(ctx_, kernel(src, "final_ids"), first_node_, 64, first_node_, node_up_, left_size, final_id);
     launch(ctx_, kernel(src, "link_nodes"), first_node_, 64, first_node_, node_up_, final_id, t.nodes, t.parents, t.root);
@@ -191,7 +211,7 @@ class SbvhBuilder {
     launch(ctx_, kernel(src, "object_sides"), r, 64, r, cur.seg, sp.best, sp.kind, cur.ids, sp.side);
     const std::uint64_t totals = exclusive_scan(ctx_, scan_in, r, placed);  // (next level's references, finished)
     const std::uint32_t next_n = std::uint32_t(totals >> 32), finished = std::uint32_t(totals);
-    if (done_.count + finished > done_.capacity) throw Error("sbvh: the finished store overflowed (a bug: the budget bounds it)");
+    done_.reserve(ctx_, done_.count + finished);
     auto next = std::make_unique<Level>(ctx_, next_n);
     Buffer<cl_uint2> side_carry(ctx_, 3 * std::size_t(chunks)), side_carry_in(ctx_, 3 * std::size_t(chunks));
     Buffer<std::uint32_t> to_left(ctx_, r), to_right(ctx_, r);
@@ -201,7 +221,7 @@ class SbvhBuilder {
       const cl_uint axes = first_axis == 0 ? 1 : 2;
       launch(ctx_, kernel(src, "scatter"), axes * chunks, 1, first_axis, axes, r, chunk, cur.seg, placed, sp.counts,
              side_carry_in, sp.side, cur.tri, cur.lo, cur.hi, cur.ids, sp.part_lo, sp.part_hi, next->n, to_left,
-             to_right, next->seg, next->tri, next->lo, next->hi, next->ids, done_.count, done_.capacity, done_.seg,
+             to_right, next->seg, next->tri, next->lo, next->hi, next->ids, done_.count, done_.seg,
              done_.tri, done_.lo, done_.hi);
     }
     counters_.fill_zero();
