@@ -132,7 +132,7 @@ __kernel void clear_start_boxes(uint n, __global const uint2* seg, __global uint
   clear_key_box(lo_keys, hi_keys, 2 * i + 1);
 }
 
-/* Per chunk and axis: the boxes of the object children of every large segment whose split is on this
+/* Per chunk and axis: the boxes of the object children of every segment (all large) whose split is on this
  * axis (positions before the split: left, box 2s; the others: right, box 2s+1), merged per run. */
 __kernel void object_boxes(uint n, uint chunk, __global const uint2* seg, __global const ulong* best,
                            __global const float4* olo, __global const float4* ohi, __global uint* child_lo,
@@ -145,7 +145,7 @@ __kernel void object_boxes(uint n, uint chunk, __global const uint2* seg, __glob
   for (uint i = begin; i < end; ++i) {
     uint2 s = seg[i];
     uint here = BVHKIT_INVALID;
-    if (is_large(s) && split_axis(best[s.x]) == a) here = 2 * s.x + (i < split_of(best[s.x], s.x, s.y) ? 0u : 1u);
+    if (split_axis(best[s.x]) == a) here = 2 * s.x + (i < split_of(best[s.x], s.x, s.y) ? 0u : 1u);
     if (here != run) {
       if (run != BVHKIT_INVALID) merge_box(child_lo, child_hi, run, lo, hi);
       empty_box(&lo, &hi);
@@ -397,7 +397,8 @@ inline void merge_bins(const Bins* b, uint slot, __global uint* slot_lo, __globa
  * starting in a chunk can run past its end). */
 __kernel void bin_chunks(uint mode, uint n, uint chunk, __global const uint2* seg, __global const uchar* kind,
                          __global const uint* tri, __global const float4* olo, __global const float4* ohi,
-                         __global const float4* corners, __global const float4* node_lo, __global const float4* node_hi, __global const ulong* best,
+                         __global const float4* corners, __global const float4* node_lo,
+                         __global const float4* node_hi, __global const ulong* best,
                          __global uint* axes, __global uint* slot_lo, __global uint* slot_hi,
                          __global uint* slot_counts, __global uint* skipped, __global ulong* spatial_best) {
   uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
@@ -631,7 +632,8 @@ __kernel void object_sides(uint n, __global const uint2* seg, __global const ulo
 /* ---- the duplicating partition ---- */
 
 /* Pass 1, per chunk and axis: the left and right references of the chunk's last segment part. */
-__kernel void count_sides(uint n, uint chunk, __global const uint2* seg, __global const uint* ids, __global const uchar* side, __global uint2* carry) {
+__kernel void count_sides(uint n, uint chunk, __global const uint2* seg, __global const uint* ids,
+                          __global const uchar* side, __global uint2* carry) {
   uint c = get_global_id(0) / 3, a = get_global_id(0) % 3;
   uint begin = c * chunk, end = min(n, begin + chunk);
   if (begin >= end) return;
@@ -810,30 +812,6 @@ inline uint subtree_start(__global const uint2* node_up, __global const uint* le
   return start;
 }
 
-/* Per finished segment: its references at their final positions (the triangle in every order, the box),
- * its segment at each, its parent link at its start (for link_segments and finish_small). */
-__kernel void place_finished(uint count, __global const uint2* done_seg,
-                             __global const uint2* done_up, __global const uint* done_tri,
-                             __global const float4* done_lo, __global const float4* done_hi,
-                             __global const uint2* node_up, __global const uint* left_size, uint refs,
-                             __global uint2* seg, __global uint2* up, __global uint* tri, __global float4* lo,
-                             __global float4* hi) {
-  uint d = get_global_id(0);
-  if (d >= count) return;
-  uint2 s = done_seg[d];
-  if (s.x != d) return;
-  uint2 u = done_up[d];
-  uint start = subtree_start(node_up, left_size, u), size = s.y - s.x;
-  up[start] = u;
-  for (uint j = 0; j < size; ++j) {
-    uint p = start + j;
-    for (uint a = 0; a < 3; ++a) tri[a * refs + p] = done_tri[3 * (d + j) + a];
-    lo[p] = done_lo[d + j];
-    hi[p] = done_hi[d + j];
-    seg[p] = (uint2)(start, start + size);
-  }
-}
-
 /* Per level node: its final id, m-1 for m the first final position of its right child. */
 __kernel void final_ids(uint count, __global const uint2* node_up, __global const uint* left_size,
                         __global uint* final_id) {
@@ -845,6 +823,36 @@ inline uint final_node(__global const uint* final_id, uint node) {
   return node == BVHKIT_INVALID ? BVHKIT_INVALID : final_id[node];
 }
 
+/* Per finished segment: its references at their final positions (the triangle in every order, the box) and
+ * its segment at each; below its parent (final id) a single reference as leaf refs-1+p, a larger segment's
+ * parent link at its start for sah.cl's finish_small. */
+__kernel void place_finished(uint count, __global const uint2* done_seg,
+                             __global const uint2* done_up, __global const uint* done_tri,
+                             __global const float4* done_lo, __global const float4* done_hi,
+                             __global const uint2* node_up, __global const uint* left_size,
+                             __global const uint* final_id, uint refs, __global uint2* seg, __global uint2* up,
+                             __global uint* tri, __global float4* lo, __global float4* hi, __global BvhNode* nodes,
+                             __global uint* parents, __global uint* root) {
+  uint d = get_global_id(0);
+  if (d >= count) return;
+  uint2 s = done_seg[d];
+  if (s.x != d) return;
+  uint2 u = done_up[d];
+  uint start = subtree_start(node_up, left_size, u), size = s.y - s.x;
+  for (uint j = 0; j < size; ++j) {
+    uint p = start + j;
+    for (uint a = 0; a < 3; ++a) tri[a * refs + p] = done_tri[3 * (d + j) + a];
+    lo[p] = done_lo[d + j];
+    hi[p] = done_hi[d + j];
+    seg[p] = (uint2)(start, start + size);
+  }
+  u.x = final_node(final_id, u.x);
+  if (size == 1)
+    attach(nodes, parents, root, u.x, u.y, refs - 1 + start);
+  else
+    up[start] = u;
+}
+
 /* The levels' nodes below their parents, in final ids. */
 __kernel void link_nodes(uint count, __global const uint2* node_up, __global const uint* final_id,
                          __global BvhNode* nodes, __global uint* parents, __global uint* root) {
@@ -852,20 +860,4 @@ __kernel void link_nodes(uint count, __global const uint2* node_up, __global con
   if (x >= count) return;
   uint2 u = node_up[x];
   attach(nodes, parents, root, final_node(final_id, u.x), u.y, final_id[x]);
-}
-
-/* The final segments: a single reference is leaf n-1+p below its parent; a larger one's parent is made
- * final for sah.cl's finish_small. */
-__kernel void link_segments(uint n, __global const uint2* seg, __global uint2* up, __global const uint* final_id,
-                            __global BvhNode* nodes, __global uint* parents, __global uint* root) {
-  uint p = get_global_id(0);
-  if (p >= n) return;
-  uint2 s = seg[p];
-  if (s.x != p) return;
-  uint2 u = up[p];
-  u.x = final_node(final_id, u.x);
-  if (s.y - s.x == 1)
-    attach(nodes, parents, root, u.x, u.y, n - 1 + p);
-  else
-    up[p] = u;
 }

@@ -127,8 +127,8 @@ class SbvhBuilder {
     return partition(cur, sp, chunks, chunk, large);
   }
 
-  // The subtrees' sizes and first positions from the finished segments, the finished references at their
-  // final positions, the final numbering, the small segments, the leaves.
+  // The subtrees' sizes from the finished segments, the final numbering, the finished references at their
+  // final positions below their parents, the small segments, the leaves.
   void finish(RawTree& t, BuildStats* stats) {
     const std::uint32_t refs = done_.count, nodes = std::max<std::uint32_t>(first_node_, 1);
     t.allocate_binary(ctx_, refs);
@@ -138,11 +138,10 @@ class SbvhBuilder {
     Buffer<cl_uint2> seg(ctx_, refs), up(ctx_, refs);
     left_size.fill_zero();
     launch(ctx_, kernel(src, "left_sizes"), refs, 64, refs, done_.seg, done_.up, node_up_, left_size);
-    launch(ctx_, kernel(src, "place_finished"), refs, 64, refs, done_.seg, done_.up, done_.tri, done_.lo,
-           done_.hi, node_up_, left_size, refs, seg, up, tri, lo, hi);
     launch(ctx_, kernel(src, "final_ids"), first_node_, 64, first_node_, node_up_, left_size, final_id);
     launch(ctx_, kernel(src, "link_nodes"), first_node_, 64, first_node_, node_up_, final_id, t.nodes, t.parents, t.root);
-    launch(ctx_, kernel(src, "link_segments"), refs, 64, refs, seg, up, final_id, t.nodes, t.parents, t.root);
+    launch(ctx_, kernel(src, "place_finished"), refs, 64, refs, done_.seg, done_.up, done_.tri, done_.lo, done_.hi,
+           node_up_, left_size, final_id, refs, seg, up, tri, lo, hi, t.nodes, t.parents, t.root);
     launch(ctx_, kernel(sah_src, "finish_small"), refs, 64, refs, seg, up, lo, hi, tri, t.nodes, t.parents, t.root);
     launch(ctx_, kernel(sah_src, "finish_leaves"), refs, 64, refs, t.nodes, t.leaves);
     t.refs = std::move(tri);  // its first `refs` entries: every order is the same once segments are single
