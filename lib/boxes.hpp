@@ -1,10 +1,11 @@
 #pragma once
-// The checks every entry point that takes the caller's boxes makes (build, refit).
+// The checks of the caller's input that build and refit make: boxes on the host, meshes on the device.
 #include <cmath>
 #include <string>
 #include <vector>
 
 #include "bvhkit/bvh.hpp"
+#include "bvhkit/context.hpp"
 #include "bvhkit/error.hpp"
 
 namespace bvhkit::detail {
@@ -18,6 +19,15 @@ inline void check_boxes(const std::vector<Aabb>& boxes, const char* who) {
       if (boxes[i].lo[k] > boxes[i].hi[k])
         throw Error(std::string(who) + ": box " + std::to_string(i) + " has lo > hi on axis " + "xyz"[k]);
     }
+}
+
+/// Throws Error, `who` first, for the flags a mesh's kernels raised in errors[0] (primitives.cl's
+/// triangle_boxes, refit.cl): bit 0 a non-finite vertex, bit 1 an index out of range. Empty: checked on the host.
+inline void throw_input_errors(const Buffer<std::uint32_t>& errors, const char* who) {
+  if (errors.size() == 0) return;
+  std::uint32_t flag = errors.download_one(0);
+  if (flag & 1u) throw Error(std::string(who) + ": the mesh has a non-finite vertex position");
+  if (flag & 2u) throw Error(std::string(who) + ": the mesh has a vertex index out of range");
 }
 
 }  // namespace bvhkit::detail

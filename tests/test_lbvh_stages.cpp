@@ -3,6 +3,7 @@
 #include <numeric>
 #include <random>
 
+#include "../lib/boxes.hpp"
 #include "../lib/builders/raw_tree.hpp"
 #include "../lib/algorithms/algorithms.hpp"
 #include "common.hpp"
@@ -49,7 +50,7 @@ TEST(LbvhStages, TriangleBoxesAndCentreBounds) {
     EXPECT_EQ(b[1].s[k], chi[k]);
   }
   EXPECT_EQ(s.errors.download_one(0), 0u);
-  EXPECT_NO_THROW(detail::throw_input_errors(s.errors));
+  EXPECT_NO_THROW(detail::throw_input_errors(s.errors, "build"));
 }
 
 TEST(LbvhStages, MortonCodesMatchBitByBitReference) {

@@ -127,4 +127,18 @@ TEST(Refit, SizesAndBadInput) {
   Mesh two = scenes::random_triangles(2, 0.1f, 1);
   EXPECT_NE(test::error_of([&] { refit(ctx, leaf, two); }).find("the mesh has 2 triangles, the tree was built for 1"),
             std::string::npos);
+  // Bad vertices are named, as the build names them, with every read in bounds (the sanitizers and Oclgrind
+  // check that).
+  Mesh m = scenes::random_triangles(100, 0.1f);
+  Bvh2 bvh = build(ctx, m);
+  Mesh bad_index = m;
+  bad_index.indices[150] = 1000000;
+  EXPECT_NE(test::error_of([&] { refit(ctx, bvh, bad_index); }).find("refit: the mesh has a vertex index out of range"),
+            std::string::npos);
+  Mesh bad_vertex = m;
+  bad_vertex.positions[31] = NAN;
+  EXPECT_NE(test::error_of([&] { refit(ctx, bvh, bad_vertex); }).find("refit: the mesh has a non-finite vertex"),
+            std::string::npos);
+  refit(ctx, bvh, m);  // the tree is still usable once the mesh is good
+  EXPECT_TRUE(validate(bvh.to_host(), m).ok);
 }

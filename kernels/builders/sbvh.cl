@@ -86,15 +86,17 @@ inline float4 read_key_box(__global const uint* keys, uint box) {
 inline float axis_of(float4 v, uint a) { return a == 0 ? v.x : a == 1 ? v.y : v.z; }
 
 /* The triangles' corners gathered once per build, three float4 per triangle: binning and clipping read a
- * triangle in one or two cache lines instead of through its indices (a dependent miss each). */
+ * triangle in one or two cache lines instead of through its indices (a dependent miss each). A triangle with
+ * an index out of range reads vertex 0, as triangle_boxes does: the build runs on and then reports the error. */
 __kernel void gather_corners(uint n, __global const float* positions, __global const uint* indices,
-                             __global float4* corners) {
+                             uint vertex_count, __global float4* corners) {
   uint t = get_global_id(0);
   if (t >= n) return;
-  for (uint i = 0; i < 3; ++i) {
-    uint p = 3 * indices[3 * t + i];
-    corners[3 * t + i] = (float4)(positions[p], positions[p + 1], positions[p + 2], 0.0f);
-  }
+  uint3 idx = vload3(t, indices);
+  if (idx.x >= vertex_count || idx.y >= vertex_count || idx.z >= vertex_count) idx = (uint3)(0);
+  corners[3 * t] = (float4)(vload3(idx.x, positions), 0.0f);
+  corners[3 * t + 1] = (float4)(vload3(idx.y, positions), 0.0f);
+  corners[3 * t + 2] = (float4)(vload3(idx.z, positions), 0.0f);
 }
 inline void triangle_vertices(__global const float4* corners, uint t, float v[9]) {
   for (uint i = 0; i < 3; ++i) {

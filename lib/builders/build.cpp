@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "../boxes.hpp"
 #include "../cl.hpp"
 #include "methods.hpp"
 #include "raw_tree.hpp"
@@ -63,7 +64,7 @@ static Bvh2 build_primitives(Context& ctx, Primitives& in, const BuildOptions& o
   } else {
     detail::RawTree raw = detail::method_row(options.method).raw_tree(ctx, in, options, timer, stats);
     bvh = detail::collapse_leaves(ctx, raw, in.count, options, timer);
-    detail::throw_input_errors(raw.input_errors);
+    detail::throw_input_errors(raw.input_errors, "build");
   }
   ctx.finish();
   bvh.triangle_count = in.count;

@@ -54,11 +54,4 @@ Primitives box_primitives(Context& ctx, const std::vector<Aabb>& boxes) {
   return p;
 }
 
-void throw_input_errors(const Buffer<std::uint32_t>& errors) {
-  if (errors.size() == 0) return;  // checked on the host
-  std::uint32_t flag = errors.download_one(0);
-  if (flag & 1u) throw Error("build: the mesh has a non-finite vertex position");
-  if (flag & 2u) throw Error("build: the mesh has a vertex index out of range");
-}
-
 }  // namespace bvhkit::detail

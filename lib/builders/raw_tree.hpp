@@ -88,13 +88,11 @@ inline void RawTree::take_primitives(Primitives& in) {
 
 /// The first stage of a triangle build: triangle boxes of the mesh on the device, the bounds of their
 /// centres, and errors[0]: bit 0 a non-finite vertex, bit 1 an index out of range (the kernels stay in
-/// bounds either way; throw_input_errors reports them once the build is done, so no host round trip waits).
+/// bounds either way; throw_input_errors (boxes.hpp) reports them once the build is done, so no host round trip waits).
 Primitives triangle_primitives(Context& ctx, const DeviceMesh& mesh);
 /// The user's boxes uploaded, with their centres' bounds; throws Error naming the first box that is not
 /// finite or has lo > hi.
 Primitives box_primitives(Context& ctx, const std::vector<Aabb>& boxes);
-/// Throws Error when triangle_primitives flagged bad input.
-void throw_input_errors(const Buffer<std::uint32_t>& errors);
 
 /// 60-bit Morton codes of the box centres over `centre_bounds` (keys, by triangle), and the words
 /// morton_sort orders: order[t] = (keys[t] >> 28) << 32 | t (the high 32 bits above the id).

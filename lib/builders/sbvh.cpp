@@ -89,7 +89,8 @@ class SbvhBuilder {
         node_up_(ctx, 2 * std::size_t(n)), corners_(ctx, 3 * std::size_t(n)), counters_(ctx, 2), spatial_splits_(ctx, 1), skipped_(ctx, 1), root_area_(ctx, 1) {
     spatial_splits_.fill_zero();
     skipped_.fill_zero();
-    launch(ctx_, kernel(src, "gather_corners"), n, 64, n, mesh_.positions, mesh_.indices, corners_);
+    launch(ctx_, kernel(src, "gather_corners"), n, 64, n, mesh_.positions, mesh_.indices,
+           mesh_.vertex_count, corners_);
   }
 
   // The references in the three centroid orders, one segment of all of them (finished at once when small).

@@ -12,7 +12,7 @@ namespace {
 struct RefitInput {
   const Buffer<float>& geometry;
   const Buffer<std::uint32_t>& indices;
-  std::uint32_t count;
+  std::uint32_t count, vertex_count;
   bool boxes;
 };
 
@@ -26,12 +26,14 @@ void refit_nodes(Context& ctx, Buffer<BvhNode>& nodes, const Buffer<std::uint32_
   detail::AllocationPurpose purpose(ctx, "the refit");
   auto& impl = ctx.impl();
   const std::string defines = "-DWIDTH=" + std::to_string(width) + (in.boxes ? " -DBOXES" : "");
-  Buffer<std::uint32_t> parent(ctx, n), arrivals(ctx, n);
+  Buffer<std::uint32_t> parent(ctx, n), arrivals(ctx, n), errors(ctx, 1);
   parent.fill_words(BVHKIT_INVALID);
   arrivals.fill_zero();
+  errors.fill_zero();
   detail::launch(ctx, impl.kernel("refit/refit.cl", "parents", defines), n, 64, nodes, n, width, parent);
   detail::launch(ctx, impl.kernel("refit/refit.cl", "refit", defines), n, 64, nodes, n, refs, std::uint32_t(refs.size()),
-                 in.geometry, in.indices, parent, arrivals);
+                 in.geometry, in.indices, in.vertex_count, parent, arrivals, errors);
+  detail::throw_input_errors(errors, "refit");
 }
 
 // The refit to the caller's boxes, uploaded as 6 floats each once checked.
@@ -42,17 +44,17 @@ void refit_to_boxes(Context& ctx, Buffer<BvhNode>& nodes, const Buffer<std::uint
   Buffer<float> geometry(ctx, 6 * boxes.size());
   geometry.upload(reinterpret_cast<const float*>(boxes.data()), 6 * boxes.size());
   Buffer<std::uint32_t> unused(ctx, 1);
-  refit_nodes(ctx, nodes, refs, width, tree_primitives, {geometry, unused, std::uint32_t(boxes.size()), true});
+  refit_nodes(ctx, nodes, refs, width, tree_primitives, {geometry, unused, std::uint32_t(boxes.size()), 0, true});
 }
 
 }  // namespace
 
 void refit(Context& ctx, Bvh2& bvh, const DeviceMesh& mesh) {
-  refit_nodes(ctx, bvh.nodes, bvh.refs, 2, bvh.triangle_count, {mesh.positions, mesh.indices, mesh.triangle_count, false});
+  refit_nodes(ctx, bvh.nodes, bvh.refs, 2, bvh.triangle_count, {mesh.positions, mesh.indices, mesh.triangle_count, mesh.vertex_count, false});
 }
 void refit(Context& ctx, WideBvh& bvh, const DeviceMesh& mesh) {
   refit_nodes(ctx, bvh.nodes, bvh.refs, bvh.width, bvh.triangle_count,
-              {mesh.positions, mesh.indices, mesh.triangle_count, false});
+              {mesh.positions, mesh.indices, mesh.triangle_count, mesh.vertex_count, false});
 }
 void refit(Context& ctx, Bvh2& bvh, const Mesh& mesh) { refit(ctx, bvh, DeviceMesh(ctx, mesh)); }
 void refit(Context& ctx, WideBvh& bvh, const Mesh& mesh) { refit(ctx, bvh, DeviceMesh(ctx, mesh)); }
