@@ -64,6 +64,13 @@ typedef float LeafData;
 typedef float4 LeafData;
 #endif
 
+/* LeafData elements per step of a leaf index: a pack of floats, or a triangle's three float4 */
+#if TRIANGLE_PACK > 1
+#define LEAF_STRIDE BVHKIT_PACK_FLOATS
+#else
+#define LEAF_STRIDE 3
+#endif
+
 #if LAYOUT == 3
 #define PLANE_ROW 8 /* bytes of q per row */
 #else
@@ -411,6 +418,17 @@ BVHKIT_INLINE bool step(Slot* s, StackEntry* stack, const Visit* visit, __global
   vstoreW(entry, 0, entries);
   uint hits = lane_bits(islessequal(entry, exit)), leaf = leaf_slots(n);
   uint leaves = hits & leaf, interior = hits & interior_slots(n, leaf);
+#if defined(BVHKIT_PREFETCH_BUILTIN)
+  /* where several leaves are hit, each one's first triangles before the first test, so that their cache
+   * misses overlap: a leaf's first read stalled in about half of the leaf test's samples (diffuse rays) */
+  if (popcount(leaves) > 1u)
+    for (uint rest = leaves; rest; rest &= rest - 1u) {
+      __global const char* at = (__global const char*)(tris + child_index(n, lowest_bit(rest)) * LEAF_STRIDE);
+      __builtin_prefetch(at);
+      __builtin_prefetch(at + 64);
+      __builtin_prefetch(at + 128);
+    }
+#endif
   while (leaves) {
     uint c = lowest_bit(leaves);
 #if ORDERED && !ANY_HIT /* the nearest leaf first: its hit can rule out the farther ones */
