@@ -12,7 +12,8 @@ namespace bvhkit {
 /// union of its children's. The topology and references stay as they are. SBVH's clipped parts become whole
 /// triangle boxes (a part's clip planes are not kept), so its leaves may overlap more than after a build.
 /// Tracers made before keep their own copy of the old boxes: make a new Tracer. Throws Error when the mesh's
-/// triangle count is not the tree's.
+/// triangle count is not the tree's, or it has an index out of range or a non-finite vertex (the boxes are
+/// then undefined until a refit to a good mesh).
 void refit(Context& ctx, Bvh2& bvh, const DeviceMesh& mesh);
 void refit(Context& ctx, WideBvh& bvh, const DeviceMesh& mesh);
 /// The same from a host mesh (uploaded first).
