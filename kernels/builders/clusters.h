@@ -3,8 +3,6 @@
 #ifndef BVHKIT_CLUSTERS_H
 #define BVHKIT_CLUSTERS_H
 
-inline float16 min16(float16 a, float16 b) { return select(b, a, isless(a, b)); }
-inline float16 max16(float16 a, float16 b) { return select(b, a, isgreater(a, b)); }
 inline float8 min8(float8 a, float8 b) { return select(b, a, isless(a, b)); }
 inline float8 max8(float8 a, float8 b) { return select(b, a, isgreater(a, b)); }
 
@@ -29,6 +27,20 @@ inline float4 row_hi(__local const float* rows, int stride, int at) {
   return (float4)(rows[3 * stride + at], rows[4 * stride + at], rows[5 * stride + at], rows[7 * stride + at]);
 }
 
+/* Half the area of each box of extents dx, dy, dz: the one formula of every merged-box area here, so that
+ * every variant's bits agree. */
+inline float8 half_areas8(float8 dx, float8 dy, float8 dz) { return dx * dy + dy * dz + dz * dx; }
+
+/* Half the areas of box [lo, hi] merged with each of the 8 clusters staged at at .. at+7. */
+inline float8 merged_areas_with8(__local const float* rows, int stride, int at, float4 lo, float4 hi) {
+#define ROW8(row) vload8(0, rows + at + (row) * stride)
+  float8 dx = max8((float8)(hi.x), ROW8(3)) - min8((float8)(lo.x), ROW8(0));
+  float8 dy = max8((float8)(hi.y), ROW8(4)) - min8((float8)(lo.y), ROW8(1));
+  float8 dz = max8((float8)(hi.z), ROW8(5)) - min8((float8)(lo.z), ROW8(2));
+#undef ROW8
+  return half_areas8(dx, dy, dz);
+}
+
 /* The key of candidate j = p + k of the cluster at position p, for N-lane vectors: the bits of half the
  * merged box's area with the low 10 bits replaced by the tie rank |k| << 1 | side, where side =
  * left_first (j even or p odd), flipped for k < 0 (see candidate_keys); in bit arithmetic, since Oclgrind
@@ -48,14 +60,7 @@ __attribute__((always_inline)) inline uint16 candidate_keys(__local const float*
                                                              float4 hi) {
   const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 0, 1, 2, 3, 4, 5, 6, 7);
   int16 k = lane + (int16)((int8)(kl), (int8)(kr)), j = p + k;
-  __local const float* l = rows + at + kl;
-  __local const float* r = rows + at + kr;
-#define ROW16(row) (float16)(vload8(0, l + (row) * stride), vload8(0, r + (row) * stride))
-  float16 dx = max16((float16)(hi.x), ROW16(3)) - min16((float16)(lo.x), ROW16(0));
-  float16 dy = max16((float16)(hi.y), ROW16(4)) - min16((float16)(lo.y), ROW16(1));
-  float16 dz = max16((float16)(hi.z), ROW16(5)) - min16((float16)(lo.z), ROW16(2));
-#undef ROW16
-  float16 area = dx * dy + dy * dz + dz * dx;
+  float16 area = (float16)(merged_areas_with8(rows, stride, at + kl, lo, hi), merged_areas_with8(rows, stride, at + kr, lo, hi));
   /* of the two pairs at distance |k|, (p-|k|, p) comes first when the parity of its lower position (that
    * of j for both) is not above p's */
   uint16 key = PAIR_KEY(16, area, k, j, p);
@@ -72,7 +77,7 @@ inline float8 merged_areas8(__local const float* rows, int stride, int a, int b)
   float8 dy = max8(ROW8(a, 4), ROW8(b, 4)) - min8(ROW8(a, 1), ROW8(b, 1));
   float8 dz = max8(ROW8(a, 5), ROW8(b, 5)) - min8(ROW8(a, 2), ROW8(b, 2));
 #undef ROW8
-  return dx * dy + dy * dz + dz * dx;
+  return half_areas8(dx, dy, dz);
 }
 
 /* Rows must be readable this far on each side of a cluster that nearest() is asked about. */

@@ -30,11 +30,7 @@ inline void nearest_neighbours(__local const float* rows, __local int* nn, int c
     float4 lo = row_lo(rows, ROW, PAD + p), hi = row_hi(rows, ROW, PAD + p);
     uint own = as_uint(nn[p]);
     for (int k0 = 0; k0 < radius; k0 += 8) {
-      __local const float* r = rows + PAD + p + k0 + 1;
-      float8 dx = max8((float8)(hi.x), vload8(0, r + 3 * ROW)) - min8((float8)(lo.x), vload8(0, r));
-      float8 dy = max8((float8)(hi.y), vload8(0, r + 4 * ROW)) - min8((float8)(lo.y), vload8(0, r + ROW));
-      float8 dz = max8((float8)(hi.z), vload8(0, r + 5 * ROW)) - min8((float8)(lo.z), vload8(0, r + 2 * ROW));
-      float8 area = dx * dy + dy * dz + dz * dx;
+      float8 area = merged_areas_with8(rows, ROW, PAD + p + k0 + 1, lo, hi);
       int8 k = (int8)(k0) + lane, pv = (int8)(p), j = pv + k;
       int8 valid = (k <= (int8)(radius)) & (j < (int8)(count));
       uint8 mine = select((uint8)(UINT_MAX), PAIR_KEY(8, area, k, j, pv), as_uint8(valid));
