@@ -85,6 +85,17 @@ TEST(Render, BadOptionsAreErrors) {
   o = {};
   o.samples = 0;
   EXPECT_NE(test::error_of([&] { render_scene(s, o); }).find("samples"), std::string::npos);
+  // a scene mesh with an emissive triangle's index out of range (the device mesh, built from a good copy,
+  // has the same triangle count): named, not read
+  Context& ctx = test::context();
+  DeviceMesh mesh(ctx, s.mesh);
+  Tracer tracer(ctx, build(ctx, mesh), mesh);
+  Scene bad = s;
+  bad.mesh.indices[10] = 1000000;
+  o = {};
+  EXPECT_NE(test::error_of([&] { render(ctx, tracer, mesh, bad, bad.cameras.at(0), o); })
+                .find("render: emissive triangle 3 has a vertex index out of range"),
+            std::string::npos);
 }
 
 class RenderScene : public ::testing::TestWithParam<int> {};

@@ -575,6 +575,19 @@ TEST(Variants, InvalidOptionsAreErrors) {
   EXPECT_NE(test::error_of([&] { Tracer(ctx, bvh, mesh, o); }).find("packets"), std::string::npos);
   o.layout = TraceOptions::Layout::Compressed;
   EXPECT_NE(test::error_of([&] { Tracer(ctx, collapse(ctx, bvh), mesh, o); }).find("packets"), std::string::npos);
+  // a mesh with the tree's triangle count but an index out of range: named, every read in bounds, in every
+  // layout's gather and pack width
+  Mesh bad = m;
+  bad.indices[4] = 1000000;
+  DeviceMesh bad_mesh(ctx, bad);
+  for (std::uint32_t pack : {1u, 4u}) {
+    o = {};
+    o.triangle_pack = pack;
+    EXPECT_NE(test::error_of([&] { Tracer(ctx, bvh, bad_mesh, o); }).find("trace: the mesh has a vertex index out of range"),
+              std::string::npos);
+    EXPECT_NE(test::error_of([&] { Tracer(ctx, collapse(ctx, bvh), bad_mesh, o); }).find("out of range"),
+              std::string::npos);
+  }
 }
 
 // Random triangles and a grid of shared edges and vertices (scaled into the same unit cube).

@@ -87,7 +87,7 @@ struct ReorderCounts {
 /// A BVH prepared for traversal: its traversal layout and its triangles in leaf order, on the device.
 /// Keeps its own copies: the BVH and DeviceMesh may go away afterwards. Throws Error for a layout that
 /// does not fit the tree (Pairs or Nodes for a wide tree, Wide or Compressed for a binary one, Compressed
-/// for a 4-wide one).
+/// for a 4-wide one), and for a mesh with a vertex index out of range.
 class Tracer {
  public:
   Tracer(Context& ctx, const Bvh2& bvh, const DeviceMesh& mesh, const TraceOptions& options = {});

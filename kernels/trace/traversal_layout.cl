@@ -28,16 +28,21 @@ __kernel void leaf_lanes(__global const BvhNode* nodes, uint n, __global const u
  * vertex's w its id. Packs: pack p's floats [(3 * vertex + axis) * P + lane], then the ids [9 * P + lane];
  * padding lanes get zero vertices and id BVHKIT_INVALID (traversal never tests them). */
 __kernel void gather_leaves(__global const uint* refs, __global const uint* lane_ref, uint lanes,
-                            __global const float* positions, __global const uint* indices, __global float* out) {
+                            __global const float* positions, __global const uint* indices, uint vertex_count,
+                            __global float* out, __global uint* errors) {
   uint i = get_global_id(0);
   if (i >= lanes) return;
   uint at = lane_ref[i], t = at == BVHKIT_INVALID ? BVHKIT_INVALID : refs[at];
   float3 v[3] = {(float3)(0.0f), (float3)(0.0f), (float3)(0.0f)};
   if (t != BVHKIT_INVALID) {
     uint3 idx = vload3(t, indices);
-    v[0] = vload3(idx.x, positions);
-    v[1] = vload3(idx.y, positions);
-    v[2] = vload3(idx.z, positions);
+    if (idx.x < vertex_count && idx.y < vertex_count && idx.z < vertex_count) {
+      v[0] = vload3(idx.x, positions);
+      v[1] = vload3(idx.y, positions);
+      v[2] = vload3(idx.z, positions);
+    } else {
+      atomic_or(errors, 2u); /* an index out of range (lib/boxes.hpp's flag): the Tracer throws */
+    }
   }
 #if TRIANGLE_PACK > 1
   __global float* pack = out + (i / TRIANGLE_PACK) * (BVHKIT_PACK_ROWS * TRIANGLE_PACK);

@@ -33,8 +33,12 @@ std::vector<RenderLight> scene_lights(const Scene& scene) {
     RenderLight r{};
     r.kind = 1;
     float* p[3] = {r.p0, r.p1, r.p2};
-    for (int v = 0; v < 3; ++v)
-      for (int k = 0; k < 3; ++k) p[v][k] = m.positions[3 * std::size_t(m.indices[3 * t + v]) + k];
+    for (int v = 0; v < 3; ++v) {
+      const std::size_t index = m.indices[3 * t + v];
+      if (index >= m.vertex_count())
+        throw Error("render: emissive triangle " + std::to_string(t) + " has a vertex index out of range");
+      for (int k = 0; k < 3; ++k) p[v][k] = m.positions[3 * index + k];
+    }
     double e1[3], e2[3];
     for (int k = 0; k < 3; ++k) e1[k] = r.p1[k] - r.p0[k], e2[k] = r.p2[k] - r.p0[k];
     double cx = e1[1] * e2[2] - e1[2] * e2[1], cy = e1[2] * e2[0] - e1[0] * e2[2], cz = e1[0] * e2[1] - e1[1] * e2[0];

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "../boxes.hpp"
 #include "../cl.hpp"
 #include "../algorithms/algorithms.hpp"
 
@@ -174,13 +175,17 @@ LeafPacks leaf_packs(Context& ctx, const Buffer<BvhNode>& nodes, std::uint32_t r
   return lp;
 }
 
-// The leaf triangles lane by lane (lane_ref: reference positions, BVHKIT_INVALID for padding).
+// The leaf triangles lane by lane (lane_ref: reference positions, BVHKIT_INVALID for padding). Throws Error
+// when the mesh has an index out of range (every read stays in bounds).
 void gather(Context& ctx, const Buffer<std::uint32_t>& refs, const Buffer<std::uint32_t>& lane_ref,
             const DeviceMesh& mesh, const std::string& defines, std::uint32_t pack, Buffer<cl_float4>& triangles) {
   std::uint32_t lanes = std::uint32_t(lane_ref.size());
   triangles = Buffer<cl_float4>(ctx, pack == 1 ? 3 * std::size_t(lanes) : std::size_t(lanes) * BVHKIT_PACK_ROWS / 4);
+  Buffer<std::uint32_t> errors(ctx, 1);
+  errors.fill_zero();
   detail::launch(ctx, ctx.impl().kernel("trace/traversal_layout.cl", "gather_leaves", defines), lanes, 64, refs,
-                 lane_ref, lanes, mesh.positions, mesh.indices, triangles);
+                 lane_ref, lanes, mesh.positions, mesh.indices, mesh.vertex_count, triangles, errors);
+  detail::throw_input_errors(errors, "trace");
 }
 
 bool packet_layout(TraceOptions::Layout layout) {

@@ -67,6 +67,38 @@ int main(int argc, char** argv) {
   try {
     Context ctx;
     std::printf("device %s (%s)\n", ctx.device_name().c_str(), ctx.platform_name().c_str());
+    // Bad input on the device path: every method's build, the refit and the tracer's gather must name an
+    // index out of range or a non-finite vertex with every read in bounds, which Oclgrind checks (the
+    // sanitizers caught such a read only by chance). The messages are results too.
+    {
+      const Mesh good = scenes::random_triangles(40, 0.1f, 5);
+      Mesh bad_index = good, bad_vertex = good;
+      bad_index.indices[7] = 1000000;
+      bad_vertex.positions[5] = NAN;
+      std::string messages;
+      auto expect_error = [&](const std::string& what, auto run) {
+        try {
+          run();
+        } catch (const Error& e) {
+          messages += what + ": " + e.what() + "\n";
+          return;
+        }
+        throw Error(what + ": bad input was accepted");
+      };
+      Bvh2 good_tree = build(ctx, good);
+      for (Method m : all_methods()) {
+        BuildOptions options;
+        options.method = m;
+        options.sbvh.bins = 16;
+        expect_error(method_name(m) + " index", [&] { build(ctx, bad_index, options); });
+        expect_error(method_name(m) + " vertex", [&] { build(ctx, bad_vertex, options); });
+      }
+      expect_error("refit index", [&] { refit(ctx, good_tree, bad_index); });
+      expect_error("refit vertex", [&] { refit(ctx, good_tree, bad_vertex); });
+      DeviceMesh bad_device(ctx, bad_index);
+      expect_error("tracer index", [&] { Tracer(ctx, good_tree, bad_device); });
+      write(dir + "/bad_input.txt", std::vector<char>(messages.begin(), messages.end()));
+    }
     for (const auto& [name, mesh] : meshes()) {
       DeviceMesh dmesh(ctx, mesh);
       std::vector<Ray> rays = rays_for(mesh);
