@@ -1,5 +1,6 @@
 #pragma once
-// The checks of the caller's input that build and refit make: boxes on the host, meshes on the device.
+// The checks of the caller's input that build, refit and the tracer make: boxes on the host, meshes on the
+// device.
 #include <cmath>
 #include <string>
 #include <vector>
@@ -22,7 +23,8 @@ inline void check_boxes(const std::vector<Aabb>& boxes, const char* who) {
 }
 
 /// Throws Error, `who` first, for the flags a mesh's kernels raised in errors[0] (primitives.cl's
-/// triangle_boxes, refit.cl): bit 0 a non-finite vertex, bit 1 an index out of range. Empty: checked on the host.
+/// triangle_boxes, refit.cl, traversal_layout.cl's gather_leaves): bit 0 a non-finite vertex, bit 1 an index
+/// out of range. Empty: checked on the host.
 inline void throw_input_errors(const Buffer<std::uint32_t>& errors, const char* who) {
   if (errors.size() == 0) return;
   std::uint32_t flag = errors.download_one(0);
