@@ -8,6 +8,7 @@
 #include "bvhkit/bvh.hpp"
 #include "bvhkit/context.hpp"
 #include "bvhkit/error.hpp"
+#include "bvhkit/types.h"
 
 namespace bvhkit::detail {
 
@@ -22,14 +23,14 @@ inline void check_boxes(const std::vector<Aabb>& boxes, const char* who) {
     }
 }
 
-/// Throws Error, `who` first, for the flags a mesh's kernels raised in errors[0] (primitives.cl's
-/// triangle_boxes, refit.cl, traversal_layout.cl's gather_leaves): bit 0 a non-finite vertex, bit 1 an index
-/// out of range. Empty: checked on the host.
+/// Throws Error, `who` first, for the BVHKIT_INPUT_* flags a mesh's kernels raised in errors[0]
+/// (kernels/shared/mesh_input.h: primitives.cl's triangle_boxes, refit.cl, traversal_layout.cl's
+/// gather_leaves). Empty: checked on the host.
 inline void throw_input_errors(const Buffer<std::uint32_t>& errors, const char* who) {
   if (errors.size() == 0) return;
   std::uint32_t flag = errors.download_one(0);
-  if (flag & 1u) throw Error(std::string(who) + ": the mesh has a non-finite vertex position");
-  if (flag & 2u) throw Error(std::string(who) + ": the mesh has a vertex index out of range");
+  if (flag & BVHKIT_INPUT_NONFINITE) throw Error(std::string(who) + ": the mesh has a non-finite vertex position");
+  if (flag & BVHKIT_INPUT_INDEX) throw Error(std::string(who) + ": the mesh has a vertex index out of range");
 }
 
 }  // namespace bvhkit::detail

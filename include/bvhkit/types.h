@@ -17,6 +17,10 @@ typedef std::uint32_t uint;
 /* "No node / no triangle": a parent of the root, the id of a miss. */
 #define BVHKIT_INVALID 0xFFFFFFFFu
 
+/* A mesh's bad input as the kernels flag it (kernels/shared/mesh_input.h) and the host reports it. */
+#define BVHKIT_INPUT_NONFINITE 1u /* a vertex coordinate is infinite or NaN */
+#define BVHKIT_INPUT_INDEX 2u     /* a vertex index is out of range */
+
 /* A SIMD leaf pack of P triangles (TraceOptions::triangle_pack): BVHKIT_PACK_ROWS rows of P floats, the
  * nine vertex coordinates (row 3 * vertex + axis) and the reference ids (row 9, as uint bits). */
 #define BVHKIT_PACK_ROWS 10

@@ -1,8 +1,10 @@
 /* Every builder's first stage: each triangle's box and the bounds of the box centres, with the mesh's
  * input checked on the way (primitives.cpp). */
+#include "bvhkit/types.h"
+#include "shared/mesh_input.h"
 
 /* One work-item per contiguous chunk: writes each triangle's box and this chunk's bounds of box centres
- * (bounds[2c], bounds[2c+1]), and flags[c] = 1 for a non-finite vertex, 2 for an index out of range. */
+ * (bounds[2c], bounds[2c+1]), and flags[c]: the chunk's BVHKIT_INPUT_* flags (shared/mesh_input.h). */
 __kernel void triangle_boxes(__global const float* positions, __global const uint* indices, uint n, uint vertex_count,
                              uint chunk, __global float4* prim_lo, __global float4* prim_hi, __global float4* bounds,
                              __global uint* flags) {
@@ -11,16 +13,11 @@ __kernel void triangle_boxes(__global const float* positions, __global const uin
   float4 clo = (float4)(INFINITY), chi = (float4)(-INFINITY);
   uint flag = 0;
   for (uint t = begin; t < end; ++t) {
-    uint3 idx = vload3(t, indices);
-    if (idx.x >= vertex_count || idx.y >= vertex_count || idx.z >= vertex_count) {
-      flag |= 2u;
-      idx = (uint3)(0);
-    }
+    uint3 idx = checked_indices(indices, t, vertex_count, &flag);
     float4 a = (float4)(vload3(idx.x, positions), 0.0f);
     float4 b = (float4)(vload3(idx.y, positions), 0.0f);
     float4 d = (float4)(vload3(idx.z, positions), 0.0f);
-    /* x - x is 0 for a finite x and NaN for an infinite or NaN one: one test for the three corners */
-    if (any(isnan((a - a) + (b - b) + (d - d)))) flag |= 1u;
+    flag |= nonfinite_flag(a, b, d);
     float4 lo = fmin(fmin(a, b), d), hi = fmax(fmax(a, b), d);
     prim_lo[t] = lo;
     prim_hi[t] = hi;

@@ -27,6 +27,7 @@
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "shared/clip.h"
+#include "shared/mesh_input.h"
 #include "shared/prefetch.h"
 #include "builders/attach.h"
 
@@ -87,13 +88,14 @@ inline float axis_of(float4 v, uint a) { return a == 0 ? v.x : a == 1 ? v.y : v.
 
 /* The triangles' corners gathered once per build, three float4 per triangle: binning and clipping read a
  * triangle in one or two cache lines instead of through its indices (a dependent miss each). A triangle with
- * an index out of range reads vertex 0, as triangle_boxes does: the build runs on and then reports the error. */
+ * an index out of range reads vertex 0 (checked_indices; triangle_boxes has flagged it, and the build
+ * reports it once done). */
 __kernel void gather_corners(uint n, __global const float* positions, __global const uint* indices,
                              uint vertex_count, __global float4* corners) {
   uint t = get_global_id(0);
   if (t >= n) return;
-  uint3 idx = vload3(t, indices);
-  if (idx.x >= vertex_count || idx.y >= vertex_count || idx.z >= vertex_count) idx = (uint3)(0);
+  uint flagged = 0;
+  uint3 idx = checked_indices(indices, t, vertex_count, &flagged);
   corners[3 * t] = (float4)(vload3(idx.x, positions), 0.0f);
   corners[3 * t + 1] = (float4)(vload3(idx.y, positions), 0.0f);
   corners[3 * t + 2] = (float4)(vload3(idx.z, positions), 0.0f);

@@ -4,6 +4,7 @@
  * 4 or 8: wide nodes, children contiguous from `left`, `right` of them. */
 #include "bvhkit/types.h"
 #include "shared/handoff.h"
+#include "shared/mesh_input.h"
 #include "shared/parents.h"
 
 #ifndef WIDTH
@@ -15,8 +16,8 @@ inline uint children_of(uint right) { return WIDTH == 2 ? 2u : min(right, (uint)
 inline uint child_of(uint left, uint right, uint k) { return WIDTH == 2 ? (k ? right : left) : left + k; }
 
 /* The box of primitive t: its triangle's vertices (positions, indices), or with BOXES the caller's box t
- * (6 floats: lo, hi; indices unused). Returns the input flags of primitives.cl's triangle_boxes: 1 for a
- * non-finite vertex, 2 for an index out of range (vertex 0 read instead, so every read stays in bounds). */
+ * (6 floats: lo, hi; indices unused). Returns the mesh's BVHKIT_INPUT_* flags for it (shared/mesh_input.h;
+ * the caller's boxes are checked on the host). */
 inline uint primitive_bounds(__global const float* positions, __global const uint* indices, uint vertex_count,
                              uint t, float4* lo, float4* hi) {
 #ifdef BOXES
@@ -25,18 +26,13 @@ inline uint primitive_bounds(__global const float* positions, __global const uin
   return 0;
 #else
   uint flag = 0;
-  for (uint v = 0; v < 3; ++v) {
-    uint index = indices[3 * t + v];
-    if (index >= vertex_count) {
-      flag |= 2u;
-      index = 0;
-    }
-    float4 p = (float4)(vload3(index, positions), 0.0f);
-    if (any(isnan(p - p))) flag |= 1u;
-    *lo = fmin(*lo, p);
-    *hi = fmax(*hi, p);
-  }
-  return flag;
+  uint3 idx = checked_indices(indices, t, vertex_count, &flag);
+  float4 a = (float4)(vload3(idx.x, positions), 0.0f);
+  float4 b = (float4)(vload3(idx.y, positions), 0.0f);
+  float4 c = (float4)(vload3(idx.z, positions), 0.0f);
+  *lo = fmin(fmin(fmin(*lo, a), b), c);
+  *hi = fmax(fmax(fmax(*hi, a), b), c);
+  return flag | nonfinite_flag(a, b, c);
 #endif
 }
 

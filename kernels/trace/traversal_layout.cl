@@ -3,6 +3,7 @@
  * Leaf triangles are placed by lanes: lane_ref[pack * TRIANGLE_PACK + lane] = the reference position in that
  * lane (BVHKIT_INVALID: padding), which the layouts' kernels fill and gather_leaves reads. */
 #include "bvhkit/types.h"
+#include "shared/mesh_input.h"
 
 #ifndef TRIANGLE_PACK
 #define TRIANGLE_PACK 1
@@ -35,14 +36,12 @@ __kernel void gather_leaves(__global const uint* refs, __global const uint* lane
   uint at = lane_ref[i], t = at == BVHKIT_INVALID ? BVHKIT_INVALID : refs[at];
   float3 v[3] = {(float3)(0.0f), (float3)(0.0f), (float3)(0.0f)};
   if (t != BVHKIT_INVALID) {
-    uint3 idx = vload3(t, indices);
-    if (idx.x < vertex_count && idx.y < vertex_count && idx.z < vertex_count) {
-      v[0] = vload3(idx.x, positions);
-      v[1] = vload3(idx.y, positions);
-      v[2] = vload3(idx.z, positions);
-    } else {
-      atomic_or(errors, 2u); /* an index out of range (lib/boxes.hpp's flag): the Tracer throws */
-    }
+    uint flag = 0;
+    uint3 idx = checked_indices(indices, t, vertex_count, &flag);
+    if (flag) atomic_or(errors, flag); /* the Tracer throws */
+    v[0] = vload3(idx.x, positions);
+    v[1] = vload3(idx.y, positions);
+    v[2] = vload3(idx.z, positions);
   }
 #if TRIANGLE_PACK > 1
   __global float* pack = out + (i / TRIANGLE_PACK) * (BVHKIT_PACK_ROWS * TRIANGLE_PACK);
