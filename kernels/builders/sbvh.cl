@@ -236,6 +236,10 @@ inline Grid bin_grid(float lo, float hi, uint size) {
   g.width = (hi - lo) / (float)g.count;
   return g;
 }
+/* Segment s's grid on axis a, from its node box: binning, sweeps and the chosen plane all take it here. */
+inline Grid segment_grid(__global const float4* node_lo, __global const float4* node_hi, uint2 s, uint a) {
+  return bin_grid(axis_of(node_lo[s.x], a), axis_of(node_hi[s.x], a), s.y - s.x);
+}
 inline float bin_plane(Grid g, uint k) { return k == g.count ? g.hi : g.lo + g.width * (float)k; }
 inline uint bin_of(Grid g, float x) { return min(g.count - 1, (uint)fmax(0.0f, (x - g.lo) / g.width)); }
 
@@ -412,7 +416,7 @@ __kernel void bin_chunks(uint mode, uint n, uint chunk, __global const uint2* se
   for (uint i = begin; i < end;) {
     uint2 s = seg[i];
     uint stop = min(end, s.y);
-    Grid g = bin_grid(axis_of(node_lo[s.x], a), axis_of(node_hi[s.x], a), s.y - s.x);
+    Grid g = segment_grid(node_lo, node_hi, s, a);
     if (!binned(mode, kind[s.x], axes, s.x, a, g.hi - g.lo)) {
       i = stop;
       continue;
@@ -443,7 +447,7 @@ __kernel void sweep_slots(uint mode, uint n, uint chunk, __global const uint2* s
   uint begin = c * chunk, end = min(n, begin + chunk);
   if (begin >= end) return;
   uint2 s = seg[end - 1];
-  Grid g = bin_grid(axis_of(node_lo[s.x], a), axis_of(node_hi[s.x], a), s.y - s.x);
+  Grid g = segment_grid(node_lo, node_hi, s, a);
   if (s.x < begin || s.y <= end || !binned(mode, kind[s.x], axes, s.x, a, g.hi - g.lo)) return;
   Bins b;
   uint slot = (c * 3 + a) * BINS;
@@ -478,7 +482,7 @@ __kernel void choose(uint n, __global const uint2* seg, __global const ulong* be
   }
   uint a = spatial_axis(key);
   kind[i] = SPATIAL;
-  plane[i] = bin_plane(bin_grid(axis_of(node_lo[i], a), axis_of(node_hi[i], a), seg[i].y - i), (uint)key & 0xffffu);
+  plane[i] = bin_plane(segment_grid(node_lo, node_hi, seg[i], a), (uint)key & 0xffffu);
 }
 
 /* ---- the spatial split's references ---- */
@@ -706,15 +710,17 @@ __kernel void scatter(uint first_axis, uint axes, uint n, uint chunk, __global c
     uint d = side[id];
     for (uint k = 0; k < 2; ++k) {
       if (!(d & (1u << k))) continue;
-      uint at = (k == 0 ? first.x : first.y) + (k == 0 ? before.x : before.y);
+      uint child_first = k == 0 ? first.x : first.y, child_size = k == 0 ? size.x : size.y;
+      uint at = child_first + (k == 0 ? before.x : before.y);
+      uint2 child = (uint2)(child_first, child_first + child_size);
       float4 plo = d == 3u ? part_lo[2 * id + k] : lo, phi = d == 3u ? part_hi[2 * id + k] : hi;
-      if ((k == 0 ? size.x : size.y) > SMALL) {
+      if (child_size > SMALL) {
         out_tri[a * out_n + at] = t;
         out_lo[a * out_n + at] = plo;
         out_hi[a * out_n + at] = phi;
         if (a == 0) {
           (k == 0 ? to_left : to_right)[id] = at;
-          out_seg[at] = k == 0 ? (uint2)(first.x, first.x + size.x) : (uint2)(first.y, first.y + size.y);
+          out_seg[at] = child;
         } else {
           out_ids[a * out_n + at] = (k == 0 ? to_left : to_right)[id];
         }
@@ -723,7 +729,7 @@ __kernel void scatter(uint first_axis, uint axes, uint n, uint chunk, __global c
         if (a == 0) {
           done_lo[at] = plo;
           done_hi[at] = phi;
-          done_seg[at] = k == 0 ? (uint2)(first.x, first.x + size.x) : (uint2)(first.y, first.y + size.y);
+          done_seg[at] = child;
         }
       }
     }
