@@ -10,4 +10,13 @@
 #endif
 #endif
 
+#if defined(BVHKIT_PREFETCH_BUILTIN)
+/* The cache lines of the `bytes` bytes from `at` (64-byte lines; a constant size unrolls). */
+inline __attribute__((always_inline)) void prefetch_bytes(__global const void* at, uint bytes) {
+  __global const char* p = (__global const char*)at;
+#pragma unroll
+  for (uint line = 0; line < bytes; line += 64) __builtin_prefetch(p + line);
+}
+#endif
+
 #endif

@@ -128,9 +128,7 @@ typedef __global const Node* Visit; /* wide nodes are read in place: copying 80-
  * OpenCL's prefetch()). */
 BVHKIT_INLINE Visit load_visit(__global const Node* nodes, uint node) {
 #if defined(BVHKIT_PREFETCH_BUILTIN)
-  __global const char* at = (__global const char*)(nodes + node);
-#pragma unroll
-  for (uint line = 0; line < sizeof(Node); line += 64) __builtin_prefetch(at + line);
+  prefetch_bytes(nodes + node, sizeof(Node));
 #elif BVHKIT_CPU_DEVICE
   prefetch((__global const uchar*)(nodes + node), sizeof(Node));
 #endif
@@ -422,12 +420,7 @@ BVHKIT_INLINE bool step(Slot* s, StackEntry* stack, const Visit* visit, __global
   /* where several leaves are hit, each one's first triangles before the first test, so that their cache
    * misses overlap: a leaf's first read stalled in about half of the leaf test's samples (diffuse rays) */
   if (popcount(leaves) > 1u)
-    for (uint rest = leaves; rest; rest &= rest - 1u) {
-      __global const char* at = (__global const char*)(tris + child_index(n, lowest_bit(rest)) * LEAF_STRIDE);
-      __builtin_prefetch(at);
-      __builtin_prefetch(at + 64);
-      __builtin_prefetch(at + 128);
-    }
+    for (uint rest = leaves; rest; rest &= rest - 1u) prefetch_bytes(tris + child_index(n, lowest_bit(rest)) * LEAF_STRIDE, 192);
 #endif
   while (leaves) {
     uint c = lowest_bit(leaves);
