@@ -58,20 +58,25 @@ TEST(LbvhStages, MortonCodesMatchBitByBitReference) {
   auto boxes = reference::triangle_boxes(s.mesh);
   auto b = s.bounds.download();
   float lo[3] = {b[0].s[0], b[0].s[1], b[0].s[2]}, hi[3] = {b[1].s[0], b[1].s[1], b[1].s[2]};
-  // The whole mesh (its count 4 past a multiple of 8) and prefixes around the kernel's groups of eight.
-  for (std::uint32_t n : {s.dmesh.triangle_count, 1u, 7u, 8u, 9u, 17u}) {
-    Buffer<std::uint64_t> keys, order;
-    detail::morton_codes(test::context(), s.lo, s.hi, n, s.bounds, keys, order);
-    auto got = keys.download();
-    auto words = order.download();
-    for (std::uint32_t t = 0; t < n; ++t) {
-      float c[3];
-      for (int k = 0; k < 3; ++k) c[k] = 0.5f * (boxes[t].lo[k] + boxes[t].hi[k]);
-      ASSERT_EQ(got[t], reference::morton_code(c, lo, hi)) << "triangle " << t << " of " << n;
-      ASSERT_LT(got[t], 1ull << 60);
-      ASSERT_EQ(words[t], (got[t] >> 28) << 32 | t) << "triangle " << t << " of " << n;
+  std::size_t cube_differs = 0;  // triangles whose code differs between the two grids (the bounds are not a cube)
+  // Both grids; the whole mesh (its count 4 past a multiple of 8) and prefixes around the kernel's groups of eight.
+  for (auto cells : {detail::MortonCells::Cube, detail::MortonCells::CentreBounds})
+    for (std::uint32_t n : {s.dmesh.triangle_count, 1u, 7u, 8u, 9u, 17u}) {
+      const bool cube = cells == detail::MortonCells::Cube;
+      Buffer<std::uint64_t> keys, order;
+      detail::morton_codes(test::context(), s.lo, s.hi, n, s.bounds, cells, keys, order);
+      auto got = keys.download();
+      auto words = order.download();
+      for (std::uint32_t t = 0; t < n; ++t) {
+        float c[3];
+        for (int k = 0; k < 3; ++k) c[k] = 0.5f * (boxes[t].lo[k] + boxes[t].hi[k]);
+        ASSERT_EQ(got[t], reference::morton_code(c, lo, hi, cube)) << "triangle " << t << " of " << n << ", cube " << cube;
+        ASSERT_LT(got[t], 1ull << 60);
+        ASSERT_EQ(words[t], (got[t] >> 28) << 32 | t) << "triangle " << t << " of " << n;
+        if (cube && n == s.dmesh.triangle_count) cube_differs += got[t] != reference::morton_code(c, lo, hi, false);
+      }
     }
-  }
+  EXPECT_GT(cube_differs, s.dmesh.triangle_count / 2);
 }
 
 // The Morton sort (four passes over the codes' high bits, then the runs of equal high bits) against a stable

@@ -57,11 +57,12 @@ struct PlocOptions {
 
 /// H-PLOC's parameters (BuildOptions::hploc).
 struct HplocOptions {
-  /// Neighbours searched on each side within a subtree's cluster list (1..32; default 8).
-  std::uint32_t radius = 8;
-  /// Clusters a subtree hands up to its parent; more are merged first (2..32; default 16, half the
-  /// paper's warp of 32).
-  std::uint32_t max_clusters = 16;
+  /// Neighbours searched on each side within a subtree's cluster list (1..32; default 16).
+  std::uint32_t radius = 16;
+  /// Clusters a subtree hands up to its parent; more are merged first (2..32; default 32, the paper's
+  /// warp). 16 and 32 against 8 and 16: SAH cost 3 % lower on crytek_sponza and dream_apartment, 0.3-0.4 %
+  /// on sibenik and sponza_grid_3x3, 0.9 % higher on stanford_bunny, for about 10-15 % more build time.
+  std::uint32_t max_clusters = 32;
 };
 
 /// SBVH's parameters (BuildOptions::sbvh).

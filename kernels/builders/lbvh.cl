@@ -16,10 +16,12 @@
  * morton_runs then orders the runs of equal high bits. Each work-item codes eight triangles in vectors
  * (the last group reads its last triangle again for the missing ones and writes only its own). */
 __kernel void morton_codes(__global const float4* prim_lo, __global const float4* prim_hi, uint n,
-                           __global const float4* bounds, __global ulong* keys, __global ulong* order) {
+                           __global const float4* bounds, uint cube_cells, __global ulong* keys,
+                           __global ulong* order) {
   uint first = get_global_id(0) * 8;
   if (first >= n) return;
   float4 lo = bounds[0], extent = bounds[1] - bounds[0];
+  if (cube_cells) extent = (float4)(fmax(extent.x, fmax(extent.y, extent.z))); /* see MortonCells (raw_tree.hpp) */
   float4 inv = select((float4)(0.0f), 1.0f / extent, extent > (float4)(0.0f));
   float x[8], y[8], z[8];
   for (uint k = 0; k < 8; ++k) {

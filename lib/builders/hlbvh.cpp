@@ -11,7 +11,7 @@ namespace bvhkit::detail {
 RawTree hlbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer) {
   Buffer<std::uint64_t> keys;
   const std::uint32_t n = in.count;
-  RawTree t = lbvh(ctx, in, options, timer, &keys);
+  RawTree t = lbvh(ctx, in, options, timer, &keys, MortonCells::CentreBounds);
   hlbvh_top(ctx, keys, n, options, t, timer);
   return t;
 }

@@ -7,11 +7,12 @@ namespace bvhkit::detail {
 static const char* source = "builders/lbvh.cl";
 
 void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<cl_float4>& prim_hi, std::uint32_t n,
-                  const Buffer<cl_float4>& centre_bounds, Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order) {
+                  const Buffer<cl_float4>& centre_bounds, MortonCells cells, Buffer<std::uint64_t>& keys,
+                  Buffer<std::uint64_t>& order) {
   keys = Buffer<std::uint64_t>(ctx, n);
   order = Buffer<std::uint64_t>(ctx, n);
-  launch(ctx, ctx.impl().kernel(source, "morton_codes"), (n + 7) / 8, 64, prim_lo, prim_hi, n, centre_bounds, keys,
-         order);  // eight triangles a work-item
+  launch(ctx, ctx.impl().kernel(source, "morton_codes"), (n + 7) / 8, 64, prim_lo, prim_hi, n, centre_bounds,
+         cl_uint(cells == MortonCells::Cube), keys, order);  // eight triangles a work-item
 }
 
 void morton_sort(Context& ctx, const Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order, std::uint32_t n,
@@ -41,11 +42,11 @@ void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint
   t.bottom_up_done = true;
 }
 
-Buffer<std::uint64_t> morton_order(Context& ctx, Primitives& in, RawTree& t, PhaseTimer& timer) {
+Buffer<std::uint64_t> morton_order(Context& ctx, Primitives& in, RawTree& t, PhaseTimer& timer, MortonCells cells) {
   const std::uint32_t n = in.count;
   t.take_primitives(in);
   Buffer<std::uint64_t> keys, order, sorted;
-  morton_codes(ctx, t.prim_lo, t.prim_hi, n, in.centre_bounds, keys, order);
+  morton_codes(ctx, t.prim_lo, t.prim_hi, n, in.centre_bounds, cells, keys, order);
   timer.mark("morton codes");
   morton_sort(ctx, keys, order, n, sorted, t.refs);
   timer.mark("radix sort");
@@ -53,10 +54,10 @@ Buffer<std::uint64_t> morton_order(Context& ctx, Primitives& in, RawTree& t, Pha
 }
 
 RawTree lbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer,
-             Buffer<std::uint64_t>* keys_out) {
+             Buffer<std::uint64_t>* keys_out, MortonCells cells) {
   RawTree t;
   const std::uint32_t n = in.count;
-  Buffer<std::uint64_t> keys = morton_order(ctx, in, t, timer);
+  Buffer<std::uint64_t> keys = morton_order(ctx, in, t, timer, cells);
   hierarchy(ctx, keys, n, options, t);
   timer.mark("hierarchy, boxes and leaf costs (bottom-up)");
   if (keys_out) *keys_out = std::move(keys);

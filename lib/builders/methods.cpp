@@ -78,9 +78,9 @@ std::vector<detail::MethodRow> make_table() {
                  in_range(o.hploc.max_clusters, 2, 32, "hploc.max_clusters");
                },
                [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::hploc(c, m, o, tm); },
-               {{"--hploc-radius", "R", "neighbours searched on each side in a cluster list, 1..32 (default 8)",
+               {{"--hploc-radius", "R", "neighbours searched on each side in a cluster list, 1..32 (default 16)",
                  [](O& o, S v) { o.hploc.radius = parse_uint32(v); }},
-                {"--max-clusters", "N", "clusters a subtree hands up, 2..32 (default 16)", [](O& o, S v) { o.hploc.max_clusters = parse_uint32(v); }}}});
+                {"--max-clusters", "N", "clusters a subtree hands up, 2..32 (default 32)", [](O& o, S v) { o.hploc.max_clusters = parse_uint32(v); }}}});
   t.push_back({Method::Sah, "sah", "top-down full-sweep SAH, data-parallel per level",
                [](const O&) { return std::string(); }, nullptr,
                [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats*) { return detail::sah(c, m, o, tm); },

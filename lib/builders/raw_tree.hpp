@@ -94,10 +94,22 @@ Primitives triangle_primitives(Context& ctx, const DeviceMesh& mesh);
 /// finite or has lo > hi.
 Primitives box_primitives(Context& ctx, const std::vector<Aabb>& boxes);
 
+/// The grid that Morton codes quantise the centres on (2^20 cells per axis).
+enum class MortonCells {
+  /// Cubic cells over the longest side of the centre bounds: the curve's top splits cut the long axes
+  /// first, as a SAH split would. Best for the builders that cluster along the curve (LBVH, PLOC, H-PLOC,
+  /// ATRBVH): on sponza_grid_3x3 (flat, 5 x 1 x 3) PLOC's SAH cost 294.8 -> 276.5, LBVH's 439 -> 396.
+  Cube,
+  /// Cells stretched to the centre bounds on each axis: HLBVH's top levels bin by these cells (32 per
+  /// axis), and a flat scene's short axis would otherwise get few bins (its cost rises 2-4 %).
+  CentreBounds,
+};
+
 /// 60-bit Morton codes of the box centres over `centre_bounds` (keys, by triangle), and the words
 /// morton_sort orders: order[t] = (keys[t] >> 28) << 32 | t (the high 32 bits above the id).
 void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<cl_float4>& prim_hi, std::uint32_t n,
-                  const Buffer<cl_float4>& centre_bounds, Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order);
+                  const Buffer<cl_float4>& centre_bounds, MortonCells cells, Buffer<std::uint64_t>& keys,
+                  Buffer<std::uint64_t>& order);
 /// The stable sort of the triangles by their Morton codes: sorted_keys and refs (the triangle ids) in the
 /// order of (code, id). Four passes over the order words' high bits, then the runs of equal high bits by the
 /// whole code (or, when a run is long, one 60-bit sort of (code, id) pairs). `order` is used up.
@@ -112,12 +124,13 @@ void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint
 
 /// The primitives' boxes moved into tree.prim_lo/hi (and tree.input_errors), their Morton codes sorted, and
 /// tree.refs = the primitive ids in that order; returns the sorted keys.
-Buffer<std::uint64_t> morton_order(Context& ctx, Primitives& in, RawTree& tree, PhaseTimer& timer);
+Buffer<std::uint64_t> morton_order(Context& ctx, Primitives& in, RawTree& tree, PhaseTimer& timer,
+                                   MortonCells cells = MortonCells::Cube);
 
 /// LBVH as a raw tree of single-reference leaves: all the stages above; the sorted keys go to *keys if
 /// asked for (the builders that refine the LBVH need them).
 RawTree lbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer,
-             Buffer<std::uint64_t>* keys = nullptr);
+             Buffer<std::uint64_t>* keys = nullptr, MortonCells cells = MortonCells::Cube);
 
 /// PLOC (PLOC++ form) over the Morton order: see kernels/builders/ploc.cl.
 RawTree ploc(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTimer& timer);

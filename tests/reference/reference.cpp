@@ -24,10 +24,11 @@ std::vector<Box> triangle_boxes(const Mesh& mesh) {
   return out;
 }
 
-std::uint64_t morton_code(const float centre[3], const float lo[3], const float hi[3]) {
+std::uint64_t morton_code(const float centre[3], const float lo[3], const float hi[3], bool cube_cells) {
   std::uint64_t q[3];
+  float side = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
   for (int k = 0; k < 3; ++k) {
-    float extent = hi[k] - lo[k];
+    float extent = cube_cells ? side : hi[k] - lo[k];
     float inv = extent > 0 ? 1.0f / extent : 0.0f;
     float v = (centre[k] - lo[k]) * inv * 1048576.0f;
     v = std::min(std::max(v, 0.0f), 1048575.0f);

@@ -15,7 +15,7 @@ struct Box {
 /// Bounding box of each triangle.
 std::vector<Box> triangle_boxes(const Mesh& mesh);
 /// The same 60-bit Morton code as kernels/shared/morton.h, bit by bit.
-std::uint64_t morton_code(const float centre[3], const float lo[3], const float hi[3]);
+std::uint64_t morton_code(const float centre[3], const float lo[3], const float hi[3], bool cube_cells);
 
 /// For the sorted keys, the split of each range [first, last] the way Karras' radix tree defines it:
 /// the highest bit where keys differ, index order among equal keys. Calls visit(first, last, split) top down.
