@@ -435,11 +435,32 @@ BVHKIT_INLINE bool step(Slot* s, StackEntry* stack, const Visit* visit, __global
   }
   uint count = 0, order[WIDTH];
 #if ORDERED
+  /* children entered beyond a hit the leaves just found are dropped, all lanes at once */
+  interior &= lane_bits(islessequal(entry, (floatW)(s->t)));
+  uint first = lowest_bit(interior), rest = interior & (interior - 1u);
+  if (!rest) { /* one child or none, the commonest visits: no ordering */
+    if (interior) {
+      s->node = child_index(n, first);
+      return true;
+    }
+    return pop_node(s, stack);
+  }
+  if (popcount(rest) == 1u) { /* two: the nearer next, the farther pushed (popcount: see the packets' lane test) */
+    if (s->sp == STACK_SIZE) {
+      atomic_or(overflow, 1u);
+      return false;
+    }
+    uint second = lowest_bit(rest);
+    bool swap = entries[second] < entries[first];
+    uint near = swap ? second : first, far = swap ? first : second;
+    stack[s->sp++] = stack_entry(child_index(n, far), entries[far]);
+    s->node = child_index(n, near);
+    return true;
+  }
   float order_entry[WIDTH];
   while (interior) {
     uint c = lowest_bit(interior);
     interior &= interior - 1u;
-    if (!(entries[c] <= s->t)) continue;
     uint j = count++;
     for (; j > 0 && order_entry[j - 1] > entries[c]; --j) { /* insertion sort, nearest first */
       order_entry[j] = order_entry[j - 1];
