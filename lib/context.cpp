@@ -331,6 +331,16 @@ void throw_buffer_size_error(const char* what, std::size_t count, std::size_t ca
               std::to_string(capacity));
 }
 
+// Large buffers are made a little larger than asked, to the next of eight steps per power of two (at most
+// 12.5 % more), so that a later request for slightly more still fits the pooled buffer: SBVH's levels ask
+// for 113, 114, 115 ... MB as references multiply, and each request just above the pooled ones used to
+// take fresh pages (1.5 M page faults, a third of the CPU time of a sponza_grid_3x3 build in the kernel).
+static std::size_t size_class(std::size_t bytes) {
+  if (bytes < (std::size_t(1) << 20)) return bytes;
+  std::size_t step = std::size_t(1) << (63 - __builtin_clzll(bytes) - 3);
+  return (bytes + step - 1) / step * step;
+}
+
 cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
   std::size_t best = pool.size();
   for (std::size_t i = 0; i < pool.size(); ++i)
@@ -344,7 +354,7 @@ cl_mem Context::Impl::acquire(std::size_t bytes, std::size_t& capacity) {
     pool_bytes -= capacity;
     pool.erase(pool.begin() + std::ptrdiff_t(best));
   } else {
-    capacity = std::max<std::size_t>(bytes, 64);  // a zero-sized OpenCL buffer is invalid
+    capacity = size_class(std::max<std::size_t>(bytes, 64));  // a zero-sized OpenCL buffer is invalid
     cl_int rc = CL_INVALID_BUFFER_SIZE;
     if (max_alloc == 0 || capacity <= max_alloc) m = clCreateBuffer(context, CL_MEM_READ_WRITE, capacity, nullptr, &rc);
     if (rc != CL_SUCCESS)

@@ -136,3 +136,23 @@ TEST(Context, MemoryUseCountsLiveAndPooledBuffers) {
   EXPECT_GE(ctx.memory_use().peak, before.in_use + (4u << 20));
   EXPECT_GE(ctx.memory_use().pooled, std::size_t(4) << 20);  // released into the pool, not freed
 }
+
+// A large buffer is made up to 12.5 % larger than asked, so that a slightly larger request later (SBVH's
+// levels grow by a percent or two each) reuses the pooled buffer instead of fresh pages.
+TEST(Context, SlightlyLargerRequestsReusePooledBuffers) {
+  Context ctx;  // its own pool
+  const std::size_t mb = std::size_t(1) << 20;
+  { Buffer<char> a(ctx, 40 * mb); }  // 40 MB: a class of its own (steps of 4 MB between 32 and 64 MB)
+  EXPECT_EQ(ctx.memory_use().pooled, 40 * mb);
+  { Buffer<char> b(ctx, 40 * mb + 1234); }  // too large for it: a fresh buffer of the next class, 44 MB
+  EXPECT_EQ(ctx.memory_use().pooled, 84 * mb);
+  {
+    Buffer<char> c(ctx, 43 * mb);  // fits the 44 MB one
+    EXPECT_EQ(ctx.memory_use().pooled, 40 * mb);
+    EXPECT_EQ(ctx.memory_use().in_use, 44 * mb);
+    c.fill_zero();
+    EXPECT_EQ(c.download_one(43 * mb - 1), 0);
+  }
+  { Buffer<char> d(ctx, 1000); }  // small buffers are as asked
+  EXPECT_EQ(ctx.memory_use().pooled, 84 * mb + 1000);
+}
