@@ -11,12 +11,15 @@
 #endif
 
 #if defined(BVHKIT_PREFETCH_BUILTIN)
-/* The cache lines of the `bytes` bytes from `at` (64-byte lines; a constant size unrolls). */
-inline __attribute__((always_inline)) void prefetch_bytes(__global const void* at, uint bytes) {
-  __global const char* p = (__global const char*)at;
-#pragma unroll
-  for (uint line = 0; line < bytes; line += 64) __builtin_prefetch(p + line);
-}
+/* The cache lines of the `bytes` bytes from `at` (64-byte lines; callers pass constant sizes, which unroll).
+ * A macro, not a function: the function's own copy, with its size unknown, made clang warn that it could
+ * not unroll it, and the warning reached the first run's stderr. */
+#define prefetch_bytes(at, bytes)                                                       \
+  do {                                                                                   \
+    __global const char* prefetch_at_ = (__global const char*)(at);                      \
+    _Pragma("unroll") for (uint line_ = 0; line_ < (bytes); line_ += 64)                 \
+      __builtin_prefetch(prefetch_at_ + line_);                                          \
+  } while (0)
 #endif
 
 #endif
