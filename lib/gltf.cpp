@@ -68,9 +68,11 @@ struct Loader {
     if (view.buffer < 0 || view.buffer >= int(model.buffers.size())) fail(what + ": buffer view has no buffer");
     const auto& buf = model.buffers[view.buffer];
     stride = view.byteStride && !packed ? view.byteStride : elem;
-    std::size_t span = count ? (count - 1) * stride + elem : 0;
-    if (offset + span > view.byteLength || view.byteOffset + view.byteLength > buf.data.size())
-      fail(what + " reaches past the end of its buffer");
+    // Checked in this order so that no sum or product can wrap around (a file can give any count).
+    const bool view_fits = view.byteOffset <= buf.data.size() && view.byteLength <= buf.data.size() - view.byteOffset;
+    const bool elements_fit = count == 0 || (offset <= view.byteLength && elem <= view.byteLength - offset &&
+                                             count - 1 <= (view.byteLength - offset - elem) / stride);
+    if (!view_fits || !elements_fit) fail(what + " reaches past the end of its buffer");
     return buf.data.data() + view.byteOffset + offset;
   }
 
@@ -87,6 +89,10 @@ struct Loader {
     }
   }
 
+  // Elements of a sparse accessor with no buffer view, at most: 2^28 (268 M) vertices is 20 times the study's
+  // largest scene, and a file's own bytes bound every other accessor.
+  static constexpr std::size_t max_unbacked_count = std::size_t(1) << 28;
+
   // Accessor `index` as doubles, ncomp per element (its type checked against `type`, its component type
   // against `allowed`): a missing buffer view reads as zeros, sparse elements replace theirs.
   std::vector<double> read(int index, int type, std::initializer_list<int> allowed, const std::string& what) const {
@@ -99,17 +105,23 @@ struct Loader {
            (type == TINYGLTF_TYPE_VEC3 && !quantized ? " (integer positions need KHR_mesh_quantization)" : ""));
     const int csize = tinygltf::GetComponentSizeInBytes(acc.componentType), ncomp = tinygltf::GetNumComponentsInType(acc.type);
     const std::size_t elem = std::size_t(csize) * ncomp;
+    // The count is checked before anything is allocated for it: against the bytes of its buffer view, or,
+    // for a sparse accessor without one (zeros but for the sparse elements), against a fixed bound.
+    const unsigned char* data = nullptr;
+    std::size_t stride = 0;
+    if (acc.bufferView >= 0) {
+      data = view_data(acc.bufferView, acc.byteOffset, acc.count, elem, stride, name);
+    } else if (!acc.sparse.isSparse) {
+      fail(name + " has no buffer view");
+    } else if (acc.count > max_unbacked_count) {
+      fail(name + " has " + std::to_string(acc.count) + " elements and no buffer view (at most " +
+           std::to_string(max_unbacked_count) + " are read)");
+    }
     std::vector<double> out(acc.count * std::size_t(ncomp), 0.0);
     auto decode = [&](const unsigned char* e, std::size_t i) {
       for (int c = 0; c < ncomp; ++c) out[i * ncomp + c] = component(e + c * csize, acc.componentType, acc.normalized);
     };
-    if (acc.bufferView >= 0) {
-      std::size_t stride;
-      const unsigned char* data = view_data(acc.bufferView, acc.byteOffset, acc.count, elem, stride, name);
-      for (std::size_t i = 0; i < acc.count; ++i) decode(data + i * stride, i);
-    } else if (!acc.sparse.isSparse) {
-      fail(name + " has no buffer view");
-    }
+    for (std::size_t i = 0; data && i < acc.count; ++i) decode(data + i * stride, i);
     if (acc.sparse.isSparse) {
       const auto& sp = acc.sparse;
       if (sp.count < 0 || std::size_t(sp.count) > acc.count) fail(name + ": sparse count out of range");

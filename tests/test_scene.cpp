@@ -299,6 +299,24 @@ TEST_F(Loader, BadFilesNameTheProblem) {
   c.nodes.push_back("{\"children\":[0]}");
   EXPECT_NE(expect_error(c.write_glb(dir, "cycle")).find("cycle"), std::string::npos);
 
+  // Accessor counts far beyond the file's bytes (the fuzzer's find: an allocation of 2^50 bytes before any
+  // check), one whose byte span wraps around 64 bits, and one without a buffer view: each a named error
+  // before anything is allocated for it.
+  for (const std::string& bad : {std::string("\"bufferView\":0,\"count\":61111111111111"),
+                                 std::string("\"bufferView\":0,\"count\":1537228672809129302"),
+                                 std::string("\"count\":61111111111111,\"sparse\":{\"count\":1,\"indices\":"
+                                             "{\"bufferView\":1,\"componentType\":5125},\"values\":{\"bufferView\":0}}")}) {
+    Gltf h;
+    h.positions({0, 0, 0, 1, 0, 0, 0, 1, 0});
+    std::uint32_t zero = 0;
+    h.add_view(&zero, 4);
+    h.accessors[0] = "{" + bad + ",\"componentType\":5126,\"type\":\"VEC3\"}";
+    h.meshes.push_back("{\"primitives\":[{\"attributes\":{\"POSITION\":0}}]}");
+    h.nodes.push_back("{\"mesh\":0}");
+    std::string e = expect_error(h.write_glb(dir, "huge_count"));
+    EXPECT_TRUE(e.find("reaches past the end") != std::string::npos || e.find("no buffer view (at most") != std::string::npos) << e;
+  }
+
   // A truncated binary chunk: the accessor reaches past the buffer.
   std::string good = g.write_glb(dir, "trunc");
   std::string bytes;
