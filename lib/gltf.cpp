@@ -121,7 +121,8 @@ struct Loader {
     auto decode = [&](const unsigned char* e, std::size_t i) {
       for (int c = 0; c < ncomp; ++c) out[i * ncomp + c] = component(e + c * csize, acc.componentType, acc.normalized);
     };
-    for (std::size_t i = 0; data && i < acc.count; ++i) decode(data + i * stride, i);
+    if (data)
+      for (std::size_t i = 0; i < acc.count; ++i) decode(data + i * stride, i);
     if (acc.sparse.isSparse) {
       const auto& sp = acc.sparse;
       if (sp.count < 0 || std::size_t(sp.count) > acc.count) fail(name + ": sparse count out of range");
