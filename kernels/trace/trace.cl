@@ -445,7 +445,10 @@ BVHKIT_INLINE bool step(Slot* s, StackEntry* stack, const Visit* visit, __global
     }
     return pop_node(s, stack);
   }
-  if (popcount(rest) == 1u) { /* two: the nearer next, the farther pushed (popcount: see the packets' lane test) */
+  /* two: the nearer next, the farther pushed (popcount: see the packets' lane test). Its own push, not the
+   * shared one below: going through the shared check and loop cost 1.8 % more trace instructions (callgrind,
+   * crytek_sponza diffuse, 292.2 -> 297.6 M). */
+  if (popcount(rest) == 1u) {
     if (s->sp == STACK_SIZE) {
       atomic_or(overflow, 1u);
       return false;
