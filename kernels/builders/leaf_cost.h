@@ -46,4 +46,53 @@ inline void finish_interior(__global BvhNode* nodes, uint node, LeafCost c) {
   handoff_store(c.flags + node, may_be_leaf);
 }
 
+/* The leaf collapse's marks (read by collapse_leaves.cl's scan and emit): marks[i] = (references of a leaf
+ * root) << 32 | (1 for a kept node). A node is kept when no ancestor becomes a leaf. Only nodes of at most
+ * max_leaf references may become leaves, so every node above that size is kept, and each of their
+ * children of at most max_leaf references tops a "zone" that is decided alone, top-down: on each path the
+ * first node that may be a leaf (or the raw leaf) becomes the leaf, and the nodes below it are dropped. */
+inline ulong leaf_mark(uint kept, uint leaf_refs) { return (ulong)(kept ? leaf_refs : 0u) << 32 | kept; }
+
+/* The marks of the zone below `top` (at most max_leaf references, so at most max_leaf raw leaves of at
+ * least one reference and a depth below 64: BuildOptions caps max_leaf at 64). */
+inline void mark_zone(__global BvhNode* nodes, uint top, LeafCost c, __global ulong* marks) {
+  uint stack[64], top_of_stack = 0;
+  uint node = top, covered = 0; /* covered: an ancestor in the zone becomes the leaf */
+  for (;;) {
+    uint right = handoff_right(nodes + node), flag = handoff_load(c.flags + node);
+    uint becomes_leaf = flag || (right & BVHKIT_LEAF_BIT);
+    marks[node] = leaf_mark(!covered, becomes_leaf ? handoff_load(c.sizes + node) : 0u);
+    if (!(right & BVHKIT_LEAF_BIT) && top_of_stack < 64) {
+      covered = covered || flag;
+      stack[top_of_stack++] = right << 1 | covered;
+      node = handoff_left(nodes + node);
+      continue;
+    }
+    if (!top_of_stack) return;
+    uint next = stack[--top_of_stack];
+    node = next >> 1;
+    covered = next & 1u;
+  }
+}
+
+/* The marks that finishing `node` decides, called once a node's children, sizes and flags are final: none
+ * when the node lies in a zone (its zone's top marks it), else its own and its small children's zones.
+ * The tree's root, when it is small itself, is marked by mark_root. */
+inline void mark_finished(__global BvhNode* nodes, uint node, LeafCost c, __global ulong* marks) {
+  uint size = handoff_load(c.sizes + node);
+  if (size <= c.max_leaf) return;
+  uint right = handoff_right(nodes + node);
+  if (right & BVHKIT_LEAF_BIT) { /* a raw leaf too large to merge: kept as it is */
+    marks[node] = leaf_mark(1u, size);
+    return;
+  }
+  marks[node] = leaf_mark(1u, 0u);
+  uint left = handoff_left(nodes + node);
+  if (handoff_load(c.sizes + left) <= c.max_leaf) mark_zone(nodes, left, c, marks);
+  if (handoff_load(c.sizes + right) <= c.max_leaf) mark_zone(nodes, right, c, marks);
+}
+inline void mark_root(__global BvhNode* nodes, uint root, LeafCost c, __global ulong* marks) {
+  if (handoff_load(c.sizes + root) <= c.max_leaf) mark_zone(nodes, root, c, marks);
+}
+
 #endif
