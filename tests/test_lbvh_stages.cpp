@@ -114,38 +114,6 @@ TEST(LbvhStages, MortonSortIsTheStableSortByTheWholeCode) {
       ASSERT_EQ(got_refs[i], expect[i]) << "at " << i;
       ASSERT_EQ(got_keys[i], keys[expect[i]]) << "at " << i;
     }
-    // With a tree, the same order and the radix tree's leaves (node n-1+i of sorted position i) as
-    // leaf_nodes writes them, also after the fallback sort of a long run ("one cell").
-    std::vector<cl_float4> lo(c.n), hi(c.n);
-    for (std::uint32_t t = 0; t < c.n; ++t) {
-      float x = float(rng() % 1000), y = float(rng() % 1000);
-      lo[t] = {{x, y, -1, 0}};
-      hi[t] = {{x + 2, y + 1, 3, 0}};
-    }
-    detail::RawTree tree;
-    tree.prim_lo = Buffer<cl_float4>(ctx, lo);
-    tree.prim_hi = Buffer<cl_float4>(ctx, hi);
-    tree.allocate_binary(ctx, c.n);
-    BuildOptions options;
-    options.max_leaf_size = 4;
-    options.cost = {3, 5};
-    Buffer<std::uint64_t> dorder2(ctx, order), sorted2;
-    detail::morton_sort(ctx, dkeys, dorder2, c.n, sorted2, tree.refs, &tree, &options);
-    EXPECT_TRUE(tree.leaf_nodes_done);
-    EXPECT_EQ(tree.refs.download(), got_refs);
-    auto nodes = tree.nodes.download();
-    auto sizes = tree.sizes.download(), flags = tree.flags.download();
-    auto costs = tree.costs.download();
-    for (std::uint32_t i = 0; i < c.n; ++i) {
-      const BvhNode& leaf = nodes[c.n - 1 + i];
-      const cl_float4 &l = lo[expect[i]], &h = hi[expect[i]];
-      ASSERT_EQ(leaf.left, i);
-      ASSERT_EQ(leaf.right, BVHKIT_LEAF_BIT | 1u);
-      for (int k = 0; k < 3; ++k) ASSERT_TRUE(leaf.lo[k] == l.s[k] && leaf.hi[k] == h.s[k]) << "leaf " << i;
-      ASSERT_EQ(sizes[c.n - 1 + i], 1u);
-      ASSERT_EQ(flags[c.n - 1 + i], 1u);
-      ASSERT_FLOAT_EQ(costs[c.n - 1 + i], 5.0f * 2 * (2 * 1 + 1 * 4 + 4 * 2)) << "leaf " << i;
-    }
   }
 }
 

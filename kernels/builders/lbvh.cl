@@ -48,31 +48,6 @@ __kernel void morton_codes(__global const float4* prim_lo, __global const float4
   }
 }
 
-/* Leaf i of the radix tree (node n-1+i, sorted position i) of triangle t, with its box, finished for the
- * bottom-up pass: one streaming pass over the gathered boxes is much cheaper than the same random reads
- * inside the pass's dependent climb. */
-typedef struct RadixLeaves {
-  __global const float4 *prim_lo, *prim_hi;
-  __global BvhNode* nodes;
-  LeafCost cost;
-} RadixLeaves;
-inline void radix_leaf(RadixLeaves out, uint n, uint i, uint t) {
-  uint node = n - 1 + i;
-  handoff_store(&out.nodes[node].left, i);
-  handoff_store(&out.nodes[node].right, BVHKIT_LEAF_BIT | 1u);
-  finish_leaf(out.nodes, node, out.prim_lo[t], out.prim_hi[t], 1u, out.cost);
-}
-
-/* The leaves of the sorted refs, when morton_runs_and_leaves did not write them. */
-__kernel void leaf_nodes(__global const uint* refs, uint n, __global const float4* prim_lo,
-                         __global const float4* prim_hi, __global BvhNode* nodes, __global uint* sizes,
-                         __global float* costs, __global uint* flags, float ct, float ci, uint max_leaf) {
-  uint i = get_global_id(0);
-  if (i >= n) return;
-  RadixLeaves out = {prim_lo, prim_hi, nodes, {sizes, costs, flags, ct, ci, max_leaf}};
-  radix_leaf(out, n, i, refs[i]);
-}
-
 /* (key a, id a) before (key b, id b): the order of a stable sort by key over ids in order. */
 inline bool code_before(__global const ulong* k, __global const uint* r, uint a, uint b) {
   return k[a] < k[b] || (k[a] == k[b] && r[a] < r[b]);
@@ -113,9 +88,8 @@ inline void sort_codes(__global ulong* k, __global uint* r, uint count) {
  * gathered in id order and its length noted in *long_run; the host then sorts everything by the whole codes
  * (radix_sort is stable). Writes the sorted codes and ids. */
 #define MAX_RUN 65536u
-inline void sort_runs(__global const ulong* order, __global const ulong* keys, uint n, uint chunk,
-                      __global ulong* sorted_keys, __global uint* refs, __global uint* long_run, bool leaves,
-                      RadixLeaves out) {
+__kernel void morton_runs(__global const ulong* order, __global const ulong* keys, uint n, uint chunk,
+                          __global ulong* sorted_keys, __global uint* refs, __global uint* long_run) {
   uint begin = get_global_id(0) * chunk, end = min(n, begin + chunk), i = begin;
   if (begin >= end) return;
   if (begin > 0) /* the run that started in the chunk before is that chunk's */
@@ -128,31 +102,27 @@ inline void sort_runs(__global const ulong* order, __global const ulong* keys, u
       sorted_keys[stop] = keys[id];
       refs[stop] = id;
     }
-    if (stop - i > MAX_RUN) {
+    if (stop - i > MAX_RUN)
       atomic_max(long_run, stop - i);
-    } else {
+    else
       sort_codes(sorted_keys + i, refs + i, stop - i);
-      if (leaves)
-        for (uint p = i; p < stop; ++p) radix_leaf(out, n, p, refs[p]);
-    }
     i = stop;
   }
 }
-__kernel void morton_runs(__global const ulong* order, __global const ulong* keys, uint n, uint chunk,
-                          __global ulong* sorted_keys, __global uint* refs, __global uint* long_run) {
-  RadixLeaves none = {0, 0, 0, {0, 0, 0, 0.0f, 0.0f, 0}};
-  sort_runs(order, keys, n, chunk, sorted_keys, refs, long_run, false, none);
-}
-/* The same, and the radix tree's leaves of the sorted runs (LBVH): the triangle ids are at hand, which
- * saves leaf_nodes' pass over them (its launch and a read of refs). After a long run the host re-sorts
- * and runs leaf_nodes instead. */
-__kernel void morton_runs_and_leaves(__global const ulong* order, __global const ulong* keys, uint n, uint chunk,
-                                     __global ulong* sorted_keys, __global uint* refs, __global uint* long_run,
-                                     __global const float4* prim_lo, __global const float4* prim_hi,
-                                     __global BvhNode* nodes, __global uint* sizes, __global float* costs,
-                                     __global uint* flags, float ct, float ci, uint max_leaf) {
-  RadixLeaves out = {prim_lo, prim_hi, nodes, {sizes, costs, flags, ct, ci, max_leaf}};
-  sort_runs(order, keys, n, chunk, sorted_keys, refs, long_run, true, out);
+
+/* Leaf i of the radix tree (node n-1+i, sorted position i) with its triangle's box, finished for the
+ * bottom-up pass: one streaming pass over the gathered boxes is much cheaper than the same random reads
+ * inside the pass's dependent climb. */
+__kernel void leaf_nodes(__global const uint* refs, uint n, __global const float4* prim_lo,
+                         __global const float4* prim_hi, __global BvhNode* nodes, __global uint* sizes,
+                         __global float* costs, __global uint* flags, float ct, float ci, uint max_leaf) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  uint t = refs[i], node = n - 1 + i;
+  LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
+  handoff_store(&nodes[node].left, i);
+  handoff_store(&nodes[node].right, BVHKIT_LEAF_BIT | 1u);
+  finish_leaf(nodes, node, prim_lo[t], prim_hi[t], 1u, c);
 }
 
 /* Apetrei 2014: the binary radix tree over the sorted keys built bottom-up in one pass, fused with the
@@ -161,7 +131,7 @@ __kernel void morton_runs_and_leaves(__global const ulong* order, __global const
  * with the longer common prefix (split r as its left child, else split l-1 as its right child); it records
  * its far end in the parent with an atomic exchange: the first child to arrive stops, the second knows the
  * parent's whole range and continues. No work-item ever waits for another. The leaves come from
- * morton_runs_and_leaves or leaf_nodes. */
+ * leaf_nodes. */
 __kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global BvhNode* nodes,
                                   __global uint* parents, __global uint* ends, __global uint* root,
                                   __global uint* sizes, __global float* costs, __global uint* flags, float ct,
@@ -169,7 +139,7 @@ __kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global B
   uint i = get_global_id(0);
   if (i >= n) return;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
-  uint node = n - 1 + i; /* finished before this pass */
+  uint node = n - 1 + i; /* finished by leaf_nodes */
   uint l = i, r = i;
   while (l != 0 || r != n - 1) {
     uint parent, other;

@@ -16,62 +16,41 @@ void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<c
 }
 
 void morton_sort(Context& ctx, const Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order, std::uint32_t n,
-                 Buffer<std::uint64_t>& sorted_keys, Buffer<std::uint32_t>& refs, RawTree* leaves,
-                 const BuildOptions* options) {
+                 Buffer<std::uint64_t>& sorted_keys, Buffer<std::uint32_t>& refs) {
   radix_sort_keys(ctx, order, n, 32, 64);  // the codes' high bits, above lbvh.cl's MORTON_ID_BITS (32) of id
   sorted_keys = Buffer<std::uint64_t>(ctx, n);
   refs = Buffer<std::uint32_t>(ctx, n);
   Buffer<std::uint32_t> long_run(ctx, 1);
   long_run.fill_zero();
   const std::uint32_t chunks = chunk_count(n), chunk = (n + chunks - 1) / chunks;
-  if (leaves) {
-    RawTree& t = *leaves;
-    launch(ctx, ctx.impl().kernel(source, "morton_runs_and_leaves"), chunks, 1, order, keys, n, chunk, sorted_keys,
-           refs, long_run, t.prim_lo, t.prim_hi, t.nodes, t.sizes, t.costs, t.flags, options->cost.ct,
-           options->cost.ci, options->max_leaf_size);
-  } else {
-    launch(ctx, ctx.impl().kernel(source, "morton_runs"), chunks, 1, order, keys, n, chunk, sorted_keys, refs,
-           long_run);
-  }
+  launch(ctx, ctx.impl().kernel(source, "morton_runs"), chunks, 1, order, keys, n, chunk, sorted_keys, refs, long_run);
   // One short round trip decides the fallback: many centres in one grid cell.
-  if (long_run.download_one(0)) {
-    radix_sort(ctx, sorted_keys, refs, n, 60);
-    if (leaves) leaf_nodes(ctx, refs, n, *options, *leaves);
-  }
-  if (leaves) leaves->leaf_nodes_done = true;
-}
-
-void leaf_nodes(Context& ctx, const Buffer<std::uint32_t>& refs, std::uint32_t n, const BuildOptions& options,
-                RawTree& t) {
-  launch(ctx, ctx.impl().kernel(source, "leaf_nodes"), n, 64, refs, n, t.prim_lo, t.prim_hi, t.nodes, t.sizes,
-         t.costs, t.flags, options.cost.ct, options.cost.ci, options.max_leaf_size);
+  if (long_run.download_one(0)) radix_sort(ctx, sorted_keys, refs, n, 60);
 }
 
 void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
                RawTree& t) {
-  if (!t.leaf_nodes_done) {
-    t.allocate_binary(ctx, n);
-    leaf_nodes(ctx, t.refs, n, options, t);
-  }
+  t.allocate_binary(ctx, n);
   Buffer<std::uint32_t> ends(ctx, n > 1 ? n - 1 : 0);
   ends.fill_words(BVHKIT_INVALID);
+  auto& impl = ctx.impl();
   const float ct = options.cost.ct, ci = options.cost.ci;
+  launch(ctx, impl.kernel(source, "leaf_nodes"), n, 64, t.refs, n, t.prim_lo, t.prim_hi, t.nodes, t.sizes, t.costs,
+         t.flags, ct, ci, options.max_leaf_size);
   t.marks = Buffer<std::uint64_t>(ctx, t.node_count);
-  launch(ctx, ctx.impl().kernel(source, "hierarchy_bottom_up"), n, 64, sorted_keys, n, t.nodes, t.parents, ends,
-         t.root, t.sizes, t.costs, t.flags, ct, ci, options.max_leaf_size, t.marks);
+  launch(ctx, impl.kernel(source, "hierarchy_bottom_up"), n, 64, sorted_keys, n, t.nodes, t.parents, ends, t.root,
+         t.sizes, t.costs, t.flags, ct, ci, options.max_leaf_size, t.marks);
   t.bottom_up_done = t.marks_done = true;
 }
 
-Buffer<std::uint64_t> morton_order(Context& ctx, Primitives& in, RawTree& t, PhaseTimer& timer, MortonCells cells,
-                                   const BuildOptions* leaves) {
+Buffer<std::uint64_t> morton_order(Context& ctx, Primitives& in, RawTree& t, PhaseTimer& timer, MortonCells cells) {
   const std::uint32_t n = in.count;
   t.take_primitives(in);
-  if (leaves) t.allocate_binary(ctx, n);
   Buffer<std::uint64_t> keys, order, sorted;
   morton_codes(ctx, t.prim_lo, t.prim_hi, n, in.centre_bounds, cells, keys, order);
   timer.mark("morton codes");
-  morton_sort(ctx, keys, order, n, sorted, t.refs, leaves ? &t : nullptr, leaves);
-  timer.mark(leaves ? "radix sort and leaves" : "radix sort");
+  morton_sort(ctx, keys, order, n, sorted, t.refs);
+  timer.mark("radix sort");
   return sorted;
 }
 
@@ -79,9 +58,9 @@ RawTree lbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTim
              Buffer<std::uint64_t>* keys_out, MortonCells cells) {
   RawTree t;
   const std::uint32_t n = in.count;
-  Buffer<std::uint64_t> keys = morton_order(ctx, in, t, timer, cells, &options);
+  Buffer<std::uint64_t> keys = morton_order(ctx, in, t, timer, cells);
   hierarchy(ctx, keys, n, options, t);
-  timer.mark("hierarchy, boxes, leaf costs and marks (bottom-up)");
+  timer.mark("hierarchy, boxes and leaf costs (bottom-up)");
   if (keys_out) *keys_out = std::move(keys);
   return t;
 }

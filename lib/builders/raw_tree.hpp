@@ -27,8 +27,6 @@ struct RawTree {
   Buffer<std::uint32_t> input_errors;  ///< from Primitives::errors: checked once the build is done
   std::uint32_t node_count = 0, leaf_count = 0;
   bool bottom_up_done = false;
-  /// The radix tree's leaves are written (morton_sort with a tree), so hierarchy() only adds the rest.
-  bool leaf_nodes_done = false;
   /// The leaf collapse's marks (kernels/builders/leaf_cost.h), when the bottom-up pass wrote them
   /// (marks_done); a pass that changes the tree afterwards clears marks_done.
   Buffer<std::uint64_t> marks;
@@ -118,29 +116,20 @@ void morton_codes(Context& ctx, const Buffer<cl_float4>& prim_lo, const Buffer<c
                   Buffer<std::uint64_t>& order);
 /// The stable sort of the triangles by their Morton codes: sorted_keys and refs (the triangle ids) in the
 /// order of (code, id). Four passes over the order words' high bits, then the runs of equal high bits by the
-/// whole code (or, when a run is long, one 60-bit sort of (code, id) pairs). `order` is used up. With
-/// `leaves` (and its options), the radix tree's leaves too, as leaf_nodes writes them: `leaves` must have
-/// its prim boxes and allocate_binary(n) done.
+/// whole code (or, when a run is long, one 60-bit sort of (code, id) pairs). `order` is used up.
 void morton_sort(Context& ctx, const Buffer<std::uint64_t>& keys, Buffer<std::uint64_t>& order, std::uint32_t n,
-                 Buffer<std::uint64_t>& sorted_keys, Buffer<std::uint32_t>& refs, RawTree* leaves = nullptr,
-                 const BuildOptions* options = nullptr);
+                 Buffer<std::uint64_t>& sorted_keys, Buffer<std::uint32_t>& refs);
 
-/// The radix tree's leaves (node n-1+i: sorted position i, refs[i]'s box, size 1 and leaf cost) in a tree
-/// with prim boxes and allocate_binary(n) done.
-void leaf_nodes(Context& ctx, const Buffer<std::uint32_t>& refs, std::uint32_t n, const BuildOptions& options,
-                RawTree& tree);
-
-/// The binary radix tree over n sorted keys, bottom-up (Apetrei 2014) with boxes, the leaf collapse's
-/// costs and its marks: tree.refs (the sorted triangle ids) and prim boxes must be set; the leaves too when
-/// morton_order (with options) wrote them (leaf_nodes_done), else they are made here. Everything else is filled, and tree.bottom_up_done and marks_done are set.
+/// The binary radix tree over n sorted keys, bottom-up (Apetrei 2014) with boxes and the leaf collapse's
+/// costs: tree.refs (the sorted triangle ids) and prim boxes must be set; everything else is filled, and
+/// tree.bottom_up_done is set.
 void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint32_t n, const BuildOptions& options,
                RawTree& tree);
 
 /// The primitives' boxes moved into tree.prim_lo/hi (and tree.input_errors), their Morton codes sorted, and
-/// tree.refs = the primitive ids in that order; returns the sorted keys. With `leaves`, the tree's nodes are
-/// allocated for the radix tree and its leaves written during the sort (see morton_sort).
+/// tree.refs = the primitive ids in that order; returns the sorted keys.
 Buffer<std::uint64_t> morton_order(Context& ctx, Primitives& in, RawTree& tree, PhaseTimer& timer,
-                                   MortonCells cells = MortonCells::Cube, const BuildOptions* leaves = nullptr);
+                                   MortonCells cells = MortonCells::Cube);
 
 /// LBVH as a raw tree of single-reference leaves: all the stages above; the sorted keys go to *keys if
 /// asked for (the builders that refine the LBVH need them).
