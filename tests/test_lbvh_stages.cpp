@@ -217,11 +217,6 @@ TEST(LbvhStages, LeafCollapseMatchesHostReference) {
       raw.leaves_in_order = true;
       Bvh2 bvh = detail::collapse_leaves(test::context(), raw, dmesh.triangle_count, options, timer);
       Bvh2 bvh_generic = detail::collapse_leaves(test::context(), generic, dmesh.triangle_count, options, timer);
-      // The marks from the standalone mark kernel (builders whose bottom-up pass does not write them) on
-      // LBVH's finished raw tree: the generic path's tree exactly.
-      raw.marks_done = raw.leaves_in_order = false;
-      raw.refs = Buffer<std::uint32_t>(test::context(), raw_host.refs);
-      HostBvh host_marked = detail::collapse_leaves(test::context(), raw, dmesh.triangle_count, options, timer).to_host();
       HostBvh host = bvh.to_host();
       auto expect = reference::collapse_leaves(raw_host, root, boxes, cost.ct, cost.ci, max_leaf);
       EXPECT_EQ(reference::leaf_sets(host), expect.leaves) << "max_leaf " << max_leaf << " ct " << cost.ct;
@@ -235,10 +230,6 @@ TEST(LbvhStages, LeafCollapseMatchesHostReference) {
         if (is_leaf(a)) a.left = g.left = 0;
         ASSERT_EQ(0, std::memcmp(&a, &g, sizeof(BvhNode))) << "node " << k;
       }
-      EXPECT_EQ(host_marked.refs, host_generic.refs);
-      ASSERT_EQ(host_marked.nodes.size(), host_generic.nodes.size());
-      EXPECT_EQ(0, std::memcmp(host_marked.nodes.data(), host_generic.nodes.data(),
-                               host_marked.nodes.size() * sizeof(BvhNode)));
       ASSERT_TRUE(validate(host, mesh)) << validate(host, mesh).error;
       ASSERT_TRUE(validate(host_generic, mesh)) << validate(host_generic, mesh).error;
       for (const auto& node : host.nodes)

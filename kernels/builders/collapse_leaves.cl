@@ -1,25 +1,24 @@
 /* The leaf collapse shared by every builder: from a raw binary tree (leaves of few references, parent
  * links, the root's index in a one-element buffer) to SAH-chosen leaves. A subtree N becomes one leaf when |N| <= MAX_LEAF and
  * ci*|N|*A(N) <= ct*A(N) + c(left) + c(right), where c is the cheaper of the two for each child.
- * Three passes: bottom_up (boxes, sizes, costs, decisions and which nodes the final tree keeps: marks), and
- * after one scan of the marks, emit (the compacted tree, root at 0, leaves' references contiguous). */
+ * Three passes: bottom_up (boxes, sizes, costs, decisions), mark (which nodes the final tree keeps), and
+ * after one scan of mark's output, emit (the compacted tree, root at 0, leaves' references contiguous). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "builders/leaf_cost.h"
 
 /* One work-item per raw leaf, climbing while it is the second child to arrive (the first one stops), so
- * each node is finished exactly once after both children, and its marks written. Builders that fuse this pass
- * into their own bottom-up pass (LBVH) skip it; those whose pass leaves out the marks get them from mark. BOXES_BY_REFERENCE: the boxes are per reference position. */
+ * each node is finished exactly once after both children. Builders that fuse this pass into their own
+ * bottom-up pass (LBVH) skip it. BOXES_BY_REFERENCE: the boxes are per reference position. */
 __kernel void bottom_up(__global BvhNode* nodes, __global const uint* parents, __global const uint* leaves,
                         uint raw_leaf_count, __global const uint* refs, __global const float4* prim_lo,
                         __global const float4* prim_hi, __global uint* counters, __global uint* sizes,
-                        __global float* costs, __global uint* flags, float ct, float ci, uint max_leaf,
-                        __global ulong* marks) {
+                        __global float* costs, __global uint* flags, float ct, float ci, uint max_leaf) {
   uint l = get_global_id(0);
   if (l >= raw_leaf_count) return;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
   uint node = leaves[l];
-  uint first = handoff_left(nodes + node), count = handoff_right(nodes + node) & ~BVHKIT_LEAF_BIT; /* mark_zone reads them */
+  uint first = nodes[node].left, count = nodes[node].right & ~BVHKIT_LEAF_BIT;
   float4 lo = (float4)(INFINITY), hi = (float4)(-INFINITY);
   for (uint k = 0; k < count; ++k) {
 #ifdef BOXES_BY_REFERENCE  /* clipped references (spatial splits): one box per reference position */
@@ -31,25 +30,28 @@ __kernel void bottom_up(__global BvhNode* nodes, __global const uint* parents, _
     hi = fmax(hi, prim_hi[t]);
   }
   finish_leaf(nodes, node, lo, hi, count, c);
-  mark_finished(nodes, node, c, marks);
   for (uint p = parents[node]; p != BVHKIT_INVALID; p = parents[p]) {
     if (!second_to_arrive(&counters[p])) return;  /* our results are visible to the sibling */
     finish_interior(nodes, p, c);
-    mark_finished(nodes, p, c, marks);
-    node = p;
   }
-  mark_root(nodes, node, c, marks);
 }
 
-/* The marks (leaf_cost.h) for builders whose own bottom-up pass does not write them: one work-item per node,
- * each marking what finishing it decides. */
-__kernel void mark(__global BvhNode* nodes, __global uint* sizes, __global uint* flags, uint node_count,
-                   uint max_leaf, __global const uint* root, __global ulong* marks) {
+/* A node is kept when no ancestor becomes a leaf; a kept node is a leaf root when it becomes a leaf. Only
+ * ancestors with at most MAX_LEAF references can become leaves, and sizes grow upwards, so the climb stops
+ * after at most MAX_LEAF steps. marks[i] = (references of a leaf root) << 32 | (1 for a kept node), so one
+ * 64-bit scan numbers the kept nodes (low half) and places the leaves' references (high half). */
+__kernel void mark(__global const BvhNode* nodes, __global const uint* parents, __global const uint* sizes,
+                   __global const uint* flags, uint node_count, uint max_leaf, __global ulong* marks) {
   uint i = get_global_id(0);
   if (i >= node_count) return;
-  LeafCost c = {sizes, 0, flags, 0.0f, 0.0f, max_leaf};
-  mark_finished(nodes, i, c, marks);
-  if (i == root[0]) mark_root(nodes, i, c, marks);
+  uint kept = 1;
+  for (uint p = parents[i]; p != BVHKIT_INVALID && sizes[p] <= max_leaf; p = parents[p])
+    if (flags[p]) {
+      kept = 0;
+      break;
+    }
+  uint becomes_leaf = flags[i] || (nodes[i].right & BVHKIT_LEAF_BIT);
+  marks[i] = (ulong)(kept && becomes_leaf ? sizes[i] : 0u) << 32 | kept;
 }
 
 /* The final index of kept node i from the scanned marks: the root goes first, the others keep their order. */

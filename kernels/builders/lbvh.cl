@@ -126,7 +126,7 @@ __kernel void leaf_nodes(__global const uint* refs, uint n, __global const float
 }
 
 /* Apetrei 2014: the binary radix tree over the sorted keys built bottom-up in one pass, fused with the
- * leaf collapse's bottom-up rule and its marks (leaf_cost.h). Internal node i splits between keys i and i+1; leaf i is
+ * leaf collapse's bottom-up rule (leaf_cost.h). Internal node i splits between keys i and i+1; leaf i is
  * node n-1+i and references sorted position i. A node covering [l, r] hangs below the neighbouring split
  * with the longer common prefix (split r as its left child, else split l-1 as its right child); it records
  * its far end in the parent with an atomic exchange: the first child to arrive stops, the second knows the
@@ -135,7 +135,7 @@ __kernel void leaf_nodes(__global const uint* refs, uint n, __global const float
 __kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global BvhNode* nodes,
                                   __global uint* parents, __global uint* ends, __global uint* root,
                                   __global uint* sizes, __global float* costs, __global uint* flags, float ct,
-                                  float ci, uint max_leaf, __global ulong* marks) {
+                                  float ci, uint max_leaf) {
   uint i = get_global_id(0);
   if (i >= n) return;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
@@ -159,10 +159,8 @@ __kernel void hierarchy_bottom_up(__global const ulong* keys, uint n, __global B
       l = other;
     }
     finish_interior(nodes, parent, c);
-    mark_finished(nodes, parent, c, marks);
     node = parent;
   }
   parents[node] = BVHKIT_INVALID;
   root[0] = node;
-  mark_root(nodes, node, c, marks);
 }

@@ -15,7 +15,6 @@ RawTree atrbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseT
 
 void atrbvh_passes(Context& ctx, std::uint32_t n, const BuildOptions& options, RawTree& t, PhaseTimer& timer) {
   const AtrbvhOptions& ao = options.atrbvh;
-  t.marks_done = false;  // the treelets change the tree under the marks
   const std::string defines = "-DTREELET=" + std::to_string(ao.treelet);
   Kernel& starts_kernel = ctx.impl().kernel("builders/atrbvh.cl", "atrbvh_starts", defines);
   Kernel& pass = ctx.impl().kernel("builders/atrbvh.cl", "atrbvh_pass", defines);

@@ -15,11 +15,10 @@ void bottom_up(Context& ctx, RawTree& t, const BuildOptions& options, PhaseTimer
   t.costs = Buffer<float>(ctx, n);
   Buffer<std::uint32_t> counters(ctx, n);
   counters.fill_zero();
-  t.marks = Buffer<std::uint64_t>(ctx, n);
   launch(ctx, impl.kernel(src, "bottom_up", defines + (t.boxes_by_reference ? " -DBOXES_BY_REFERENCE" : "")),
          t.leaf_count, 64, t.nodes, t.parents, t.leaves, t.leaf_count, t.refs, t.prim_lo, t.prim_hi, counters, t.sizes,
-         t.costs, t.flags, options.cost.ct, options.cost.ci, options.max_leaf_size, t.marks);
-  t.bottom_up_done = t.marks_done = true;
+         t.costs, t.flags, options.cost.ct, options.cost.ci, options.max_leaf_size);
+  t.bottom_up_done = true;
   timer.mark("boxes and leaf costs (bottom-up)");
 }
 
@@ -31,14 +30,9 @@ Bvh2 collapse_leaves(Context& ctx, RawTree& t, std::uint32_t triangle_count, con
   std::uint32_t n = t.node_count;
   bottom_up(ctx, t, options, timer);
 
-  if (!t.marks_done) {
-    t.marks = Buffer<std::uint64_t>(ctx, n);
-    launch(ctx, impl.kernel(src, "mark", defines), n, 64, t.nodes, t.sizes, t.flags, n, options.max_leaf_size, t.root,
-           t.marks);
-    t.marks_done = true;
-  }
-  const Buffer<std::uint64_t>& marks = t.marks;
-  Buffer<std::uint64_t> scanned(ctx, n);
+  Buffer<std::uint64_t> marks(ctx, n), scanned(ctx, n);
+  launch(ctx, impl.kernel(src, "mark", defines), n, 64, t.nodes, t.parents, t.sizes, t.flags, n,
+         options.max_leaf_size, marks);
   std::uint64_t totals = exclusive_scan(ctx, marks, n, scanned);  // kept nodes (low), leaf references (high)
   std::uint32_t node_count = std::uint32_t(totals), ref_count = std::uint32_t(totals >> 32);
   timer.mark("collapse decisions and scan");

@@ -19,7 +19,6 @@ RawTree hlbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTi
 void hlbvh_top(Context& ctx, const Buffer<std::uint64_t>& keys, std::uint32_t n, const BuildOptions& options,
                RawTree& t, PhaseTimer& timer) {
   if (n < 2) return;
-  t.marks_done = false;  // the rebuilt top changes the tree under the marks
 
   const char* src = "builders/hlbvh.cl";
   const std::string defines = "-DTOP_BITS=" + std::to_string(options.hlbvh.top_bits);

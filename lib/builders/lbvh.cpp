@@ -37,10 +37,9 @@ void hierarchy(Context& ctx, const Buffer<std::uint64_t>& sorted_keys, std::uint
   const float ct = options.cost.ct, ci = options.cost.ci;
   launch(ctx, impl.kernel(source, "leaf_nodes"), n, 64, t.refs, n, t.prim_lo, t.prim_hi, t.nodes, t.sizes, t.costs,
          t.flags, ct, ci, options.max_leaf_size);
-  t.marks = Buffer<std::uint64_t>(ctx, t.node_count);
   launch(ctx, impl.kernel(source, "hierarchy_bottom_up"), n, 64, sorted_keys, n, t.nodes, t.parents, ends, t.root,
-         t.sizes, t.costs, t.flags, ct, ci, options.max_leaf_size, t.marks);
-  t.bottom_up_done = t.marks_done = true;
+         t.sizes, t.costs, t.flags, ct, ci, options.max_leaf_size);
+  t.bottom_up_done = true;
 }
 
 Buffer<std::uint64_t> morton_order(Context& ctx, Primitives& in, RawTree& t, PhaseTimer& timer, MortonCells cells) {

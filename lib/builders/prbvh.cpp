@@ -107,7 +107,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
     t.nodes.copy_from(best_nodes);
     t.parents.copy_from(best_parents);
   }
-  t.bottom_up_done = t.marks_done = false;  // sizes, leaf-collapse costs and marks follow the new structure
+  t.bottom_up_done = false;  // sizes and leaf-collapse costs follow the new structure
   timer.mark("prbvh reinsertion");
   if (stats) {
     stats->optimizer_iterations = iterations;

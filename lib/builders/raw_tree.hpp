@@ -27,10 +27,6 @@ struct RawTree {
   Buffer<std::uint32_t> input_errors;  ///< from Primitives::errors: checked once the build is done
   std::uint32_t node_count = 0, leaf_count = 0;
   bool bottom_up_done = false;
-  /// The leaf collapse's marks (kernels/builders/leaf_cost.h), when the bottom-up pass wrote them
-  /// (marks_done); a pass that changes the tree afterwards clears marks_done.
-  Buffer<std::uint64_t> marks;
-  bool marks_done = false;
   /// prim_lo/hi hold one box per reference position instead of per triangle: the clipped parts of
   /// spatial splits, where a triangle's references have boxes smaller than the triangle's.
   bool boxes_by_reference = false;
