@@ -273,6 +273,54 @@ TEST(Numerics, RaysStartingOnATriangle) {
   }
 }
 
+// A hit exactly at tmin or tmax is found, one ulp outside it is not, near the origin and far from it: the
+// float distance filter that spares the double plane distance (intersect.h) must reject only distances
+// that the double test rejects too, for closest and any hits.
+TEST(Numerics, HitsAtTheSegmentsEndsAreKeptOneUlpBeyondAreNot) {
+  for (float offset : {0.0f, 1e7f}) {
+    Mesh m = scenes::random_triangles(3000, 0.05f, 5);
+    scenes::transform(m, 1000.0f, offset, -offset, 0.5f * offset);
+    std::mt19937 rng(21);
+    std::uniform_real_distribution<float> u(0, 1000), d(-1, 1);
+    std::vector<Ray> rays;
+    for (int i = 0; i < 4000; ++i)
+      rays.push_back(Ray{{offset + u(rng), -offset + u(rng), 0.5f * offset + u(rng)}, 0, {d(rng), d(rng), d(rng)},
+                         INFINITY});
+    for (const auto& t : test::every_traversal()) {
+      SCOPED_TRACE(std::string(t.name) + (offset ? " far" : " near"));
+      auto first = trace_mesh(m, rays, Query::Closest, {}, t);
+      std::vector<Ray> at_ends, beyond;
+      std::vector<std::uint32_t> which;
+      for (std::size_t i = 0; i < rays.size(); ++i) {
+        if (first[i].id == BVHKIT_INVALID || !(first[i].t > 0)) continue;
+        Ray r = rays[i];
+        r.tmax = first[i].t;  // the hit at tmax
+        at_ends.push_back(r);
+        r.tmin = r.tmax;  // the hit at tmin == tmax
+        at_ends.push_back(r);
+        r = rays[i];
+        r.tmax = std::nextafter(first[i].t, 0.0f);  // the hit one ulp beyond tmax, nothing nearer
+        beyond.push_back(r);
+        which.push_back(std::uint32_t(i));
+      }
+      ASSERT_GT(which.size(), 1000u);
+      for (Query q : {Query::Closest, Query::Any}) {
+        auto ends = trace_mesh(m, at_ends, q, {}, t), out = trace_mesh(m, beyond, q, {}, t);
+        for (std::size_t k = 0; k < which.size(); ++k) {
+          const Hit& h = first[which[k]];
+          ASSERT_NE(ends[2 * k].id, BVHKIT_INVALID) << "ray " << which[k] << " hit at t = tmax = " << h.t;
+          ASSERT_NE(ends[2 * k + 1].id, BVHKIT_INVALID) << "ray " << which[k] << " hit at t = tmin = tmax";
+          if (q == Query::Closest) {
+            EXPECT_EQ(ends[2 * k].t, h.t);
+            EXPECT_EQ(ends[2 * k + 1].t, h.t);
+          }
+          ASSERT_EQ(out[k].id, BVHKIT_INVALID) << "ray " << which[k] << " hit one ulp beyond tmax";
+        }
+      }
+    }
+  }
+}
+
 TEST(Numerics, LongAndShortRaysAndFarGeometry) {
   for (const auto& t : test::every_traversal()) {
     SCOPED_TRACE(t.name);
