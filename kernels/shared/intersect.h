@@ -17,6 +17,8 @@
 /* The hot helpers must be inlined into the traversal loop (PoCL otherwise keeps them as calls). */
 #define BVHKIT_INLINE inline __attribute__((always_inline))
 
+#include "shared/lanes.h"
+
 typedef struct PreparedRay {
   float org[3], dir[3], inv[3];
   int neg[3];                       /* per axis, 1 when the direction is negative (-0 included): the ray
@@ -187,11 +189,13 @@ typedef float4 floatP;
 typedef int4 intP;
 #define vloadP vload4
 #define vstoreP vstore4
+#define lane_bitsP lane_bits4
 #else
 typedef float8 floatP;
 typedef int8 intP;
 #define vloadP vload8
 #define vstoreP vstore8
+#define lane_bitsP lane_bits8
 #endif
 #define BVHKIT_PACK_FLOATS (BVHKIT_PACK_ROWS * TRIANGLE_PACK)
 
@@ -221,14 +225,14 @@ BVHKIT_INLINE floatP edge_pack(const PreparedRay* r, ShearedP a, ShearedP b, __g
                                int vb, intP lanes) {
   floatP e = a.x * b.y - a.y * b.x;
   floatP bound = BVHKIT_EDGE_BOUND(a.x, a.y, a.err, b.x, b.y, b.err);
-  intP exact = lanes & ~isgreater(fabs(e), bound);
-  if (any(exact)) {
-    int need[TRIANGLE_PACK];
+  uint exact = lane_bitsP(lanes & ~isgreater(fabs(e), bound));
+  if (exact) {
     float value[TRIANGLE_PACK];
-    vstoreP(exact, 0, need);
     vstoreP(e, 0, value);
-    for (uint l = 0; l < TRIANGLE_PACK; ++l)
-      if (need[l]) value[l] = edge_exact(r, pack_vertex(pack, va, l), pack_vertex(pack, vb, l));
+    for (; exact; exact &= exact - 1u) {
+      uint l = lowest_bit(exact);
+      value[l] = edge_exact(r, pack_vertex(pack, va, l), pack_vertex(pack, vb, l));
+    }
     e = vloadP(0, value);
   }
   return e;
@@ -251,17 +255,15 @@ BVHKIT_INLINE bool intersect_pack(const PreparedRay* r, __global const float* pa
   const floatP zero = (floatP)(0.0f);
   intP outside = (isless(U, zero) | isless(V, zero) | isless(W, zero)) & (isgreater(U, zero) | isgreater(V, zero) | isgreater(W, zero));
   floatP det = U + V + W;
-  intP inside = lanes & ~outside & isnotequal(det, zero);
-  if (!any(inside)) return false;
-  int in[TRIANGLE_PACK];
+  uint inside = lane_bitsP(lanes & ~outside & isnotequal(det, zero));
+  if (!inside) return false;
   float dets[TRIANGLE_PACK], us[TRIANGLE_PACK], vs[TRIANGLE_PACK];
-  vstoreP(inside, 0, in);
   vstoreP(det, 0, dets);
   vstoreP(V, 0, us);
   vstoreP(W, 0, vs);
   bool hit = false;
-  for (uint l = 0; l < TRIANGLE_PACK; ++l) {
-    if (!in[l]) continue;
+  for (; inside; inside &= inside - 1u) { /* in lane order */
+    uint l = lowest_bit(inside);
     float tt = plane_distance(r, pack_vertex(pack, 0, l), pack_vertex(pack, 1, l), pack_vertex(pack, 2, l));
     if (!(tt >= r->tmin && tt <= *t)) continue;
     float inv_det = 1.0f / dets[l];

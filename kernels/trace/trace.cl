@@ -23,6 +23,7 @@
  * A leaf's index is its first triangle (TRIANGLE_PACK 1) or its first pack, its count its triangles. */
 #include "bvhkit/types.h"
 #include "shared/intersect.h"
+#include "shared/lanes.h"
 #include "shared/prefetch.h"
 
 #ifndef LAYOUT
@@ -247,34 +248,6 @@ BVHKIT_INLINE bool within_visit_limit(Slot* s, uint visit_limit, __global uint* 
   if (++s->visits <= visit_limit) return true;
   atomic_or(overflow, 2u);
   return false;
-}
-
-BVHKIT_INLINE uint lowest_bit(uint bits) { return 31u - clz(bits & (0u - bits)); }
-
-/* Bit c set where lane c of a comparison's result is true (lanes are 0 or -1). On x86 CPU devices one
- * movmsk instruction (clang's builtin, which PoCL's compiler has for its AVX targets); elsewhere a vector AND
- * and a horizontal OR, instead of testing the lanes one by one. The movmsk cut the trace kernel's
- * instructions by 7 % (callgrind, sibenik, SBVH 8-wide). */
-#if defined(__has_builtin) && defined(__AVX__)
-#if __has_builtin(__builtin_ia32_movmskps256) && __has_builtin(__builtin_ia32_movmskps)
-#define BVHKIT_MOVMSK 1
-#endif
-#endif
-BVHKIT_INLINE uint lane_bits4(int4 m) {
-#if defined(BVHKIT_MOVMSK)
-  return (uint)__builtin_ia32_movmskps(as_float4(m));
-#else
-  int4 b = m & (int4)(1, 2, 4, 8);
-  int2 b2 = b.lo | b.hi;
-  return (uint)(b2.x | b2.y);
-#endif
-}
-BVHKIT_INLINE uint lane_bits8(int8 m) {
-#if defined(BVHKIT_MOVMSK)
-  return (uint)__builtin_ia32_movmskps256(as_float8(m));
-#else
-  return lane_bits4(m.lo) | lane_bits4(m.hi) << 4;
-#endif
 }
 
 #if LAYOUT < 2
