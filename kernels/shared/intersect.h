@@ -23,7 +23,8 @@ typedef struct PreparedRay {
   float org[3], dir[3], inv[3];
   int neg[3];                       /* per axis, 1 when the direction is negative (-0 included): the ray
                                        enters a box through its high plane there */
-  int kx, ky, kz;                   /* the watertight test's axes: kz where |dir| is largest */
+  int kx, ky, kz;                   /* the watertight test's axes: kz where |dir| is largest; kz < 0 until
+                                       prepare_shear (a ray that reaches no leaf never needs them) */
   float sx, sy, smax;               /* its shear constants, and the larger of |sx|, |sy| */
   float tmin, tmax;
 } PreparedRay;
@@ -37,17 +38,25 @@ inline bool ray_is_valid(Ray r) {
 /* Written in place (not returned): copying the struct after its scalar stores made the copy's vector loads
  * wait for each store (store forwarding fails), a fifth of the set-up time of a ray that misses the scene. */
 inline void prepare_ray(PreparedRay* p, Ray r) {
-  float ad[3];
+#pragma unroll
   for (int k = 0; k < 3; ++k) {
     p->org[k] = r.org[k];
     p->dir[k] = r.dir[k];
     p->inv[k] = 1.0f / r.dir[k]; /* ±inf for ±0: the box test copes (see box_entry) */
     p->neg[k] = signbit(r.dir[k]) != 0;
-    ad[k] = fabs(r.dir[k]);
   }
+  p->kz = -1;
+  p->tmin = r.tmin;
+  p->tmax = r.tmax;
+}
+
+/* The watertight test's axes and shear constants, set up at the ray's first leaf: most of the camera rays
+ * of a scene that fills little of the image reach none. */
+inline void prepare_shear(PreparedRay* p) {
+  float ad[3] = {fabs(p->dir[0]), fabs(p->dir[1]), fabs(p->dir[2])};
   int kz = ad[0] >= ad[1] ? (ad[0] >= ad[2] ? 0 : 2) : (ad[1] >= ad[2] ? 1 : 2);
   int kx = kz == 2 ? 0 : kz + 1, ky = kx == 2 ? 0 : kx + 1;
-  if (r.dir[kz] < 0.0f) { /* keep the winding */
+  if (p->dir[kz] < 0.0f) { /* keep the winding */
     int t = kx;
     kx = ky;
     ky = t;
@@ -55,11 +64,9 @@ inline void prepare_ray(PreparedRay* p, Ray r) {
   p->kx = kx;
   p->ky = ky;
   p->kz = kz;
-  p->sx = r.dir[kx] / r.dir[kz];
-  p->sy = r.dir[ky] / r.dir[kz];
+  p->sx = p->dir[kx] / p->dir[kz];
+  p->sy = p->dir[ky] / p->dir[kz];
   p->smax = fmax(fabs(p->sx), fabs(p->sy));
-  p->tmin = r.tmin;
-  p->tmax = r.tmax;
 }
 
 /* Entry distance of the ray into the box of node b, or +inf when it misses the box within [tmin, tmax].

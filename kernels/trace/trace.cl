@@ -208,6 +208,7 @@ BVHKIT_INLINE bool test_leaf(Slot* s, __global const LeafData* tris, uint first,
 /* Tests a leaf's triangles; true when an any-hit query may stop. Not inlined: one copy of the leaf test
  * instead of one per slot and call site keeps compilation short (a call per leaf costs little). */
 __attribute__((noinline)) bool intersect_leaf(Slot* s, __global const LeafData* tris, uint first, uint count) {
+  if (s->ray.kz < 0) prepare_shear(&s->ray);
 #if PROFILE == 1
   Slot again = *s;
   again.t *= s->one;
@@ -228,6 +229,7 @@ BVHKIT_INLINE void start_ray(Slot* s, __global const Ray* rays, uint index) {
   prepare_ray(&s->ray, r);
   s->t = r.tmax;
 #if LAYOUT >= 2
+#pragma unroll
   for (int k = 0; k < 3; ++k) { /* rows: lo x, y, z, then hi x, y, z; a negative direction enters at hi */
     s->rows[k] = (k + 3 * s->ray.neg[k]) * PLANE_ROW;
     s->rows[3 + k] = (k + 3 * (1 - s->ray.neg[k])) * PLANE_ROW;
