@@ -29,10 +29,12 @@ typedef struct PreparedRay {
   float tmin, tmax;
 } PreparedRay;
 
+/* A NaN bound fails the last two comparisons; lane masks as bits (lanes.h), since all() and any() compile
+ * to ladders of shuffles. */
 inline bool ray_is_valid(Ray r) {
-  float3 o = (float3)(r.org[0], r.org[1], r.org[2]), d = (float3)(r.dir[0], r.dir[1], r.dir[2]);
-  return all(isfinite(o)) && all(isfinite(d)) && any(d != (float3)(0.0f)) && !isnan(r.tmin) && !isnan(r.tmax) &&
-         r.tmin >= 0.0f && r.tmin <= r.tmax;
+  float4 o = (float4)(r.org[0], r.org[1], r.org[2], 0.0f), d = (float4)(r.dir[0], r.dir[1], r.dir[2], 0.0f);
+  return lane_bits4(isfinite(o) & isfinite(d)) == 15u && lane_bits4(d != (float4)(0.0f)) != 0u && r.tmin >= 0.0f &&
+         r.tmin <= r.tmax;
 }
 
 /* Written in place (not returned): copying the struct after its scalar stores made the copy's vector loads
