@@ -272,8 +272,8 @@ inline Sorted sorted_triangle(float4 p, float4 q, float4 r, uint a) {
  * the point on AB or BC (x clamped to the triangle's extent; the parts only guide the split's choice,
  * spatial_parts clips the chosen split's parts exactly). */
 inline void cross_section(const Sorted* s, uint a, float x, float4* lo, float4* hi) {
-  float pa = axis_of(s->v[0], a), qa = axis_of(s->v[1], a);
-  x = clamp(x, pa, axis_of(s->v[2], a));
+  float pa = axis_of(s->v[0], a), qa = axis_of(s->v[1], a), ra = axis_of(s->v[2], a);
+  x = x < pa ? pa : x > ra ? ra : x; /* clamp() without its NaN handling: every value here is finite */
   float4 p = s->v[0] + (x - pa) * s->ac;
   float4 q = x < qa ? s->v[0] + (x - pa) * s->ab : s->v[1] + (x - qa) * s->bc;
   *lo = min4(p, q);

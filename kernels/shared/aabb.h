@@ -2,6 +2,8 @@
 #ifndef BVHKIT_AABB_H
 #define BVHKIT_AABB_H
 
+#include "shared/lanes.h"
+
 /* Surface area; 0 for an empty or inverted box, so a zero-area (flat or degenerate) box never yields NaN. */
 inline float box_area(float4 lo, float4 hi) {
   float4 d = fmax(hi - lo, (float4)(0.0f));
@@ -23,7 +25,8 @@ inline void grow_box(float4* lo, float4* hi, float4 l, float4 h) {
   *lo = min4(*lo, l);
   *hi = max4(*hi, h);
 }
-inline bool nonempty(float4 lo, float4 hi) { return lo.x <= hi.x && lo.y <= hi.y && lo.z <= hi.z; }
+/* lo <= hi on x, y and z: one vector compare and its lane bits (lanes.h), not three lane extracts. */
+inline bool nonempty(float4 lo, float4 hi) { return (lane_bits4(islessequal(lo, hi)) & 7u) == 7u; }
 
 inline float4 node_lo(__global const BvhNode* n) { return (float4)(n->lo[0], n->lo[1], n->lo[2], 0.0f); }
 inline float4 node_hi(__global const BvhNode* n) { return (float4)(n->hi[0], n->hi[1], n->hi[2], 0.0f); }
