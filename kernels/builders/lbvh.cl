@@ -4,6 +4,7 @@
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
 #include "shared/morton.h"
+#include "shared/prefetch.h"
 #include "builders/leaf_cost.h"
 #include "builders/radix_tree.h"
 
@@ -119,6 +120,14 @@ __kernel void leaf_nodes(__global const uint* refs, uint n, __global const float
   uint i = get_global_id(0);
   if (i >= n) return;
   uint t = refs[i], node = n - 1 + i;
+#if defined(BVHKIT_PREFETCH_BUILTIN)
+  /* the boxes of the leaf 16 ahead: the gather by sorted triangle is this pass's cache misses */
+  if (i + 16 < n) {
+    uint ahead = refs[i + 16];
+    __builtin_prefetch(prim_lo + ahead);
+    __builtin_prefetch(prim_hi + ahead);
+  }
+#endif
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
   handoff_store(&nodes[node].left, i);
   handoff_store(&nodes[node].right, BVHKIT_LEAF_BIT | 1u);
