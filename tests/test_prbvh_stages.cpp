@@ -46,13 +46,19 @@ bool inside(const HostRaw& t, std::uint32_t x, std::uint32_t subtree) {
   return false;
 }
 
-// Moving n above x, as apply_moves does it.
+// Moving n above x, as apply_moves does it (either may change the root).
 HostRaw moved(HostRaw t, std::uint32_t n, std::uint32_t x) {
   std::uint32_t p = t.parents[n], s = t.nodes[p].left == n ? t.nodes[p].right : t.nodes[p].left, g = t.parents[p];
-  (t.nodes[g].left == p ? t.nodes[g].left : t.nodes[g].right) = s;
+  if (g == BVHKIT_INVALID)
+    t.root = s;
+  else
+    (t.nodes[g].left == p ? t.nodes[g].left : t.nodes[g].right) = s;
   t.parents[s] = g;
   std::uint32_t q = t.parents[x];
-  (t.nodes[q].left == x ? t.nodes[q].left : t.nodes[q].right) = p;
+  if (q == BVHKIT_INVALID)
+    t.root = p;
+  else
+    (t.nodes[q].left == x ? t.nodes[q].left : t.nodes[q].right) = p;
   t.parents[p] = q;
   t.nodes[p].left = x;
   t.nodes[p].right = n;
@@ -66,46 +72,82 @@ detail::RawTree lbvh_raw(Context& ctx, const DeviceMesh& mesh, const BuildOption
   return detail::lbvh(ctx, in, o, timer);
 }
 
+// Every candidate's move from find_moves against the brute force on the same tree; counts the best moves
+// that take a child of the root elsewhere (root_child) and those that insert above the root (above_root).
+void check_best_moves(Context& ctx, detail::RawTree& t, HostRaw host, const std::string& name,
+                      std::size_t& root_child, std::size_t& above_root) {
+  const double before = refit_and_measure(host), root_area = area(host.nodes[host.root]);
+  const std::uint32_t n = t.node_count;
+  Buffer<float> gains(ctx, n);
+  Buffer<std::uint32_t> targets(ctx, n), tops(ctx, n);
+  const float min_gain = float(root_area * 1e-7);
+  detail::prbvh_find_moves(ctx, t, 0, 1, n, min_gain, 0.0f, 1, 0, gains, targets, tops);
+  auto g = gains.download();
+  auto x = targets.download();
+  std::size_t improvable = 0;
+  for (std::uint32_t c = 0; c < n; ++c) {
+    SCOPED_TRACE(name + " node " + std::to_string(c));
+    double best = 0;
+    std::uint32_t p = host.parents[c], best_target = BVHKIT_INVALID;
+    if (c != host.root)  // moves that change the root included
+      for (std::uint32_t target = 0; target < n; ++target) {
+        if (target == p || inside(host, target, c)) continue;
+        HostRaw m = moved(host, c, target);
+        if (double gain = before - refit_and_measure(m); gain > best) best = gain, best_target = target;
+      }
+    if (best <= min_gain) {
+      EXPECT_EQ(x[c], BVHKIT_INVALID) << "a move where none gains";
+      continue;
+    }
+    ++improvable;
+    root_child += p == host.root;
+    above_root += best_target == host.root;
+    EXPECT_NEAR(g[c], best, 1e-4 * root_area) << "the search missed the best move";
+    ASSERT_NE(x[c], BVHKIT_INVALID);
+    HostRaw m = moved(host, c, x[c]);
+    EXPECT_NEAR(before - refit_and_measure(m), g[c], 1e-4 * root_area) << "the gain is not the move's";
+  }
+  EXPECT_GT(improvable, 0u) << "a tree with no improving move: the test would be empty";
+}
+
 }  // namespace
 
 TEST(PrbvhStages, BestMovesMatchBruteForce) {
   Context& ctx = test::context();
+  std::size_t root_child = 0, above_root = 0;
   for (std::uint32_t seed : {1u, 2u, 3u, 4u}) {
     Mesh mesh = scenes::random_triangles(24 + 8 * seed, 0.15f, seed);
     DeviceMesh dmesh(ctx, mesh);
     detail::RawTree t = lbvh_raw(ctx, dmesh, {});
-    HostRaw host{t.nodes.download(), t.parents.download(), t.root.download_one(0)};
-    const double before = refit_and_measure(host), root_area = area(host.nodes[host.root]);
-    const std::uint32_t n = t.node_count;
-    Buffer<float> gains(ctx, n);
-    Buffer<std::uint32_t> targets(ctx, n), tops(ctx, n);
-    const float min_gain = float(root_area * 1e-7);
-    detail::prbvh_find_moves(ctx, t, 0, 1, n, min_gain, 0.0f, 1, 0, gains, targets, tops);
-    auto g = gains.download();
-    auto x = targets.download();
-    std::size_t improvable = 0;
-    for (std::uint32_t c = 0; c < n; ++c) {
-      SCOPED_TRACE("seed " + std::to_string(seed) + " node " + std::to_string(c));
-      double best = 0;
-      std::uint32_t p = host.parents[c];
-      if (c != host.root && p != host.root)
-        for (std::uint32_t target = 0; target < n; ++target) {
-          if (target == host.root || target == p || inside(host, target, c)) continue;
-          HostRaw m = moved(host, c, target);
-          best = std::max(best, before - refit_and_measure(m));
-        }
-      if (best <= min_gain) {
-        EXPECT_EQ(x[c], BVHKIT_INVALID) << "a move where none gains";
-        continue;
-      }
-      ++improvable;
-      EXPECT_NEAR(g[c], best, 1e-4 * root_area) << "the search missed the best move";
-      ASSERT_NE(x[c], BVHKIT_INVALID);
-      HostRaw m = moved(host, c, x[c]);
-      EXPECT_NEAR(before - refit_and_measure(m), g[c], 1e-4 * root_area) << "the gain is not the move's";
-    }
-    EXPECT_GT(improvable, 0u) << "an LBVH of random triangles with no improving move: the test would be empty";
+    check_best_moves(ctx, t, {t.nodes.download(), t.parents.download(), t.root.download_one(0)},
+                     "seed " + std::to_string(seed), root_child, above_root);
   }
+  // Trees whose best moves change the root: one far triangle taken from under the root down into the
+  // cluster (its way back is above the new root), and a leaf of the cluster put above the root (its way
+  // back takes a child of the root elsewhere).
+  Mesh mesh = scenes::random_triangles(40, 0.15f, 9);
+  const std::uint32_t far = std::uint32_t(mesh.vertex_count());
+  for (float v : {9.0f, 9.0f, 9.0f, 9.1f, 9.0f, 9.0f, 9.0f, 9.1f, 9.0f}) mesh.positions.push_back(v);
+  for (std::uint32_t k = 0; k < 3; ++k) mesh.indices.push_back(far + k);
+  DeviceMesh dmesh(ctx, mesh);
+  detail::RawTree t = lbvh_raw(ctx, dmesh, {});
+  HostRaw host{t.nodes.download(), t.parents.download(), t.root.download_one(0)};
+  const std::uint32_t n = t.node_count, first_leaf = n - t.leaf_count;
+  std::uint32_t far_leaf = BVHKIT_INVALID;
+  for (std::uint32_t i = first_leaf; i < n; ++i)
+    if (host.nodes[i].lo[0] > 5.0f) far_leaf = i;
+  ASSERT_NE(far_leaf, BVHKIT_INVALID);
+  std::uint32_t deep = first_leaf == far_leaf ? first_leaf + 1 : first_leaf;
+  host = moved(host, far_leaf, deep);
+  std::uint32_t cluster_leaf = deep + 1 == far_leaf ? deep + 2 : deep + 1;
+  host = moved(host, cluster_leaf, host.root);
+  refit_and_measure(host);
+  t.nodes.upload(host.nodes);
+  t.parents.upload(host.parents);
+  t.root.upload(&host.root, 1);
+  check_best_moves(ctx, t, host, "far triangle", root_child, above_root);
+  EXPECT_GT(root_child, 0u) << "no best move takes a child of the root elsewhere: those moves go unchecked";
+  EXPECT_GT(above_root, 0u) << "no best move inserts above the root: those moves go unchecked";
 }
 
 TEST(PrbvhStages, NeverAboveTheStartReturnsTheBestTreeAndRepeats) {

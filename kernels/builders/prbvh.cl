@@ -74,8 +74,9 @@ inline float uniform(uint seed, uint iteration, uint candidate) {
 }
 
 /* Candidates first, first + stride, ...: each finds its best move whose gain beats the threshold (min_gain
- * when temperature is 0, else tau as above), else target BVHKIT_INVALID. Nodes whose parent is the root
- * stay (moving them would change the root), and nothing is inserted above the root. */
+ * when temperature is 0, else tau as above), else target BVHKIT_INVALID. Moves may change the root: a child
+ * of the root moved elsewhere leaves its sibling as the root, and a node reinserted above the root makes
+ * its old parent the new root (the root's box, all leaves' union, never changes). */
 __kernel void find_moves(__global const BvhNode* nodes, __global const uint* parents, __global const uint* root_node,
                          uint node_count, uint first, uint stride, uint candidates, float min_gain,
                          float temperature, uint seed, uint iteration, __global float* gains,
@@ -86,7 +87,7 @@ __kernel void find_moves(__global const BvhNode* nodes, __global const uint* par
   float threshold = temperature > 0.0f ? temperature * log(uniform(seed, iteration, nn)) : min_gain;
   Best best = {threshold, BVHKIT_INVALID, BVHKIT_INVALID}; /* rounding noise is no gain */
   uint p = nn < node_count && nn != root ? parents[nn] : BVHKIT_INVALID;
-  if (p != BVHKIT_INVALID && p != root) {
+  if (p != BVHKIT_INVALID) {
     BvhNode n = nodes[nn];
     float4 nlo = lo_of(n), nhi = hi_of(n);
     float an = node_area(n);
@@ -103,13 +104,13 @@ __kernel void find_moves(__global const BvhNode* nodes, __global const uint* par
       bhi = max4(bhi, hi_of(cb));
       search(nodes, c, false, removed, nlo, nhi, an, a, &best); /* in the other subtree of ancestor a */
       float without_n = box_area(blo, bhi);
-      if (a != root) { /* above a: a shrinks to its part without N, the new parent takes a's old box */
-        float gain = -(removed + without_n);
-        if (gain > best.gain) {
-          best.gain = gain;
-          best.target = a;
-          best.top = parents[a];
-        }
+      /* above a: a shrinks to its part without N, the new parent takes a's old box (above the root: it
+       * becomes the root, and the move changes nothing higher) */
+      float gain = -(removed + without_n);
+      if (gain > best.gain) {
+        best.gain = gain;
+        best.target = a;
+        best.top = a == root ? a : parents[a];
       }
       removed += without_n - node_area(nodes[a]);
     }
@@ -119,8 +120,9 @@ __kernel void find_moves(__global const BvhNode* nodes, __global const uint* par
   tops[k] = best.top;
 }
 
-/* Calls visit(node) for every node move k changes: N, its sibling and grandparent, the path from P up to
- * top, and the path from X up to top. */
+/* Calls visit(node) for every node move k changes: N, its sibling and grandparent (none when P is the
+ * root), the path from P up to top, and the path from X up to top. A move that changes the root visits
+ * it, so at most one such move applies per iteration. */
 #define FOR_EACH_LOCKED(visit)                                                            \
   {                                                                                       \
     uint p_ = parents[nn];                                                                \
@@ -130,7 +132,7 @@ __kernel void find_moves(__global const BvhNode* nodes, __global const uint* par
       visit(a_);                                                                          \
       if (a_ == top) break;                                                               \
     }                                                                                     \
-    visit(parents[p_]);                                                                   \
+    if (parents[p_] != BVHKIT_INVALID) visit(parents[p_]);                                \
     for (uint a_ = target; a_ != BVHKIT_INVALID; a_ = parents[a_]) {                      \
       visit(a_);                                                                          \
       if (a_ == top) break;                                                               \
@@ -174,18 +176,30 @@ __kernel void own_moves(__global const BvhNode* nodes, __global const uint* pare
   owned[k] = owns;
 }
 
-/* A move that holds all its locks relinks: P leaves (S takes its place under G), then P becomes the parent
- * of X and N in X's place; it reads and writes only nodes it has locked. applied[0] counts the moves. */
-__kernel void apply_moves(__global BvhNode* nodes, __global uint* parents, uint first, uint stride, uint candidates,
-                          __global const uint* targets, __global const uint* owned, __global uint* applied) {
+/* A move that holds all its locks relinks: P leaves (S takes its place under G, or becomes the root), then
+ * P becomes the parent of X and N in X's place (the root's, when X was the root); it reads and writes only
+ * nodes it has locked. applied[0] counts the moves. */
+__kernel void apply_moves(__global BvhNode* nodes, __global uint* parents, __global uint* root_node, uint first,
+                          uint stride, uint candidates, __global const uint* targets, __global const uint* owned,
+                          __global uint* applied) {
   uint k = get_global_id(0);
   if (k >= candidates || !owned[k]) return;
   uint nn = first + k * stride, target = targets[k];
   uint p = parents[nn], s = sibling_of(nodes, p, nn), g = parents[p];
-  if (nodes[g].left == p) nodes[g].left = s; else nodes[g].right = s;
+  if (g == BVHKIT_INVALID)
+    root_node[0] = s;
+  else if (nodes[g].left == p)
+    nodes[g].left = s;
+  else
+    nodes[g].right = s;
   parents[s] = g;
   uint q = parents[target];
-  if (nodes[q].left == target) nodes[q].left = p; else nodes[q].right = p;
+  if (q == BVHKIT_INVALID)
+    root_node[0] = p;
+  else if (nodes[q].left == target)
+    nodes[q].left = p;
+  else
+    nodes[q].right = p;
   parents[p] = q;
   nodes[p].left = target;
   nodes[p].right = nn;

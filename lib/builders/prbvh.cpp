@@ -41,7 +41,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
   Buffer<std::uint64_t> locks(ctx, n);
   Buffer<std::uint32_t> owned(ctx, n);
   Buffer<BvhNode> best_nodes(ctx, n);
-  Buffer<std::uint32_t> best_parents(ctx, n);
+  Buffer<std::uint32_t> best_parents(ctx, n), best_root(ctx, 1);  // moves may change the root
 
   auto cost = [&] {  // the raw tree's SAH cost, relative to the root's area
     launch(ctx, impl.kernel(src, "area_sums"), chunks, 64, t.nodes, n, chunk, chunks, sums);
@@ -54,6 +54,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
   if (stats) stats->optimizer_costs.clear();
   best_nodes.copy_from(t.nodes);
   best_parents.copy_from(t.parents);
+  best_root.copy_from(t.root);
   double best = start, previous = start;
   const float min_gain = float(root_area * 1e-7);
   std::uint32_t stride = std::max(1u, o.stride), iterations = 0;
@@ -75,7 +76,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
     applied.fill_zero();
     launch(ctx, lock, candidates, 64, t.nodes, t.parents, first, stride, candidates, gains, targets, tops, locks);
     launch(ctx, own, candidates, 64, t.nodes, t.parents, first, stride, candidates, gains, targets, tops, locks, owned);
-    launch(ctx, apply, candidates, 64, t.nodes, t.parents, first, stride, candidates, targets, owned, applied);
+    launch(ctx, apply, candidates, 64, t.nodes, t.parents, t.root, first, stride, candidates, targets, owned, applied);
     arrivals.fill_zero();
     launch(ctx, refit, t.leaf_count, 64, t.nodes, t.parents, t.leaves, t.leaf_count, arrivals);
     const double now = cost();
@@ -85,6 +86,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
       best = now;
       best_nodes.copy_from(t.nodes);
       best_parents.copy_from(t.parents);
+      best_root.copy_from(t.root);
     }
     const bool moved = applied.download_one(0) != 0;
     // Faded: no move, or (with a workload) less trace time saved than the iteration took, or else a
@@ -106,6 +108,7 @@ void prbvh(Context& ctx, const BuildOptions& options, RawTree& t, PhaseTimer& ti
   if (previous > best) {  // the last iteration was not the best: take the best tree back
     t.nodes.copy_from(best_nodes);
     t.parents.copy_from(best_parents);
+    t.root.copy_from(best_root);
   }
   t.bottom_up_done = false;  // sizes and leaf-collapse costs follow the new structure
   timer.mark("prbvh reinsertion");
