@@ -176,6 +176,16 @@ __kernel void own_moves(__global const BvhNode* nodes, __global const uint* pare
   owned[k] = owns;
 }
 
+/* Node `to` takes the place of child `from` of `parent` (of the root, when there is no parent). */
+inline void replace_child(__global BvhNode* nodes, __global uint* root_node, uint parent, uint from, uint to) {
+  if (parent == BVHKIT_INVALID)
+    root_node[0] = to;
+  else if (nodes[parent].left == from)
+    nodes[parent].left = to;
+  else
+    nodes[parent].right = to;
+}
+
 /* A move that holds all its locks relinks: P leaves (S takes its place under G, or becomes the root), then
  * P becomes the parent of X and N in X's place (the root's, when X was the root); it reads and writes only
  * nodes it has locked. applied[0] counts the moves. */
@@ -186,20 +196,10 @@ __kernel void apply_moves(__global BvhNode* nodes, __global uint* parents, __glo
   if (k >= candidates || !owned[k]) return;
   uint nn = first + k * stride, target = targets[k];
   uint p = parents[nn], s = sibling_of(nodes, p, nn), g = parents[p];
-  if (g == BVHKIT_INVALID)
-    root_node[0] = s;
-  else if (nodes[g].left == p)
-    nodes[g].left = s;
-  else
-    nodes[g].right = s;
+  replace_child(nodes, root_node, g, p, s);
   parents[s] = g;
   uint q = parents[target];
-  if (q == BVHKIT_INVALID)
-    root_node[0] = p;
-  else if (nodes[q].left == target)
-    nodes[q].left = p;
-  else
-    nodes[q].right = p;
+  replace_child(nodes, root_node, q, target, p);
   parents[p] = q;
   nodes[p].left = target;
   nodes[p].right = nn;
