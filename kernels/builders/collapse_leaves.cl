@@ -29,7 +29,7 @@ __kernel void bottom_up(__global BvhNode* nodes, __global const uint* parents, _
     lo = fmin(lo, prim_lo[t]);
     hi = fmax(hi, prim_hi[t]);
   }
-  finish_leaf(nodes, node, lo, hi, count, c);
+  finish_leaf(nodes, node, first, lo, hi, count, c);
   for (uint p = parents[node]; p != BVHKIT_INVALID; p = parents[p]) {
     if (!second_to_arrive(&counters[p])) return;  /* our results are visible to the sibling */
     finish_interior(nodes, p, c);

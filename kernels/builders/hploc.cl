@@ -88,9 +88,7 @@ void hploc(__global const ulong* keys, uint n, __global const uint* refs, __glob
 
   uint node = n - 1 + i, t = refs[i];
   float4 lo = prim_lo[t], hi = prim_hi[t];
-  nodes[node].left = i;
-  nodes[node].right = BVHKIT_LEAF_BIT | 1u;
-  finish_leaf(nodes, node, lo, hi, 1u, c);
+  finish_leaf(nodes, node, i, lo, hi, 1u, c);
   handoff_store4(c_lo + i, (float4)(lo.xyz, costs[node]));
   handoff_store4(c_hi + i, (float4)(hi.xyz, as_float(1u)));
   handoff_store2(c_id + i, (uint2)(node, i));

@@ -129,9 +129,7 @@ __kernel void leaf_nodes(__global const uint* refs, uint n, __global const float
   }
 #endif
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
-  handoff_store(&nodes[node].left, i);
-  handoff_store(&nodes[node].right, BVHKIT_LEAF_BIT | 1u);
-  finish_leaf(nodes, node, prim_lo[t], prim_hi[t], 1u, c);
+  finish_leaf(nodes, node, i, prim_lo[t], prim_hi[t], 1u, c);
 }
 
 /* Apetrei 2014: the binary radix tree over the sorted keys built bottom-up in one pass, fused with the

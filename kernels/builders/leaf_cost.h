@@ -15,9 +15,10 @@ typedef struct LeafCost {
   uint max_leaf;
 } LeafCost;
 
-/* A raw leaf of `count` references with box (lo, hi): it stays a leaf. */
-inline void finish_leaf(__global BvhNode* nodes, uint node, float4 lo, float4 hi, uint count, LeafCost c) {
-  handoff_set_box(nodes + node, lo, hi);
+/* A raw leaf of `count` references from `first` on, with box (lo, hi): it stays a leaf. */
+inline void finish_leaf(__global BvhNode* nodes, uint node, uint first, float4 lo, float4 hi, uint count,
+                        LeafCost c) {
+  handoff_set_node(nodes + node, lo, hi, first, BVHKIT_LEAF_BIT | count);
   handoff_store(c.sizes + node, count);
   handoff_storef(c.costs + node, c.ci * (float)count * box_area(lo, hi));
   handoff_store(c.flags + node, count <= c.max_leaf ? 1u : 0u);
@@ -38,7 +39,7 @@ inline void finish_interior(__global BvhNode* nodes, uint node, LeafCost c) {
   uint a = handoff_left(n), b = handoff_right(n);
   float4 lo = fmin(handoff_lo(nodes + a), handoff_lo(nodes + b));
   float4 hi = fmax(handoff_hi(nodes + a), handoff_hi(nodes + b));
-  handoff_set_box(n, lo, hi);
+  handoff_set_node(n, lo, hi, a, b);
   uint size = handoff_load(c.sizes + a) + handoff_load(c.sizes + b), may_be_leaf;
   float children = handoff_loadf(c.costs + a) + handoff_loadf(c.costs + b);
   handoff_storef(c.costs + node, interior_cost(box_area(lo, hi), size, children, c, &may_be_leaf));

@@ -72,9 +72,7 @@ __kernel void ploc_init(__global const uint* refs, uint n, __global const float4
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
   uint t = refs[k], node = n - 1 + k;
   float4 lo = prim_lo[t], hi = prim_hi[t];
-  nodes[node].left = k;
-  nodes[node].right = BVHKIT_LEAF_BIT | 1u;
-  finish_leaf(nodes, node, lo, hi, 1u, c);
+  finish_leaf(nodes, node, k, lo, hi, 1u, c);
   c_lo[k] = (float4)(lo.xyz, c.costs[node]);
   c_hi[k] = (float4)(hi.xyz, as_float(1u));
   c_id[k] = (uint2)(node, k);

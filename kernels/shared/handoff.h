@@ -62,6 +62,19 @@ inline void handoff_set_box(__global BvhNode* n, float4 lo, float4 hi) {
   handoff_storef(n->hi + 1, hi.y);
   handoff_storef(n->hi + 2, hi.z);
 }
+/* A node's box and children at once: two 16-byte stores where plain stores hand off (fewer stores to drain
+ * before the next arrival's atomic), one per word otherwise. */
+inline void handoff_set_node(__global BvhNode* n, float4 lo, float4 hi, uint left, uint right) {
+#if BVHKIT_ATOMIC_HANDOFF
+  handoff_set_box(n, lo, hi);
+  handoff_store(&n->left, left);
+  handoff_store(&n->right, right);
+#else
+  __global float4* words = (__global float4*)n; /* BvhNode: lo[3], left, hi[3], right */
+  words[0] = (float4)(lo.x, lo.y, lo.z, as_float(left));
+  words[1] = (float4)(hi.x, hi.y, hi.z, as_float(right));
+#endif
+}
 inline uint handoff_left(__global BvhNode* n) { return handoff_load(&n->left); }
 inline uint handoff_right(__global BvhNode* n) { return handoff_load(&n->right); }
 
