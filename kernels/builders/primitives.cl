@@ -10,14 +10,14 @@ __kernel void triangle_boxes(__global const float* positions, __global const uin
                              __global uint* flags) {
   uint c = get_global_id(0);
   uint begin = c * chunk, end = min(n, begin + chunk);
-  float4 clo = (float4)(INFINITY), chi = (float4)(-INFINITY);
+  float4 clo = (float4)(INFINITY), chi = (float4)(-INFINITY), nonfinite = (float4)(0.0f);
   uint flag = 0;
   for (uint t = begin; t < end; ++t) {
     uint3 idx = checked_indices(indices, t, vertex_count, &flag);
     float4 a = (float4)(vload3(idx.x, positions), 0.0f);
     float4 b = (float4)(vload3(idx.y, positions), 0.0f);
     float4 d = (float4)(vload3(idx.z, positions), 0.0f);
-    flag |= nonfinite_flag(a, b, d);
+    nonfinite += nonfinite_sum(a, b, d); /* tested once per chunk */
     float4 lo = fmin(fmin(a, b), d), hi = fmax(fmax(a, b), d);
     prim_lo[t] = lo;
     prim_hi[t] = hi;
@@ -27,7 +27,7 @@ __kernel void triangle_boxes(__global const float* positions, __global const uin
   }
   bounds[2 * c] = clo;
   bounds[2 * c + 1] = chi;
-  flags[c] = flag;
+  flags[c] = flag | nonfinite_flag_of(nonfinite);
 }
 
 /* Single work-item: folds the chunk bounds into bounds[0..1] and the flags into flags[0]. */

@@ -12,10 +12,13 @@ inline uint3 checked_indices(__global const uint* indices, uint t, uint vertex_c
   return (uint3)(0);
 }
 
-/* BVHKIT_INPUT_NONFINITE when a corner is infinite or NaN: x - x is 0 for a finite x and NaN otherwise, one
- * test for the three corners. */
-inline uint nonfinite_flag(float4 a, float4 b, float4 c) {
-  return any(isnan((a - a) + (b - b) + (c - c))) ? BVHKIT_INPUT_NONFINITE : 0u;
-}
+#include "shared/lanes.h"
+
+/* NaN in some lane when a corner is infinite or NaN, else 0: x - x is 0 for a finite x and NaN otherwise.
+ * Sums of these stay NaN, so a loop can add them up and test once. */
+inline float4 nonfinite_sum(float4 a, float4 b, float4 c) { return (a - a) + (b - b) + (c - c); }
+inline uint nonfinite_flag_of(float4 sum) { return lane_bits4(isnan(sum)) ? BVHKIT_INPUT_NONFINITE : 0u; }
+/* BVHKIT_INPUT_NONFINITE when a corner of the triangle is infinite or NaN. */
+inline uint nonfinite_flag(float4 a, float4 b, float4 c) { return nonfinite_flag_of(nonfinite_sum(a, b, c)); }
 
 #endif
