@@ -99,6 +99,9 @@ __kernel void morton_runs(__global const ulong* order, __global const ulong* key
     ulong high = order[i] >> MORTON_ID_BITS;
     uint stop = i;
     for (; stop < n && order[stop] >> MORTON_ID_BITS == high; ++stop) {
+#if defined(BVHKIT_PREFETCH_BUILTIN)
+      if (stop + 16 < n) __builtin_prefetch(keys + (uint)order[stop + 16]); /* the gather's misses, ahead */
+#endif
       uint id = (uint)order[stop];
       sorted_keys[stop] = keys[id];
       refs[stop] = id;
