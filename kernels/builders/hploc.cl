@@ -9,6 +9,7 @@
  * Compile-time: HGROUP (local size), MAX_CLUSTERS, MAX_RADIUS. */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
+#include "shared/prefetch.h"
 #include "builders/leaf_cost.h"
 #include "builders/clusters.h"
 #include "builders/radix_tree.h"
@@ -86,6 +87,7 @@ void hploc(__global const ulong* keys, uint n, __global const uint* refs, __glob
   __local int* nn = all_nn + lid * NN;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
 
+  prefetch_sorted_box(refs, i, n, prim_lo, prim_hi);
   uint node = n - 1 + i, t = refs[i];
   float4 lo = prim_lo[t], hi = prim_hi[t];
   finish_leaf(nodes, node, i, lo, hi, 1u, c);

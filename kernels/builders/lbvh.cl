@@ -123,14 +123,7 @@ __kernel void leaf_nodes(__global const uint* refs, uint n, __global const float
   uint i = get_global_id(0);
   if (i >= n) return;
   uint t = refs[i], node = n - 1 + i;
-#if defined(BVHKIT_PREFETCH_BUILTIN)
-  /* the boxes of the leaf 16 ahead: the gather by sorted triangle is this pass's cache misses */
-  if (i + 16 < n) {
-    uint ahead = refs[i + 16];
-    __builtin_prefetch(prim_lo + ahead);
-    __builtin_prefetch(prim_hi + ahead);
-  }
-#endif
+  prefetch_sorted_box(refs, i, n, prim_lo, prim_hi);
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
   finish_leaf(nodes, node, i, prim_lo[t], prim_hi[t], 1u, c);
 }

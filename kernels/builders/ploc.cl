@@ -12,6 +12,7 @@
  * areas: 8, fewer where local memory is short), TAIL, TAIL_GROUP (ploc_tail's local size). */
 #include "bvhkit/types.h"
 #include "shared/aabb.h"
+#include "shared/prefetch.h"
 #include "builders/leaf_cost.h"
 #include "builders/clusters.h"
 
@@ -70,6 +71,7 @@ __kernel void ploc_init(__global const uint* refs, uint n, __global const float4
   uint k = get_global_id(0);
   if (k >= n) return;
   LeafCost c = {sizes, costs, flags, ct, ci, max_leaf};
+  prefetch_sorted_box(refs, k, n, prim_lo, prim_hi);
   uint t = refs[k], node = n - 1 + k;
   float4 lo = prim_lo[t], hi = prim_hi[t];
   finish_leaf(nodes, node, k, lo, hi, 1u, c);

@@ -22,4 +22,17 @@
   } while (0)
 #endif
 
+/* Leaf passes read each sorted position's primitive box through refs, a gather that misses the cache:
+ * the boxes of the position 16 ahead are asked for first (about half of LBVH's leaf pass). */
+inline void prefetch_sorted_box(__global const uint* refs, uint i, uint n, __global const float4* lo,
+                                __global const float4* hi) {
+#if defined(BVHKIT_PREFETCH_BUILTIN)
+  if (i + 16 < n) {
+    uint ahead = refs[i + 16];
+    __builtin_prefetch(lo + ahead);
+    __builtin_prefetch(hi + ahead);
+  }
+#endif
+}
+
 #endif
