@@ -274,8 +274,8 @@ TEST(Numerics, RaysStartingOnATriangle) {
 }
 
 // A hit exactly at tmin or tmax is found, one ulp outside it is not, near the origin and far from it: the
-// float distance filter that spares the double plane distance (intersect.h) must reject only distances
-// that the double test rejects too, for closest and any hits.
+// triangle test's distance check (intersect.h) keeps the closed segment [tmin, tmax] and nothing beyond,
+// for closest and any hits.
 TEST(Numerics, HitsAtTheSegmentsEndsAreKeptOneUlpBeyondAreNot) {
   for (float offset : {0.0f, 1e7f}) {
     Mesh m = scenes::random_triangles(3000, 0.05f, 5);

@@ -105,12 +105,12 @@ __kernel void find_moves(__global const BvhNode* nodes, __global const uint* par
       search(nodes, c, false, removed, nlo, nhi, an, a, &best); /* in the other subtree of ancestor a */
       float without_n = box_area(blo, bhi);
       /* above a: a shrinks to its part without N, the new parent takes a's old box (above the root: it
-       * becomes the root, and the move changes nothing higher) */
+       * becomes the root; top is then BVHKIT_INVALID, and the locks' walks end at the root) */
       float gain = -(removed + without_n);
       if (gain > best.gain) {
         best.gain = gain;
         best.target = a;
-        best.top = a == root ? a : parents[a];
+        best.top = parents[a];
       }
       removed += without_n - node_area(nodes[a]);
     }
