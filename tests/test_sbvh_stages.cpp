@@ -192,6 +192,47 @@ TEST(SbvhStages, SpatialSplitsNearHostReference) {
   }
 }
 
+// Subtrees built in one work-item each (SbvhOptions::subtree_size) give the levels' tree bit for bit: its
+// nodes, reference order, clipped boxes and counts, whether they take over at the root, at depth 0 of a
+// mesh too small for the levels, or at many depths (small thresholds hand over small segments level by
+// level, next to larger ones that stay), with spatial splits, far from the origin and without them.
+TEST(SbvhStages, SubtreesBuildTheLevelsTree) {
+  Mesh slivers = test::crossing_slivers(400), random = scenes::random_triangles(20000, 0.2f, 5);
+  Mesh far = slivers, sphere = scenes::sphere(128, 64);
+  scenes::transform(far, 1.0f, 3.0e6f, -1.0e6f, 2.5e6f);
+  for (const Mesh* mesh : {&slivers, &random, &far, &sphere}) {
+    for (std::uint32_t max_depth : {48u, 0u}) {
+      SbvhOptions levels;
+      levels.subtree_size = 0;
+      levels.max_depth = max_depth;
+      const DeviceSbvh want = device_sbvh(*mesh, levels);
+      for (std::uint32_t subtree : {9u, 64u, 1000u, 4096u, 1u << 20}) {
+        SCOPED_TRACE("triangles " + std::to_string(mesh->triangle_count()) + ", max_depth " +
+                     std::to_string(max_depth) + ", subtree " + std::to_string(subtree));
+        SbvhOptions o = levels;
+        o.subtree_size = subtree;
+        const DeviceSbvh got = device_sbvh(*mesh, o);
+        ASSERT_EQ(got.stats.references, want.stats.references);
+        EXPECT_EQ(got.stats.spatial_splits, want.stats.spatial_splits);
+        EXPECT_EQ(got.stats.spatial_axes_skipped, want.stats.spatial_axes_skipped);
+        EXPECT_EQ(got.refs, want.refs);
+        EXPECT_EQ(got.parents, want.parents);
+        ASSERT_EQ(got.nodes.size(), want.nodes.size());
+        for (std::size_t i = 0; i < want.nodes.size(); ++i) {
+          ASSERT_EQ(got.nodes[i].left, want.nodes[i].left) << "node " << i;
+          ASSERT_EQ(got.nodes[i].right, want.nodes[i].right) << "node " << i;
+        }
+        for (std::size_t p = 0; p < want.lo.size(); ++p)
+          for (int k = 0; k < 3; ++k) {
+            ASSERT_EQ(got.lo[p].s[k], want.lo[p].s[k]) << "position " << p;
+            ASSERT_EQ(got.hi[p].s[k], want.hi[p].s[k]) << "position " << p;
+          }
+      }
+      if (max_depth > 0) EXPECT_GT(want.stats.spatial_splits, 0u);
+    }
+  }
+}
+
 // On small triangles (a tessellated sphere) the whole-box bound rules out spatial splits on many node
 // axes before any clipping, and the tree is still valid.
 TEST(SbvhStages, BoundSkipsBinningOnSmallTriangles) {

@@ -81,6 +81,10 @@ struct SbvhOptions {
   /// large triangles dozens of parts to bin for no better plane: on crytek_sponza, sibenik, stanford_bunny
   /// and dream_apartment the trees' costs stay within 0.04 % of 128 bins everywhere, in half the binning.
   std::uint32_t bins_per_reference = 2;
+  /// A node of at most this many references has its whole subtree built by one work-item (the same
+  /// tree as the level-by-level build, whose per-level launches, scans and passes over all references
+  /// cost more than they share once the nodes are this small; 0 = never; default 4096).
+  std::uint32_t subtree_size = 4096;
 };
 
 /// PRBVH's parameters (BuildOptions::prbvh).

@@ -871,3 +871,315 @@ __kernel void link_nodes(uint count, __global const uint2* node_up, __global con
   uint2 u = node_up[x];
   attach(nodes, parents, root, final_node(final_id, u.x), u.y, final_id[x]);
 }
+
+/* ---- the lower levels: one subtree per work-item ----
+ *
+ * A level's segments of at most `subtree` references leave the levels: build_subtrees builds the whole
+ * subtree of each in one work-item, with the levels' own decisions in the levels' arithmetic (the same
+ * sweep keys, bins, candidates, clipped parts, sides, budgets and stable partition), so the tree is the
+ * same; but its working set stays in cache from one of its levels to the next, and no launch, scan or
+ * atomic merge is paid per level. Each segment gets a scratch region of size + budget positions (all
+ * that its subtree can hold: a split adds at most the budget it spends, and the children's regions
+ * split the parent's exactly), in two copies: a node's references are in one copy and its children are
+ * partitioned into the other. A copy holds order 0's triangles and boxes, and orders 1 and 2 as the
+ * positions of their references in order 0 (ids). */
+
+/* Per position: whether it stays in the levels (<< 32), and at a subtree segment's start its region. */
+__kernel void subtree_flags(uint n, uint subtree, __global const uint2* seg, __global const uint* budget,
+                            __global ulong* scan_in) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  uint2 s = seg[i];
+  ulong value = 1ul << 32;
+  if (s.y - s.x <= subtree) value = s.x == i ? (ulong)(s.y - s.x + budget[i]) : 0ul;
+  scan_in[i] = value;
+}
+
+/* The segments that stay in the levels, moved together in every order: position i to the count of kept
+ * positions before it (a segment has the same range in every order, so the one map serves the ids too). */
+__kernel void compact_level(uint n, uint subtree, uint out_n, __global const ulong* placed,
+                            __global const uint2* seg, __global const uint* tri, __global const float4* lo,
+                            __global const float4* hi, __global const uint* ids, __global const uint2* up,
+                            __global const uint* budget, __global uint2* out_seg, __global uint* out_tri,
+                            __global float4* out_lo, __global float4* out_hi, __global uint* out_ids,
+                            __global uint2* out_up, __global uint* out_budget) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  uint2 s = seg[i];
+  if (s.y - s.x <= subtree) return;
+  uint at = (uint)(placed[i] >> 32), start = (uint)(placed[s.x] >> 32);
+  out_seg[at] = (uint2)(start, start + s.y - s.x);
+  if (s.x == i) {
+    out_up[at] = up[i];
+    out_budget[at] = budget[i];
+  }
+  for (uint a = 0; a < 3; ++a) {
+    out_tri[a * out_n + at] = tri[a * n + i];
+    out_lo[a * out_n + at] = lo[a * n + i];
+    out_hi[a * out_n + at] = hi[a * n + i];
+    if (a > 0) out_ids[a * out_n + at] = (uint)(placed[ids[a * n + i]] >> 32);
+  }
+}
+
+/* A subtree's node waiting for its turn: references [x, x + size) of scratch copy `copy`, room for its
+ * budget after them, its parent link, its depth. */
+typedef struct Pending {
+  uint x, size, budget, copy, depth;
+  uint2 up;
+} Pending;
+
+/* The scratch of build_subtrees: `room` positions per copy. */
+typedef struct Scratch {
+  uint room;
+  __global uint* tri;     /* copy c's order-0 triangles: c room + p */
+  __global float4* lo;    /* and boxes */
+  __global float4* hi;
+  __global uint* ids;     /* copy c's order a (1, 2): (2c + a - 1) room + p, positions in order 0 */
+  __global float* area;   /* per position of the node: the forward sweep's areas */
+  __global uchar* cls;    /* per order-0 position: the spatial split's class, then the side */
+  __global uchar* side;
+  __global float4* part_lo;  /* per order-0 position p: the clipped parts 2p (left), 2p + 1 (right) */
+  __global float4* part_hi;
+  __global uint* to_left;    /* per order-0 position: where it went in the children (large ones) */
+  __global uint* to_right;
+} Scratch;
+
+/* Order a's reference at position p of copy c, as its order-0 position. */
+inline uint order0(const Scratch* m, uint c, uint a, uint p) { return a == 0 ? p : m->ids[(2 * c + a - 1) * m->room + p]; }
+
+/* The cheapest object split of node n (sweep_costs' keys, positions relative to the node). */
+inline ulong subtree_object_split(const Scratch* m, const Pending* n) {
+  uint c = n->copy, base = c * m->room;
+  ulong best = ULONG_MAX;
+  for (uint a = 0; a < 3; ++a) {
+    float4 lo, hi;
+    empty_box(&lo, &hi);
+    for (uint j = 0; j < n->size; ++j) {
+      uint p = order0(m, c, a, n->x + j);
+      grow_box(&lo, &hi, m->lo[base + p], m->hi[base + p]);
+      m->area[n->x + j] = box_area(lo, hi);
+    }
+    empty_box(&lo, &hi);
+    for (uint j = n->size; j-- > 0;) {
+      uint p = order0(m, c, a, n->x + j);
+      if (j + 1 < n->size) best = min(best, split_key(m->area[n->x + j], box_area(lo, hi), 0, n->size, j, a));
+      grow_box(&lo, &hi, m->lo[base + p], m->hi[base + p]);
+    }
+  }
+  return best;
+}
+
+/* The best spatial split of a candidate node with box (nlo, nhi) (bin_chunks and sweep_bins: the bound on
+ * every axis, then the clipped binning where the bound does not rule the axis out); ULONG_MAX: none. */
+inline ulong subtree_spatial_split(const Scratch* m, const Pending* n, __global const float4* corners, ulong best,
+                                   float4 nlo, float4 nhi, Bins* b, __global uint* skipped) {
+  uint base = n->copy * m->room;
+  ulong spatial = ULONG_MAX;
+  for (uint a = 0; a < 3; ++a) {
+    Grid g = bin_grid(axis_of(nlo, a), axis_of(nhi, a), n->size);
+    if (!(g.hi - g.lo > 0.0f)) continue;
+    for (uint mode = BOUND; mode <= CLIPPED; ++mode) {
+      for (uint p = n->x; p < n->x + n->size; ++p)
+        bin_reference(b, mode, corners, m->tri[base + p], a, m->lo[base + p], m->hi[base + p], g);
+      ulong key = sweep_bins(b, mode, a, g);
+      clear_bins(b, b->first, b->last);
+      if (mode == CLIPPED) {
+        spatial = min(spatial, key);
+      } else if (!(key != ULONG_MAX && split_cost(key) * 0.9999f < split_cost(best))) {
+        atomic_inc(skipped);
+        break;
+      }
+    }
+  }
+  return spatial;
+}
+
+/* A spatial split of node n at plane p on axis a: spatial_parts and spatial_sides on its references; the
+ * sides' sizes in *l, *r. */
+inline void subtree_spatial_sides(const Scratch* m, const Pending* n, __global const float4* corners, uint a,
+                                  float p, uint* l, uint* r) {
+  uint base = n->copy * m->room;
+  float4 llo, lhi, rlo, rhi;
+  empty_box(&llo, &lhi);
+  empty_box(&rlo, &rhi);
+  uint nl = 0, nr = 0;
+  for (uint i = n->x; i < n->x + n->size; ++i) {
+    float4 lo = m->lo[base + i], hi = m->hi[base + i];
+    uint k;
+    if (axis_of(hi, a) <= p) {
+      k = LEFT;
+      grow_box(&llo, &lhi, lo, hi);
+    } else if (axis_of(lo, a) >= p) {
+      k = RIGHT;
+      grow_box(&rlo, &rhi, lo, hi);
+    } else {
+      float4 plo, phi;
+      k = STRADDLE;
+      if (clip_part(corners, m->tri[base + i], a, -INFINITY, p, lo, hi, &plo, &phi)) {
+        k |= LEFT;
+        m->part_lo[2 * i] = plo;
+        m->part_hi[2 * i] = phi;
+        grow_box(&llo, &lhi, plo, phi);
+      }
+      if (clip_part(corners, m->tri[base + i], a, p, INFINITY, lo, hi, &plo, &phi)) {
+        k |= RIGHT;
+        m->part_lo[2 * i + 1] = plo;
+        m->part_hi[2 * i + 1] = phi;
+        grow_box(&rlo, &rhi, plo, phi);
+      }
+    }
+    nl += (k & LEFT) != 0;
+    nr += (k & RIGHT) != 0;
+    m->cls[i] = (uchar)k;
+  }
+  float fl = (float)nl, fr = (float)nr;
+  float left_area = box_area(llo, lhi), right_area = box_area(rlo, rhi);
+  float split = left_area * fl + right_area * fr;
+  *l = *r = 0;
+  for (uint i = n->x; i < n->x + n->size; ++i) {
+    uint k = m->cls[i], d = k & 3u;
+    if (k & STRADDLE) {
+      float4 lo = m->lo[base + i], hi = m->hi[base + i];
+      bool has_l = (k & LEFT) != 0, has_r = (k & RIGHT) != 0;
+      float only_left = box_area(fmin(llo, lo), fmax(lhi, hi)) * fl + right_area * (fr - 1.0f);
+      float only_right = left_area * (fl - 1.0f) + box_area(fmin(rlo, lo), fmax(rhi, hi)) * fr;
+      if (!has_r || (has_l && only_left < split && only_left <= only_right))
+        d = LEFT;
+      else if (!has_l || only_right < split)
+        d = RIGHT;
+      else
+        d = LEFT | RIGHT;
+    }
+    m->side[i] = (uchar)d;
+    *l += d & 1u;
+    *r += d >> 1;
+  }
+}
+
+/* Per chunk: the subtree of every segment of at most `subtree` references that starts in the chunk, in
+ * one work-item, depth first (the child with the smaller region first, so the pending nodes halve their
+ * regions: a short stack). Its nodes get level ids from first_node on (counters[0]); its finished
+ * segments go to the finished store from done_base on (counters[1]). */
+#define SUBTREE_STACK 40
+__kernel void build_subtrees(uint n, uint chunk, uint subtree, uint depth, uint max_depth, float alpha,
+                             __global const float* root_area, __global const ulong* placed,
+                             __global const uint2* seg, __global const uint* tri, __global const float4* lo,
+                             __global const float4* hi, __global const uint* ids, __global const uint2* up,
+                             __global const uint* budget, __global const float4* corners, uint room,
+                             __global uint* s_tri, __global float4* s_lo, __global float4* s_hi,
+                             __global uint* s_ids, __global float* s_area, __global uchar* s_cls,
+                             __global uchar* s_side, __global float4* s_part_lo, __global float4* s_part_hi,
+                             __global uint* s_to_left, __global uint* s_to_right, uint first_node,
+                             __global uint2* node_up, uint done_base, __global uint2* done_seg,
+                             __global uint2* done_up, __global uint* done_tri, __global float4* done_lo,
+                             __global float4* done_hi, __global uint* counters, __global uint* spatial_splits,
+                             __global uint* skipped) {
+  Scratch m = {room, s_tri, s_lo, s_hi, s_ids, s_area, s_cls, s_side, s_part_lo, s_part_hi, s_to_left, s_to_right};
+  uint begin = get_global_id(0) * chunk, end = min(n, begin + chunk);
+  Bins b;
+  clear_bins(&b, 0, BINS - 1);
+  Pending stack[SUBTREE_STACK];
+  float root = depth > 0 ? root_area[0] : 0.0f;  /* the root's own subtree: set at the root (classify's) */
+  for (uint i = begin; i < end; ++i) {
+    uint2 s = seg[i];
+    if (s.x != i || s.y - s.x > subtree) continue;
+    /* the segment into copy 0 of its region: order 0 as it is, orders 1 and 2 as region positions */
+    uint x = (uint)placed[i], size = s.y - s.x;
+    for (uint j = 0; j < size; ++j) {
+      m.tri[x + j] = tri[i + j];
+      m.lo[x + j] = lo[i + j];
+      m.hi[x + j] = hi[i + j];
+      m.ids[x + j] = x + ids[n + i + j] - i;
+      m.ids[room + x + j] = x + ids[2 * n + i + j] - i;
+    }
+    Pending whole = {x, size, budget[i], 0u, depth, up[i]};
+    uint top = 0;
+    stack[top++] = whole;
+    while (top > 0) {
+      Pending nd = stack[--top];
+      uint c = nd.copy, base = c * room, next = (1u - c) * room;
+      ulong best = subtree_object_split(&m, &nd);
+      uint ab = split_axis(best), mid = split_of(best, 0, nd.size);
+      /* classify: a candidate for a spatial split? */
+      uint kind = OBJECT, l = mid, r = nd.size - mid, sa = 0;
+      if (nd.depth < max_depth && nd.budget >= 1) {
+        float4 llo, lhi, rlo, rhi;
+        empty_box(&llo, &lhi);
+        empty_box(&rlo, &rhi);
+        for (uint j = 0; j < nd.size; ++j) {
+          uint p = order0(&m, c, ab, nd.x + j);
+          if (j < mid) grow_box(&llo, &lhi, m.lo[base + p], m.hi[base + p]);
+          else grow_box(&rlo, &rhi, m.lo[base + p], m.hi[base + p]);
+        }
+        float4 olo = fmax(llo, rlo), ohi = fmin(lhi, rhi), nlo = fmin(llo, rlo), nhi = fmax(lhi, rhi);
+        if (nd.depth == 0) root = box_area(nlo, nhi);
+        if (nonempty(olo, ohi) && box_area(olo, ohi) > alpha * root) {
+          ulong key = subtree_spatial_split(&m, &nd, corners, best, nlo, nhi, &b, skipped);
+          if (key != ULONG_MAX && split_cost(key) < split_cost(best)) {
+            sa = spatial_axis(key);
+            float plane = bin_plane(bin_grid(axis_of(nlo, sa), axis_of(nhi, sa), nd.size), (uint)key & 0xffffu);
+            subtree_spatial_sides(&m, &nd, corners, sa, plane, &l, &r);
+            kind = SPATIAL;
+            if (l == 0 || r == 0 || l + r - nd.size > nd.budget) kind = OBJECT;
+          }
+        }
+      }
+      if (kind == OBJECT) {
+        l = mid;
+        r = nd.size - mid;
+        for (uint j = 0; j < nd.size; ++j) m.side[order0(&m, c, ab, nd.x + j)] = j < mid ? LEFT : RIGHT;
+      } else {
+        atomic_inc(spatial_splits);
+      }
+      /* the node, its children's places, budgets and regions (link_level's arithmetic) */
+      uint node = first_node + atomic_inc(&counters[0]);
+      node_up[node] = nd.up;
+      uint left_over = nd.budget - (l + r - nd.size);
+      uint left_budget = (uint)((ulong)left_over * l / (l + r));
+      uint2 size2 = (uint2)(l, r), first;
+      uint finished = (l > SMALL ? 0u : l) + (r > SMALL ? 0u : r);
+      uint done_at = finished ? done_base + atomic_add(&counters[1], finished) : 0u;
+      first.x = l > SMALL ? nd.x : done_at;
+      first.y = r > SMALL ? nd.x + l + left_budget : done_at + (l > SMALL ? 0u : l);
+      if (l <= SMALL) done_up[first.x] = (uint2)(node, 0);
+      if (r <= SMALL) done_up[first.y] = (uint2)(node, 1);
+      /* the stable, duplicating partition of every order (scatter's) */
+      for (uint a = 0; a < 3; ++a) {
+        uint2 before = (uint2)(0);
+        for (uint j = 0; j < nd.size; ++j) {
+          uint p = order0(&m, c, a, nd.x + j), d = m.side[p], t = m.tri[base + p];
+          for (uint k = 0; k < 2; ++k) {
+            if (!(d & (1u << k))) continue;
+            uint child_size = k == 0 ? size2.x : size2.y, child_first = k == 0 ? first.x : first.y;
+            uint at = child_first + (k == 0 ? before.x : before.y);
+            __global uint* to = k == 0 ? m.to_left : m.to_right;
+            if (child_size > SMALL) {
+              if (a == 0) {
+                m.tri[next + at] = t;
+                m.lo[next + at] = d == 3u ? m.part_lo[2 * p + k] : m.lo[base + p];
+                m.hi[next + at] = d == 3u ? m.part_hi[2 * p + k] : m.hi[base + p];
+                to[p] = at;
+              } else {
+                m.ids[(2 * (1u - c) + a - 1) * room + at] = to[p];
+              }
+            } else {
+              done_tri[3 * at + a] = t;
+              if (a == 0) {
+                done_lo[at] = d == 3u ? m.part_lo[2 * p + k] : m.lo[base + p];
+                done_hi[at] = d == 3u ? m.part_hi[2 * p + k] : m.hi[base + p];
+                done_seg[at] = (uint2)(child_first, child_first + child_size);
+              }
+            }
+          }
+          before += (uint2)(d & 1u, d >> 1);
+        }
+      }
+      /* the large children, the one with the smaller region on top */
+      Pending left = {first.x, l, left_budget, 1u - c, nd.depth + 1, (uint2)(node, 0)};
+      Pending right = {first.y, r, left_over - left_budget, 1u - c, nd.depth + 1, (uint2)(node, 1)};
+      bool right_first = l + left.budget <= r + right.budget;
+      if (right_first ? r > SMALL : l > SMALL) stack[top++] = right_first ? right : left;
+      if (right_first ? l > SMALL : r > SMALL) stack[top++] = right_first ? left : right;
+    }
+  }
+}

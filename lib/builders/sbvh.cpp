@@ -2,6 +2,7 @@
 // nodes per round of launches, with spatial splits duplicating references, each small child put aside in the
 // finished store, until no large segment is left; the final numbering, sah.cl's small-segment finish and the
 // shared leaf collapse do the rest.
+#include <algorithm>
 #include <memory>
 #include <string>
 
@@ -106,6 +107,42 @@ class SbvhBuilder {
            done_.tri, done_.lo, done_.hi);
     done_.count = n;
     return std::make_unique<Level>(ctx_, 0);
+  }
+
+  // The segments of `cur` (at depth `depth`) of at most subtree_size references, each one's whole subtree in
+  // one work-item (sbvh.cl's build_subtrees); returns the level of the other segments.
+  std::unique_ptr<Level> subtrees(std::unique_ptr<Level> cur, std::uint32_t depth) {
+    const std::uint32_t r = cur->n, subtree = options_.sbvh.subtree_size;
+    if (subtree <= small) return cur;
+    Buffer<std::uint64_t> scan_in(ctx_, r), placed(ctx_, r);
+    launch(ctx_, kernel(src, "subtree_flags"), r, 64, r, subtree, cur->seg, cur->budget, scan_in);
+    const std::uint64_t totals = exclusive_scan(ctx_, scan_in, r, placed);  // (kept positions, scratch room)
+    const std::uint32_t kept = std::uint32_t(totals >> 32), room = std::uint32_t(totals);
+    if (kept == r) return cur;
+    {
+      AllocationPurpose purpose(ctx_, "the sbvh subtrees' scratch (" + std::to_string(room) + " positions)");
+      Buffer<std::uint32_t> tri(ctx_, 2 * std::size_t(room)), ids(ctx_, 4 * std::size_t(room)), to_left(ctx_, room),
+          to_right(ctx_, room);
+      Buffer<cl_float4> lo(ctx_, 2 * std::size_t(room)), hi(ctx_, 2 * std::size_t(room)),
+          part_lo(ctx_, 2 * std::size_t(room)), part_hi(ctx_, 2 * std::size_t(room));
+      Buffer<float> area(ctx_, room);
+      Buffer<std::uint8_t> cls(ctx_, room), side(ctx_, room);
+      done_.reserve(ctx_, done_.count + room);
+      counters_.fill_zero();
+      const std::uint32_t items = std::clamp<std::uint32_t>(r / 1024, 1, 4096), chunk = (r + items - 1) / items;
+      launch(ctx_, kernel(src, "build_subtrees"), items, 1, r, chunk, subtree, depth, options_.sbvh.max_depth,
+             options_.sbvh.alpha, root_area_, placed, cur->seg, cur->tri, cur->lo, cur->hi, cur->ids, cur->up,
+             cur->budget, corners_, room, tri, lo, hi, ids, area, cls, side, part_lo, part_hi, to_left, to_right,
+             first_node_, node_up_, done_.count, done_.seg, done_.up, done_.tri, done_.lo, done_.hi, counters_,
+             spatial_splits_, skipped_);
+      const std::vector<std::uint32_t> counts = counters_.download();
+      first_node_ += counts[0];
+      done_.count += counts[1];
+    }
+    auto next = std::make_unique<Level>(ctx_, kept);
+    launch(ctx_, kernel(src, "compact_level"), r, 64, r, subtree, kept, placed, cur->seg, cur->tri, cur->lo, cur->hi,
+           cur->ids, cur->up, cur->budget, next->seg, next->tri, next->lo, next->hi, next->ids, next->up, next->budget);
+    return next;
   }
 
   // One level: the splits of its large segments and the duplicating partition into the next level; sets
@@ -258,7 +295,13 @@ RawTree sbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTim
   SbvhBuilder builder(ctx, *in.mesh, options, n);
   std::unique_ptr<Level> cur = builder.first_level(t, n);
   timer.mark("sbvh: centroid orders (3 sorts)");
-  for (std::uint32_t depth = 0, large = n > small ? 1 : 0; large > 0; ++depth) cur = builder.level(*cur, depth, large);
+  for (std::uint32_t depth = 0, large = n > small ? 1 : 0; large > 0; ++depth) {
+    cur = builder.subtrees(std::move(cur), depth);
+    if (cur->n > 0)
+      cur = builder.level(*cur, depth, large);
+    else
+      large = 0;
+  }
   timer.mark("sbvh: levels of sweeps, spatial splits and partitions");
   builder.finish(t, stats);
   timer.mark("sbvh: numbering and segments of at most 8 references");
