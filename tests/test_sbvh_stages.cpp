@@ -203,10 +203,10 @@ TEST(SbvhStages, SubtreesBuildTheLevelsTree) {
   for (const Mesh* mesh : {&slivers, &random, &far, &sphere}) {
     for (std::uint32_t max_depth : {48u, 0u}) {
       SbvhOptions levels;
-      levels.subtree_size = 0;
+      levels.subtree_size = 1;  // levels only
       levels.max_depth = max_depth;
       const DeviceSbvh want = device_sbvh(*mesh, levels);
-      for (std::uint32_t subtree : {9u, 64u, 1000u, 4096u, 1u << 20}) {
+      for (std::uint32_t subtree : {9u, 64u, 1000u, 0u, 1u << 20}) {
         SCOPED_TRACE("triangles " + std::to_string(mesh->triangle_count()) + ", max_depth " +
                      std::to_string(max_depth) + ", subtree " + std::to_string(subtree));
         SbvhOptions o = levels;

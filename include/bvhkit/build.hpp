@@ -81,10 +81,11 @@ struct SbvhOptions {
   /// large triangles dozens of parts to bin for no better plane: on crytek_sponza, sibenik, stanford_bunny
   /// and dream_apartment the trees' costs stay within 0.04 % of 128 bins everywhere, in half the binning.
   std::uint32_t bins_per_reference = 2;
-  /// A node of at most this many references has its whole subtree built by one work-item (the same
-  /// tree as the level-by-level build, whose per-level launches, scans and passes over all references
-  /// cost more than they share once the nodes are this small; 0 = never; default 4096).
-  std::uint32_t subtree_size = 4096;
+  /// A node of at most this many references has its whole subtree built by one work-item: the same
+  /// tree as the level-by-level build, whose launches, scans and passes over all of a level's references
+  /// cost more than one core spends on a subtree once there are a few subtrees per core. 0 (default):
+  /// max(4096, triangles / (2 * compute units)); up to 8: never (levels only).
+  std::uint32_t subtree_size = 0;
 };
 
 /// PRBVH's parameters (BuildOptions::prbvh).

@@ -305,15 +305,24 @@ inline void bin_reference(Bins* b, uint mode, __global const float4* corners, ui
   }
   Sorted s = sorted_triangle(corners[3 * t], corners[3 * t + 1], corners[3 * t + 2], a);
   /* A lies in bin b0 or left of it, C in b1 or right of it (the reference's box is within the triangle's),
-   * and outside the box a vertex only widens the part that the box then cuts back. */
+   * and outside the box a vertex only widens the part that the box then cuts back. The planes between
+   * the bins are inner ones (k + 1 < count); cross_section's values, its axis tests hoisted. */
   uint kb = clamp(bin_of(g, axis_of(s.v[1], a)), b0, b1);
+  float pa = axis_of(s.v[0], a), qa = axis_of(s.v[1], a), ra = axis_of(s.v[2], a);
+  int4 on_axis = (int4)(a == 0 ? -1 : 0, a == 1 ? -1 : 0, a == 2 ? -1 : 0, 0);
   float4 cut_lo = s.v[0], cut_hi = s.v[0];  /* what bounds the bin on its left: A, then each plane's cut */
   for (uint k = b0; k <= b1; ++k) {
     float4 plo = cut_lo, phi = cut_hi;
-    if (k < b1)
-      cross_section(&s, a, bin_plane(g, k + 1), &cut_lo, &cut_hi);
-    else
+    if (k < b1) {
+      float x = g.lo + g.width * (float)(k + 1);
+      x = x < pa ? pa : x > ra ? ra : x;
+      float4 p = s.v[0] + (x - pa) * s.ac;
+      float4 q = x < qa ? s.v[0] + (x - pa) * s.ab : s.v[1] + (x - qa) * s.bc;
+      cut_lo = select(min4(p, q), (float4)(x), on_axis);
+      cut_hi = select(max4(p, q), (float4)(x), on_axis);
+    } else {
       cut_lo = cut_hi = s.v[2];
+    }
     grow_box(&plo, &phi, cut_lo, cut_hi);
     if (k == kb) grow_box(&plo, &phi, s.v[1], s.v[1]);
     plo = max4(plo, box_lo);

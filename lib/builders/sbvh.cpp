@@ -87,7 +87,8 @@ class SbvhBuilder {
       : ctx_(ctx), mesh_(mesh), options_(options),
         defines_("-DSMALL=" + std::to_string(small) + " -DBINS=" + std::to_string(options.sbvh.bins) +
                  " -DBINS_PER_REF=" + std::to_string(options.sbvh.bins_per_reference)),
-        node_up_(ctx, 2 * std::size_t(n)), corners_(ctx, 3 * std::size_t(n)), counters_(ctx, 2), spatial_splits_(ctx, 1), skipped_(ctx, 1), root_area_(ctx, 1) {
+        node_up_(ctx, 2 * std::size_t(n)), corners_(ctx, 3 * std::size_t(n)), counters_(ctx, 2), spatial_splits_(ctx, 1), skipped_(ctx, 1), root_area_(ctx, 1),
+        subtree_(subtree_size(ctx, options, n)) {
     spatial_splits_.fill_zero();
     skipped_.fill_zero();
     launch(ctx_, kernel(src, "gather_corners"), n, 64, n, mesh_.positions, mesh_.indices,
@@ -112,7 +113,7 @@ class SbvhBuilder {
   // The segments of `cur` (at depth `depth`) of at most subtree_size references, each one's whole subtree in
   // one work-item (sbvh.cl's build_subtrees); returns the level of the other segments.
   std::unique_ptr<Level> subtrees(std::unique_ptr<Level> cur, std::uint32_t depth) {
-    const std::uint32_t r = cur->n, subtree = options_.sbvh.subtree_size;
+    const std::uint32_t r = cur->n, subtree = subtree_;
     if (subtree <= small) return cur;
     Buffer<std::uint64_t> scan_in(ctx_, r), placed(ctx_, r);
     launch(ctx_, kernel(src, "subtree_flags"), r, 64, r, subtree, cur->seg, cur->budget, scan_in);
@@ -271,6 +272,15 @@ class SbvhBuilder {
     return next;
   }
 
+  // The subtree size: as asked, or by default large enough that the subtrees take over once there are
+  // about two per compute unit (one work-item builds a subtree in less time than the levels' launches
+  // take on two cores: crytek_sponza on 2 cores, fastest 3 of 4-5 alternating rounds: the levels alone
+  // 645-825 ms, 4096 references 549-643, 32768 521-536, n/4 = 65536 470-509, 131072 699-783).
+  static std::uint32_t subtree_size(Context& ctx, const BuildOptions& options, std::uint32_t n) {
+    if (options.sbvh.subtree_size > 0) return options.sbvh.subtree_size;
+    return std::max(4096u, n / (2 * std::max(1u, ctx.device().compute_units)));
+  }
+
   Context& ctx_;
   const DeviceMesh& mesh_;
   const BuildOptions& options_;
@@ -282,6 +292,7 @@ class SbvhBuilder {
   Buffer<std::uint32_t> counters_, spatial_splits_, skipped_;
   Buffer<float> root_area_;
   std::uint32_t first_node_ = 0;
+  const std::uint32_t subtree_;
 };
 
 }  // namespace
