@@ -268,21 +268,6 @@ inline Sorted sorted_triangle(float4 p, float4 q, float4 r, uint a) {
   s.bc = slope(q, r, a);
   return s;
 }
-/* The box of the triangle's cross-section with the plane x[a] = x: from the point on the long edge AC to
- * the point on AB or BC (x clamped to the triangle's extent; the parts only guide the split's choice,
- * spatial_parts clips the chosen split's parts exactly). */
-inline void cross_section(const Sorted* s, uint a, float x, float4* lo, float4* hi) {
-  float pa = axis_of(s->v[0], a), qa = axis_of(s->v[1], a), ra = axis_of(s->v[2], a);
-  x = x < pa ? pa : x > ra ? ra : x; /* clamp() without its NaN handling: every value here is finite */
-  float4 p = s->v[0] + (x - pa) * s->ac;
-  float4 q = x < qa ? s->v[0] + (x - pa) * s->ab : s->v[1] + (x - qa) * s->bc;
-  *lo = min4(p, q);
-  *hi = max4(p, q);
-  if (a == 0) lo->x = hi->x = x;
-  if (a == 1) lo->y = hi->y = x;
-  if (a == 2) lo->z = hi->z = x;
-}
-
 /* Adds one reference to the bins of axis a: one entry and one exit, and its box (BOUND) or its part in
  * every bin it spans (CLIPPED): a bin's part is the box of the cross-sections at its two planes and the
  * vertices between them, within the reference's box (each plane's cross-section serves the bins on both
@@ -305,8 +290,11 @@ inline void bin_reference(Bins* b, uint mode, __global const float4* corners, ui
   }
   Sorted s = sorted_triangle(corners[3 * t], corners[3 * t + 1], corners[3 * t + 2], a);
   /* A lies in bin b0 or left of it, C in b1 or right of it (the reference's box is within the triangle's),
-   * and outside the box a vertex only widens the part that the box then cuts back. The planes between
-   * the bins are inner ones (k + 1 < count); cross_section's values, its axis tests hoisted. */
+   * and outside the box a vertex only widens the part that the box then cuts back. A cut is the box of
+   * the triangle's cross-section with the plane x[a] = x: from the point on the long edge AC to the point
+   * on AB or BC (x clamped to the triangle's extent without clamp()'s NaN handling: every value here is
+   * finite). The cuts only guide the split's choice; spatial_parts clips the chosen split's parts exactly.
+   * The planes between the bins are inner ones (k + 1 < count). */
   uint kb = clamp(bin_of(g, axis_of(s.v[1], a)), b0, b1);
   float pa = axis_of(s.v[0], a), qa = axis_of(s.v[1], a), ra = axis_of(s.v[2], a);
   int4 on_axis = (int4)(a == 0 ? -1 : 0, a == 1 ? -1 : 0, a == 2 ? -1 : 0, 0);
