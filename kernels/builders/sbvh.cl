@@ -976,8 +976,13 @@ inline ulong subtree_spatial_split(const Scratch* m, const Pending* n, __global 
     Grid g = bin_grid(axis_of(nlo, a), axis_of(nhi, a), n->size);
     if (!(g.hi - g.lo > 0.0f)) continue;
     for (uint mode = BOUND; mode <= CLIPPED; ++mode) {
-      for (uint p = n->x; p < n->x + n->size; ++p)
+      for (uint p = n->x; p < n->x + n->size; ++p) {
+#if defined(BVHKIT_PREFETCH_BUILTIN)
+        /* the corners of the reference 8 ahead, as in bin_chunks */
+        if (mode == CLIPPED && p + 8 < n->x + n->size) __builtin_prefetch(corners + 3 * m->tri[base + p + 8]);
+#endif
         bin_reference(b, mode, corners, m->tri[base + p], a, m->lo[base + p], m->hi[base + p], g);
+      }
       ulong key = sweep_bins(b, mode, a, g);
       clear_bins(b, b->first, b->last);
       if (mode == CLIPPED) {
