@@ -274,11 +274,14 @@ class SbvhBuilder {
 
   // The subtree size: as asked, or by default large enough that the subtrees take over once there are
   // about two per compute unit (one work-item builds a subtree in less time than the levels' launches
-  // take on two cores: crytek_sponza on 2 cores, fastest 3 of 4-5 alternating rounds: the levels alone
-  // 645-825 ms, 4096 references 549-643, 32768 521-536, n/4 = 65536 470-509, 131072 699-783).
+  // take on two cores), and at most 65536 references (about 11 MB of scratch: a larger subtree's top
+  // levels run out of cache). On this 2-core machine, fastest 3 of 3-5 alternating rounds: crytek_sponza
+  // levels alone 645-825 ms, 4096 references 549-643, 32768 521-536, 65536 470-509, 131072 699-783;
+  // sponza_grid_3x3 4096 5348-5654 ms, 65536 4442-5190, 592k (n / 4) 4598-5078.
   static std::uint32_t subtree_size(Context& ctx, const BuildOptions& options, std::uint32_t n) {
     if (options.sbvh.subtree_size > 0) return options.sbvh.subtree_size;
-    return std::max(4096u, n / (2 * std::max(1u, ctx.device().compute_units)));
+    const std::uint32_t per_unit = n / (2 * std::max(1u, ctx.device().compute_units));
+    return std::clamp(per_unit, 4096u, 65536u);
   }
 
   Context& ctx_;
