@@ -502,6 +502,64 @@ inline bool next_run(__global const uint2* seg, __global const uchar* kind, uint
 #define RIGHT 2u
 #define STRADDLE 4u
 
+/* A spatial split's side boxes so far: the references with a part on each side, and their union. */
+typedef struct Sides {
+  float4 llo, lhi, rlo, rhi;
+  uint nl, nr;
+} Sides;
+inline void empty_sides(Sides* d) {
+  empty_box(&d->llo, &d->lhi);
+  empty_box(&d->rlo, &d->rhi);
+  d->nl = d->nr = 0;
+}
+
+/* Reference i (triangle t, box lo..hi) at the plane p on axis a: its class (LEFT, RIGHT, or STRADDLE with
+ * the sides it has a part on), a straddler's parts clipped into parts 2i, 2i+1, the sides grown. */
+inline uint spatial_class(__global const float4* corners, uint t, uint a, float p, float4 lo, float4 hi, uint i,
+                          __global float4* part_lo, __global float4* part_hi, Sides* d) {
+  uint k;
+  if (axis_of(hi, a) <= p) {
+    k = LEFT;
+    grow_box(&d->llo, &d->lhi, lo, hi);
+  } else if (axis_of(lo, a) >= p) {
+    k = RIGHT;
+    grow_box(&d->rlo, &d->rhi, lo, hi);
+  } else {
+    float4 plo, phi;
+    k = STRADDLE;
+    if (clip_part(corners, t, a, -INFINITY, p, lo, hi, &plo, &phi)) {
+      k |= LEFT;
+      part_lo[2 * i] = plo;
+      part_hi[2 * i] = phi;
+      grow_box(&d->llo, &d->lhi, plo, phi);
+    }
+    if (clip_part(corners, t, a, p, INFINITY, lo, hi, &plo, &phi)) {
+      k |= RIGHT;
+      part_lo[2 * i + 1] = plo;
+      part_hi[2 * i + 1] = phi;
+      grow_box(&d->rlo, &d->rhi, plo, phi);
+    }
+  }
+  d->nl += (k & LEFT) != 0;
+  d->nr += (k & RIGHT) != 0;
+  return k;
+}
+
+/* The side of a reference of class k with box lo..hi, against the split's sides d (bit 0 left, bit 1 right,
+ * both: split in two): a straddler kept whole on one side where that costs less than splitting it. */
+inline uint spatial_side(uint k, float4 lo, float4 hi, const Sides* d) {
+  if (!(k & STRADDLE)) return k & 3u;
+  float nl = (float)d->nl, nr = (float)d->nr;
+  float left_area = box_area(d->llo, d->lhi), right_area = box_area(d->rlo, d->rhi);
+  float split = left_area * nl + right_area * nr;
+  bool has_l = (k & LEFT) != 0, has_r = (k & RIGHT) != 0;
+  float only_left = box_area(fmin(d->llo, lo), fmax(d->lhi, hi)) * nl + right_area * (nr - 1.0f);
+  float only_right = left_area * (nl - 1.0f) + box_area(fmin(d->rlo, lo), fmax(d->rhi, hi)) * nr;
+  if (!has_r || (has_l && only_left < split && only_left <= only_right)) return LEFT;
+  if (!has_l || only_right < split) return RIGHT;
+  return LEFT | RIGHT;
+}
+
 /* Per chunk: every reference of a spatial split classified, a straddler's parts clipped (parts 2i, 2i+1
  * of reference i), and the split's boxes (2s, 2s+1) and counts of references with a part on each side. */
 __kernel void spatial_parts(uint n, uint chunk, __global const uint2* seg, __global const uchar* kind,
@@ -517,43 +575,13 @@ __kernel void spatial_parts(uint n, uint chunk, __global const uint2* seg, __glo
   for (uint i = begin; next_run(seg, kind, SPATIAL, end, &i, &s, &stop);) {
     uint a = spatial_axis(spatial_best[s.x]);
     float p = plane[s.x];
-    float4 llo, lhi, rlo, rhi;
-    empty_box(&llo, &lhi);
-    empty_box(&rlo, &rhi);
-    uint nl = 0, nr = 0;
-    for (; i < stop; ++i) {
-      float4 lo = olo[i], hi = ohi[i];
-      uint k;
-      if (axis_of(hi, a) <= p) {
-        k = LEFT;
-        grow_box(&llo, &lhi, lo, hi);
-      } else if (axis_of(lo, a) >= p) {
-        k = RIGHT;
-        grow_box(&rlo, &rhi, lo, hi);
-      } else {
-        float4 plo, phi;
-        k = STRADDLE;
-        if (clip_part(corners, tri[i], a, -INFINITY, p, lo, hi, &plo, &phi)) {
-          k |= LEFT;
-          part_lo[2 * i] = plo;
-          part_hi[2 * i] = phi;
-          grow_box(&llo, &lhi, plo, phi);
-        }
-        if (clip_part(corners, tri[i], a, p, INFINITY, lo, hi, &plo, &phi)) {
-          k |= RIGHT;
-          part_lo[2 * i + 1] = plo;
-          part_hi[2 * i + 1] = phi;
-          grow_box(&rlo, &rhi, plo, phi);
-        }
-      }
-      nl += (k & LEFT) != 0;
-      nr += (k & RIGHT) != 0;
-      cls[i] = (uchar)k;
-    }
-    merge_box(side_lo, side_hi, 2 * s.x, llo, lhi);
-    merge_box(side_lo, side_hi, 2 * s.x + 1, rlo, rhi);
-    atomic_add(&side_counts[2 * s.x], nl);
-    atomic_add(&side_counts[2 * s.x + 1], nr);
+    Sides d;
+    empty_sides(&d);
+    for (; i < stop; ++i) cls[i] = (uchar)spatial_class(corners, tri[i], a, p, olo[i], ohi[i], i, part_lo, part_hi, &d);
+    merge_box(side_lo, side_hi, 2 * s.x, d.llo, d.lhi);
+    merge_box(side_lo, side_hi, 2 * s.x + 1, d.rlo, d.rhi);
+    atomic_add(&side_counts[2 * s.x], d.nl);
+    atomic_add(&side_counts[2 * s.x + 1], d.nr);
   }
 }
 
@@ -569,29 +597,14 @@ __kernel void spatial_sides(uint n, uint chunk, __global const uint2* seg, __glo
   uint2 s;
   uint stop;
   for (uint i = begin; next_run(seg, kind, SPATIAL, end, &i, &s, &stop);) {
-    float4 llo = read_key_box(side_lo, 2 * s.x), lhi = read_key_box(side_hi, 2 * s.x);
-    float4 rlo = read_key_box(side_lo, 2 * s.x + 1), rhi = read_key_box(side_hi, 2 * s.x + 1);
-    float nl = (float)side_counts[2 * s.x], nr = (float)side_counts[2 * s.x + 1];
-    float left_area = box_area(llo, lhi), right_area = box_area(rlo, rhi);
-    float split = left_area * nl + right_area * nr;
+    Sides d = {read_key_box(side_lo, 2 * s.x), read_key_box(side_hi, 2 * s.x), read_key_box(side_lo, 2 * s.x + 1),
+               read_key_box(side_hi, 2 * s.x + 1), side_counts[2 * s.x], side_counts[2 * s.x + 1]};
     uint to_left = 0, to_right = 0;
     for (; i < stop; ++i) {
-      uint k = cls[i], d = k & 3u;
-      if (k & STRADDLE) {
-        float4 lo = olo[i], hi = ohi[i];
-        bool has_l = (k & LEFT) != 0, has_r = (k & RIGHT) != 0;
-        float only_left = box_area(fmin(llo, lo), fmax(lhi, hi)) * nl + right_area * (nr - 1.0f);
-        float only_right = left_area * (nl - 1.0f) + box_area(fmin(rlo, lo), fmax(rhi, hi)) * nr;
-        if (!has_r || (has_l && only_left < split && only_left <= only_right))
-          d = LEFT;
-        else if (!has_l || only_right < split)
-          d = RIGHT;
-        else
-          d = LEFT | RIGHT;
-      }
-      side[i] = (uchar)d;
-      to_left += d & 1u;
-      to_right += d >> 1;
+      uint k = spatial_side(cls[i], olo[i], ohi[i], &d);
+      side[i] = (uchar)k;
+      to_left += k & 1u;
+      to_right += k >> 1;
     }
     atomic_add(&counts[2 * s.x], to_left);
     atomic_add(&counts[2 * s.x + 1], to_right);
@@ -1001,60 +1014,17 @@ inline ulong subtree_spatial_split(const Scratch* m, const Pending* n, __global 
 inline void subtree_spatial_sides(const Scratch* m, const Pending* n, __global const float4* corners, uint a,
                                   float p, uint* l, uint* r) {
   uint base = n->copy * m->room;
-  float4 llo, lhi, rlo, rhi;
-  empty_box(&llo, &lhi);
-  empty_box(&rlo, &rhi);
-  uint nl = 0, nr = 0;
-  for (uint i = n->x; i < n->x + n->size; ++i) {
-    float4 lo = m->lo[base + i], hi = m->hi[base + i];
-    uint k;
-    if (axis_of(hi, a) <= p) {
-      k = LEFT;
-      grow_box(&llo, &lhi, lo, hi);
-    } else if (axis_of(lo, a) >= p) {
-      k = RIGHT;
-      grow_box(&rlo, &rhi, lo, hi);
-    } else {
-      float4 plo, phi;
-      k = STRADDLE;
-      if (clip_part(corners, m->tri[base + i], a, -INFINITY, p, lo, hi, &plo, &phi)) {
-        k |= LEFT;
-        m->part_lo[2 * i] = plo;
-        m->part_hi[2 * i] = phi;
-        grow_box(&llo, &lhi, plo, phi);
-      }
-      if (clip_part(corners, m->tri[base + i], a, p, INFINITY, lo, hi, &plo, &phi)) {
-        k |= RIGHT;
-        m->part_lo[2 * i + 1] = plo;
-        m->part_hi[2 * i + 1] = phi;
-        grow_box(&rlo, &rhi, plo, phi);
-      }
-    }
-    nl += (k & LEFT) != 0;
-    nr += (k & RIGHT) != 0;
-    m->cls[i] = (uchar)k;
-  }
-  float fl = (float)nl, fr = (float)nr;
-  float left_area = box_area(llo, lhi), right_area = box_area(rlo, rhi);
-  float split = left_area * fl + right_area * fr;
+  Sides d;
+  empty_sides(&d);
+  for (uint i = n->x; i < n->x + n->size; ++i)
+    m->cls[i] = (uchar)spatial_class(corners, m->tri[base + i], a, p, m->lo[base + i], m->hi[base + i], i, m->part_lo,
+                                     m->part_hi, &d);
   *l = *r = 0;
   for (uint i = n->x; i < n->x + n->size; ++i) {
-    uint k = m->cls[i], d = k & 3u;
-    if (k & STRADDLE) {
-      float4 lo = m->lo[base + i], hi = m->hi[base + i];
-      bool has_l = (k & LEFT) != 0, has_r = (k & RIGHT) != 0;
-      float only_left = box_area(fmin(llo, lo), fmax(lhi, hi)) * fl + right_area * (fr - 1.0f);
-      float only_right = left_area * (fl - 1.0f) + box_area(fmin(rlo, lo), fmax(rhi, hi)) * fr;
-      if (!has_r || (has_l && only_left < split && only_left <= only_right))
-        d = LEFT;
-      else if (!has_l || only_right < split)
-        d = RIGHT;
-      else
-        d = LEFT | RIGHT;
-    }
-    m->side[i] = (uchar)d;
-    *l += d & 1u;
-    *r += d >> 1;
+    uint k = spatial_side(m->cls[i], m->lo[base + i], m->hi[base + i], &d);
+    m->side[i] = (uchar)k;
+    *l += k & 1u;
+    *r += k >> 1;
   }
 }
 
