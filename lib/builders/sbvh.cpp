@@ -1,7 +1,8 @@
 // SBVH (kernels/builders/sbvh.cl): the full-sweep SAH's centroid orders and sweeps (sah.cl), then one level of
 // nodes per round of launches, with spatial splits duplicating references, each small child put aside in the
-// finished store, until no large segment is left; the final numbering, sah.cl's small-segment finish and the
-// shared leaf collapse do the rest.
+// finished store, until no large segment is left; a segment of at most the subtree size leaves the levels
+// and has its whole subtree built in one work-item, with the same decisions. The final numbering, sah.cl's
+// small-segment finish and the shared leaf collapse do the rest.
 #include <algorithm>
 #include <memory>
 #include <string>
@@ -316,7 +317,7 @@ RawTree sbvh(Context& ctx, Primitives& in, const BuildOptions& options, PhaseTim
     else
       large = 0;
   }
-  timer.mark("sbvh: levels of sweeps, spatial splits and partitions");
+  timer.mark("sbvh: levels of sweeps, spatial splits and partitions, and the subtrees");
   builder.finish(t, stats);
   timer.mark("sbvh: numbering and segments of at most 8 references");
   return t;
