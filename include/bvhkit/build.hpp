@@ -83,8 +83,9 @@ struct SbvhOptions {
   std::uint32_t bins_per_reference = 2;
   /// A node of at most this many references has its whole subtree built by one work-item: the same
   /// tree as the level-by-level build, whose launches, scans and passes over all of a level's references
-  /// cost more than one core spends on a subtree once there are a few subtrees per core. 0 (default):
-  /// triangles / (2 * compute units), clamped to 4096..65536; up to 8: never (levels only).
+  /// cost more than one core spends on a subtree once there are a few subtrees per core. 0 (default): on
+  /// a CPU device triangles / (2 * compute units), clamped to 4096..65536, on other devices never; up to
+  /// 8: never (levels only).
   std::uint32_t subtree_size = 0;
 };
 

@@ -101,7 +101,7 @@ std::vector<detail::MethodRow> make_table() {
                 {"--alpha", "A", "try spatial splits where object children overlap by > A * root area (default 1e-5)",
                  [](O& o, S v) { o.sbvh.alpha = parse_float(v); }},
                 {"--max-depth", "D", "spatial splits only above depth D, 0 = none (default 48)", [](O& o, S v) { o.sbvh.max_depth = parse_uint32(v); }},
-                {"--subtree", "N", "nodes of at most N references build their whole subtree in one work-item (the same tree); 0 = triangles / (2 compute units) within 4096..65536 (default), 1 = never",
+                {"--subtree", "N", "nodes of at most N references build their whole subtree in one work-item (the same tree); 0 = on CPU devices triangles / (2 compute units) within 4096..65536, elsewhere never (default), 1 = never",
                  [](O& o, S v) { o.sbvh.subtree_size = parse_uint32(v); }}}});
   t.push_back({Method::Prbvh, "prbvh", "Meister & Bittner: insertion-based optimisation of any builder's tree",
                [](const O& o) {

@@ -279,8 +279,11 @@ class SbvhBuilder {
   // levels run out of cache). On this 2-core machine, fastest 3 of 3-5 alternating rounds: crytek_sponza
   // levels alone 645-825 ms, 4096 references 549-643, 32768 521-536, 65536 470-509, 131072 699-783;
   // sponza_grid_3x3 4096 5348-5654 ms, 65536 4442-5190, 592k (n / 4) 4598-5078.
+  // Other devices keep the levels: one work-item per subtree is a CPU's way (a GPU runs thousands of
+  // work-items, each slow alone, and a simulator checks every access of a long loop).
   static std::uint32_t subtree_size(Context& ctx, const BuildOptions& options, std::uint32_t n) {
     if (options.sbvh.subtree_size > 0) return options.sbvh.subtree_size;
+    if (!ctx.device().plain_cpu) return 1;
     const std::uint32_t per_unit = n / (2 * std::max(1u, ctx.device().compute_units));
     return std::clamp(per_unit, 4096u, 65536u);
   }
