@@ -160,6 +160,13 @@ __kernel void object_boxes(uint n, uint chunk, __global const uint2* seg, __glob
   if (run != BVHKIT_INVALID) merge_box(child_lo, child_hi, run, lo, hi);
 }
 
+/* Whether a node's object children (boxes l and r) overlap by more than min_area: a spatial split's
+ * candidate (with depth and budget left). */
+inline bool children_overlap(float4 llo, float4 lhi, float4 rlo, float4 rhi, float min_area) {
+  float4 olo = fmax(llo, rlo), ohi = fmin(lhi, rhi);
+  return nonempty(olo, ohi) && box_area(olo, ohi) > min_area;
+}
+
 /* Per segment start: what the level does with it. A large segment is a candidate for a spatial split
  * when spatial splits are still allowed (allowed: depth below the limit), it has budget for duplicates
  * left, and its object children overlap by more than alpha A(root); the node's box for its bins. Also
@@ -178,11 +185,9 @@ __kernel void classify(uint n, uint allowed, float alpha, __global const float* 
   if (!allowed || budget[i] < 1) return;
   float4 llo = read_key_box(child_lo, 2 * i), lhi = read_key_box(child_hi, 2 * i);
   float4 rlo = read_key_box(child_lo, 2 * i + 1), rhi = read_key_box(child_hi, 2 * i + 1);
-  float4 olo = fmax(llo, rlo), ohi = fmin(lhi, rhi);
   node_lo[i] = fmin(llo, rlo);
   node_hi[i] = fmax(lhi, rhi);
-  if (nonempty(olo, ohi) && box_area(olo, ohi) > alpha * root_area[0])
-    kind[i] = CANDIDATE;
+  if (children_overlap(llo, lhi, rlo, rhi, alpha * root_area[0])) kind[i] = CANDIDATE;
 }
 
 /* Level 0, one work-item: the root's area, from its object children's boxes. */
@@ -369,10 +374,13 @@ inline ulong sweep_bins(const Bins* b, uint mode, uint a, Grid g) {
 /* What a segment's sweep on axis a gives: BOUND marks the axis for CLIPPED binning (bit a of axes) when
  * its bound is below the object split's cost (with a margin for the clipped parts' rounding) and counts
  * the axes it skips; CLIPPED takes the cheapest split. */
+inline bool bound_may_win(ulong bound, ulong object) {
+  return bound != ULONG_MAX && split_cost(bound) * 0.9999f < split_cost(object);
+}
 inline void sweep_result(uint mode, ulong key, uint s, uint a, __global const ulong* best, __global uint* axes,
                          __global uint* skipped, __global ulong* spatial_best) {
   if (mode == BOUND) {
-    if (key != ULONG_MAX && split_cost(key) * 0.9999f < split_cost(best[s]))
+    if (bound_may_win(key, best[s]))
       atomic_or(&axes[s], 1u << a);
     else
       atomic_inc(skipped);
@@ -466,6 +474,16 @@ __kernel void sweep_slots(uint mode, uint n, uint chunk, __global const uint2* s
                spatial_best);
 }
 
+/* A spatial split (its key; ULONG_MAX: none) is taken when it is cheaper than the object split. */
+inline bool spatial_wins(ulong spatial, ulong object) {
+  return spatial != ULONG_MAX && split_cost(spatial) < split_cost(object);
+}
+/* The plane a spatial split's key names, in the grid of a node of `size` references with box (lo, hi). */
+inline float split_plane(ulong key, float4 lo, float4 hi, uint size) {
+  uint a = spatial_axis(key);
+  return bin_plane(bin_grid(axis_of(lo, a), axis_of(hi, a), size), (uint)key & 0xffffu);
+}
+
 /* Per segment start: a candidate takes the spatial split when it is cheaper than the object split. */
 __kernel void choose(uint n, __global const uint2* seg, __global const ulong* best,
                      __global const ulong* spatial_best, __global const float4* node_lo,
@@ -473,13 +491,12 @@ __kernel void choose(uint n, __global const uint2* seg, __global const ulong* be
   uint i = get_global_id(0);
   if (i >= n || seg[i].x != i || kind[i] != CANDIDATE) return;
   ulong key = spatial_best[i];
-  if (key == ULONG_MAX || !(split_cost(key) < split_cost(best[i]))) {
+  if (!spatial_wins(key, best[i])) {
     kind[i] = OBJECT;
     return;
   }
-  uint a = spatial_axis(key);
   kind[i] = SPATIAL;
-  plane[i] = bin_plane(segment_grid(node_lo, node_hi, seg[i], a), (uint)key & 0xffffu);
+  plane[i] = split_plane(key, node_lo[i], node_hi[i], seg[i].y - seg[i].x);
 }
 
 /* ---- the spatial split's references ---- */
@@ -611,6 +628,9 @@ __kernel void spatial_sides(uint n, uint chunk, __global const uint2* seg, __glo
   }
 }
 
+/* A spatial split into sides of l and r references of a node of `size` keeps both sides and its budget. */
+inline bool spatial_fits(uint l, uint r, uint size, uint budget) { return l > 0 && r > 0 && l + r - size <= budget; }
+
 /* Per position: at a segment start, a spatial split that would leave a side empty or add more references
  * than its budget falls back to the object split; the children's sizes (counts 2s, 2s+1), and the scan's
  * input (the children's references for the next level << 32 | those finished). */
@@ -623,7 +643,7 @@ __kernel void finalize(uint n, __global const uint2* seg, __global const ulong* 
   if (s.x == i) {
     if (kind[i] == SPATIAL) {
       uint l = counts[2 * i], r = counts[2 * i + 1];
-      if (l == 0 || r == 0 || l + r - (s.y - s.x) > budget[i]) kind[i] = OBJECT;
+      if (!spatial_fits(l, r, s.y - s.x, budget[i])) kind[i] = OBJECT;
     }
     if (kind[i] == OBJECT) {
       uint m = split_of(best[i], s.x, s.y);
@@ -747,6 +767,10 @@ __kernel void scatter(uint first_axis, uint axes, uint n, uint chunk, __global c
   }
 }
 
+/* The left child's share of what is left of a split node's budget, in proportion to the children's sizes
+ * l and r (the right child takes the rest). */
+inline uint left_budget_of(uint left_over, uint l, uint r) { return (uint)((ulong)left_over * l / (l + r)); }
+
 /* Per segment start: the level's node (ids from first_node on, in the order the work-items come: the
  * final numbering does not depend on them) records its parent; its large children's starts record it and
  * their budgets (what is left of the node's, in proportion to their sizes), its small children's starts
@@ -764,7 +788,7 @@ __kernel void link_level(uint n, uint first_node, __global const uint2* seg, __g
   node_up[node] = up[i];
   uint l = counts[2 * i], r = counts[2 * i + 1];
   uint added = l + r - (s.y - s.x), left_over = budget[i] - added;
-  uint left_budget = (uint)((ulong)left_over * l / (l + r));
+  uint left_budget = left_budget_of(left_over, l, r);
   for (uint k = 0; k < 2; ++k) {
     uint at = child_place(placed[i], done_base, l, r, k);
     if ((k == 0 ? l : r) > SMALL) {
@@ -1000,7 +1024,7 @@ inline ulong subtree_spatial_split(const Scratch* m, const Pending* n, __global 
       clear_bins(b, b->first, b->last);
       if (mode == CLIPPED) {
         spatial = min(spatial, key);
-      } else if (!(key != ULONG_MAX && split_cost(key) * 0.9999f < split_cost(best))) {
+      } else if (!bound_may_win(key, best)) {
         atomic_inc(skipped);
         break;
       }
@@ -1073,7 +1097,7 @@ __kernel void build_subtrees(uint n, uint chunk, uint subtree, uint depth, uint 
       ulong best = subtree_object_split(&m, &nd);
       uint ab = split_axis(best), mid = split_of(best, 0, nd.size);
       /* classify: a candidate for a spatial split? */
-      uint kind = OBJECT, l = mid, r = nd.size - mid, sa = 0;
+      uint kind = OBJECT, l = mid, r = nd.size - mid;
       if (nd.depth < max_depth && nd.budget >= 1) {
         float4 llo, lhi, rlo, rhi;
         empty_box(&llo, &lhi);
@@ -1083,16 +1107,13 @@ __kernel void build_subtrees(uint n, uint chunk, uint subtree, uint depth, uint 
           if (j < mid) grow_box(&llo, &lhi, m.lo[base + p], m.hi[base + p]);
           else grow_box(&rlo, &rhi, m.lo[base + p], m.hi[base + p]);
         }
-        float4 olo = fmax(llo, rlo), ohi = fmin(lhi, rhi), nlo = fmin(llo, rlo), nhi = fmax(lhi, rhi);
+        float4 nlo = fmin(llo, rlo), nhi = fmax(lhi, rhi);
         if (nd.depth == 0) root = box_area(nlo, nhi);
-        if (nonempty(olo, ohi) && box_area(olo, ohi) > alpha * root) {
+        if (children_overlap(llo, lhi, rlo, rhi, alpha * root)) {
           ulong key = subtree_spatial_split(&m, &nd, corners, best, nlo, nhi, &b, skipped);
-          if (key != ULONG_MAX && split_cost(key) < split_cost(best)) {
-            sa = spatial_axis(key);
-            float plane = bin_plane(bin_grid(axis_of(nlo, sa), axis_of(nhi, sa), nd.size), (uint)key & 0xffffu);
-            subtree_spatial_sides(&m, &nd, corners, sa, plane, &l, &r);
-            kind = SPATIAL;
-            if (l == 0 || r == 0 || l + r - nd.size > nd.budget) kind = OBJECT;
+          if (spatial_wins(key, best)) {
+            subtree_spatial_sides(&m, &nd, corners, spatial_axis(key), split_plane(key, nlo, nhi, nd.size), &l, &r);
+            kind = spatial_fits(l, r, nd.size, nd.budget) ? SPATIAL : OBJECT;
           }
         }
       }
@@ -1107,7 +1128,7 @@ __kernel void build_subtrees(uint n, uint chunk, uint subtree, uint depth, uint 
       uint node = first_node + atomic_inc(&counters[0]);
       node_up[node] = nd.up;
       uint left_over = nd.budget - (l + r - nd.size);
-      uint left_budget = (uint)((ulong)left_over * l / (l + r));
+      uint left_budget = left_budget_of(left_over, l, r);
       uint2 size2 = (uint2)(l, r), first;
       uint finished = (l > SMALL ? 0u : l) + (r > SMALL ? 0u : r);
       uint done_at = finished ? done_base + atomic_add(&counters[1], finished) : 0u;
