@@ -184,7 +184,7 @@ TEST(SbvhStages, SpatialSplitsNearHostReference) {
     dup.allow_duplicate_references = true;
     Validation v = validate(bvh, *mesh, dup);
     ASSERT_TRUE(v.ok) << v.error;
-    reference::SbvhTree s = reference::sbvh(*mesh, 128, 1e-5f, 48);
+    reference::SbvhTree s = reference::sbvh(*mesh, 128, 1e-5f, 48, host_bins.spatial_bias);
     double expected = reference::collapsed_cost(s);
     EXPECT_NEAR(sah_cost(bvh), expected, 0.01 * expected) << "device references " << r << ", host " << s.raw.refs.size();
     std::printf("SBVH: %u triangles, device %u references, %u splits, cost %.4f; host %zu references, %zu splits, %.4f\n",

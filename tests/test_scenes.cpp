@@ -119,7 +119,7 @@ TEST_P(SharedScene, SbvhNearHostReferenceAndNotAboveSah) {
   double cost = sah_cost(bvh), fixed_bins = sah_cost(test::build_host(mesh, o));
   o.method = Method::Sah;
   double sah = sah_cost(test::build_host(mesh, o));
-  reference::SbvhTree s = reference::sbvh(mesh, o.sbvh.bins, o.sbvh.alpha, o.sbvh.max_depth);
+  reference::SbvhTree s = reference::sbvh(mesh, o.sbvh.bins, o.sbvh.alpha, o.sbvh.max_depth, o.sbvh.spatial_bias);
   double expected = reference::collapsed_cost(s);
   EXPECT_NEAR(fixed_bins, expected, 0.0015 * expected) << info.file;
   EXPECT_NEAR(cost, fixed_bins, 0.001 * fixed_bins) << info.file;

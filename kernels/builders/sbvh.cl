@@ -38,6 +38,9 @@
 #ifndef BINS
 #define BINS 128
 #endif
+#ifndef SPATIAL_BIAS
+#define SPATIAL_BIAS 1.0f /* SbvhOptions::spatial_bias */
+#endif
 #ifndef BINS_PER_REF
 #define BINS_PER_REF 0
 #endif
@@ -375,7 +378,7 @@ inline ulong sweep_bins(const Bins* b, uint mode, uint a, Grid g) {
  * its bound is below the object split's cost (with a margin for the clipped parts' rounding) and counts
  * the axes it skips; CLIPPED takes the cheapest split. */
 inline bool bound_may_win(ulong bound, ulong object) {
-  return bound != ULONG_MAX && split_cost(bound) * 0.9999f < split_cost(object);
+  return bound != ULONG_MAX && split_cost(bound) * 0.9999f < split_cost(object) * SPATIAL_BIAS;
 }
 inline void sweep_result(uint mode, ulong key, uint s, uint a, __global const ulong* best, __global uint* axes,
                          __global uint* skipped, __global ulong* spatial_best) {
@@ -476,7 +479,7 @@ __kernel void sweep_slots(uint mode, uint n, uint chunk, __global const uint2* s
 
 /* A spatial split (its key; ULONG_MAX: none) is taken when it is cheaper than the object split. */
 inline bool spatial_wins(ulong spatial, ulong object) {
-  return spatial != ULONG_MAX && split_cost(spatial) < split_cost(object);
+  return spatial != ULONG_MAX && split_cost(spatial) < split_cost(object) * SPATIAL_BIAS;
 }
 /* The plane a spatial split's key names, in the grid of a node of `size` references with box (lo, hi). */
 inline float split_plane(ulong key, float4 lo, float4 hi, uint size) {

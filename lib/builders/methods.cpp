@@ -87,12 +87,14 @@ std::vector<detail::MethodRow> make_table() {
                {}});
   t.push_back({Method::Sbvh, "sbvh", "Stich et al.: the full-sweep SAH with spatial splits (references clipped)",
                [](const O& o) {
-                 return "bins=" + std::to_string(o.sbvh.bins) + " bins_per_ref=" + std::to_string(o.sbvh.bins_per_reference) + " alpha=" + g(o.sbvh.alpha) + " max_depth=" + std::to_string(o.sbvh.max_depth);
+                 return "bins=" + std::to_string(o.sbvh.bins) + " bins_per_ref=" + std::to_string(o.sbvh.bins_per_reference) + " alpha=" + g(o.sbvh.alpha) + " max_depth=" + std::to_string(o.sbvh.max_depth) + " spatial_bias=" + g(o.sbvh.spatial_bias);
                },
                [](const O& o) {
                  in_range(o.sbvh.bins, 2, 256, "sbvh.bins");
                  in_range(o.sbvh.bins_per_reference, 0, 64, "sbvh.bins_per_reference");
                  if (!(o.sbvh.alpha >= 0) || !std::isfinite(o.sbvh.alpha)) throw Error("build: sbvh.alpha must be finite and not negative");
+                 if (!(o.sbvh.spatial_bias >= 0.5f && o.sbvh.spatial_bias <= 2.0f))
+                   throw Error("build: sbvh.spatial_bias must be in 0.5..2");
                },
                [](Context& c, detail::Primitives& m, const O& o, detail::PhaseTimer& tm, BuildStats* st) { return detail::sbvh(c, m, o, tm, st); },
                {{"--bins", "K", "spatial split bins per axis, 2..256 (default 128)", [](O& o, S v) { o.sbvh.bins = parse_uint32(v); }},
@@ -100,6 +102,8 @@ std::vector<detail::MethodRow> make_table() {
                  [](O& o, S v) { o.sbvh.bins_per_reference = parse_uint32(v); }},
                 {"--alpha", "A", "try spatial splits where object children overlap by > A * root area (default 1e-5)",
                  [](O& o, S v) { o.sbvh.alpha = parse_float(v); }},
+                {"--spatial-bias", "B", "take a spatial split whose cost is below B x the object split's, 0.5..2 (default 1.05)",
+                 [](O& o, S v) { o.sbvh.spatial_bias = parse_float(v); }},
                 {"--max-depth", "D", "spatial splits only above depth D, 0 = none (default 48)", [](O& o, S v) { o.sbvh.max_depth = parse_uint32(v); }},
                 {"--subtree", "N", "nodes of at most N references build their whole subtree in one work-item (the same tree); 0 = on CPU devices triangles / (2 compute units) within 4096..65536, elsewhere never (default), 1 = never",
                  [](O& o, S v) { o.sbvh.subtree_size = parse_uint32(v); }}}});

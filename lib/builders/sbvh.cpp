@@ -4,6 +4,7 @@
 // and has its whole subtree built in one work-item, with the same decisions. The final numbering, sah.cl's
 // small-segment finish and the shared leaf collapse do the rest.
 #include <algorithm>
+#include <cstdio>
 #include <memory>
 #include <string>
 
@@ -13,6 +14,12 @@
 
 namespace bvhkit::detail {
 namespace {
+// A float as an exact C99 hexadecimal literal, for a -D option.
+std::string float_literal(float v) {
+  char text[48];
+  std::snprintf(text, sizeof text, "%af", double(v));
+  return text;
+}
 
 constexpr std::uint32_t small = 8;  // segments this small take no spatial split (as in the host reference)
 constexpr std::uint32_t key_of_plus_infinity = 0xff800000u, key_of_minus_infinity = 0x007fffffu;  // sbvh.cl's float_key
@@ -87,7 +94,8 @@ class SbvhBuilder {
   SbvhBuilder(Context& ctx, const DeviceMesh& mesh, const BuildOptions& options, std::uint32_t n)
       : ctx_(ctx), mesh_(mesh), options_(options),
         defines_("-DSMALL=" + std::to_string(small) + " -DBINS=" + std::to_string(options.sbvh.bins) +
-                 " -DBINS_PER_REF=" + std::to_string(options.sbvh.bins_per_reference)),
+                 " -DBINS_PER_REF=" + std::to_string(options.sbvh.bins_per_reference) +
+                 " -DSPATIAL_BIAS=" + float_literal(options.sbvh.spatial_bias)),
         node_up_(ctx, 2 * std::size_t(n)), corners_(ctx, 3 * std::size_t(n)), counters_(ctx, 2), spatial_splits_(ctx, 1), skipped_(ctx, 1), root_area_(ctx, 1),
         subtree_(subtree_size(ctx, options, n)) {
     spatial_splits_.fill_zero();

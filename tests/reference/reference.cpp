@@ -420,7 +420,7 @@ SahTree full_sweep_sah(const std::vector<Box>& boxes) {
   return out;
 }
 
-SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t max_depth) {
+SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t max_depth, float spatial_bias) {
   struct Ref {
     std::uint32_t tri;
     Box box;
@@ -550,7 +550,7 @@ SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins, float alpha, std::uint32_t m
       }
     }
     std::vector<Ref> left_refs, right_refs;
-    if (spatial_cost < object_cost) {
+    if (spatial_cost < object_cost * spatial_bias) {
       const std::uint32_t a = spatial_axis;
       const float p = spatial_plane;
       Box lbox = spatial_left, rbox = spatial_right;

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "bvhkit/build.hpp"
 #include "bvhkit/bvh.hpp"
 #include "bvhkit/scene.hpp"
 
@@ -77,7 +78,8 @@ SahTree full_sweep_sah(const std::vector<Box>& boxes);
 /// own centres: 172.0 instead of 174.6 on crytek_sponza, but 71.5 / 129.5 instead of 70.8 / 127.2 on
 /// dream_apartment / reciprocating_saw); when the best object split's children overlap by more than
 /// alpha * A(root), spatial splits over `bins` bins per axis with each reference's triangle clipped to
-/// every bin it spans (kernels/shared/clip.h, the kernels' own code); the cheaper wins. A spatial split
+/// every bin it spans (kernels/shared/clip.h, the kernels' own code); the spatial split wins where it
+/// costs less than spatial_bias times the object split. A spatial split
 /// sends straddling references to both sides (clipped) unless putting one on one side only is cheaper
 /// ("unsplitting"); spatial splits stop below max_depth and once the references reach 2x the triangles
 /// (then object splits, which always shrink both sides, finish the tree). Leaf p holds reference p.
@@ -87,7 +89,8 @@ struct SbvhTree {
   std::uint32_t root = 0;
   std::size_t spatial_splits = 0;
 };
-SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins = 128, float alpha = 1e-5f, std::uint32_t max_depth = 64);
+SbvhTree sbvh(const Mesh& mesh, std::uint32_t bins = 128, float alpha = 1e-5f, std::uint32_t max_depth = 64,
+              float spatial_bias = SbvhOptions{}.spatial_bias);
 /// Its normalised SAH cost once collapsed as the builders' trees are (collapse_leaves over the references'
 /// own, clipped boxes; ct 3, ci 2, leaves of at most 8): comparable with sah_cost of a built BVH.
 double collapsed_cost(const SbvhTree& tree);
