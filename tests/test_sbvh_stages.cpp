@@ -192,6 +192,48 @@ TEST(SbvhStages, SpatialSplitsNearHostReference) {
   }
 }
 
+// The spatial bias: a spatial split is taken where it costs less than bias x the object split. A bias
+// above 1 takes more of them than 1 does (not monotonically: earlier splits use up the budget), the device
+// tree follows the host reference with the same bias, and the levels and the subtrees still agree bit for
+// bit (SubtreesBuildTheLevelsTree runs the default, 1.05).
+TEST(SbvhStages, SpatialBiasTakesMoreSpatialSplitsAsTheHostReference) {
+  Mesh mesh = scenes::random_triangles(5000, 0.2f, 3);
+  std::uint32_t unbiased_splits = 0, unbiased_refs = 0;
+  for (float bias : {1.0f, 1.05f, 1.2f}) {
+    SbvhOptions o;
+    o.bins_per_reference = 0;  // the host reference's bins
+    o.spatial_bias = bias;
+    DeviceSbvh d = device_sbvh(mesh, o);
+    if (bias == 1.0f) {
+      unbiased_splits = d.stats.spatial_splits;
+      unbiased_refs = d.stats.references;
+      EXPECT_GT(unbiased_splits, 0u);
+    } else {
+      EXPECT_GT(d.stats.spatial_splits, unbiased_splits) << "bias " << bias;
+      EXPECT_GT(d.stats.references, unbiased_refs) << "bias " << bias;
+    }
+    BuildOptions b;
+    b.method = Method::Sbvh;
+    b.sbvh = o;
+    HostBvh bvh = test::build_host(mesh, b);
+    ValidateOptions dup;
+    dup.allow_duplicate_references = true;
+    Validation v = validate(bvh, mesh, dup);
+    ASSERT_TRUE(v.ok) << v.error;
+    reference::SbvhTree s = reference::sbvh(mesh, 128, o.alpha, o.max_depth, bias);
+    double expected = reference::collapsed_cost(s);
+    EXPECT_NEAR(sah_cost(bvh), expected, 0.01 * expected) << "bias " << bias;
+    std::printf("bias %.2f: %u spatial splits, %u references, cost %.4f (host reference %.4f)\n", bias,
+                d.stats.spatial_splits, d.stats.references, sah_cost(bvh), expected);
+  }
+  SbvhOptions bad;
+  bad.spatial_bias = 3.0f;
+  BuildOptions b;
+  b.method = Method::Sbvh;
+  b.sbvh = bad;
+  EXPECT_THROW(test::build_host(mesh, b), Error);
+}
+
 // Subtrees built in one work-item each (SbvhOptions::subtree_size) give the levels' tree bit for bit: its
 // nodes, reference order, clipped boxes and counts, whether they take over at the root, at depth 0 of a
 // mesh too small for the levels, or at many depths (small thresholds hand over small segments level by

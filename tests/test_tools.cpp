@@ -260,7 +260,7 @@ TEST(Tools, SbvhReportsItsReferencesAndKeepsThemInTheFile) {
   Result r = run(bin + "/bvh-build " + sibenik + " -m sbvh --bins 32 --bins-per-ref 3 --alpha 1e-4 --max-depth 40 --json -o " + out);
   ASSERT_EQ(r.code, 0) << r.out;
   expect_keys(r.out, {"references", "spatial_splits", "spatial_axes_skipped"});
-  EXPECT_NE(r.out.find("bins=32 bins_per_ref=3 alpha=0.0001 max_depth=40"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("bins=32 bins_per_ref=3 alpha=0.0001 max_depth=40 spatial_bias=1.05"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("\"valid\":true"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("\"references\":75284,"), std::string::npos) << "no duplicates: " << r.out;
   Result text = run(bin + "/bvh-build " + sibenik + " -m sbvh");
@@ -274,6 +274,7 @@ TEST(Tools, SbvhReportsItsReferencesAndKeepsThemInTheFile) {
   EXPECT_EQ(run(bin + "/bvh-build " + sibenik + " -m sbvh --bins 1").code, 1);
   EXPECT_EQ(run(bin + "/bvh-build " + sibenik + " -m sbvh --bins-per-ref 65").code, 1);
   EXPECT_EQ(run(bin + "/bvh-build " + sibenik + " -m sbvh --alpha -1").code, 1);
+  EXPECT_EQ(run(bin + "/bvh-build " + sibenik + " -m sbvh --spatial-bias 3").code, 1);
 }
 
 TEST(Tools, AutoExplainsItsChoice) {
