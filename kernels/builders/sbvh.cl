@@ -375,7 +375,8 @@ inline ulong sweep_bins(const Bins* b, uint mode, uint a, Grid g) {
 }
 
 /* What a segment's sweep on axis a gives: BOUND marks the axis for CLIPPED binning (bit a of axes) when
- * its bound is below the object split's cost (with a margin for the clipped parts' rounding) and counts
+ * its bound is below the object split's cost times SPATIAL_BIAS, as spatial_wins decides (with a margin
+ * for the clipped parts' rounding), and counts
  * the axes it skips; CLIPPED takes the cheapest split. */
 inline bool bound_may_win(ulong bound, ulong object) {
   return bound != ULONG_MAX && split_cost(bound) * 0.9999f < split_cost(object) * SPATIAL_BIAS;
@@ -477,7 +478,8 @@ __kernel void sweep_slots(uint mode, uint n, uint chunk, __global const uint2* s
                spatial_best);
 }
 
-/* A spatial split (its key; ULONG_MAX: none) is taken when it is cheaper than the object split. */
+/* A spatial split (its key; ULONG_MAX: none) is taken when it costs less than SPATIAL_BIAS times the
+ * object split (SbvhOptions::spatial_bias: the greedy cost misses what tighter children gain below). */
 inline bool spatial_wins(ulong spatial, ulong object) {
   return spatial != ULONG_MAX && split_cost(spatial) < split_cost(object) * SPATIAL_BIAS;
 }
@@ -487,7 +489,7 @@ inline float split_plane(ulong key, float4 lo, float4 hi, uint size) {
   return bin_plane(bin_grid(axis_of(lo, a), axis_of(hi, a), size), (uint)key & 0xffffu);
 }
 
-/* Per segment start: a candidate takes the spatial split when it is cheaper than the object split. */
+/* Per segment start: a candidate takes the spatial split when spatial_wins says so. */
 __kernel void choose(uint n, __global const uint2* seg, __global const ulong* best,
                      __global const ulong* spatial_best, __global const float4* node_lo,
                      __global const float4* node_hi, __global uchar* kind, __global float* plane) {
