@@ -1013,27 +1013,40 @@ inline ulong subtree_object_split(const Scratch* m, const Pending* n) {
 inline ulong subtree_spatial_split(const Scratch* m, const Pending* n, __global const float4* corners, ulong best,
                                    float4 nlo, float4 nhi, Bins* b, __global uint* skipped) {
   uint base = n->copy * m->room;
+  Grid g[3];
+  ulong bound[3];
+  for (uint a = 0; a < 3; ++a) { /* every axis's bound first */
+    g[a] = bin_grid(axis_of(nlo, a), axis_of(nhi, a), n->size);
+    bound[a] = ULONG_MAX;
+    if (!(g[a].hi - g[a].lo > 0.0f)) continue;
+    for (uint p = n->x; p < n->x + n->size; ++p)
+      bin_reference(b, BOUND, corners, m->tri[base + p], a, m->lo[base + p], m->hi[base + p], g[a]);
+    ulong key = sweep_bins(b, BOUND, a, g[a]);
+    clear_bins(b, b->first, b->last);
+    if (bound_may_win(key, best))
+      bound[a] = key;
+    else
+      atomic_inc(skipped);
+  }
+  /* then the clipped binning, the axis of the lowest bound first: an axis whose bound is above the best
+   * spatial split found so far cannot hold the best one (the same choice; not counted in `skipped`, which
+   * the levels count alike) */
   ulong spatial = ULONG_MAX;
-  for (uint a = 0; a < 3; ++a) {
-    Grid g = bin_grid(axis_of(nlo, a), axis_of(nhi, a), n->size);
-    if (!(g.hi - g.lo > 0.0f)) continue;
-    for (uint mode = BOUND; mode <= CLIPPED; ++mode) {
-      for (uint p = n->x; p < n->x + n->size; ++p) {
+  for (uint round = 0; round < 3; ++round) {
+    uint a = bound[0] <= bound[1] && bound[0] <= bound[2] ? 0u : bound[1] <= bound[2] ? 1u : 2u;
+    ulong key = bound[a];
+    if (key == ULONG_MAX) break;
+    bound[a] = ULONG_MAX;
+    if (spatial != ULONG_MAX && split_cost(key) * 0.9999f > split_cost(spatial)) break;
+    for (uint p = n->x; p < n->x + n->size; ++p) {
 #if defined(BVHKIT_PREFETCH_BUILTIN)
-        /* the corners of the reference 8 ahead, as in bin_chunks */
-        if (mode == CLIPPED && p + 8 < n->x + n->size) __builtin_prefetch(corners + 3 * m->tri[base + p + 8]);
+      /* the corners of the reference 8 ahead, as in bin_chunks */
+      if (p + 8 < n->x + n->size) __builtin_prefetch(corners + 3 * m->tri[base + p + 8]);
 #endif
-        bin_reference(b, mode, corners, m->tri[base + p], a, m->lo[base + p], m->hi[base + p], g);
-      }
-      ulong key = sweep_bins(b, mode, a, g);
-      clear_bins(b, b->first, b->last);
-      if (mode == CLIPPED) {
-        spatial = min(spatial, key);
-      } else if (!bound_may_win(key, best)) {
-        atomic_inc(skipped);
-        break;
-      }
+      bin_reference(b, CLIPPED, corners, m->tri[base + p], a, m->lo[base + p], m->hi[base + p], g[a]);
     }
+    spatial = min(spatial, sweep_bins(b, CLIPPED, a, g[a]));
+    clear_bins(b, b->first, b->last);
   }
   return spatial;
 }
