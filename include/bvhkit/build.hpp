@@ -85,7 +85,7 @@ struct SbvhOptions {
   /// (0.5..2; default 1.05; 1 takes the cheaper, as Stich et al.). The greedy SAH sees only the split's own
   /// cost, not that a spatial split's tighter children split better below it: on crytek_sponza 1.05 gives
   /// 170.5 instead of 174.4, on sponza_grid_3x3 267.3 instead of 273.1; every shared scene's tree is
-  /// 0.4-5.1 % cheaper, in 1.05-2.1x the build time (1.1-1.3x on crytek_sponza; see README).
+  /// 0.4-5.1 % cheaper, in about the same build time on the interiors and up to 1.9x on the scans (README).
   float spatial_bias = 1.05f;
   /// A node of at most this many references has its whole subtree built by one work-item: the same
   /// tree as the level-by-level build, whose launches, scans and passes over all of a level's references
