@@ -374,12 +374,14 @@ inline ulong sweep_bins(const Bins* b, uint mode, uint a, Grid g) {
   return best;
 }
 
+/* The least cost a clipped split on an axis can have, from the axis's bound (a margin for the clipped
+ * parts' rounding). */
+inline float bound_floor(ulong bound) { return split_cost(bound) * 0.9999f; }
 /* What a segment's sweep on axis a gives: BOUND marks the axis for CLIPPED binning (bit a of axes) when
- * its bound is below the object split's cost times SPATIAL_BIAS, as spatial_wins decides (with a margin
- * for the clipped parts' rounding), and counts
- * the axes it skips; CLIPPED takes the cheapest split. */
+ * its bound's floor is below the object split's cost times SPATIAL_BIAS, as spatial_wins decides, and
+ * counts the axes it skips; CLIPPED takes the cheapest split. */
 inline bool bound_may_win(ulong bound, ulong object) {
-  return bound != ULONG_MAX && split_cost(bound) * 0.9999f < split_cost(object) * SPATIAL_BIAS;
+  return bound != ULONG_MAX && bound_floor(bound) < split_cost(object) * SPATIAL_BIAS;
 }
 inline void sweep_result(uint mode, ulong key, uint s, uint a, __global const ulong* best, __global uint* axes,
                          __global uint* skipped, __global ulong* spatial_best) {
@@ -1037,7 +1039,7 @@ inline ulong subtree_spatial_split(const Scratch* m, const Pending* n, __global 
     ulong key = bound[a];
     if (key == ULONG_MAX) break;
     bound[a] = ULONG_MAX;
-    if (spatial != ULONG_MAX && split_cost(key) * 0.9999f > split_cost(spatial)) break;
+    if (spatial != ULONG_MAX && bound_floor(key) > split_cost(spatial)) break;
     for (uint p = n->x; p < n->x + n->size; ++p) {
 #if defined(BVHKIT_PREFETCH_BUILTIN)
       /* the corners of the reference 8 ahead, as in bin_chunks */
